@@ -1,0 +1,68 @@
+import numpy as np
+import pytest
+import scipy.stats
+
+from cosim.identify import friction
+
+
+@pytest.mark.parametrize("model, seed_params", [
+    ("coulomb_viscous", friction.SEED_COULOMB_VISCOUS),
+    ("viscous", {axis: (c,) for axis, c in friction.SEED_VISCOUS.items()}),
+])
+def test_generated_seed_data_gives_seed_parameters_back(model, seed_params):
+    data = friction.generate(model, noise=0.005, rng=1)
+    for axis, (speed, torque) in data.items():
+        fit = friction.fit_friction(speed, torque, model)
+        true = np.array(seed_params[axis])
+        assert np.all(np.abs(fit.values - true) < 4 * fit.std_errors), (axis, fit.values, true)
+        assert fit.r_squared > 0.9
+
+
+def test_standard_errors_have_the_t_distribution_coverage():
+    # 300 noisy repetitions of axis 1 (10 points, 2 parameters): the share of
+    # estimates within t_{0.975, 8} standard errors of the truth must be about 95 %.
+    true = np.array(friction.SEED_COULOMB_VISCOUS[1])
+    bound = scipy.stats.t.ppf(0.975, df=8)
+    inside = []
+    for seed in range(300):
+        speed, torque = friction.generate("coulomb_viscous", noise=0.02, rng=seed)[1]
+        fit = friction.fit_friction(speed, torque)
+        inside.append(np.abs(fit.values - true) < bound * fit.std_errors)
+    coverage = np.mean(inside, axis=0)
+    assert np.all((coverage > 0.91) & (coverage < 0.99)), coverage
+
+
+def test_exact_data_fit_exactly_with_zero_error():
+    speed = np.array([-2.0, -1.0, 1.0, 2.0, 3.0])
+    torque = 0.3 * np.sign(speed) + 0.02 * speed
+    fit = friction.fit_friction(speed, torque)
+    assert fit["a"] == pytest.approx(0.3) and fit["b"] == pytest.approx(0.02)
+    assert fit.r_squared == pytest.approx(1.0)
+    assert np.all(fit.std_errors < 1e-9)
+    assert fit.predict([-4.0]) == pytest.approx([-0.38])
+
+
+def test_too_few_points_is_a_clear_error():
+    with pytest.raises(ValueError, match="2 points"):
+        friction.fit_friction([1.0, 2.0], [0.3, 0.32])
+
+
+def test_csv_round_trip_and_plot(tmp_path):
+    data = friction.generate(rng=3)
+    path = tmp_path / "friction.csv"
+    friction.write_csv(path, data)
+    back = friction.read_csv(path)
+    assert sorted(back) == [1, 2, 3]
+    for axis in data:
+        np.testing.assert_allclose(back[axis][0], data[axis][0], rtol=1e-8)
+        np.testing.assert_allclose(back[axis][1], data[axis][1], rtol=1e-8)
+    png = tmp_path / "friction.png"
+    friction.plot(back, friction.fit_axes(back), png)
+    assert png.stat().st_size > 10_000
+
+
+def test_csv_without_torque_column_names_the_file(tmp_path):
+    path = tmp_path / "bad.csv"
+    path.write_text("axis,speed\n1,0.5\n")
+    with pytest.raises(ValueError, match="bad.csv.*torque"):
+        friction.read_csv(path)
