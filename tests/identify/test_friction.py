@@ -66,3 +66,14 @@ def test_csv_without_torque_column_names_the_file(tmp_path):
     path.write_text("axis,speed\n1,0.5\n")
     with pytest.raises(ValueError, match="bad.csv.*torque"):
         friction.read_csv(path)
+
+
+def test_cli_prints_both_models_per_axis_and_writes_the_plot(tmp_path, capsys):
+    from cosim.identify.cli import main
+
+    path = tmp_path / "friction.csv"
+    friction.write_csv(path, friction.generate(noise=0.0))
+    assert main(["identify", "friction", str(path), "--plot", str(tmp_path / "f.png")]) == 0
+    out = capsys.readouterr().out
+    assert "a = 0.29196" in out and "b = 0.015743" in out and "4.53 c*w" in out
+    assert (tmp_path / "f.png").exists()

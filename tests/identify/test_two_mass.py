@@ -74,3 +74,15 @@ def test_csv_round_trip(tmp_path):
     back = tm.read_csv(path)
     np.testing.assert_allclose(back.t, exp.t, atol=1e-9)
     np.testing.assert_allclose(back.y, exp.y, rtol=1e-8)
+
+
+def test_cli_fits_a_logged_run(tmp_path, capsys):
+    from cosim.identify.cli import main
+
+    path = tmp_path / "run.csv"
+    tm.write_csv(path, tm.run_experiment(tm.TwoMassParams(), rate=1000.0, duration=4.0, noise=0.0))
+    assert main(["identify", "two-mass", str(path), "--plot", str(tmp_path / "bode.png")]) == 0
+    out = capsys.readouterr().out
+    k = float(out.split("k = ")[1].split()[0])
+    assert k == pytest.approx(1.7, rel=0.02) and "resonance 14.5" in out
+    assert (tmp_path / "bode.png").exists()
