@@ -50,3 +50,153 @@ def linearize(f, x0, u0, g=None, jacobian=None, states=None, inputs=None, output
     kwargs = {key: value for key, value in (("states", states), ("inputs", inputs), ("outputs", outputs))
               if value is not None}
     return control.ss(A, B.reshape(n, u0.size), C, D, **kwargs)
+
+
+def robot_operating_point(qa0, p, motor_form, friction_model):
+    """Rest state x0 (12) of the robot plant at arm angles qa0 (rad) and the motor torques tau0 (N.m) holding it."""
+    from blocks.robot import dynamics
+
+    x0, tau0 = np.empty(dynamics.N_STATES), np.empty(3)
+    dynamics.equilibrium(np.asarray(qa0, float), p, x0)
+    dynamics.gravity_feedforward(np.asarray(qa0, float), p, tau0)
+    return x0, tau0
+
+
+def linearize_robot(qa0, p, motor_form, friction_model, analytic=True):
+    """The flexible robot plant (blocks/robot/dynamics.py) linearized at rest at arm angles qa0 (rad).
+
+    States [qa, qad, qm, qmd] (12), inputs the motor torques tau[1..3] (N.m),
+    outputs the motor angles qm[1..3] (rad, motor side), as the joint
+    controller measures them. With ``analytic`` the state Jacobian is the
+    model's own plant_jacobian (the Coulomb sign term counts as constant);
+    otherwise finite differences. B is always by differences: the
+    derivatives are linear in the torque, so they are exact there.
+    """
+    from blocks.robot import dynamics
+
+    stick = np.zeros(3)
+    x0, tau0 = robot_operating_point(qa0, p, motor_form, friction_model)
+
+    def f(x, tau):
+        dx = np.empty(dynamics.N_STATES)
+        dynamics.plant_derivatives(np.ascontiguousarray(x), np.ascontiguousarray(tau), p, motor_form,
+                                   friction_model, stick, dx)
+        return dx
+
+    def jacobian(x, tau):
+        A = np.empty((dynamics.N_STATES, dynamics.N_STATES))
+        dynamics.plant_jacobian(x, tau, p, motor_form, friction_model, stick, A)
+        return A, jacobian_fd(lambda t: f(x, t), tau)
+
+    names = [f"{s}[{j}]" for s in ("qa", "qad", "qm", "qmd") for j in (1, 2, 3)]
+    C = np.zeros((3, dynamics.N_STATES))
+    C[:, 6:9] = np.eye(3)
+    sys = linearize(f, x0, tau0, jacobian=jacobian if analytic else None)
+    return control.ss(sys.A, sys.B, C, np.zeros((3, 3)), states=names,
+                      inputs=[f"tau[{j}]" for j in (1, 2, 3)], outputs=[f"qm[{j}]" for j in (1, 2, 3)])
+
+
+def pid_transfer(P, I, D, filter_time=0.0):
+    """PID controller P + I/s + D s/(filter_time s + 1) as a control.TransferFunction (N.m per rad).
+
+    filter_time (s) = 0 gives the ideal derivative (improper, fine for
+    frequency responses and margins).
+    """
+    s = control.tf("s")
+    return P + I / s + D * s / (filter_time * s + 1)
+
+
+def closed_loop_poles(plant, gains, filter_time=0.0):
+    """Poles of the plant with every joint's PID closing its loop (the full coupled closed loop).
+
+    Joint j's controller acts on e_j = -qm_j (regulation around the operating
+    point): u_j = P e + I z + D s/(filter_time s + 1) e with z' = e. With
+    filter_time = 0 the ideal derivative needs qm_j to have no direct
+    response to torque (C B = 0), which holds for motor angles.
+    """
+    A, B, C = plant.A, plant.B, plant.C
+    n = A.shape[0]
+    # closed-loop matrix assembled as x' = A x + B u, u = K_x x + K_s s over extra states s
+    extra_rows, Kx, Ks_cols = [], np.zeros((B.shape[1], n)), []
+    for j, (P, I, D) in enumerate(gains):
+        c = C[j]
+        if filter_time > 0:
+            Kx[j] -= (P + D / filter_time) * c
+            # w' = (e - w)/Tf, and u_j gets -D/Tf w
+            extra_rows.append((-c / filter_time, -1.0 / filter_time, j, -D / filter_time))
+        else:
+            if abs(c @ B[:, j]) > 1e-12 * np.abs(B).max():
+                raise ValueError(f"joint {j + 1}: an ideal derivative needs an output without direct torque response")
+            Kx[j] -= P * c + D * (c @ A)
+        if I != 0:
+            extra_rows.append((-c, 0.0, j, I))                  # z' = e, u_j gets I z
+    m = len(extra_rows)
+    Acl = np.zeros((n + m, n + m))
+    Acl[:n, :n] = A + B @ Kx
+    for k, (row, self_term, j, gain) in enumerate(extra_rows):
+        Acl[n + k, :n] = row
+        Acl[n + k, n + k] = self_term
+        Acl[:n, n + k] = B[:, j] * gain
+    return np.linalg.eigvals(Acl)
+
+
+def joint_margins(plant, gains, filter_time=0.0, omega=None):
+    """Stability margins of each joint loop: PID_j times plant[j, j] (torque j to motor angle j).
+
+    ``gains`` is ((P1, I1, D1), (P2, ...), ...). The loop's frequency response
+    is computed from the state space on ``omega`` (rad/s, default 1e-2..1e5,
+    4000 points) and its margins by control.stability_margins. Returns one
+    dict per joint (1-based 'joint'): 'gain_margin' (factor; inf if the phase
+    never crosses -180 deg), 'phase_margin' (deg), 'phase_crossover' and
+    'gain_crossover' (rad/s).
+    """
+    omega = np.geomspace(1e-2, 1e5, 4000) if omega is None else omega
+    rows = []
+    for j, (P, I, D) in enumerate(gains):
+        plant_response = np.squeeze(control.frequency_response(plant[j, j], omega).complex)
+        pid_response = np.squeeze(control.frequency_response(pid_transfer(P, I, D, filter_time), omega).complex)
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(pid_response * plant_response, omega))
+        rows.append({"joint": j + 1, "gain_margin": float(gm), "phase_margin": float(pm),
+                     "phase_crossover": float(wpc), "gain_crossover": float(wgc)})
+    return rows
+
+
+def resonances_hz(plant, joint, damping_below=0.5):
+    """Frequencies (Hz) of the lightly damped poles (damping ratio below damping_below) that joint's torque excites.
+
+    A mode counts when it is both controllable from tau[joint] and observable
+    in qm[joint] (its residue there is not negligible).
+    """
+    values, vectors = np.linalg.eig(plant.A)
+    left = np.linalg.inv(vectors)
+    b, c = plant.B[:, joint - 1], plant.C[joint - 1, :]
+    residues = np.abs((c @ vectors) * (left @ b))
+    damping = -values.real / np.maximum(np.abs(values), 1e-300)
+    keep = (values.imag > 0) & (damping < damping_below) & (residues > 1e-6 * residues.max())
+    return np.sort(np.abs(values[keep])) / (2 * np.pi)
+
+
+def bode_joints(plant, path, f_min=0.1, f_max=1000.0):
+    """Bode plot of motor torque j to motor angle j for each joint of ``plant`` to ``path`` (PNG)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    freq = np.geomspace(f_min, f_max, 1500)
+    fig, (ax_mag, ax_phase) = plt.subplots(2, 1, sharex=True, figsize=(7, 5.5))
+    for j in range(plant.ninputs):
+        mag, phase, _ = control.frequency_response(plant[j, j], 2 * np.pi * freq)
+        line, = ax_mag.loglog(freq, np.squeeze(mag), label=f"joint {j + 1}: tau[{j + 1}] to qm[{j + 1}]")
+        ax_phase.semilogx(freq, np.degrees(np.unwrap(np.squeeze(phase))), color=line.get_color())
+        for f_res in resonances_hz(plant, j + 1):
+            if f_min < f_res < f_max:
+                ax_mag.axvline(f_res, color=line.get_color(), ls=":", lw=0.8)
+    ax_mag.set_ylabel("|qm / tau| [rad/N.m]")
+    ax_phase.set_ylabel("phase [deg]")
+    ax_phase.set_xlabel("frequency [Hz] (dotted: resonances)")
+    for ax in (ax_mag, ax_phase):
+        ax.grid(True, which="both")
+    ax_mag.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

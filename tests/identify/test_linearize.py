@@ -1,4 +1,5 @@
 import numpy as np
+import control
 import pytest
 
 from cosim.identify.linearize import jacobian_fd, linearize
@@ -51,3 +52,62 @@ def test_step_scales_with_the_variable():
     # at |z| = 1e6 a fixed step of 6e-6 would drown in rounding; the relative step does not
     J = jacobian_fd(lambda z: np.array([z[0] ** 2]), np.array([1e6]))
     assert J[0, 0] == pytest.approx(2e6, rel=1e-9)
+
+
+def _robot():
+    pytest.importorskip("blocks.robot.dynamics")
+    from blocks.robot.parameters import load_parameters
+    return load_parameters().vector
+
+
+@pytest.mark.parametrize("qa0", [(0.0, 0.0, 0.0), (0.3, 0.5, -0.4)])
+def test_robot_plant_analytic_jacobian_equals_finite_differences(qa0):
+    from cosim.identify.linearize import linearize_robot
+    p = _robot()
+    analytic = linearize_robot(qa0, p, motor_form=0, friction_model=0)
+    numeric = linearize_robot(qa0, p, motor_form=0, friction_model=0, analytic=False)
+    np.testing.assert_allclose(analytic.A, numeric.A, rtol=0, atol=1e-9 * np.abs(analytic.A).max())
+    np.testing.assert_allclose(analytic.B, numeric.B)
+    assert analytic.output_labels == ["qm[1]", "qm[2]", "qm[3]"]
+
+
+@pytest.mark.parametrize("motor_form, inertia_factor", [(0, 2.0), (1, 1.0)])
+def test_robot_torque_to_motor_angle_tends_to_the_motor_inertia_at_high_frequency(motor_form, inertia_factor):
+    # far above every resonance the motor is a free inertia: |qm/tau| -> 1/(J w^2), with
+    # J = Imzz for the consistent form and Imzz / n (n = 0.5) for the seed's literal form
+    p = _robot()
+    from blocks.robot.parameters import PARAM_INDEX
+    from cosim.identify.linearize import linearize_robot
+    sys = linearize_robot((0.0, 0.0, 0.0), p, motor_form=motor_form, friction_model=0)
+    w = 2 * np.pi * 1e5
+    for j in range(3):
+        mag = abs(np.squeeze(control.frequency_response(sys[j, j], [w]).complex))
+        J = p[PARAM_INDEX[f"Imzz{j + 1}"]] * inertia_factor
+        assert mag * w ** 2 * J == pytest.approx(1.0, rel=1e-2)
+
+
+def test_closed_loop_poles_equal_controls_feedback_of_the_pid_loops():
+    from cosim.identify.linearize import closed_loop_poles, linearize_robot, pid_transfer
+    p = _robot()
+    sys = linearize_robot((0.0, 0.3, 0.2), p, motor_form=0, friction_model=0)
+    gains = ((1.0, 0.5, 0.1), (2.0, 1.0, 0.1), (1.0, 0.0, 0.02))
+    controller = control.append(*[control.tf2ss(pid_transfer(*g, 0.01)) for g in gains])
+    reference = control.feedback(sys * controller, np.eye(3)).poles()
+    ours = closed_loop_poles(sys, gains, filter_time=0.01)
+    np.testing.assert_allclose(np.sort_complex(ours), np.sort_complex(reference), rtol=1e-6)
+
+
+def test_seed_pid_loops_are_stable_with_margins_and_bode_plot(tmp_path):
+    from cosim.identify.linearize import bode_joints, closed_loop_poles, joint_margins, linearize_robot, \
+        resonances_hz
+    p = _robot()
+    sys = linearize_robot((0.0, 0.0, 0.0), p, motor_form=0, friction_model=0)
+    seed_gains = ((1.0, 0.0, 0.1), (1.0, 0.0, 0.1), (1.0, 0.0, 0.0))      # 6.5-6.8
+    assert np.all(closed_loop_poles(sys, seed_gains).real < 0)
+    margins = joint_margins(sys, seed_gains)
+    assert all(row["phase_margin"] > 30 for row in margins), margins
+    # the metal gears of joints 2 and 3 resonate, the heavily damped plastic gear of joint 1 does not
+    assert resonances_hz(sys, 1).size == 0
+    assert resonances_hz(sys, 2).size >= 1 and resonances_hz(sys, 3).size >= 1
+    bode_joints(sys, tmp_path / "bode.png")
+    assert (tmp_path / "bode.png").stat().st_size > 10_000
