@@ -1,0 +1,136 @@
+"""PID tuning of the joint controller to the seed's requirements (section 1.2).
+
+The requirements: overshoot at most 10 % of the step and stationary error
+at most 10 % of the step, per joint, for joint moves and for line moves.
+
+``search`` minimizes, over the logarithms of the nine gains (P, I, D per
+joint), the summed tracking cost of the responses plus a heavy penalty for
+every figure above its aim (a fraction of the limit, so that the result has
+room to spare). The responses come from an ``evaluate(gains)`` callable:
+``linear_evaluator`` uses the linearized closed loop (fast; the start), and
+the diagram evaluator simulates the nonlinear closed loop.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+
+SEED_GAINS = np.array([[1.0, 0.0, 0.1], [1.0, 0.0, 0.1], [1.0, 0.0, 0.0]])   # 6.5-6.8, rows joints, (P, I, D)
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """Limits in percent of the step; ``aim`` is the fraction of each limit the search aims below."""
+    overshoot: float = 10.0
+    stationary_error: float = 10.0
+    aim: float = 0.6
+
+
+def step_figures(t, y, y0, reference):
+    """Overshoot and stationary error (percent of the step reference - y0) and the normalized IAE (s) of one joint."""
+    step = reference - y0
+    progress = (np.asarray(y) - y0) / step
+    overshoot = max(0.0, float(np.max(progress)) - 1.0) * 100.0
+    stationary = abs(1.0 - float(progress[-1])) * 100.0
+    iae = float(np.trapezoid(np.abs(1.0 - progress), t))
+    return {"overshoot": overshoot, "stationary_error": stationary, "iae": iae}
+
+
+def violation(figures, requirements):
+    """Sum over joints of how far each figure exceeds its aim, relative to the aim (0 when all are met)."""
+    total = 0.0
+    for row in figures:
+        for key in ("overshoot", "stationary_error"):
+            aim = requirements.aim * getattr(requirements, key)
+            total += max(0.0, row[key] - aim) / aim
+    return total
+
+
+def meets(figures, requirements):
+    """True when every joint is within the limits (not the aims) of ``requirements``."""
+    return all(row["overshoot"] <= requirements.overshoot and row["stationary_error"] <= requirements.stationary_error
+               for row in figures)
+
+
+@dataclass
+class TuneResult:
+    """Tuned gains (rows joints, columns P, I, D), their figures per joint, and the search's bookkeeping."""
+    gains: np.ndarray
+    figures: list
+    evaluations: int
+    meets: bool
+
+
+def search(evaluate, start, requirements=Requirements(), max_evaluations=150, penalty=100.0, free=None):
+    """Search gains from ``start`` (3x3) so that ``evaluate(gains)`` meets ``requirements``.
+
+    ``evaluate`` returns one dict per joint with 'overshoot', 'stationary_error'
+    (percent) and 'iae' (s). ``free`` (3x3 bools, default all) marks the gains
+    searched; the others keep their start values. Zero start gains that are
+    free start at 1 % of the joint's P. Every evaluation is remembered and the
+    best one is returned.
+    """
+    start = np.array(start, float)
+    free = np.ones_like(start, bool) if free is None else np.asarray(free, bool)
+    begin = start.copy()
+    for j in range(start.shape[0]):
+        for k in range(start.shape[1]):
+            if free[j, k] and begin[j, k] <= 0:
+                begin[j, k] = 0.01 * max(begin[j, 0], 1e-3)
+    best = {"cost": np.inf}
+    count = [0]
+
+    def gains_of(z):
+        gains = start.copy()
+        gains[free] = np.exp(z)
+        return gains
+
+    def cost(z):
+        gains = gains_of(z)
+        count[0] += 1
+        try:
+            figures = evaluate(gains)
+        except (ArithmeticError, ValueError, RuntimeError):
+            return 1e6
+        value = sum(row["iae"] for row in figures) + penalty * violation(figures, requirements)
+        if not np.isfinite(value):
+            return 1e6
+        if value < best["cost"]:
+            best.update(cost=value, gains=gains, figures=figures)
+        return value
+
+    z0 = np.log(begin[free])
+    simplex = np.vstack([z0] + [z0 + 0.7 * np.eye(z0.size)[i] for i in range(z0.size)])
+    scipy.optimize.minimize(cost, z0, method="Nelder-Mead",
+                            options={"maxfev": max_evaluations, "initial_simplex": simplex,
+                                     "xatol": 1e-3, "fatol": 1e-4})
+    if "gains" not in best:
+        raise ValueError("tune: no evaluation of the closed loop succeeded; check the diagram and the start gains")
+    return TuneResult(gains=best["gains"], figures=best["figures"], evaluations=count[0],
+                      meets=meets(best["figures"], requirements))
+
+
+def linear_evaluator(plant, references, duration, filter_time=1e-3, samples=2000):
+    """evaluate(gains) on the linearized plant with all joint loops closed, for a step in every reference.
+
+    ``plant``: torque to motor angle (control.StateSpace, 3 in, 3 out) around
+    an operating point; ``references``: the steps of the motor angles (rad);
+    the responses run for ``duration`` s. The ideal derivative is filtered with
+    ``filter_time`` (s) so the loop is proper.
+    """
+    import control
+    from cosim.identify.linearize import pid_transfer
+
+    t = np.linspace(0.0, duration, samples)
+    references = np.asarray(references, float)
+
+    def evaluate(gains):
+        controller = control.append(*[control.tf2ss(pid_transfer(*g, filter_time)) for g in gains])
+        closed = control.feedback(plant * controller, np.eye(3)) * control.ss([], [], [], np.diag(references))
+        if np.max(closed.poles().real) >= 0:
+            raise ArithmeticError("unstable closed loop")
+        response = control.forced_response(closed, t, np.ones((3, t.size)))
+        return [step_figures(t, response.outputs[j], 0.0, references[j]) for j in range(3)]
+
+    return evaluate

@@ -1,0 +1,50 @@
+import numpy as np
+import control
+import pytest
+
+from cosim.identify import tune
+from cosim.identify import two_mass as tm
+
+
+def three_two_mass_joints():
+    """Three decoupled two-mass joints, torque (N.m) to motor angle (rad)."""
+    joints = [tm.TwoMassParams(), tm.TwoMassParams(J_a=2e-3, k=4.0, d=2e-3),
+              tm.TwoMassParams(J_m=1e-4, J_a=5e-4, k=3.0, d=5e-4)]
+    integrator = control.tf([1.0], [1.0, 0.0])
+    return control.append(*[control.tf2ss(control.ss2tf(tm.state_space(p)) * integrator) for p in joints])
+
+
+def test_step_figures_of_a_known_response():
+    t = np.linspace(0.0, 2.0, 2001)
+    y = 1.0 + 0.5 * (t >= 0.5)
+    figures = tune.step_figures(t, y, 1.0, 1.5)        # jumps from 1.0 to 1.5 at t = 0.5 s
+    assert figures["overshoot"] == 0.0
+    assert figures["stationary_error"] == pytest.approx(0.0)
+    assert figures["iae"] == pytest.approx(0.5, abs=2e-3)
+    over = tune.step_figures(t, np.where(t > 1, 1.05, 1.2), 0.0, 1.0)
+    assert over["overshoot"] == pytest.approx(20.0) and over["stationary_error"] == pytest.approx(5.0)
+
+
+def test_search_meets_the_requirements_where_the_start_does_not():
+    plant = three_two_mass_joints()
+    evaluate = tune.linear_evaluator(plant, [1.0, 0.5, 0.8], duration=4.0, filter_time=2e-3)
+    start = np.array([[0.01, 0.0, 0.0005], [0.01, 0.0, 0.0005], [0.01, 0.0, 0.0]])
+    requirements = tune.Requirements()
+    before = evaluate(start)
+    assert not tune.meets(before, requirements)
+    result = tune.search(evaluate, start, requirements, max_evaluations=200)
+    assert result.meets, result.figures
+    assert all(row["overshoot"] <= 10.0 and row["stationary_error"] <= 10.0 for row in result.figures)
+    # the figures returned are those of the returned gains
+    again = evaluate(result.gains)
+    for mine, theirs in zip(result.figures, again):
+        assert mine["overshoot"] == pytest.approx(theirs["overshoot"])
+
+
+def test_search_keeps_fixed_gains():
+    plant = three_two_mass_joints()
+    evaluate = tune.linear_evaluator(plant, [1.0, 0.5, 0.8], duration=2.0)
+    start = np.array([[0.01, 0.0, 0.0005]] * 3)
+    free = np.array([[True, False, True]] * 3)
+    result = tune.search(evaluate, start, max_evaluations=30, free=free)
+    assert np.all(result.gains[:, 1] == 0.0)
