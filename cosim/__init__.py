@@ -1,0 +1,11 @@
+"""cosim: a Modelica-style, FMI-based block-diagram co-simulator."""
+from .block import Block, Constant, Continuous, Discrete, Kernel, Param, Port
+from .diagram import Diagram, Subsystem
+from .errors import CosimError, DiagramError, ParameterError, SimulationError
+from .loader import load
+from .result import Result
+
+__version__ = "0.1.0"
+__all__ = ["Block", "Constant", "Continuous", "Discrete", "Kernel", "Param", "Port", "Diagram",
+           "Subsystem", "CosimError", "DiagramError", "ParameterError", "SimulationError", "load",
+           "Result", "__version__"]

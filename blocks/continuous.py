@@ -1,0 +1,243 @@
+"""Continuous blocks: Integrator, StateSpace, TransferFunction, Derivative, PID."""
+import numpy as np
+from numba import njit
+
+from cosim.block import Block, Kernel, Param
+from cosim.errors import ParameterError
+
+UNIT = Param("", kind="str", doc="unit of the input ('' = any)")
+
+
+@njit(cache=True)
+def _int_der(t, x, d, u, p, dx):
+    n = x.size
+    for i in range(n):
+        lo, hi = p[i], p[n + i]
+        if (x[i] >= hi and u[i] > 0.0) or (x[i] <= lo and u[i] < 0.0):
+            dx[i] = 0.0
+        else:
+            dx[i] = u[i]
+
+
+@njit(cache=True)
+def _int_out(t, x, d, u, p, y):
+    n = x.size
+    for i in range(n):
+        y[i] = min(max(x[i], p[i]), p[n + i])
+
+
+@njit(cache=True)
+def _int_zc(t, x, d, u, p, z):
+    n = x.size
+    for i in range(n):
+        z[i] = x[i] - p[i]
+        z[n + i] = x[i] - p[n + i]
+
+
+class Integrator(Block):
+    """y = x, dx/dt = u, with optional limits lower <= x <= upper (held at a limit)."""
+    params = {"x0": Param(0.0, doc="initial state(s)"),
+              "lower": Param(-np.inf), "upper": Param(np.inf),
+              "unit": Param("", kind="str", doc="unit of the output ('' = any)")}
+
+    def setup(self):
+        x0 = np.atleast_1d(self.x0).astype(float)
+        n = x0.size
+        lo, hi = (np.broadcast_to(np.atleast_1d(v), (n,)).astype(float) for v in (self.lower, self.upper))
+        if np.any(lo > hi) or np.any(x0 < lo) or np.any(x0 > hi):
+            raise ParameterError(f"block '{self.name}' (Integrator): need lower <= x0 <= upper")
+        self.add_input("u", n)
+        self.add_output("y", n, self.unit or None, feedthrough=False)
+        self.add_states(n, x0)
+        self.limited = bool(np.any(np.isfinite(lo)) or np.any(np.isfinite(hi)))
+        self.n_zero_crossings = 2 * n if self.limited else 0
+        self.p = np.concatenate([lo, hi])
+
+    def on_event(self, t, x, d, u):
+        n = x.size
+        return np.clip(x, self.p[:n], self.p[n:]), d
+
+    def kernel(self):
+        return Kernel(output=_int_out, derivative=_int_der, params=self.p,
+                      zero_crossings=_int_zc if self.limited else None)
+
+
+@njit(cache=True)
+def _ss_der(t, x, d, u, p, dx):
+    # p = [n, m, q, A (n*n), B (n*m), C (q*n), D (q*m)]
+    n, m = int(p[0]), int(p[1])
+    a, b = 3, 3 + n * n
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += p[a + i * n + j] * x[j]
+        for j in range(m):
+            acc += p[b + i * m + j] * u[j]
+        dx[i] = acc
+
+
+@njit(cache=True)
+def _ss_out(t, x, d, u, p, y):
+    n, m, q = int(p[0]), int(p[1]), int(p[2])
+    c = 3 + n * n + n * m
+    dd = c + q * n
+    for i in range(q):
+        acc = 0.0
+        for j in range(n):
+            acc += p[c + i * n + j] * x[j]
+        for j in range(m):
+            acc += p[dd + i * m + j] * u[j]
+        y[i] = acc
+
+
+def _matrix(value, rows, cols, name, where):
+    a = np.asarray(value, dtype=float)
+    if a.size == 0:
+        return np.zeros((rows, cols))
+    a = a.reshape(rows, cols) if a.ndim < 2 and a.size == rows * cols else a
+    if a.shape != (rows, cols):
+        raise ParameterError(f"{where}: '{name}' must be {rows}x{cols}, got shape {a.shape}")
+    return a
+
+
+class StateSpace(Block):
+    """dx/dt = A x + B u, y = C x + D u (D = 0: no direct feedthrough)."""
+    params = {"A": Param([[0.0]]), "B": Param([[1.0]]), "C": Param([[1.0]]), "D": Param([[0.0]]),
+              "x0": Param([], doc="initial state (default zeros)")}
+
+    def setup(self):
+        where = f"block '{self.name}' ({self.type_name()})"
+        A = np.atleast_2d(np.asarray(self.A, dtype=float))
+        n = A.shape[0]
+        if A.shape != (n, n):
+            raise ParameterError(f"{where}: 'A' must be square, got shape {A.shape}")
+        B = np.asarray(self.B, dtype=float).reshape(n, -1) if n else np.zeros((0, 1))
+        m = B.shape[1]
+        C = np.atleast_2d(np.asarray(self.C, dtype=float))
+        q = C.shape[0] if C.size else np.atleast_2d(np.asarray(self.D, dtype=float)).shape[0]
+        C = _matrix(C, q, n, "C", where)
+        D = _matrix(self.D, q, m, "D", where)
+        x0 = np.atleast_1d(self.x0).astype(float)
+        self.matrices = (A, B, C, D)
+        self.add_input("u", m)
+        self.add_output("y", q, feedthrough=bool(np.any(D != 0)))
+        self.add_states(n, x0 if x0.size else np.zeros(n))
+        self.p = np.concatenate([[n, m, q], A.ravel(), B.ravel(), C.ravel(), D.ravel()])
+
+    def kernel(self):
+        return Kernel(output=_ss_out, derivative=_ss_der, params=self.p)
+
+
+class TransferFunction(StateSpace):
+    """y = num(s)/den(s) u (SISO, proper), coefficients in descending powers of s."""
+    params = {"num": Param([1.0]), "den": Param([1.0, 1.0])}
+
+    def setup(self):
+        from scipy import signal
+        where = f"block '{self.name}' (TransferFunction)"
+        num, den = np.atleast_1d(self.num).astype(float), np.atleast_1d(self.den).astype(float)
+        if den.size == 0 or den[0] == 0 or np.trim_zeros(num, "f").size > den.size:
+            raise ParameterError(f"{where}: needs a proper transfer function with den[0] != 0")
+        A, B, C, D = signal.tf2ss(num, den)
+        self.A, self.B, self.C, self.D, self.x0 = A, B, C, D, []
+        super().setup()
+
+    @classmethod
+    def from_control(cls, name, tf):
+        """A TransferFunction block from a SISO `control.TransferFunction`."""
+        num, den = tf.num[0][0], tf.den[0][0]
+        return cls(name, num=list(map(float, num)), den=list(map(float, den)))
+
+
+@njit(cache=True)
+def _deriv_der(t, x, d, u, p, dx):
+    for i in range(x.size):
+        dx[i] = (u[i] - x[i]) / p[0]
+
+
+@njit(cache=True)
+def _deriv_out(t, x, d, u, p, y):
+    for i in range(x.size):
+        y[i] = (u[i] - x[i]) / p[0]
+
+
+class Derivative(Block):
+    """Filtered derivative y = s / (a s + 1) u per element (a: time constant, s)."""
+    params = {"a": Param(0.01, "s", "filter time constant", min=1e-12),
+              "n": Param(1, kind="int", min=1), "x0": Param(0.0, doc="initial input value(s)")}
+
+    def setup(self):
+        self.add_input("u", self.n)
+        self.add_output("y", self.n)
+        self.add_states(self.n, np.broadcast_to(np.atleast_1d(self.x0), (self.n,)))
+        self.p = np.array([self.a])
+
+    def kernel(self):
+        return Kernel(output=_deriv_out, derivative=_deriv_der, params=self.p)
+
+
+@njit(cache=True)
+def _pid_raw(x, u, p, i):
+    # p = [n, aw, kp(n), ki(n), kd(n), N(n), lo(n), hi(n), kb(n)]
+    n = int(p[0])
+    kp, ki, kd, nf = p[2 + i], p[2 + n + i], p[2 + 2 * n + i], p[2 + 3 * n + i]
+    e = u[i]
+    return kp * e + ki * x[i] + kd * nf * (e - x[n + i])
+
+
+@njit(cache=True)
+def _pid_out(t, x, d, u, p, y):
+    n = int(p[0])
+    for i in range(n):
+        y[i] = min(max(_pid_raw(x, u, p, i), p[2 + 4 * n + i]), p[2 + 5 * n + i])
+
+
+@njit(cache=True)
+def _pid_der(t, x, d, u, p, dx):
+    n = int(p[0])
+    aw = p[1]
+    for i in range(n):
+        e = u[i]
+        raw = _pid_raw(x, u, p, i)
+        lo, hi = p[2 + 4 * n + i], p[2 + 5 * n + i]
+        sat = min(max(raw, lo), hi)
+        dx[n + i] = p[2 + 3 * n + i] * (e - x[n + i])
+        if aw == 1.0:        # clamping: stop integrating while saturated and pushing outwards
+            dx[i] = 0.0 if (raw > hi and e > 0.0) or (raw < lo and e < 0.0) else e
+        elif aw == 2.0:      # back-calculation with gain kb
+            dx[i] = e + p[2 + 6 * n + i] * (sat - raw)
+        else:
+            dx[i] = e
+
+
+ANTI_WINDUP = {"none": 0.0, "clamping": 1.0, "backcalc": 2.0}
+
+
+class PID(Block):
+    """Parallel PID per element: y = kp e + ki/s e + kd N s/(s + N) e, limited, with anti-windup.
+
+    States: the integrals of e (n), then the derivative filters (n).
+    """
+    params = {"kp": Param(1.0), "ki": Param(0.0), "kd": Param(0.0),
+              "N": Param(100.0, "1/s", "derivative filter bandwidth", min=1e-9),
+              "lower": Param(-np.inf), "upper": Param(np.inf),
+              "anti_windup": Param("clamping", kind="choice", choices=tuple(ANTI_WINDUP)),
+              "kb": Param(1.0, doc="back-calculation gain (1/s)", min=0.0),
+              "n": Param(1, kind="int", min=1), "e0": Param(0.0, doc="initial error (derivative filter)"),
+              "input_unit": UNIT, "output_unit": Param("", kind="str")}
+
+    def setup(self):
+        n = self.n
+        vec = [np.broadcast_to(np.atleast_1d(v), (n,)).astype(float) for v in
+               (self.kp, self.ki, self.kd, self.N, self.lower, self.upper, self.kb)]
+        if np.any(vec[4] > vec[5]):
+            raise ParameterError(f"block '{self.name}' (PID): lower > upper")
+        self.add_input("e", n, self.input_unit or None)
+        self.add_output("y", n, self.output_unit or None)
+        e0 = np.broadcast_to(np.atleast_1d(self.e0), (n,))
+        self.add_states(2 * n, np.concatenate([np.zeros(n), e0]),
+                        [f"integral[{i + 1}]" for i in range(n)] + [f"filter[{i + 1}]" for i in range(n)])
+        self.p = np.concatenate([[n, ANTI_WINDUP[self.anti_windup]], *vec])
+
+    def kernel(self):
+        return Kernel(output=_pid_out, derivative=_pid_der, params=self.p)

@@ -1,0 +1,220 @@
+"""Algebraic blocks: Gain, Sum, Product, Saturation, Mux, Demux, Function."""
+import importlib
+
+import numpy as np
+from numba import njit
+
+from cosim.block import Block, Kernel, Param
+from cosim.errors import ParameterError
+
+UNIT = Param("", kind="str", doc="unit of the ports ('' = any)")
+
+
+@njit(cache=True)
+def _gain_out(t, x, d, u, p, y):
+    # p = [rows, cols, K row-major]; scalar gain: rows = 0, p[2] = k
+    rows = int(p[0])
+    if rows == 0:
+        for i in range(y.size):
+            y[i] = p[2] * u[i]
+        return
+    cols = int(p[1])
+    if cols == 0:              # elementwise vector gain
+        for i in range(y.size):
+            y[i] = p[2 + i] * u[i]
+        return
+    for i in range(rows):
+        acc = 0.0
+        for j in range(cols):
+            acc += p[2 + i * cols + j] * u[j]
+        y[i] = acc
+
+
+class Gain(Block):
+    """y = k u: k a scalar (n inputs), a vector (elementwise) or a matrix (rows x cols)."""
+    params = {"k": Param(1.0, doc="gain: number, vector or matrix (list of rows)"),
+              "n": Param(1, kind="int", min=1, doc="width when k is a scalar"),
+              "input_unit": UNIT, "output_unit": UNIT}
+
+    def setup(self):
+        k = np.asarray(self.k, dtype=float)
+        if k.ndim == 0:
+            n_in = n_out = self.n
+            self.p = np.array([0.0, 0.0, float(k)])
+        elif k.ndim == 1:
+            n_in = n_out = k.size
+            self.p = np.concatenate([[1.0, 0.0], k])
+        else:
+            n_out, n_in = k.shape
+            self.p = np.concatenate([[n_out, n_in], k.ravel()])
+        self.add_input("u", n_in, self.input_unit or None)
+        self.add_output("y", n_out, self.output_unit or None)
+
+    def kernel(self):
+        return Kernel(output=_gain_out, params=self.p)
+
+
+@njit(cache=True)
+def _sum_out(t, x, d, u, p, y):
+    n = y.size
+    for i in range(n):
+        acc = 0.0
+        for j in range(p.size):
+            acc += p[j] * u[j * n + i]
+        y[i] = acc
+
+
+class Sum(Block):
+    """y = sum of the inputs u1, u2, ... with the signs of `signs` (e.g. "+-")."""
+    params = {"signs": Param("++", kind="str", doc="one + or - per input"),
+              "n": Param(1, kind="int", min=1, doc="width of every port"), "unit": UNIT}
+
+    def setup(self):
+        if not self.signs or set(self.signs) - {"+", "-"}:
+            raise ParameterError(f"block '{self.name}' (Sum), parameter 'signs': use only + and -, "
+                                 f"got {self.signs!r}")
+        for i in range(len(self.signs)):
+            self.add_input(f"u{i + 1}", self.n, self.unit or None)
+        self.add_output("y", self.n, self.unit or None)
+        self.p = np.array([1.0 if s == "+" else -1.0 for s in self.signs])
+
+    def kernel(self):
+        return Kernel(output=_sum_out, params=self.p)
+
+
+@njit(cache=True)
+def _product_out(t, x, d, u, p, y):
+    n = y.size
+    for i in range(n):
+        acc = 1.0
+        for j in range(p.size):
+            acc = acc * u[j * n + i] if p[j] > 0 else acc / u[j * n + i]
+        y[i] = acc
+
+
+class Product(Block):
+    """Elementwise y = u1 * u2 ... ; `ops` gives * or / per input (e.g. "*/")."""
+    params = {"ops": Param("**", kind="str", doc="one * or / per input"),
+              "n": Param(1, kind="int", min=1)}
+
+    def setup(self):
+        if not self.ops or set(self.ops) - {"*", "/"}:
+            raise ParameterError(f"block '{self.name}' (Product), parameter 'ops': use only * and /, "
+                                 f"got {self.ops!r}")
+        for i in range(len(self.ops)):
+            self.add_input(f"u{i + 1}", self.n)
+        self.add_output("y", self.n)
+        self.p = np.array([1.0 if s == "*" else -1.0 for s in self.ops])
+
+    def kernel(self):
+        return Kernel(output=_product_out, params=self.p)
+
+
+@njit(cache=True)
+def _sat_out(t, x, d, u, p, y):
+    n = y.size
+    for i in range(n):
+        y[i] = min(max(u[i], p[i]), p[n + i])
+
+
+@njit(cache=True)
+def _sat_zc(t, x, d, u, p, z):
+    n = u.size
+    for i in range(n):
+        z[i] = u[i] - p[i]
+        z[n + i] = u[i] - p[n + i]
+
+
+class Saturation(Block):
+    """y = min(max(u, lower), upper); zero crossings locate the corners."""
+    params = {"lower": Param(-1.0), "upper": Param(1.0),
+              "n": Param(1, kind="int", min=1), "unit": UNIT}
+
+    def setup(self):
+        lo, hi = (np.broadcast_to(np.atleast_1d(v), (self.n,)).astype(float)
+                  for v in (self.lower, self.upper))
+        if np.any(lo > hi):
+            raise ParameterError(f"block '{self.name}' (Saturation): lower > upper")
+        self.add_input("u", self.n, self.unit or None)
+        self.add_output("y", self.n, self.unit or None)
+        self.n_zero_crossings = 2 * self.n
+        self.p = np.concatenate([lo, hi])
+
+    def kernel(self):
+        return Kernel(output=_sat_out, zero_crossings=_sat_zc, params=self.p)
+
+
+@njit(cache=True)
+def _copy_out(t, x, d, u, p, y):
+    for i in range(y.size):
+        y[i] = u[i]
+
+
+class Mux(Block):
+    """y = [u1, u2, ...] concatenated; `sizes` gives each input's width."""
+    params = {"sizes": Param([1, 1], doc="width of each input"), "unit": UNIT}
+
+    def setup(self):
+        sizes = np.atleast_1d(self.sizes).astype(int)
+        for i, s in enumerate(sizes):
+            self.add_input(f"u{i + 1}", int(s), self.unit or None)
+        self.add_output("y", int(sizes.sum()), self.unit or None)
+
+    def kernel(self):
+        return Kernel(output=_copy_out)
+
+
+class Demux(Block):
+    """[y1, y2, ...] = u split into parts of widths `sizes`."""
+    params = {"sizes": Param([1, 1], doc="width of each output"), "unit": UNIT}
+
+    def setup(self):
+        sizes = np.atleast_1d(self.sizes).astype(int)
+        self.add_input("u", int(sizes.sum()), self.unit or None)
+        for i, s in enumerate(sizes):
+            self.add_output(f"y{i + 1}", int(s), self.unit or None)
+
+    def kernel(self):
+        return Kernel(output=_copy_out)
+
+
+class Function(Block):
+    """A user's Python callable f(t, *inputs) -> tuple of outputs, with declared ports.
+
+    `function` is an import path 'package.module:name' (never code in the file);
+    `inputs` / `outputs` map port names to widths; all outputs feed through.
+    """
+    params = {"function": Param("", kind="any", doc="import path package.module:callable (or a callable from Python)"),
+              "inputs": Param({"u": 1}, kind="any", doc="input name -> width"),
+              "outputs": Param({"y": 1}, kind="any", doc="output name -> width")}
+
+    def setup(self):
+        where = f"block '{self.name}' (Function)"
+        self.fn = self.function if callable(self.function) else _import(self.function, where)
+        for name, size in dict(self.inputs).items():
+            self.add_input(name, int(size))
+        for name, size in dict(self.outputs).items():
+            self.add_output(name, int(size))
+
+    def output(self, t, x, d, u):
+        y = self.fn(t, *u)
+        if not isinstance(y, tuple):
+            y = (y,)
+        if len(y) != len(self.outputs):
+            raise ParameterError(f"block '{self.name}' (Function): the callable returned {len(y)} "
+                                 f"value(s) for {len(self.outputs)} output(s)")
+        return tuple(np.atleast_1d(np.asarray(v, dtype=float)) for v in y)
+
+
+def _import(path, where):
+    module_name, _, attr = path.partition(":")
+    if not module_name or not attr:
+        raise ParameterError(f"{where}: 'function' must be an import path 'package.module:name', "
+                             f"got {path!r}")
+    try:
+        fn = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ParameterError(f"{where}: cannot import {path!r} ({exc})") from None
+    if not callable(fn):
+        raise ParameterError(f"{where}: {path!r} is not callable")
+    return fn

@@ -1,0 +1,147 @@
+"""Source blocks: Constant, Step, Ramp, Sine, FromTable (time tables, like From Workspace)."""
+import numpy as np
+from numba import njit
+
+from cosim.block import Block, Constant as ConstantTime, Kernel, Param
+from cosim.errors import ParameterError
+
+UNIT = Param("", kind="str", doc="unit of the output ('' = any)")
+
+
+def _unit(block):
+    return block.unit or None
+
+
+class Constant(Block):
+    """y = value."""
+    params = {"value": Param(0.0, doc="output value(s)"), "unit": UNIT}
+
+    def setup(self):
+        self.y = np.atleast_1d(self.value).astype(float)
+        self.add_output("y", self.y.size, _unit(self))
+        self.sample_time = ConstantTime()
+
+    def output(self, t, x, d, u):
+        return (self.y,)
+
+
+@njit(cache=True)
+def _step_out(t, x, d, u, p, y):
+    n = y.size
+    for i in range(n):
+        y[i] = p[1 + i] if t < p[0] else p[1 + n + i]
+
+
+class Step(Block):
+    """y = initial for t < step_time, final from step_time on (s); integration stops there."""
+    params = {"step_time": Param(0.0, "s", "time of the step"),
+              "initial": Param(0.0, doc="value before the step"),
+              "final": Param(1.0, doc="value from the step on"), "unit": UNIT}
+
+    def setup(self):
+        a, b = np.broadcast_arrays(np.atleast_1d(self.initial), np.atleast_1d(self.final))
+        self.add_output("y", a.size, _unit(self))
+        self.p = np.concatenate([[self.step_time], a, b]).astype(float)
+
+    def next_time_event(self, t):
+        return self.step_time if t < self.step_time else np.inf
+
+    def kernel(self):
+        return Kernel(output=_step_out, params=self.p)
+
+
+@njit(cache=True)
+def _ramp_out(t, x, d, u, p, y):
+    n = y.size
+    for i in range(n):
+        y[i] = p[1 + n + i] + (p[1 + i] * (t - p[0]) if t > p[0] else 0.0)
+
+
+class Ramp(Block):
+    """y = initial + slope * (t - start_time) after start_time (s)."""
+    params = {"slope": Param(1.0, doc="slope (output unit per s)"),
+              "start_time": Param(0.0, "s", "time the ramp starts"),
+              "initial": Param(0.0, doc="value before the start"), "unit": UNIT}
+
+    def setup(self):
+        a, b = np.broadcast_arrays(np.atleast_1d(self.slope), np.atleast_1d(self.initial))
+        self.add_output("y", a.size, _unit(self))
+        self.p = np.concatenate([[self.start_time], a, b]).astype(float)
+
+    def next_time_event(self, t):
+        return self.start_time if t < self.start_time else np.inf
+
+    def kernel(self):
+        return Kernel(output=_ramp_out, params=self.p)
+
+
+@njit(cache=True)
+def _sine_out(t, x, d, u, p, y):
+    n = y.size
+    for i in range(n):
+        y[i] = p[3 * n + i] + p[i] * np.sin(2.0 * np.pi * p[n + i] * t + p[2 * n + i])
+
+
+class Sine(Block):
+    """y = bias + amplitude * sin(2 pi frequency t + phase)."""
+    params = {"amplitude": Param(1.0), "frequency": Param(1.0, "Hz", min=0.0),
+              "phase": Param(0.0, "rad"), "bias": Param(0.0), "unit": UNIT}
+
+    def setup(self):
+        arrays = np.broadcast_arrays(*(np.atleast_1d(v) for v in
+                                       (self.amplitude, self.frequency, self.phase, self.bias)))
+        self.add_output("y", arrays[0].size, _unit(self))
+        self.p = np.concatenate(arrays).astype(float)
+
+    def kernel(self):
+        return Kernel(output=_sine_out, params=self.p)
+
+
+@njit(cache=True)
+def _table_out(t, x, d, u, p, y):
+    # p = [m, hold, t_1..t_m, v_11..v_1n, ..., v_m1..v_mn]
+    m = int(p[0])
+    n = y.size
+    times = p[2:2 + m]
+    if t <= times[0]:
+        k, w = 0, 0.0
+    elif t >= times[m - 1]:
+        k, w = m - 1, 0.0
+    else:
+        k = np.searchsorted(times, t, side="right") - 1
+        w = 0.0 if p[1] > 0 else (t - times[k]) / (times[k + 1] - times[k])
+    base = 2 + m
+    for i in range(n):
+        v0 = p[base + k * n + i]
+        y[i] = v0 if w == 0.0 else v0 + w * (p[base + (k + 1) * n + i] - v0)
+
+
+class FromTable(Block):
+    """y(t) from a time table: linear interpolation or hold (zero order), ends held."""
+    params = {"time": Param([0.0, 1.0], "s", "increasing sample times"),
+              "values": Param([0.0, 0.0], doc="one row (or value) per sample time"),
+              "interpolation": Param("linear", kind="choice", choices=("linear", "hold")),
+              "unit": UNIT}
+
+    def setup(self):
+        times = np.atleast_1d(self.time).astype(float)
+        values = np.asarray(self.values, dtype=float)
+        values = values.reshape(len(values), -1) if values.ndim else values.reshape(1, 1)
+        where = f"block '{self.name}' (FromTable)"
+        if values.shape[0] != times.size:
+            raise ParameterError(f"{where}: {times.size} times but {values.shape[0]} rows of values")
+        if times.size < 1 or np.any(np.diff(times) <= 0):
+            raise ParameterError(f"{where}: parameter 'time' must be strictly increasing")
+        self.add_output("y", values.shape[1], _unit(self))
+        self.p = np.concatenate([[times.size, 1.0 if self.interpolation == "hold" else 0.0],
+                                 times, values.ravel()])
+        self._times = times
+
+    def next_time_event(self, t):
+        if self.interpolation != "hold":
+            return np.inf
+        later = self._times[self._times > t + 1e-12]
+        return later[0] if later.size else np.inf
+
+    def kernel(self):
+        return Kernel(output=_table_out, params=self.p)

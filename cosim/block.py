@@ -1,0 +1,287 @@
+"""The causal block: typed parameters, typed ports, states, sample time.
+
+A block is Modelica's causal block (`Modelica.Blocks`) with FMI's split: a
+continuous block gives `output` and `derivative` (like a Model-Exchange FMU),
+a sampled block gives `output` and `update` at its sample hits (like a
+Co-Simulation FMU). Discrete semantics are Simulink's: at a hit the outputs
+are computed from (d, u), then `update` returns the next d; between hits the
+outputs of a sampled block are held.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import expr, units
+from .errors import ParameterError
+
+EMPTY = np.zeros(0)
+
+
+@dataclass(frozen=True)
+class Continuous:
+    """Outputs change continuously in time (the default)."""
+
+
+@dataclass(frozen=True)
+class Discrete:
+    """Sampled at t = offset + k * period (s)."""
+    period: float
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class Constant:
+    """Outputs computed once, at the start."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """A block parameter: default, unit (SI), doc, kind and checks.
+
+    kind: "real" (a number or a vector of numbers), "int", "bool", "str", "path" (a file,
+    relative to the diagram file), "choice" (one of `choices`), "any" (a literal taken as
+    is: tables, dicts).
+    size: required vector length (None: any). min: lower bound of every element.
+    """
+    default: object
+    unit: str | None = None
+    doc: str = ""
+    kind: str = "real"
+    choices: tuple = ()
+    size: int | None = None
+    min: float | None = None
+
+
+@dataclass
+class Port:
+    """A block port: 1-D vector of `size` elements with a unit (None: any unit)."""
+    name: str
+    size: int = 1
+    unit: str | None = None
+    dtype: str = "float64"
+    doc: str = ""
+    feedthrough: tuple = ()       # outputs: names of the inputs they depend on directly
+
+
+@dataclass
+class Kernel:
+    """The numba fast path of a block.
+
+    `output(t, x, d, u, p, y)` and `derivative(t, x, d, u, p, dx)` are
+    module-level `numba.njit(cache=True)` functions over flat float64 arrays
+    (u: inputs concatenated in declared order, y: outputs concatenated, p:
+    `params`). `zero_crossings(t, x, d, u, p, z)` is optional.
+    """
+    output: object = None
+    derivative: object = None
+    params: np.ndarray = field(default_factory=lambda: EMPTY)
+    zero_crossings: object = None
+
+
+class Block:
+    """Base of every block; subclasses declare `params` and implement `setup`."""
+
+    params: dict = {}
+
+    def __init__(self, name, **values):
+        self.name = name
+        self.inputs: list[Port] = []
+        self.outputs: list[Port] = []
+        self.n_states = 0
+        self.x0 = EMPTY
+        self.state_names: list[str] = []
+        self.d0 = EMPTY
+        self.sample_time = Continuous()
+        self.n_zero_crossings = 0
+        self.values = {}
+        unknown = sorted(set(values) - set(self.params))
+        if unknown:
+            known = ", ".join(sorted(self.params)) or "none"
+            raise ParameterError(f"block '{name}' ({self.type_name()}): unknown parameter "
+                                 f"'{unknown[0]}' (known: {known})")
+        for key, spec in self.params.items():
+            raw = values.get(key, spec.default)
+            value = convert_param(raw, spec, f"block '{name}' ({self.type_name()}), parameter '{key}'")
+            self.values[key] = value
+            setattr(self, key, value)
+        self.setup()
+        self._kernel = self.kernel()
+        self._output_slices = _slices([p.size for p in self.outputs])
+
+    @classmethod
+    def type_name(cls):
+        """The name a diagram file uses for this block type."""
+        return cls.__name__
+
+    # -- declarations, used in setup() --------------------------------------------------------
+    def setup(self):
+        """Declare ports, states and sample time from the parameters."""
+
+    def add_input(self, name, shape=1, unit=None, dtype="float64", doc=""):
+        self.inputs.append(Port(name, _size(shape), unit, dtype, doc))
+
+    def add_output(self, name, shape=1, unit=None, feedthrough=True, dtype="float64", doc=""):
+        if feedthrough is True:
+            feed = tuple(p.name for p in self.inputs)
+        elif feedthrough is False:
+            feed = ()
+        else:
+            feed = tuple(feedthrough)
+        self.outputs.append(Port(name, _size(shape), unit, dtype, doc, feed))
+
+    def add_states(self, n, x0=None, names=None):
+        """Declare n continuous states with initial values x0 and names (1-based if omitted)."""
+        self.n_states = int(n)
+        self.x0 = np.zeros(n) if x0 is None else np.array(x0, dtype=float).reshape(n)
+        self.state_names = list(names) if names else [f"x[{i + 1}]" for i in range(n)]
+
+    def add_discrete_states(self, d0):
+        self.d0 = np.array(d0, dtype=float).ravel()
+
+    # -- behaviour ------------------------------------------------------------------------
+    def output(self, t, x, d, u):
+        """Outputs at time t: a tuple of 1-D arrays, one per output port."""
+        k = self._kernel
+        if k is None or k.output is None:
+            raise NotImplementedError(f"{self.type_name()} has no output()")
+        y = np.empty(sum(p.size for p in self.outputs))
+        k.output(t, x, d, _flat(u), k.params, y)
+        return tuple(y[s] for s in self._output_slices)
+
+    def derivative(self, t, x, d, u):
+        """Time derivative of the continuous states (1-D array)."""
+        k = self._kernel
+        if k is None or k.derivative is None:
+            raise NotImplementedError(f"{self.type_name()} has states but no derivative()")
+        dx = np.empty(self.n_states)
+        k.derivative(t, x, d, _flat(u), k.params, dx)
+        return dx
+
+    def update(self, t, x, d, u):
+        """Next discrete state at a sample hit."""
+        return d
+
+    def zero_crossings(self, t, x, d, u):
+        """Values whose sign changes mark events (1-D array of n_zero_crossings)."""
+        k = self._kernel
+        z = np.empty(self.n_zero_crossings)
+        k.zero_crossings(t, x, d, _flat(u), k.params, z)
+        return z
+
+    def on_event(self, t, x, d, u):
+        """A zero crossing of this block fired: return the new (x, d)."""
+        return x, d
+
+    def next_time_event(self, t):
+        """Time of the next time event after t (s) besides sample hits; inf if none."""
+        return np.inf
+
+    def step_completed(self, t, x, d, u):
+        """Called after every accepted solver step; True asks for an event at t."""
+        return False
+
+    def kernel(self):
+        """The numba fast path (a Kernel) or None."""
+        return None
+
+    def initialize(self, t0):
+        """Acquire resources (files, sockets, FMU instances) before the run."""
+
+    def finalize(self):
+        """Release resources after the run, also after an error."""
+
+    # -- introspection --------------------------------------------------------------------
+    def input(self, name):
+        return _find(self.inputs, name, self, "input")
+
+    def output_port(self, name):
+        return _find(self.outputs, name, self, "output")
+
+    def __repr__(self):
+        return f"<{self.type_name()} '{self.name}'>"
+
+
+def convert_param(raw, spec, where):
+    """Check and convert one parameter value to SI; ParameterError names `where`."""
+    value = raw
+    if isinstance(value, dict) and set(value) == {"value", "unit"} and spec.kind == "real":
+        try:       # to the parameter's unit, or to coherent SI when it declares none
+            factor = (units.parse(value["unit"])[0] if spec.unit is None
+                      else units.conversion(value["unit"], spec.unit))
+        except Exception as exc:
+            raise ParameterError(f"{where}: {exc}") from None
+        value = _real(value["value"], where) * factor
+    if spec.kind == "real":
+        value = _real(value, where)
+        if spec.size is not None and value.size != spec.size:
+            raise ParameterError(f"{where}: needs {spec.size} values, got {value.size}")
+        if spec.min is not None and np.any(value < spec.min):
+            raise ParameterError(f"{where}: must be >= {spec.min}, got {value.tolist()}")
+        return float(value) if value.ndim == 0 else value
+    if spec.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ParameterError(f"{where}: must be an integer, got {value!r}")
+        if spec.min is not None and value < spec.min:
+            raise ParameterError(f"{where}: must be >= {spec.min}, got {value}")
+        return int(value)
+    if spec.kind == "bool":
+        if not isinstance(value, (bool, np.bool_)):
+            raise ParameterError(f"{where}: must be true or false, got {value!r}")
+        return bool(value)
+    if spec.kind in ("str", "path"):
+        if not isinstance(value, str):
+            raise ParameterError(f"{where}: must be a string, got {value!r}")
+        return value
+    if spec.kind == "choice":
+        if value not in spec.choices:
+            raise ParameterError(f"{where}: must be one of {', '.join(map(repr, spec.choices))}, "
+                                 f"got {value!r}")
+        return value
+    return value
+
+
+def _real(value, where):
+    if isinstance(value, str):
+        try:
+            value = expr.evaluate(value)
+        except ValueError as exc:
+            raise ParameterError(f"{where}: {exc}") from None
+    if isinstance(value, list):
+        value = [expr.evaluate(v) if isinstance(v, str) else v for v in value]
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{where}: must be a number or a list of numbers, got {value!r}") from None
+    if isinstance(value, bool) or arr.dtype == object:
+        raise ParameterError(f"{where}: must be a number or a list of numbers, got {value!r}")
+    return arr
+
+
+def _size(shape):
+    if isinstance(shape, (tuple, list)):
+        return int(np.prod(shape))
+    return int(shape)
+
+
+def _slices(sizes):
+    out, start = [], 0
+    for n in sizes:
+        out.append(slice(start, start + n))
+        start += n
+    return out
+
+
+def _flat(u):
+    if not u:
+        return EMPTY
+    if len(u) == 1:
+        return np.asarray(u[0], dtype=float)
+    return np.concatenate(u)
+
+
+def _find(ports, name, block, kind):
+    for p in ports:
+        if p.name == name:
+            return p
+    known = ", ".join(p.name for p in ports) or "none"
+    raise KeyError(f"block '{block.name}' ({block.type_name()}) has no {kind} '{name}' (its {kind}s: {known})")

@@ -1,0 +1,225 @@
+"""The `cosim` command line: run, check, blocks, and the commands of cosim's sub-packages.
+
+User errors end with one line `error: ...` on stderr and exit code 2 (`--debug`
+shows the traceback); data computed before an error is written first.
+"""
+import argparse
+import importlib
+import json
+import logging
+import os
+import sys
+
+# sub-packages that add commands with `register(subparsers)`; each imports only argparse at top
+PLUGINS = ("cosim.fmi.cli", "cosim.hil.cli", "cosim.identify.cli")
+
+
+def main(argv=None):
+    parser = _parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if getattr(args, "quiet", False) else logging.INFO,
+                        format="cosim: %(message)s", stream=sys.stderr)
+    from .errors import CosimError
+    try:
+        return args.handler(args) or 0
+    except CosimError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+def _parser():
+    from . import __version__
+    parser = argparse.ArgumentParser(prog="cosim", description="Block-diagram co-simulator (FMI, HIL)")
+    parser.add_argument("--version", action="version", version=f"cosim {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate a diagram file")
+    run.add_argument("diagram")
+    run.add_argument("--out", help="write the logged signals to this CSV file")
+    run.add_argument("--plot", help="draw the diagram's figures to this image file (PNG, PDF, SVG)")
+    run.add_argument("--metrics", action="store_true", help="print the diagram's metrics as JSON")
+    _simulation_options(run)
+    run.set_defaults(handler=_run)
+
+    check = sub.add_parser("check", help="validate a diagram; print its blocks and wires with units")
+    check.add_argument("diagram")
+    check.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE")
+    check.set_defaults(handler=_check)
+
+    blocks = sub.add_parser("blocks", help="list every block type with its ports and parameters")
+    blocks.add_argument("names", nargs="*", help="only these types")
+    blocks.set_defaults(handler=_blocks)
+
+    for name in PLUGINS:
+        try:
+            module = importlib.import_module(name)
+        except ImportError:
+            continue
+        module.register(sub)
+    return parser
+
+
+def _simulation_options(p):
+    """Options shared by commands that simulate."""
+    p.add_argument("--t-end", type=float, help="simulated duration (s)")
+    p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
+                   help="override a parameter (a TOML value, e.g. '[1, 2]' or '{value = 5, unit = \"deg\"}')")
+    p.add_argument("--solver", help="auto, RK45, RK23, DOP853, Radau, BDF or LSODA")
+    p.add_argument("--rtol", type=float)
+    p.add_argument("--atol", type=float)
+    p.add_argument("--max-step", type=float)
+    p.add_argument("--output-interval", type=float, help="record on this time grid (s)")
+    p.add_argument("--generic", action="store_true", help="do not fuse the plan with numba")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no notes")
+
+
+def parse_sets(items):
+    """--set block.param=value items -> {"block.param": value}; values are TOML literals."""
+    import tomllib
+    from .errors import CosimError
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or "." not in key:
+            raise CosimError(f"--set {item!r}: write BLOCK.PARAM=VALUE")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        out[key.strip()] = value
+    return out
+
+
+def load_with_options(args):
+    """Load args.diagram with --set overrides and return (diagram, simulate options)."""
+    from .loader import load
+    diagram = load(args.diagram, parse_sets(args.set))
+    options = {k: v for k, v in (("solver", args.solver), ("rtol", args.rtol), ("atol", args.atol),
+                                 ("max_step", args.max_step),
+                                 ("output_interval", args.output_interval)) if v is not None}
+    if args.generic:
+        options["fast"] = False
+    return diagram, options
+
+
+def _run(args):
+    from .errors import SimulationError
+    diagram, options = load_with_options(args)
+    for warning in diagram.check().warnings:
+        logging.getLogger("cosim").warning("warning: %s", warning)
+    try:
+        result = diagram.simulate(t_end=args.t_end, progress=not args.quiet, **options)
+    except SimulationError as exc:
+        if exc.partial is not None and len(exc.partial.time):
+            path = args.out or os.path.splitext(os.path.basename(args.diagram))[0] + ".partial.csv"
+            exc.partial.to_csv(path)
+            exc.args = (f"{exc.args[0]} (results until t = {exc.partial.time[-1]:.6g} s written to "
+                        f"{path})",)
+        raise
+    _write_outputs(args, diagram, result)
+    return 0
+
+
+def _write_outputs(args, diagram, result):
+    if args.out:
+        result.to_csv(args.out)
+        if not args.quiet:
+            print(f"wrote {args.out} ({len(result.time)} rows, {len(result.columns)} signals)",
+                  file=sys.stderr)
+    if args.plot:
+        from .figures import draw
+        draw(diagram, result, args.plot)
+        if not args.quiet:
+            print(f"wrote {args.plot}", file=sys.stderr)
+    if args.metrics:
+        from .metrics import compute
+        print(json.dumps(compute(result, diagram.metrics), indent=2))
+    elif not args.out and not args.plot:
+        final = {c: float(v) for c, v in zip(result.columns, result.data[-1])}
+        print(json.dumps({"t_end": float(result.time[-1]), "final": final}, indent=2))
+
+
+def _check(args):
+    from .loader import load
+    from .plan import Plan
+    diagram = load(args.diagram, parse_sets(args.set))
+    plan = Plan(diagram, fast=False)
+    flat = plan.flat
+    print(f"diagram '{diagram.name}' ({args.diagram}): {len(flat.blocks)} blocks, "
+          f"{plan.n_states} continuous states, {plan.n_discrete} discrete states")
+    print("blocks (in evaluation order):")
+    for e in plan.entries:
+        b = e.block
+        ins = ", ".join(f"{p.name}[{p.size}] {p.unit or '-'}" for p in b.inputs) or "-"
+        outs = ", ".join(f"{p.name}[{p.size}] {p.unit or '-'}" for p in b.outputs) or "-"
+        print(f"  {e.name:<20} {b.type_name():<20} in: {ins}  out: {outs}  "
+              f"{_sample_time(b)}, {b.n_states} states")
+    print("wires:")
+    for conn in _wires(flat):
+        print("  " + conn)
+    for warning in flat.warnings:
+        print(f"warning: {warning}")
+    return 0
+
+
+def _wires(flat):
+    """Wires grouped back into port-to-port lines with units."""
+    groups = {}
+    for (dst, dport, di), (src, sport, si) in flat.wires.items():
+        groups.setdefault((src, sport, dst, dport), []).append((si, di))
+    lines = []
+    for (src, sport, dst, dport), pairs in groups.items():
+        unit = flat.blocks[src].output_port(sport).unit or "-"
+        whole = (len(pairs) == flat.blocks[dst].input(dport).size ==
+                 flat.blocks[src].output_port(sport).size and all(a == b for a, b in pairs))
+        if whole:
+            lines.append(f"{src}.{sport} -> {dst}.{dport}  [{unit}]")
+        else:
+            for si, di in pairs:
+                lines.append(f"{src}.{sport}[{si + 1}] -> {dst}.{dport}[{di + 1}]  [{unit}]")
+    return lines
+
+
+def _sample_time(block):
+    from .block import Constant, Discrete
+    st = block.sample_time
+    if isinstance(st, Discrete):
+        return f"sampled every {st.period:g} s (offset {st.offset:g} s)"
+    return "constant" if isinstance(st, Constant) else "continuous"
+
+
+def _blocks(args):
+    from . import registry
+    names = args.names or list(registry.BUILTIN)
+    for name in names:
+        try:
+            cls = registry.resolve(name)
+        except Exception as exc:           # an optional block whose package is missing
+            print(f"{name}: unavailable ({exc})\n")
+            continue
+        doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
+        print(f"{name}: {doc}")
+        try:
+            block = cls("example")
+            for p in block.inputs:
+                print(f"  input  {p.name}[{p.size}] {p.unit or '(any unit)'}")
+            for p in block.outputs:
+                print(f"  output {p.name}[{p.size}] {p.unit or '(any unit)'}")
+        except Exception:
+            print("  ports: depend on the parameters")
+        for key, spec in cls.params.items():
+            unit = f" [{spec.unit}]" if spec.unit else ""
+            default = spec.default if not hasattr(spec.default, "tolist") else spec.default.tolist()
+            print(f"  param  {key}{unit} = {default!r}  {spec.doc}")
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

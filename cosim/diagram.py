@@ -1,0 +1,290 @@
+"""Diagrams: blocks, wires between ports, subsystems, logged signals."""
+import re
+from dataclasses import dataclass, field
+
+from . import units
+from .block import Block, Port
+from .errors import DiagramError, UnitError, located
+
+_REF = re.compile(r"^\s*([A-Za-z_][\w/]*)\.([A-Za-z_]\w*)(?:\[(\d+)\])?\s*$")
+
+
+@dataclass(frozen=True)
+class Ref:
+    """`block.port` (index None) or one element `block.port[i]` (index 0-based here)."""
+    block: str
+    port: str
+    index: int | None = None
+
+    @staticmethod
+    def parse(text, where=""):
+        match = _REF.match(text) if isinstance(text, str) else None
+        if not match:
+            raise DiagramError(f"{where}'{text}' is not a signal reference "
+                               f"(write block.port or block.port[i], i from 1)")
+        index = match.group(3)
+        if index is not None and int(index) < 1:
+            raise DiagramError(f"{where}'{text}': element indices start at 1")
+        return Ref(match.group(1), match.group(2), None if index is None else int(index) - 1)
+
+    def __str__(self):
+        return f"{self.block}.{self.port}" + ("" if self.index is None else f"[{self.index + 1}]")
+
+
+@dataclass
+class Connection:
+    src: Ref
+    dst: Ref
+    where: str = ""          # "file:line: " of its definition, for messages
+
+
+@dataclass
+class Settings:
+    """Simulation settings of a diagram (the `[simulation]` table)."""
+    t_end: float = 1.0
+    solver: str = "auto"
+    rtol: float = 1e-3
+    atol: float = 1e-6
+    max_step: float = float("inf")
+    output_interval: float | None = None
+    fast: bool = True          # use the fused numba plan when every continuous block has a kernel
+
+
+SOLVERS = ("auto", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+class Diagram:
+    """A block diagram: add blocks, connect ports, log signals, simulate."""
+
+    def __init__(self, name="diagram", source=None):
+        self.name = name
+        self.source = source
+        self.blocks: dict[str, Block] = {}
+        self.connections: list[Connection] = []
+        self.logged: list[Ref] = []
+        self.settings = Settings()
+        self.inports: dict[str, list[Ref]] = {}     # subsystem interface
+        self.outports: dict[str, Ref] = {}
+        self.metrics: dict = {}
+        self.warnings: list[str] = []
+
+    # -- building -----------------------------------------------------------------------
+    def add(self, block):
+        """Add a block (its name must be new); returns it."""
+        if block.name in self.blocks:
+            raise DiagramError(self._where() + f"two blocks are named '{block.name}'")
+        if "/" in block.name or "." in block.name:
+            raise DiagramError(self._where() + f"block name '{block.name}' may not contain '/' or '.'")
+        self.blocks[block.name] = block
+        return block
+
+    def connect(self, src, dst, where=""):
+        """Wire output `src` ('block.port' or 'block.port[i]') to input `dst`."""
+        where = where or self._where()
+        self.connections.append(Connection(Ref.parse(src, where), Ref.parse(dst, where), where))
+
+    def log(self, *refs):
+        """Record these outputs in the result (all outputs if nothing is logged)."""
+        for r in refs:
+            self.logged.append(Ref.parse(r, self._where()))
+
+    def inport(self, name, *targets):
+        """Subsystem input `name` drives these inner inputs."""
+        self.inports[name] = [Ref.parse(t, self._where()) for t in targets]
+
+    def outport(self, name, source):
+        """Subsystem output `name` is driven by this inner output."""
+        self.outports[name] = Ref.parse(source, self._where())
+
+    def _where(self):
+        return f"{self.source}: " if self.source else ""
+
+    # -- use --------------------------------------------------------------------------
+    def compile(self, **options):
+        """Validate and compile into a Plan (see cosim.plan)."""
+        from .plan import Plan
+        return Plan(self, **options)
+
+    def check(self):
+        """Validate; returns the flat diagram (blocks, wires) and the list of warnings."""
+        return flatten(self)
+
+    def simulate(self, t_end=None, progress=False, **options):
+        """Run the diagram; options override the [simulation] settings. Returns a Result."""
+        from .simulate import simulate
+        return simulate(self, t_end=t_end, progress=progress, **options)
+
+
+class Subsystem(Block):
+    """A diagram used as one block; its ports are the diagram's inports and outports."""
+
+    def __init__(self, name, diagram):
+        self.diagram = diagram
+        super().__init__(name)
+
+    @classmethod
+    def type_name(cls):
+        return "Subsystem"
+
+    def setup(self):
+        inner = self.diagram
+        for port_name, targets in inner.inports.items():
+            ports = [_port_of(inner, t, "input") for t in targets]
+            if not ports:
+                raise DiagramError(inner._where() + f"subsystem input '{port_name}' drives nothing")
+            size = 1 if targets[0].index is not None else ports[0].size
+            unit = next((p.unit for p in ports if p.unit), None)
+            self.add_input(port_name, size, unit)
+        for port_name, source in inner.outports.items():
+            port = _port_of(inner, source, "output")
+            size = 1 if source.index is not None else port.size
+            self.add_output(port_name, size, port.unit, feedthrough=True)
+
+
+def _port_of(diagram, ref, kind):
+    block = diagram.blocks.get(ref.block)
+    if block is None:
+        raise DiagramError(diagram._where() + f"unknown block '{ref.block}' in '{ref}'")
+    try:
+        return block.input(ref.port) if kind == "input" else block.output_port(ref.port)
+    except KeyError as exc:
+        raise DiagramError(diagram._where() + exc.args[0]) from None
+
+
+@dataclass
+class FlatDiagram:
+    """A diagram with subsystems flattened: leaf blocks by path name and element wires."""
+    blocks: dict = field(default_factory=dict)          # "sub/inner" -> Block
+    wires: dict = field(default_factory=dict)           # (block, input, element) -> (block, output, element)
+    logged: list = field(default_factory=list)          # (block, output) or (block, output, element)
+    warnings: list = field(default_factory=list)
+
+
+def flatten(diagram):
+    """Flatten subsystems and check every wire: ports, sizes, dtypes, units, drivers."""
+    flat = FlatDiagram()
+    _flatten_into(diagram, "", flat)
+    # every input element has a driver
+    for name, block in flat.blocks.items():
+        for port in block.inputs:
+            for i in range(port.size):
+                if (name, port.name, i) not in flat.wires:
+                    elem = f"[{i + 1}]" if port.size > 1 else ""
+                    raise DiagramError(diagram._where() +
+                                       f"input '{name}.{port.name}{elem}' is not connected")
+    used = {(b, o) for (b, o, _) in flat.wires.values()}
+    logged_ports = {(entry[0], entry[1]) for entry in flat.logged}
+    for name, block in flat.blocks.items():
+        for port in block.outputs:
+            if (name, port.name) not in used and (name, port.name) not in logged_ports and flat.logged:
+                flat.warnings.append(f"output '{name}.{port.name}' is neither connected nor logged")
+    diagram.warnings = flat.warnings
+    return flat
+
+
+def _flatten_into(diagram, prefix, flat):
+    for name, block in diagram.blocks.items():
+        if isinstance(block, Subsystem):
+            _flatten_into(block.diagram, prefix + name + "/", flat)
+        else:
+            flat.blocks[prefix + name] = block
+    for conn in diagram.connections:
+        src_block, src_port, src_elems = _resolve_source(diagram, prefix, conn.src, conn.where)
+        for dst_block, dst_port, dst_elems in _resolve_targets(diagram, prefix, conn.dst, conn.where):
+            if len(src_elems) != len(dst_elems):
+                raise DiagramError(conn.where + f"'{conn.src}' ({len(src_elems)} element(s)) cannot "
+                                   f"drive '{conn.dst}' ({len(dst_elems)} element(s))")
+            _check_types(flat, conn, (src_block, src_port), (dst_block, dst_port))
+            for s, d in zip(src_elems, dst_elems):
+                key = (dst_block, dst_port, d)
+                if key in flat.wires:
+                    old = flat.wires[key]
+                    raise DiagramError(conn.where + f"input '{conn.dst}' has two drivers: "
+                                       f"'{_name(old)}' and '{conn.src}'")
+                flat.wires[key] = (src_block, src_port, s)
+    for ref in diagram.logged:
+        src_block, src_port, elems = _resolve_source(diagram, prefix, ref, diagram._where())
+        if ref.index is None and len(elems) == flat.blocks[src_block].output_port(src_port).size \
+                and elems == list(range(len(elems))):
+            flat.logged.append((src_block, src_port))
+        else:
+            flat.logged.extend((src_block, src_port, e) for e in elems)
+
+
+def _resolve_source(diagram, prefix, ref, where):
+    """Leaf (block path, output port, element list) behind an output reference."""
+    block = diagram.blocks.get(ref.block)
+    if block is None:
+        raise DiagramError(where + f"unknown block '{ref.block}' in '{ref}'" + _known(diagram))
+    try:
+        port = block.output_port(ref.port)
+    except KeyError as exc:
+        raise DiagramError(where + exc.args[0]) from None
+    elems = _elements(ref, port, where)
+    if isinstance(block, Subsystem):
+        inner_ref = block.diagram.outports[ref.port]
+        b, p, inner_elems = _resolve_source(block.diagram, prefix + ref.block + "/", inner_ref, where)
+        return b, p, [inner_elems[e] for e in elems]
+    return prefix + ref.block, ref.port, elems
+
+
+def _resolve_targets(diagram, prefix, ref, where):
+    """Leaf (block path, input port, element list) triples behind an input reference."""
+    block = diagram.blocks.get(ref.block)
+    if block is None:
+        raise DiagramError(where + f"unknown block '{ref.block}' in '{ref}'" + _known(diagram))
+    try:
+        port = block.input(ref.port)
+    except KeyError as exc:
+        raise DiagramError(where + exc.args[0]) from None
+    elems = _elements(ref, port, where)
+    if not isinstance(block, Subsystem):
+        return [(prefix + ref.block, ref.port, elems)]
+    out = []
+    for inner_ref in block.diagram.inports[ref.port]:
+        for b, p, inner_elems in _resolve_targets(block.diagram, prefix + ref.block + "/", inner_ref, where):
+            out.append((b, p, [inner_elems[e] for e in elems]))
+    return out
+
+
+def _elements(ref, port, where):
+    if ref.index is None:
+        return list(range(port.size))
+    if ref.index >= port.size:
+        raise DiagramError(where + f"'{ref}': element {ref.index + 1} is out of range "
+                           f"(port '{ref.port}' has {port.size})")
+    return [ref.index]
+
+
+def _check_types(flat, conn, src, dst):
+    src_port = _leaf_port(flat, src, "output")
+    dst_port = _leaf_port(flat, dst, "input")
+    if src_port.dtype != dst_port.dtype:
+        raise DiagramError(conn.where + f"'{conn.src}' is {src_port.dtype} but '{conn.dst}' "
+                           f"is {dst_port.dtype}")
+    if src_port.unit and dst_port.unit:
+        try:
+            ok = units.same(src_port.unit, dst_port.unit)
+        except UnitError as exc:
+            raise DiagramError(conn.where + str(exc)) from None
+        if not ok:
+            raise DiagramError(conn.where + f"unit mismatch: '{conn.src}' is in '{src_port.unit}' "
+                               f"but '{conn.dst}' expects '{dst_port.unit}'")
+
+
+def _leaf_port(flat, key, kind) -> Port:
+    block = flat.blocks[key[0]]
+    return block.input(key[1]) if kind == "input" else block.output_port(key[1])
+
+
+def _known(diagram):
+    names = ", ".join(sorted(diagram.blocks)) or "none"
+    return f" (blocks: {names})"
+
+
+def _name(wire):
+    b, p, e = wire
+    return f"{b}.{p}[{e + 1}]"
+
+
+__all__ = ["Diagram", "Subsystem", "Ref", "Connection", "Settings", "flatten", "located"]

@@ -1,0 +1,38 @@
+"""User-facing errors: one clear line naming the file, block, port or parameter."""
+
+
+class CosimError(Exception):
+    """Base of every error caused by the user's input; the CLI prints it without a traceback."""
+
+
+class DiagramError(CosimError):
+    """A diagram file or a diagram built from Python is wrong (file, line, block, key)."""
+
+
+class ParameterError(CosimError):
+    """A block parameter has a wrong value, shape or unit."""
+
+
+class UnitError(CosimError):
+    """A unit string cannot be parsed or two units do not agree."""
+
+
+class SimulationError(CosimError):
+    """The simulation stopped early; `partial` holds the result recorded until then."""
+
+    def __init__(self, message, partial=None):
+        super().__init__(message)
+        self.partial = partial
+
+
+def located(message, file=None, line=None, block=None, key=None):
+    """Prefix a message with where it comes from: `file:line: block 'b', key 'k': message`."""
+    where = ""
+    if file:
+        where = f"{file}:{line}: " if line else f"{file}: "
+    if block:
+        where += f"block '{block}'"
+        where += f", key '{key}': " if key else ": "
+    elif key:
+        where += f"key '{key}': "
+    return where + message

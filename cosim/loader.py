@@ -1,0 +1,236 @@
+"""Diagram files (TOML) -> Diagram. Loading never executes code from the file.
+
+    name = "joint step"                 # optional
+    connections = ["step.y -> sum.u1", ["sum.y", "pid.e"]]
+    log = ["robot.qa", "controller.tau[1]"]
+
+    [simulation]                        # t_end, solver, rtol, atol, max_step, output_interval, fast
+    t_end = 5.0
+
+    [blocks.step]                       # one table per block: type + parameters
+    type = "Step"
+    final = {value = [50, 20, 40], unit = "deg"}
+
+    [blocks.ctrl]                       # a subsystem: from a file, or [subsystems.NAME] inline
+    type = "Subsystem"
+    file = "pid_subsystem.toml"         # relative to this file
+    set = {"pid.kp" = 2.0}              # overrides of inner parameters
+
+A subsystem file (or inline table) adds `inputs = {e = ["pid.e"]}` and
+`outputs = {u = "pid.y"}`. Values are literals, `{value, unit}` tables, or
+plain arithmetic strings such as "2*pi/3" (parsed, never evaluated).
+"""
+import os
+import re
+import tomllib
+
+from . import registry
+from .block import Param
+from .diagram import SOLVERS, Diagram, Subsystem
+from .errors import CosimError, DiagramError
+
+TOP_KEYS = {"name", "description", "simulation", "blocks", "connections", "log", "subsystems",
+            "inputs", "outputs", "metrics", "figures"}
+SIM_KEYS = {"t_end": float, "solver": str, "rtol": float, "atol": float, "max_step": float,
+            "output_interval": float, "fast": bool}
+
+
+def load(path, overrides=None):
+    """Load a diagram file; overrides map 'block.param' (or 'sub/inner.param') to values."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except FileNotFoundError:
+        raise DiagramError(f"{path}: diagram file not found") from None
+    except OSError as exc:
+        raise DiagramError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+        data = tomllib.loads(text)
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise DiagramError(f"{path}: not a valid TOML file ({exc})") from None
+    overrides = dict(overrides or {})
+    diagram = _build(data, path, text.splitlines(), overrides, stack=(os.path.abspath(path),))
+    if overrides:
+        key = sorted(overrides)[0]
+        raise DiagramError(f"{path}: --set {key}: no such block parameter in the diagram")
+    return diagram
+
+
+def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=None):
+    loc = _Locator(path, lines, table)
+    unknown = sorted(set(data) - TOP_KEYS - ({"type", "file", "diagram", "set"} if table else set()))
+    if unknown:
+        raise DiagramError(loc.at(None, unknown[0]) + f"unknown key '{unknown[0]}' "
+                           f"(known: {', '.join(sorted(TOP_KEYS))})")
+    diagram = Diagram(str(data.get("name", os.path.splitext(os.path.basename(path))[0])), path)
+    diagram.description = str(data.get("description", ""))
+    sim = data.get("simulation", {})
+    _expect(sim, dict, loc, None, "simulation")
+    for key, value in sim.items():
+        if key not in SIM_KEYS:
+            raise DiagramError(loc.at("simulation", key) + f"unknown simulation setting '{key}' "
+                               f"(known: {', '.join(SIM_KEYS)})")
+        kind = SIM_KEYS[key]
+        ok = isinstance(value, bool) if kind is bool else (
+            isinstance(value, (int, float)) and not isinstance(value, bool) if kind is float
+            else isinstance(value, str))
+        if not ok:
+            raise DiagramError(loc.at("simulation", key) + f"'{key}' must be a {kind.__name__}, "
+                               f"got {value!r}")
+        if key == "solver" and value not in SOLVERS:
+            raise DiagramError(loc.at("simulation", key) + f"unknown solver '{value}' "
+                               f"(one of {', '.join(SOLVERS)})")
+        if kind is float and key != "t_end" and value <= 0:
+            raise DiagramError(loc.at("simulation", key) + f"'{key}' must be > 0, got {value}")
+        setattr(diagram.settings, key, float(value) if kind is float else value)
+    subsystems = dict(subsystems or {})
+    subsystems.update(data.get("subsystems", {}))
+    blocks = data.get("blocks", {})
+    _expect(blocks, dict, loc, None, "blocks")
+    for name, spec in blocks.items():
+        _expect(spec, dict, loc, None, f"blocks.{name}")
+        diagram.add(_block(name, dict(spec), path, lines, overrides, stack, prefix, subsystems, loc))
+    conns = data.get("connections", [])
+    _expect(conns, list, loc, None, "connections")
+    for item in conns:
+        where = loc.line_of_text(item if isinstance(item, str) else item[0] if item else "")
+        if isinstance(item, str) and "->" in item:
+            src, dst = (s.strip() for s in item.split("->", 1))
+        elif isinstance(item, list) and len(item) == 2 and all(isinstance(s, str) for s in item):
+            src, dst = item
+        else:
+            raise DiagramError(where + f"connection {item!r} must be \"a.y -> b.u\" or [\"a.y\", \"b.u\"]")
+        diagram.connect(src, dst, where)
+    logged = data.get("log", [])
+    _expect(logged, list, loc, None, "log")
+    for ref in logged:
+        diagram.log(ref)
+    for name, targets in data.get("inputs", {}).items():
+        targets = [targets] if isinstance(targets, str) else targets
+        diagram.inport(name, *targets)
+    for name, source in data.get("outputs", {}).items():
+        diagram.outport(name, source)
+    diagram.metrics = data.get("metrics", {})
+    diagram.figures = dict(data.get("figures", {}))
+    return diagram
+
+
+def _block(name, spec, path, lines, overrides, stack, prefix, subsystems, loc):
+    type_name = spec.pop("type", None)
+    where = loc.at(f"blocks.{name}", None)
+    if not isinstance(type_name, str):
+        raise DiagramError(where + f"block '{name}' needs a 'type' (see `cosim blocks`)")
+    full = prefix + name
+    if type_name == "Subsystem":
+        return _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc)
+    try:
+        cls = registry.resolve(type_name)
+    except DiagramError as exc:
+        raise DiagramError(loc.at(f"blocks.{name}", "type") + f"block '{name}': {exc}") from None
+    for key in list(overrides):
+        owner, _, param = key.rpartition(".")
+        if owner == full:
+            if param not in cls.params:
+                raise DiagramError(f"--set {key}: block '{full}' ({type_name}) has no parameter "
+                                   f"'{param}' (known: {', '.join(sorted(cls.params))})")
+            spec[param] = overrides.pop(key)
+    base = os.path.dirname(os.path.abspath(path))
+    for key, value in spec.items():
+        p = cls.params.get(key)
+        if isinstance(p, Param) and p.kind == "path" and isinstance(value, str) and value \
+                and not os.path.isabs(value):
+            spec[key] = os.path.normpath(os.path.join(base, value))
+    try:
+        return cls(name, **spec)
+    except CosimError as exc:
+        key = _key_in(str(exc), spec)
+        raise DiagramError(loc.at(f"blocks.{name}", key) + str(exc)) from None
+
+
+def _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc):
+    where = loc.at(f"blocks.{name}", None)
+    settings = spec.pop("set", {})
+    if "file" in spec:
+        sub_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), spec.pop("file")))
+        if sub_path in stack:
+            raise DiagramError(where + f"subsystem '{name}' includes itself ({sub_path})")
+        try:
+            with open(sub_path, "rb") as fh:
+                text = fh.read().decode("utf-8")
+            data = tomllib.loads(text)
+        except FileNotFoundError:
+            raise DiagramError(where + f"subsystem '{name}': file '{sub_path}' not found") from None
+        except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise DiagramError(f"{sub_path}: not a valid TOML file ({exc})") from None
+        sub_lines, table, src = text.splitlines(), "", sub_path
+        stack = stack + (sub_path,)
+    elif "diagram" in spec:
+        key = spec.pop("diagram")
+        if key not in subsystems:
+            raise DiagramError(where + f"subsystem '{name}': no [subsystems.{key}] table "
+                               f"(defined: {', '.join(sorted(subsystems)) or 'none'})")
+        data, sub_lines, table, src = subsystems[key], lines, f"subsystems.{key}", path
+    else:
+        raise DiagramError(where + f"subsystem '{name}' needs 'file' or 'diagram'")
+    if spec:
+        raise DiagramError(where + f"subsystem '{name}': unknown key '{sorted(spec)[0]}' "
+                           f"(use 'set' for inner parameters)")
+    for key, value in settings.items():
+        overrides.setdefault(full + "/" + key, value)
+    inner = _build(data, src, sub_lines, overrides, stack, prefix=full + "/", table=table,
+                   subsystems=subsystems)
+    leftover = sorted(k for k in overrides if k.startswith(full + "/"))
+    if leftover:
+        raise DiagramError(where + f"subsystem '{name}': {leftover[0][len(full) + 1:]}: "
+                           f"no such inner block parameter")
+    try:
+        return Subsystem(name, inner)
+    except CosimError as exc:
+        raise DiagramError(where + str(exc)) from None
+
+
+def _expect(value, kind, loc, table, key):
+    if not isinstance(value, kind):
+        raise DiagramError(loc.at(table, key) + f"'{key}' must be a "
+                           f"{'table' if kind is dict else 'list'}")
+
+
+def _key_in(message, spec):
+    match = re.search(r"parameter '(\w+)'", message)
+    return match.group(1) if match and match.group(1) in spec else None
+
+
+class _Locator:
+    """Line numbers of tables and keys in the file text, for messages."""
+
+    def __init__(self, path, lines, table):
+        self.path, self.lines, self.table = path, lines, table
+
+    def at(self, table, key):
+        full = ".".join(t for t in (self.table, table) if t)
+        line = None
+        start = 0
+        if full:
+            header = re.compile(r"^\s*\[\s*" + re.escape(full).replace(r"\.", r"\s*\.\s*") + r"\s*\]")
+            for i, text in enumerate(self.lines):
+                if header.match(text):
+                    line, start = i + 1, i + 1
+                    break
+        if key:
+            pattern = re.compile(r"^\s*\"?" + re.escape(key) + r"\"?\s*=")
+            for i in range(start, len(self.lines)):
+                if i > start and self.lines[i].lstrip().startswith("[") and full:
+                    break
+                if pattern.match(self.lines[i]):
+                    line = i + 1
+                    break
+        return f"{self.path}:{line}: " if line else f"{self.path}: "
+
+    def line_of_text(self, text):
+        if text:
+            for i, line in enumerate(self.lines):
+                if text in line:
+                    return f"{self.path}:{i + 1}: "
+        return f"{self.path}: "

@@ -1,0 +1,186 @@
+"""The compiled diagram: one flat state vector, one signal buffer, a fixed call order.
+
+The solver's right-hand side calls only this plan: no dict lookups, no
+validation, no allocation beyond the derivative vector per call.
+"""
+import graphlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from .block import Constant, Continuous, Discrete
+from .diagram import flatten
+from .errors import DiagramError
+
+CONT, DISC, CONST = 0, 1, 2
+
+
+@dataclass(eq=False)
+class Entry:
+    """One leaf block in the plan."""
+    name: str
+    block: object
+    kind: int
+    xs: slice                 # its continuous states in x
+    ds: slice                 # its discrete states in d
+    zs: slice                 # its zero crossings in z
+    out_slices: list          # one slice of S per output port
+    in_views: list            # per input: slice of S (contiguous) or an index array
+    period: float = 0.0
+    offset: float = 0.0
+
+    def inputs(self, S):
+        return tuple(S[v] for v in self.in_views)
+
+
+class Plan:
+    """A diagram compiled for simulation."""
+
+    def __init__(self, diagram, fast=None):
+        self.diagram = diagram
+        flat = flatten(diagram)
+        self.flat = flat
+        self.warnings = flat.warnings
+        names = list(flat.blocks)
+        order = _sort(flat, names)
+        # signal buffer layout, in declaration order of blocks and ports
+        offsets, n_signals = {}, 0
+        for name in names:
+            for port in flat.blocks[name].outputs:
+                offsets[(name, port.name)] = n_signals
+                n_signals += port.size
+        self.S = np.zeros(n_signals)
+        self.signal_offsets = offsets
+        entries, nx, nd, nz = {}, 0, 0, 0
+        for name in names:
+            block = flat.blocks[name]
+            kind, period, offset = _kind(block)
+            out_slices = [slice(offsets[(name, p.name)], offsets[(name, p.name)] + p.size)
+                          for p in block.outputs]
+            in_views = []
+            for port in block.inputs:
+                idx = np.array([offsets[flat.wires[(name, port.name, i)][:2]] +
+                                flat.wires[(name, port.name, i)][2] for i in range(port.size)],
+                               dtype=np.intp)
+                contiguous = port.size > 0 and np.all(np.diff(idx) == 1)
+                in_views.append(slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx)
+            entries[name] = Entry(name, block, kind, slice(nx, nx + block.n_states),
+                                  slice(nd, nd + block.d0.size), slice(nz, nz + block.n_zero_crossings),
+                                  out_slices, in_views, period, offset)
+            nx += block.n_states
+            nd += block.d0.size
+            nz += block.n_zero_crossings
+        self.entries = [entries[n] for n in order]
+        self.n_states, self.n_discrete, self.n_zero_crossings = nx, nd, nz
+        self.x0 = np.concatenate([entries[n].block.x0 for n in names]) if nx else np.zeros(0)
+        self.d0 = np.concatenate([entries[n].block.d0 for n in names]) if nd else np.zeros(0)
+        self.d = self.d0.copy()
+        self.cont = [e for e in self.entries if e.kind == CONT]
+        self.stateful = [e for e in self.entries if e.block.n_states > 0]
+        self.discrete = [e for e in self.entries if e.kind == DISC]
+        self.crossing = [e for e in self.entries if e.block.n_zero_crossings > 0]
+        self.state_owner = np.empty(nx, dtype=object)
+        for e in self.stateful:
+            self.state_owner[e.xs] = e.name
+        self.fused = None
+        use_fast = diagram.settings.fast if fast is None else fast
+        if use_fast and self.cont:
+            from .fused import build_fused
+            self.fused = build_fused(self)
+
+    # -- evaluation ---------------------------------------------------------------------
+    def continuous_outputs(self, t, x):
+        """Compute the outputs of every continuous block at (t, x) into S."""
+        if self.fused is not None:
+            self.fused.outputs(t, x, self.d, self.S)
+            return
+        S, d = self.S, self.d
+        for e in self.cont:
+            y = e.block.output(t, x[e.xs], d[e.ds], e.inputs(S))
+            for sl, val in zip(e.out_slices, y):
+                S[sl] = val
+
+    def rhs(self, t, x):
+        """dx/dt of the whole diagram at (t, x), discrete outputs held."""
+        if self.fused is not None:
+            return self.fused.rhs(t, x, self.d, self.S)
+        self.continuous_outputs(t, x)
+        dx = np.empty(self.n_states)
+        S, d = self.S, self.d
+        for e in self.stateful:
+            dx[e.xs] = e.block.derivative(t, x[e.xs], d[e.ds], e.inputs(S))
+        return dx
+
+    def zero_crossings(self, t, x):
+        """All zero-crossing values at (t, x)."""
+        self.continuous_outputs(t, x)
+        S, d = self.S, self.d
+        z = np.empty(self.n_zero_crossings)
+        for e in self.crossing:
+            z[e.zs] = e.block.zero_crossings(t, x[e.xs], d[e.ds], e.inputs(S))
+        return z
+
+    def major_step(self, t, x, hits, first=False):
+        """Outputs of every block at a major time t (discrete ones if hit), then their updates."""
+        S, d = self.S, self.d
+        for e in self.entries:
+            if e.kind == CONT or (e.kind == DISC and e in hits) or (e.kind == CONST and first):
+                y = e.block.output(t, x[e.xs], d[e.ds], e.inputs(S))
+                for sl, val in zip(e.out_slices, y):
+                    S[sl] = val
+        for e in hits:
+            d[e.ds] = e.block.update(t, x[e.xs], d[e.ds].copy(), e.inputs(S))
+
+    def events(self, t, x, fired):
+        """Let the blocks whose zero crossings fired change their states; returns new x."""
+        x = x.copy()
+        S, d = self.S, self.d
+        self.continuous_outputs(t, x)
+        for e in self.crossing:
+            if np.any(fired[e.zs]):
+                new_x, new_d = e.block.on_event(t, x[e.xs].copy(), d[e.ds].copy(), e.inputs(S))
+                x[e.xs] = new_x
+                d[e.ds] = new_d
+        return x
+
+    def signal_index(self, name, port, element=None):
+        """Index in S of an output element (0-based element) or the slice of a port."""
+        start = self.signal_offsets[(name, port)]
+        size = self.flat.blocks[name].output_port(port).size
+        return start + element if element is not None else slice(start, start + size)
+
+
+def _kind(block):
+    st = block.sample_time
+    if isinstance(st, Continuous):
+        return CONT, 0.0, 0.0
+    if isinstance(st, Discrete):
+        if not st.period > 0:
+            raise DiagramError(f"block '{block.name}': sample period must be > 0, got {st.period}")
+        return DISC, float(st.period), float(st.offset)
+    if isinstance(st, Constant):
+        return CONST, 0.0, 0.0
+    raise DiagramError(f"block '{block.name}': unknown sample time {st!r}")
+
+
+def _sort(flat, names):
+    """Blocks in an order where every direct-feedthrough input is computed before it is read."""
+    graph = {n: set() for n in names}
+    for (dst, port, _), (src, _, _) in flat.wires.items():
+        block = flat.blocks[dst]
+        if any(port in out.feedthrough for out in block.outputs):
+            graph[dst].add(src)
+    sorter = graphlib.TopologicalSorter(graph)
+    try:
+        order = list(sorter.static_order())
+    except graphlib.CycleError as exc:
+        cycle = exc.args[1]
+        raise DiagramError("algebraic loop (no state in the loop) through blocks: "
+                           + " -> ".join(cycle) + "; break it with a state, e.g. a UnitDelay "
+                           "or an Integrator") from None
+    rank = {n: i for i, n in enumerate(names)}
+    # keep declaration order where the graph allows it: stable sort by depth
+    depth = {}
+    for n in order:
+        depth[n] = 1 + max((depth[s] for s in graph[n]), default=-1)
+    return sorted(order, key=lambda n: (depth[n], rank[n]))

@@ -1,0 +1,313 @@
+"""The simulation loop: scipy's ODE solvers stepped over the plan's flat state vector.
+
+Integration stops at every sample hit of a discrete block, at time events and
+at zero crossings (located on the solver's dense output), handles them, and
+goes on. Signals are recorded at every solver step, or on an output grid.
+"""
+import logging
+import math
+import sys
+
+import numpy as np
+from scipy import integrate, optimize
+
+from .diagram import SOLVERS
+from .errors import CosimError, SimulationError
+from .result import Result
+
+log = logging.getLogger("cosim")
+
+_CLASSES = {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.DOP853,
+            "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
+STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff
+
+
+def simulate(diagram, t_end=None, progress=False, plan=None, **options):
+    """Simulate a Diagram; options: solver, rtol, atol, max_step, output_interval, fast."""
+    settings = diagram.settings
+    unknown = set(options) - {"solver", "rtol", "atol", "max_step", "output_interval", "fast"}
+    if unknown:
+        raise CosimError(f"unknown simulation option '{sorted(unknown)[0]}'")
+    fast = options.pop("fast", None)
+    opts = {k: options.get(k, getattr(settings, k)) for k in
+            ("solver", "rtol", "atol", "max_step", "output_interval")}
+    t_end = settings.t_end if t_end is None else float(t_end)
+    if not t_end > 0:
+        raise CosimError(f"t_end must be > 0, got {t_end}")
+    if opts["solver"] not in SOLVERS:
+        raise CosimError(f"unknown solver '{opts['solver']}' (one of {', '.join(SOLVERS)})")
+    if plan is None:
+        plan = diagram.compile(fast=fast)
+    return Run(plan, t_end, progress=progress, **opts).run()
+
+
+class Run:
+    """One simulation of a plan from t = 0 to t_end."""
+
+    def __init__(self, plan, t_end, solver, rtol, atol, max_step, output_interval, progress):
+        self.plan, self.t_end = plan, t_end
+        self.rtol, self.atol = rtol, atol
+        self.max_step = max_step if max_step and max_step > 0 else np.inf
+        self.grid = None
+        if output_interval:
+            n = int(math.floor(t_end / output_interval + 1e-9))
+            self.grid = np.append(np.arange(n + 1) * output_interval, [t_end] if n * output_interval
+                                  < t_end - 1e-12 else [])
+        self.grid_pos = 0
+        self.progress = progress
+        self.method = solver
+        self.columns, self.log_index, self.units = _log_layout(plan)
+        self.times, self.rows = [], []
+        self.info = {}
+
+    # -- recording ----------------------------------------------------------------------
+    def record(self, t):
+        row = self.plan.S[self.log_index].copy()
+        if not np.all(np.isfinite(row)):
+            bad = self.columns[int(np.flatnonzero(~np.isfinite(row))[0])]
+            self.times.append(t)
+            self.rows.append(row)
+            raise SimulationError(f"signal '{bad}' is not finite at t = {t:.6g} s "
+                                  f"(block '{bad.split('.')[0]}')", self.result())
+        self.times.append(t)
+        self.rows.append(row)
+
+    def record_grid(self, t_to, x_at, inclusive):
+        """Record grid points up to t_to using x_at(t) for the states there."""
+        if self.grid is None:
+            return
+        g = self.grid
+        while self.grid_pos < len(g) and (g[self.grid_pos] < t_to - 1e-12 or
+                                         (inclusive and g[self.grid_pos] <= t_to + 1e-12)):
+            tg = g[self.grid_pos]
+            self.plan.continuous_outputs(tg, x_at(tg))
+            self.record(tg)
+            self.grid_pos += 1
+
+    def record_point(self, t):
+        """Record at a major time: always without a grid, else only on grid points."""
+        if self.grid is None:
+            self.record(t)
+        elif self.grid_pos < len(self.grid) and abs(self.grid[self.grid_pos] - t) <= 1e-12:
+            self.record(t)
+            self.grid_pos += 1
+
+    def result(self):
+        info = dict(self.info)
+        return Result(np.array(self.times), self.columns,
+                      np.array(self.rows).reshape(len(self.rows), len(self.columns)),
+                      self.units, info)
+
+    # -- the loop -----------------------------------------------------------------------
+    def run(self):
+        plan = self.plan
+        plan.d[:] = plan.d0
+        started = []
+        bar = _progress(self.t_end) if self.progress else None
+        try:
+            for e in plan.entries:
+                e.block.initialize(0.0)
+                started.append(e)
+            self._loop(bar)
+        except SimulationError:
+            raise
+        except CosimError as exc:
+            raise SimulationError(str(exc), self.result()) from exc
+        finally:
+            if bar is not None:
+                bar.close()
+            errors = []
+            for e in reversed(started):
+                try:
+                    e.block.finalize()
+                except Exception as exc:        # keep finalizing the others
+                    errors.append(f"block '{e.name}': {exc}")
+            if errors:
+                log.warning("finalize failed: %s", "; ".join(errors))
+        return self.result()
+
+    def _loop(self, bar):
+        plan, t_end = self.plan, self.t_end
+        t, x = 0.0, plan.x0.copy()
+        hit_count = {e: 0 for e in plan.discrete}
+
+        def next_hit(e):
+            return e.offset + hit_count[e] * e.period
+
+        def due(t_now):
+            return [e for e in plan.discrete if next_hit(e) <= t_now + 1e-12 * max(1.0, t_now)]
+
+        hits = due(t)
+        plan.major_step(t, x, hits, first=True)
+        for e in hits:
+            hit_count[e] += 1
+        self.record_point(t)
+        method = self._choose_method(x)
+        z_prev = plan.zero_crossings(t, x) if plan.n_zero_crossings else None
+        h_last = None
+        while t < t_end - 1e-12 * max(1.0, t_end):
+            t_stop = t_end
+            for e in plan.discrete:
+                t_stop = min(t_stop, next_hit(e))
+            for e in plan.entries:
+                t_stop = min(t_stop, e.block.next_time_event(t))
+            if plan.n_states == 0:
+                t, event = t_stop, False
+            else:
+                t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last, bar)
+            if not event:
+                hits = due(t)
+                plan.major_step(t, x, hits)
+                for e in hits:
+                    hit_count[e] += 1
+                self.record_grid(t, lambda s: x, inclusive=False)
+                self.record_point(t)
+                if plan.n_zero_crossings:
+                    z_prev = plan.zero_crossings(t, x)
+            if bar is not None:
+                bar.update(t - bar.n)
+        self.record_grid(t_end, lambda s: x, inclusive=True)
+
+    def _integrate(self, method, t0, x0, t_stop, z_prev, h_last, bar):
+        """Integrate from t0 towards t_stop; stop early at an event. Returns (t, x, z, h, event)."""
+        plan = self.plan
+        kwargs = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
+        if h_last:
+            kwargs["first_step"] = min(h_last, t_stop - t0)
+        solver = _CLASSES[method](plan.rhs, t0, x0, t_stop, **kwargs)
+        while True:
+            t_old = solver.t
+            message = solver.step()
+            if solver.status == "failed":
+                raise SimulationError(f"solver {method} failed at t = {solver.t:.6g} s: {message}"
+                                      f"{_culprit(plan, solver.t, solver.y)}", self.result())
+            t_new, x_new = solver.t, solver.y
+            if not np.all(np.isfinite(x_new)):
+                i = int(np.flatnonzero(~np.isfinite(x_new))[0])
+                raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite at "
+                                      f"t = {t_new:.6g} s", self.result())
+            h = t_new - t_old
+            dense = None
+            if z_prev is not None:
+                z_new = plan.zero_crossings(t_new, x_new)
+                crossed = np.flatnonzero(_crossed(z_prev, z_new))
+                if crossed.size:
+                    dense = solver.dense_output()
+                    t_ev, fired = _locate(plan, dense, t_old, t_new, z_prev, crossed)
+                    self.record_grid(t_ev, dense, inclusive=False)
+                    x_ev = plan.events(t_ev, dense(t_ev), fired)
+                    plan.major_step(t_ev, x_ev, [])
+                    self.record_point(t_ev)
+                    return t_ev, x_ev, plan.zero_crossings(t_ev, x_ev), h, True
+                z_prev = z_new
+            if self.grid is not None:
+                last = solver.status == "finished"
+                if dense is None and (self.grid_pos < len(self.grid)
+                                      and self.grid[self.grid_pos] <= t_new):
+                    dense = solver.dense_output()
+                self.record_grid(t_new, dense or (lambda s: x_new), inclusive=not last)
+            elif solver.status != "finished":
+                plan.continuous_outputs(t_new, x_new)
+                self.record(t_new)
+            if any(e.block.step_completed(t_new, x_new[e.xs], plan.d[e.ds], e.inputs(plan.S))
+                   for e in plan.entries):
+                x_ev = plan.events(t_new, x_new.copy(), np.ones(plan.n_zero_crossings, bool))
+                plan.major_step(t_new, x_ev, [])
+                self.record_point(t_new)
+                return t_new, x_ev, z_prev, h, True
+            if bar is not None:
+                bar.update(t_new - bar.n)
+            if solver.status == "finished":
+                return t_new, x_new.copy(), z_prev, h, False
+
+    def _choose_method(self, x0):
+        method = self.method
+        if method == "auto":
+            method, lam = "RK45", 0.0
+            if self.plan.n_states:
+                lam = _fastest_mode(self.plan, x0)
+                if lam * self.t_end > STIFF_LIMIT:
+                    method = "LSODA"
+                    log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using LSODA "
+                             "(set solver to override)", lam, self.t_end)
+            self.info["fastest_mode"] = lam
+        self.info["solver"] = method
+        return method
+
+
+def _fastest_mode(plan, x0):
+    """Largest |eigenvalue| (1/s) of the finite-difference Jacobian at t = 0."""
+    n = plan.n_states
+    if n > 400:
+        return 0.0
+    f0 = plan.rhs(0.0, x0).copy()
+    J = np.empty((n, n))
+    for j in range(n):
+        step = 1e-7 * max(1.0, abs(x0[j]))
+        xp = x0.copy()
+        xp[j] += step
+        J[:, j] = (plan.rhs(0.0, xp) - f0) / step
+    plan.rhs(0.0, x0)
+    if not np.all(np.isfinite(J)):
+        return 0.0
+    return float(np.max(np.abs(np.linalg.eigvals(J))))
+
+
+def _crossed(z_old, z_new):
+    return ((z_old < 0) & (z_new >= 0)) | ((z_old > 0) & (z_new <= 0))
+
+
+def _locate(plan, dense, t_old, t_new, z_old, crossed):
+    """Earliest crossing time in (t_old, t_new] and which crossings fire there."""
+    times = {}
+    for i in crossed:
+        def g(s, i=i):
+            return plan.zero_crossings(s, dense(s))[i]
+        try:
+            times[i] = optimize.brentq(g, t_old, t_new, xtol=1e-12 + 1e-12 * abs(t_new))
+        except ValueError:
+            times[i] = t_new
+    t_ev = min(times.values())
+    fired = np.zeros(plan.n_zero_crossings, dtype=bool)
+    for i, ti in times.items():
+        if ti <= t_ev + 1e-10 * max(1.0, abs(t_ev)):
+            fired[i] = True
+    # step just past the crossing so the new sign is seen by the handler
+    t_after = min(t_new, t_ev + 1e-12 * max(1.0, abs(t_ev)))
+    return t_after, fired
+
+
+def _culprit(plan, t, x):
+    try:
+        dx = np.abs(plan.rhs(t, x))
+        return f" (fastest-changing states in block '{plan.state_owner[int(np.argmax(dx))]}')"
+    except Exception:
+        return ""
+
+
+def _log_layout(plan):
+    """Column names, indices into S and units of the logged signals."""
+    flat = plan.flat
+    entries = flat.logged or [(name, port.name) for name, block in flat.blocks.items()
+                              for port in block.outputs]
+    columns, index, units = [], [], {}
+    for entry in entries:
+        name, port_name = entry[0], entry[1]
+        port = flat.blocks[name].output_port(port_name)
+        base = f"{name}.{port_name}"
+        if port.unit:
+            units[base] = port.unit
+        elements = [entry[2]] if len(entry) == 3 else range(port.size)
+        for i in elements:
+            col = f"{base}[{i + 1}]" if port.size > 1 else base
+            if col not in columns:
+                columns.append(col)
+                index.append(plan.signal_index(name, port_name, i))
+    return columns, np.array(index, dtype=np.intp), units
+
+
+def _progress(total):
+    from tqdm import tqdm
+    return tqdm(total=total, delay=1.0, unit="s", unit_scale=False, file=sys.stderr,
+                bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]",
+                leave=False)
