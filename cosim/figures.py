@@ -16,6 +16,19 @@ def draw(diagram, result, path):
         return result.plot(path, spec.get("signals"), title=diagram.name)
     if kind not in KINDS:
         raise CosimError(f"[figures]: unknown kind {kind!r} (one of signals, {', '.join(KINDS)})")
+    if "compare" in spec:          # another diagram to draw beside this run, e.g. the simulation
+        spec["compare"] = _run_compare(diagram, spec.pop("compare"), spec.pop("compare_label", None))
     module, _, name = KINDS[kind].partition(":")
     getattr(importlib.import_module(module), name)(result, path, title=diagram.name, **spec)
     return path
+
+
+def _run_compare(diagram, path, label):
+    import os
+
+    from .loader import load
+    base = os.path.dirname(os.path.abspath(diagram.source)) if diagram.source else "."
+    other = load(os.path.join(base, path))
+    result = other.simulate()
+    result.info["label"] = label or other.name
+    return result
