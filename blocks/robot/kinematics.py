@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from cosim.errors import CosimError
+
 LINK_LENGTHS = np.array([0.17, 0.255, 0.15])  # L1, L2, L3 (m), Appendix C
 JOINT_LIMITS = np.deg2rad([[-180.0, 180.0], [-30.0, 210.0], [-135.0, 135.0]])  # (4.25), rad
 
@@ -72,6 +74,10 @@ def forward_kinematics_nb(q, lengths):
 
 
 # ----------------------------------------------------------------------------- inverse
+
+
+class UnreachableError(CosimError):
+    """A tool position the robot cannot reach: out of reach or outside the joint limits."""
 
 
 def describe_point(p) -> str:
@@ -177,12 +183,12 @@ def inverse_kinematics(p, lengths=LINK_LENGTHS, theta1: float = 0.0) -> InverseK
 def nearest_branch(p, q_prev, lengths=LINK_LENGTHS) -> np.ndarray:
     """The valid inverse-kinematics branch for p (m) nearest to q_prev (3, rad) in joint space.
 
-    Raises ValueError naming the point and why when it is out of reach or no branch is
-    within the joint limits.
+    Raises UnreachableError naming the point and why when it is out of reach or no branch
+    is within the joint limits.
     """
     q_prev = np.asarray(q_prev, dtype=float)
     ik = inverse_kinematics(p, lengths, theta1=q_prev[0])
     if not ik.valid.any():
-        raise ValueError(f"the point {describe_point(p)} cannot be reached, {ik.reason}")
+        raise UnreachableError(f"the point {describe_point(p)} cannot be reached, {ik.reason}")
     candidates = ik.branches[ik.valid]
     return candidates[np.argmin(np.sum((candidates - q_prev) ** 2, axis=1))].copy()

@@ -12,11 +12,13 @@ import numpy as np
 
 from blocks.robot.kinematics import (
     LINK_LENGTHS,
-    limit_violations,
+    UnreachableError,
     describe_point,
     forward_kinematics,
+    limit_violations,
     nearest_branch,
 )
+from cosim.errors import ParameterError
 
 NI_JOINT_SPEED = np.deg2rad(60.0)  # rad/s: the speed limit of the NI 9514 axes (section 7.2)
 DEFAULT_JOINT_ACCEL = np.deg2rad(360.0)  # rad/s^2: not in the seed, full speed in 1/6 s
@@ -56,7 +58,7 @@ def quintic(t, t_i, t_f, q_i, q_f, v_i=0.0, v_f=0.0, a_i=0.0, a_f=0.0):
     """
     duration = t_f - t_i
     if not duration > 0:
-        raise ValueError(f"quintic: t_f = {t_f} s must be later than t_i = {t_i} s")
+        raise ParameterError(f"quintic: t_f = {t_f} s must be later than t_i = {t_i} s")
     rhs = np.array([q_i, v_i * duration, a_i * duration**2, q_f, v_f * duration, a_f * duration**2], dtype=float)
     b = np.linalg.solve(_QUINTIC_CONDITIONS, rhs)
     tau = (np.asarray(t, dtype=float) - t_i) / duration
@@ -66,14 +68,14 @@ def quintic(t, t_i, t_f, q_i, q_f, v_i=0.0, v_f=0.0, a_i=0.0, a_f=0.0):
 
 def _check_samples(n: int) -> int:
     if int(n) != n or n < 1:
-        raise ValueError(f"the number of samples N = {n} must be a whole number of at least 1")
+        raise ParameterError(f"the number of samples N = {n} must be a whole number of at least 1")
     return int(n)
 
 
 def _check_positive(name: str, value, unit: str) -> np.ndarray:
     value = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(value) & (value > 0)):
-        raise ValueError(f"{name} = {value} {unit} must be positive")
+        raise ParameterError(f"{name} = {value} {unit} must be positive")
     return value
 
 
@@ -81,7 +83,7 @@ def _check_within_limits(what: str, q) -> np.ndarray:
     q = np.asarray(q, dtype=float).reshape(3)
     violations = limit_violations(q)
     if violations:
-        raise ValueError(f"{what} {np.rad2deg(q).round(4).tolist()} deg are outside the joint limits (4.25): {', '.join(violations)}")
+        raise ParameterError(f"{what} {np.rad2deg(q).round(4).tolist()} deg are outside the joint limits (4.25): {', '.join(violations)}")
     return q
 
 
@@ -98,12 +100,12 @@ def _joint_path(q_prev, points, time, max_joint_step, lengths, elbow=0.0) -> np.
             reference = np.array([q_prev[0], q_prev[1], elbow * STRETCHED_ELBOW_NUDGE])
         try:
             q[k] = nearest_branch(point, reference, lengths)
-        except ValueError as err:
-            raise ValueError(f"line move stopped at t = {t:.6g} s: {err}") from None
+        except UnreachableError as err:
+            raise UnreachableError(f"line move stopped at t = {t:.6g} s: {err}") from None
         step = np.abs(q[k] - q_prev)
         if k > 0 and step.max() > max_joint_step:
             j = int(np.argmax(step))
-            raise ValueError(
+            raise UnreachableError(
                 f"line move stopped at t = {t:.6g} s, point {describe_point(point)}: joint {j + 1} would jump by "
                 f"{np.rad2deg(step[j]):.4g} deg from the previous sample (max_joint_step {np.rad2deg(max_joint_step):.4g} deg): "
                 "the line passes where no branch continues (the z axis or a joint limit)"
@@ -141,7 +143,7 @@ def line_move(q0, target, speed, n=100, lengths=LINK_LENGTHS, max_joint_step=np.
     for elbow in (1.0, -1.0):
         try:
             return Trajectory(time, _joint_path(q0, points, time, max_joint_step, lengths, elbow), points)
-        except ValueError as err:
+        except UnreachableError as err:
             first_error = first_error or err
     raise first_error
 
@@ -190,7 +192,7 @@ def joint_move(
         time = np.linspace(0.0, t_f, n + 1)
         s = _trapezoid(time, t_f, t_blend)
     else:
-        raise ValueError(f'joint move profile = "{profile}" must be "quintic" or "trapezoid"')
+        raise ParameterError(f'joint move profile = "{profile}" must be "quintic" or "trapezoid"')
     q = q0 + np.outer(s, delta)
     q[-1] = q_target
     return Trajectory(time, q, forward_kinematics(q, lengths))

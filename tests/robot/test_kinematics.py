@@ -12,6 +12,7 @@ from blocks.robot.kinematics import (
     forward_kinematics_nb,
     homogeneous_transforms,
     inverse_kinematics,
+    UnreachableError,
     nearest_branch,
     tool_transform,
     within_limits,
@@ -148,7 +149,7 @@ def test_nearest_branch_picks_the_closest_valid_set():
     ],
 )
 def test_a_point_that_cannot_be_reached_is_a_clear_error(point, why):
-    with pytest.raises(ValueError) as err:
+    with pytest.raises(UnreachableError) as err:
         nearest_branch(point, [0.0, 0.0, 0.0])
     message = str(err.value)
     assert why in message

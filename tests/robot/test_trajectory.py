@@ -5,8 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from blocks.robot.kinematics import JOINT_LIMITS, forward_kinematics, nearest_branch
+from blocks.robot.kinematics import JOINT_LIMITS, UnreachableError, forward_kinematics, nearest_branch
 from blocks.robot.trajectory import NI_JOINT_SPEED, joint_move, line_move, quintic
+from cosim.errors import ParameterError
 
 DEG = np.pi / 180
 A = np.array([0.15, -0.10, 0.25])  # m, the seed's (6.12)
@@ -51,7 +52,7 @@ def test_rest_to_rest_quintic_peaks_at_15_8_of_the_mean_speed_at_mid_time():
 
 
 def test_quintic_needs_a_later_end_time():
-    with pytest.raises(ValueError, match="t_f"):
+    with pytest.raises(ParameterError, match="t_f"):
         quintic(0.0, 1.0, 1.0, 0.0, 1.0)
 
 
@@ -80,7 +81,7 @@ def test_line_moves_follow_the_line_or_name_the_point_that_stops_them(q0, q_end,
     start = forward_kinematics(q0)
     try:
         plan = line_move(q0, target, speed, n=40)
-    except ValueError as err:
+    except UnreachableError as err:
         message = str(err)
         assert message.startswith("line move stopped at t = ") and " cm = (" in message and "\n" not in message
         return
@@ -103,7 +104,7 @@ def test_line_move_peak_speed_is_15_8_of_the_mean():
 
 
 def test_a_line_out_of_reach_stops_the_plan_naming_the_point_and_its_time():
-    with pytest.raises(ValueError) as err:
+    with pytest.raises(UnreachableError) as err:
         line_move(Q_AT_A, [0.40, 0.0, 0.30], 0.10, n=100)
     message = str(err.value)
     assert message.startswith("line move stopped at t = ")
@@ -111,13 +112,13 @@ def test_a_line_out_of_reach_stops_the_plan_naming_the_point_and_its_time():
 
 
 def test_a_line_move_from_outside_the_joint_limits_is_an_error():
-    with pytest.raises(ValueError, match=r"start angles .* q2 = -40 deg outside \[-30, 210\] deg"):
+    with pytest.raises(ParameterError, match=r"start angles .* q2 = -40 deg outside \[-30, 210\] deg"):
         line_move([0.0, -40 * DEG, 30 * DEG], B, 0.1)
 
 
 @pytest.mark.parametrize("speed, n", [(0.0, 10), (-0.1, 10), (0.1, 0), (0.1, 2.5)])
 def test_line_move_rejects_bad_speed_or_sample_count(speed, n):
-    with pytest.raises(ValueError):
+    with pytest.raises(ParameterError):
         line_move(Q_AT_A, B, speed, n=n)
 
 
@@ -178,9 +179,9 @@ def test_short_trapezoid_move_is_a_triangle_within_the_acceleration_limit():
 
 
 def test_joint_move_errors_name_the_joint_and_the_profile():
-    with pytest.raises(ValueError, match=r"target angles .* q3 = 150 deg outside \[-135, 135\] deg"):
+    with pytest.raises(ParameterError, match=r"target angles .* q3 = 150 deg outside \[-135, 135\] deg"):
         joint_move([0, 0, 0], [0, 0, 150 * DEG])
-    with pytest.raises(ValueError, match='profile = "cubic"'):
+    with pytest.raises(ParameterError, match='profile = "cubic"'):
         joint_move([0, 0, 0], [0.1, 0, 0], profile="cubic")
-    with pytest.raises(ValueError, match="max_speed"):
+    with pytest.raises(ParameterError, match="max_speed"):
         joint_move([0, 0, 0], [0.1, 0, 0], max_speed=0.0)
