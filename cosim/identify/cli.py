@@ -34,6 +34,26 @@ def register(subparsers):
     two_mass.add_argument("--plot", metavar="F.png", help="write Bode plots of the initial and fitted models")
     two_mass.set_defaults(handler=_two_mass)
 
+    linearize = subparsers.add_parser(
+        "linearize", help="linearize a diagram around its initial state into a state-space model",
+        description="Linearize DIAGRAM at its initial state (t = 0) from perturbations of the --input "
+                    "signals to the --output signals (block outputs, 'block.port' or 'block.port[i]'). "
+                    "With --open the loops are cut at the inputs: then an output naming the same signal "
+                    "gives the loop transfer, and --margins prints its stability margins.")
+    linearize.add_argument("diagram")
+    linearize.add_argument("--input", action="append", required=True, metavar="SIGNAL",
+                           help="signal perturbed (repeatable)")
+    linearize.add_argument("--output", action="append", required=True, metavar="SIGNAL",
+                           help="signal observed (repeatable)")
+    linearize.add_argument("--open", action="store_true", help="cut the loops at the input signals")
+    linearize.add_argument("--margins", action="store_true",
+                           help="with --open: gain and phase margins of each loop (input i to output i)")
+    linearize.add_argument("--bode", metavar="F.png", help="Bode plot of input i to output i")
+    linearize.add_argument("--out", metavar="F.npz", help="write A, B, C, D and the signal names")
+    linearize.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
+                           help="override a parameter before linearizing")
+    linearize.set_defaults(handler=_linearize)
+
 
 def _friction(args):
     from cosim.identify import friction
@@ -71,9 +91,35 @@ def _two_mass(args):
     return 0
 
 
-def main(argv=None):
-    """Run these commands on their own (the cosim CLI wires them in with register)."""
-    parser = argparse.ArgumentParser(prog="cosim")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.handler(args)
+def _linearize(args):
+    import numpy as np
+    import control
+    from cosim.cli import parse_sets
+    from cosim.errors import CosimError
+    from cosim.loader import load
+    from cosim.identify.linearize import bode_pairs, linearize_diagram
+
+    diagram = load(args.diagram, parse_sets(args.set))
+    sys = linearize_diagram(diagram, args.input, args.output, open_loop=args.open)
+    print(f"{sys.nstates} states, {sys.ninputs} inputs ({', '.join(sys.input_labels)}), "
+          f"{sys.noutputs} outputs ({', '.join(sys.output_labels)})")
+    poles = np.sort_complex(sys.poles())
+    print("poles (rad/s): " + ", ".join(f"{p.real:.5g}{p.imag:+.5g}j" if p.imag else f"{p.real:.5g}"
+                                        for p in poles))
+    pairs = min(sys.ninputs, sys.noutputs)
+    if args.margins:
+        if not args.open:
+            raise CosimError("linearize --margins needs --open (the loops cut at the inputs)")
+        for i in range(pairs):
+            loop = -sys[i, i]
+            gm, pm, _, wpc, wgc, _ = control.stability_margins(loop)
+            print(f"loop at {sys.input_labels[i]}: gain margin {20 * np.log10(gm):.4g} dB at {wpc:.4g} rad/s, "
+                  f"phase margin {pm:.4g} deg at {wgc:.4g} rad/s")
+    if args.bode:
+        bode_pairs(sys, args.bode, loop=args.open)
+        print(f"plot written to {args.bode}")
+    if args.out:
+        np.savez(args.out, A=sys.A, B=sys.B, C=sys.C, D=sys.D, states=sys.state_labels,
+                 inputs=sys.input_labels, outputs=sys.output_labels)
+        print(f"matrices written to {args.out}")
+    return 0

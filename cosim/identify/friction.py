@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.errors import CosimError, ParameterError
+
 # Seed 6.1 (Coulomb a in N.m, viscous b in N.m.s/rad) and 6.2 (viscous c), axes 1..3.
 SEED_COULOMB_VISCOUS = {1: (0.29196, 0.015743), 2: (0.1905, 0.19194), 3: (0.18099, 0.014088)}
 SEED_VISCOUS = {1: 0.08356, 2: 0.33343, 3: 0.053467}
@@ -53,7 +55,7 @@ def _regressors(model, speed):
         return np.column_stack([np.sign(speed), speed])
     if model == "viscous":
         return speed[:, None]
-    raise ValueError(f"unknown friction model {model!r} (use 'coulomb_viscous' or 'viscous')")
+    raise ParameterError(f"unknown friction model {model!r} (use 'coulomb_viscous' or 'viscous')")
 
 
 _NAMES = {"coulomb_viscous": ("a", "b"), "viscous": ("c",)}
@@ -64,11 +66,11 @@ def fit_friction(speed, torque, model="coulomb_viscous"):
     speed = np.asarray(speed, float).ravel()
     torque = np.asarray(torque, float).ravel()
     if speed.shape != torque.shape:
-        raise ValueError(f"friction data: {speed.size} speeds but {torque.size} torques")
+        raise CosimError(f"friction data: {speed.size} speeds but {torque.size} torques")
     X = _regressors(model, speed)
     n, p = X.shape
     if n <= p:
-        raise ValueError(f"friction data: {n} points cannot fit the {p} parameters of model {model!r}")
+        raise CosimError(f"friction data: {n} points cannot fit the {p} parameters of model {model!r}")
     values, *_ = np.linalg.lstsq(X, torque, rcond=None)
     residual = torque - X @ values
     ss_res = float(residual @ residual)
@@ -91,14 +93,24 @@ def fit_axes(data):
 
 def read_csv(path):
     """Read constant-speed data (columns axis, speed, torque) into {axis: (speed, torque)}."""
-    table = np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8")
+    table = read_table(path)
     names = table.dtype.names or ()
     missing = [c for c in ("axis", "speed", "torque") if c not in names]
     if missing:
-        raise ValueError(f"{path}: friction data needs columns axis, speed, torque; missing {', '.join(missing)}")
-    table = np.atleast_1d(table)
+        raise CosimError(f"{path}: friction data needs columns axis, speed, torque; missing {', '.join(missing)}")
     axes = table["axis"].astype(int)
     return {int(a): (table["speed"][axes == a], table["torque"][axes == a]) for a in np.unique(axes)}
+
+
+def read_table(path):
+    """A CSV file with a header row as a numpy structured array; a missing or empty file is a CosimError."""
+    try:
+        table = np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8")
+    except OSError:
+        raise CosimError(f"{path}: data file not found") from None
+    if table.size == 0 or table.dtype.names is None:
+        raise CosimError(f"{path}: no data rows under a header row")
+    return np.atleast_1d(table)
 
 
 def write_csv(path, data):

@@ -8,6 +8,8 @@ balances truncation error (O(h^2)) against rounding error (O(eps/h)).
 import numpy as np
 import control
 
+from cosim.errors import ParameterError
+
 _STEP = np.finfo(float).eps ** (1.0 / 3.0)
 
 
@@ -126,7 +128,7 @@ def closed_loop_poles(plant, gains, filter_time=0.0):
             extra_rows.append((-c / filter_time, -1.0 / filter_time, j, -D / filter_time))
         else:
             if abs(c @ B[:, j]) > 1e-12 * np.abs(B).max():
-                raise ValueError(f"joint {j + 1}: an ideal derivative needs an output without direct torque response")
+                raise ParameterError(f"joint {j + 1}: an ideal derivative needs an output without direct torque response")
             Kx[j] -= P * c + D * (c @ A)
         if I != 0:
             extra_rows.append((-c, 0.0, j, I))                  # z' = e, u_j gets I z
@@ -176,22 +178,29 @@ def resonances_hz(plant, joint, damping_below=0.5):
     return np.sort(np.abs(values[keep])) / (2 * np.pi)
 
 
-def bode_joints(plant, path, f_min=0.1, f_max=1000.0):
-    """Bode plot of motor torque j to motor angle j for each joint of ``plant`` to ``path`` (PNG)."""
+def bode_pairs(sys, path, loop=False, f_min=0.1, f_max=1000.0):
+    """Bode plot of input i to output i of ``sys`` for each i, resonances dotted, to ``path`` (PNG).
+
+    For the robot plant these are motor torque j to motor angle j; with
+    ``loop`` the pairs are loops cut open (see linearize_diagram) and -G is
+    drawn, the loop transfer.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     freq = np.geomspace(f_min, f_max, 1500)
+    sign = -1.0 if loop else 1.0
     fig, (ax_mag, ax_phase) = plt.subplots(2, 1, sharex=True, figsize=(7, 5.5))
-    for j in range(plant.ninputs):
-        mag, phase, _ = control.frequency_response(plant[j, j], 2 * np.pi * freq)
-        line, = ax_mag.loglog(freq, np.squeeze(mag), label=f"joint {j + 1}: tau[{j + 1}] to qm[{j + 1}]")
-        ax_phase.semilogx(freq, np.degrees(np.unwrap(np.squeeze(phase))), color=line.get_color())
-        for f_res in resonances_hz(plant, j + 1):
+    for j in range(min(sys.ninputs, sys.noutputs)):
+        response = sign * np.squeeze(control.frequency_response(sys[j, j], 2 * np.pi * freq).complex)
+        label = f"{sys.input_labels[j]} to {sys.output_labels[j]}"
+        line, = ax_mag.loglog(freq, np.abs(response), label=label)
+        ax_phase.semilogx(freq, np.degrees(np.unwrap(np.angle(response))), color=line.get_color())
+        for f_res in resonances_hz(sys, j + 1):
             if f_min < f_res < f_max:
                 ax_mag.axvline(f_res, color=line.get_color(), ls=":", lw=0.8)
-    ax_mag.set_ylabel("|qm / tau| [rad/N.m]")
+    ax_mag.set_ylabel("loop gain" if loop else "magnitude (output unit / input unit)")
     ax_phase.set_ylabel("phase [deg]")
     ax_phase.set_xlabel("frequency [Hz] (dotted: resonances)")
     for ax in (ax_mag, ax_phase):
@@ -200,3 +209,93 @@ def bode_joints(plant, path, f_min=0.1, f_max=1000.0):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _signal_elements(plan, text):
+    """[(block, port, element 0-based, index in S, 1-based label)] of 'block.port' or 'block.port[i]'."""
+    from cosim.diagram import Ref
+    from cosim.errors import DiagramError
+
+    ref = Ref.parse(text)
+    block = plan.flat.blocks.get(ref.block)
+    if block is None:
+        raise DiagramError(f"linearize: no block '{ref.block}' in the diagram (signal '{text}')")
+    try:
+        port = block.output_port(ref.port)
+    except Exception:
+        names = ", ".join(p.name for p in block.outputs) or "none"
+        raise DiagramError(f"linearize: block '{ref.block}' has no output '{ref.port}' (outputs: {names})") from None
+    elements = range(port.size) if ref.index is None else [ref.index]
+    if ref.index is not None and ref.index >= port.size:
+        raise DiagramError(f"linearize: '{text}': {ref.block}.{ref.port} has {port.size} elements")
+    return [(ref.block, ref.port, i, plan.signal_index(ref.block, ref.port, i),
+             f"{ref.block}:{ref.port}[{i + 1}]") for i in range(port.size) if i in elements]
+
+
+def linearize_diagram(diagram, inputs, outputs, t=0.0, x=None, open_loop=False):
+    """Linearize a diagram at (t, x) (default: its initial state) into a control.StateSpace.
+
+    ``inputs`` and ``outputs`` are output signals ('block.port' or
+    'block.port[i]', 1-based). Each input is a perturbation added to that
+    signal where its block computes it, so every reader sees it. With
+    ``open_loop`` the loop is cut there instead: readers see only the
+    injected value (its operating value plus the perturbation), and an output
+    naming the same signal is the value its block computes; the loop transfer
+    (negative feedback) at the cut is then L = -G. Discrete and constant
+    blocks act through their outputs at the operating point (their states are
+    held), so the states are the continuous ones only. Signal labels read
+    'block:port[i]' (python-control allows no '.' in names).
+    """
+    plan = diagram.compile(fast=False)
+    x0 = plan.x0.copy() if x is None else np.asarray(x, float)
+    ins = [e for text in inputs for e in _signal_elements(plan, text)]
+    outs = [e for text in outputs for e in _signal_elements(plan, text)]
+    by_block = {}
+    for k, (block, port, _, index, _) in enumerate(ins):
+        by_block.setdefault(block, []).append((k, index))
+    for e in plan.entries:
+        e.block.initialize(t)
+    try:
+        computed = {}
+
+        def evaluate(xv, uv, operating):
+            """(dx, y) at states xv with perturbations uv; operating: the cut signals' values (open loop)."""
+            S, d = plan.S, plan.d
+            for e in plan.entries:
+                y = e.block.output(t, xv[e.xs], d[e.ds], e.inputs(S))
+                for sl, val in zip(e.out_slices, y):
+                    S[sl] = val
+                for k, index in by_block.get(e.name, ()):
+                    computed[index] = S[index]
+                    S[index] = (operating[k] if open_loop else S[index]) + uv[k]
+            dx = np.zeros(plan.n_states)
+            for e in plan.stateful:
+                dx[e.xs] = e.block.derivative(t, xv[e.xs], d[e.ds], e.inputs(S))
+            y = np.array([computed[index] if open_loop and index in computed else S[index]
+                          for _, _, _, index, _ in outs])
+            return dx, y
+
+        plan.d[:] = plan.d0
+        zero = np.zeros(len(ins))
+        evaluate(x0, zero, zero)                       # closed loop: the operating values of the cuts
+        operating = np.array([computed[index] for _, _, _, index, _ in ins])
+        sys = linearize(lambda xv, uv: evaluate(xv, uv, operating)[0], x0, zero,
+                        g=lambda xv, uv: evaluate(xv, uv, operating)[1])
+    finally:
+        for e in plan.entries:
+            e.block.finalize()
+    names = [f"{owner}:{name}" for owner, name in _state_labels(plan)]
+    return control.ss(sys.A, sys.B, sys.C, sys.D, states=names,
+                      inputs=[label for *_, label in ins], outputs=[label for *_, label in outs])
+
+
+def _state_labels(plan):
+    """(block, state name) of every continuous state, in the plan's order."""
+    labels = [None] * plan.n_states
+    for e in plan.stateful:
+        names = list(getattr(e.block, "state_names", []) or [])
+        size = e.xs.stop - e.xs.start
+        names = names if len(names) == size else [f"x[{i + 1}]" for i in range(size)]
+        for i, name in zip(range(e.xs.start, e.xs.stop), names):
+            labels[i] = (e.name, name)
+    return labels

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
+from cosim.errors import CosimError
+
 SEED_GAINS = np.array([[1.0, 0.0, 0.1], [1.0, 0.0, 0.1], [1.0, 0.0, 0.0]])   # 6.5-6.8, rows joints, (P, I, D)
 
 
@@ -91,7 +93,7 @@ def search(evaluate, start, requirements=Requirements(), max_evaluations=150, pe
         count[0] += 1
         try:
             figures = evaluate(gains)
-        except (ArithmeticError, ValueError, RuntimeError):
+        except (ArithmeticError, CosimError):
             return 1e6
         value = sum(row["iae"] for row in figures) + penalty * violation(figures, requirements)
         if not np.isfinite(value):
@@ -106,7 +108,7 @@ def search(evaluate, start, requirements=Requirements(), max_evaluations=150, pe
                             options={"maxfev": max_evaluations, "initial_simplex": simplex,
                                      "xatol": 1e-3, "fatol": 1e-4})
     if "gains" not in best:
-        raise ValueError("tune: no evaluation of the closed loop succeeded; check the diagram and the start gains")
+        raise CosimError("tune: no evaluation of the closed loop succeeded; check the diagram and the start gains")
     return TuneResult(gains=best["gains"], figures=best["figures"], evaluations=count[0],
                       meets=meets(best["figures"], requirements))
 

@@ -35,6 +35,9 @@ import scipy.optimize
 import scipy.signal
 import control
 
+from cosim.errors import CosimError
+from cosim.identify.friction import read_table
+
 PARAMETER_NAMES = ("J_m", "J_a", "k", "d", "f_m")
 
 
@@ -92,18 +95,26 @@ def sum_of_sines(t, frequencies, amplitude=1.0, rng=0):
     return amplitude * u / np.max(np.abs(u))
 
 
-def _discrete_filter(p, dt):
-    """(b, a) of the first-order-hold discretization at step dt (s) of torque to motor speed."""
-    sys = state_space(p)
-    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((sys.A, sys.B, sys.C, sys.D), dt, method="foh")
-    num, den = scipy.signal.ss2tf(Ad, Bd, Cd, Dd)
-    return num.ravel(), den
-
-
 def simulate(p, dt, u):
-    """Motor speed (rad/s) at steps of dt (s) from rest, for torque samples u (N.m) joined linearly."""
-    b, a = _discrete_filter(p, dt)
-    return scipy.signal.lfilter(b, a, u)
+    """Motor speed (rad/s) at steps of dt (s) from rest, for torque samples u (N.m) joined linearly.
+
+    This is the exact first-order-hold discretization (as scipy's
+    cont2discrete 'foh'), computed per eigenmode of A so that each mode is a
+    first-order recursion (scipy.signal.lfilter): no matrix exponential per
+    call, which keeps the fits fast.
+    """
+    sys = state_space(p)
+    lam, V = np.linalg.eig(sys.A)
+    weight = (sys.C @ V).ravel() * np.linalg.solve(V, sys.B).ravel()
+    x = lam * dt
+    phi = np.exp(x)
+    g1 = np.expm1(x) / lam                      # integral of e^(lam s) over one step
+    g2 = (np.expm1(x) - x) / (lam * x)          # the same weighted by the input ramp s/dt
+    u = np.asarray(u, float)
+    y = np.zeros(u.size)
+    for w, a, b1, b2 in zip(weight, phi, g1, g2):
+        y += np.real(w * scipy.signal.lfilter([b2, b1 - b2], [1.0, -a], u))
+    return y
 
 
 @dataclass(frozen=True)
@@ -219,11 +230,11 @@ def sampling_study(true, rates, initial, duration=10.0, noise=0.01, rng=0):
 
 def read_csv(path):
     """Read an identification log with columns time (s), torque (N.m), speed (rad/s)."""
-    table = np.atleast_1d(np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8"))
+    table = read_table(path)
     names = table.dtype.names or ()
     missing = [c for c in ("time", "torque", "speed") if c not in names]
     if missing:
-        raise ValueError(f"{path}: two-mass data needs columns time, torque, speed; missing {', '.join(missing)}")
+        raise CosimError(f"{path}: two-mass data needs columns time, torque, speed; missing {', '.join(missing)}")
     return Experiment(t=table["time"] - table["time"][0], u=table["torque"], y=table["speed"])
 
 

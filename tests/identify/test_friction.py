@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
+from cosim.errors import CosimError
 from cosim.identify import friction
 
 
@@ -43,7 +44,7 @@ def test_exact_data_fit_exactly_with_zero_error():
 
 
 def test_too_few_points_is_a_clear_error():
-    with pytest.raises(ValueError, match="2 points"):
+    with pytest.raises(CosimError, match="2 points"):
         friction.fit_friction([1.0, 2.0], [0.3, 0.32])
 
 
@@ -64,12 +65,12 @@ def test_csv_round_trip_and_plot(tmp_path):
 def test_csv_without_torque_column_names_the_file(tmp_path):
     path = tmp_path / "bad.csv"
     path.write_text("axis,speed\n1,0.5\n")
-    with pytest.raises(ValueError, match="bad.csv.*torque"):
+    with pytest.raises(CosimError, match="bad.csv.*torque"):
         friction.read_csv(path)
 
 
 def test_cli_prints_both_models_per_axis_and_writes_the_plot(tmp_path, capsys):
-    from cosim.identify.cli import main
+    from cosim.cli import main
 
     path = tmp_path / "friction.csv"
     friction.write_csv(path, friction.generate(noise=0.0))

@@ -2,7 +2,7 @@ import numpy as np
 import control
 import pytest
 
-from cosim.identify.linearize import jacobian_fd, linearize
+from cosim.identify.linearize import jacobian_fd, linearize, linearize_diagram, pid_transfer
 
 G, L, M, B_DAMP = 9.81, 0.7, 1.3, 0.2
 
@@ -98,7 +98,7 @@ def test_closed_loop_poles_equal_controls_feedback_of_the_pid_loops():
 
 
 def test_seed_pid_loops_are_stable_with_margins_and_bode_plot(tmp_path):
-    from cosim.identify.linearize import bode_joints, closed_loop_poles, joint_margins, linearize_robot, \
+    from cosim.identify.linearize import bode_pairs, closed_loop_poles, joint_margins, linearize_robot, \
         resonances_hz
     p = _robot()
     sys = linearize_robot((0.0, 0.0, 0.0), p, motor_form=0, friction_model=0)
@@ -109,5 +109,45 @@ def test_seed_pid_loops_are_stable_with_margins_and_bode_plot(tmp_path):
     # the metal gears of joints 2 and 3 resonate, the heavily damped plastic gear of joint 1 does not
     assert resonances_hz(sys, 1).size == 0
     assert resonances_hz(sys, 2).size >= 1 and resonances_hz(sys, 3).size >= 1
-    bode_joints(sys, tmp_path / "bode.png")
+    bode_pairs(sys, tmp_path / "bode.png")
     assert (tmp_path / "bode.png").stat().st_size > 10_000
+
+
+MSD = "diagrams/examples/msd_pid.toml"
+
+
+def test_diagram_linearization_gives_the_plant_and_the_loop_of_the_msd_example():
+    import cosim
+    # plant: x'' = -2 x - 0.5 x' + u; controller: PID kp 40, ki 20, kd 8, N 100
+    plant = control.tf([1.0], [1.0, 0.5, 2.0])
+    loop = pid_transfer(40.0, 20.0, 8.0, filter_time=1 / 100.0) * plant
+    cut = linearize_diagram(cosim.load(MSD), ["pid.y"], ["pid.y", "plant.y"], open_loop=True)
+    assert cut.input_labels == ["pid:y[1]"] and cut.output_labels == ["pid:y[1]", "plant:y[1]"]
+    w = np.geomspace(0.1, 1000, 50)
+    ours = np.squeeze(control.frequency_response(-cut[0, 0], w).complex)
+    np.testing.assert_allclose(ours, np.squeeze(control.frequency_response(loop, w).complex), rtol=1e-6)
+    open_plant = np.squeeze(control.frequency_response(cut[1, 0], w).complex)
+    np.testing.assert_allclose(open_plant, np.squeeze(control.frequency_response(plant, w).complex), rtol=1e-6)
+    # closed loop, reference to position: the same poles as 1 + L = 0
+    closed = linearize_diagram(cosim.load(MSD), ["ref.y"], ["plant.y"])
+    expected = control.feedback(loop, 1)
+    np.testing.assert_allclose(np.sort_complex(closed.poles()), np.sort_complex(expected.poles()), rtol=1e-6)
+    assert control.dcgain(closed) == pytest.approx(1.0, rel=1e-6)
+
+
+def test_unknown_signal_is_a_clear_error():
+    import cosim
+    from cosim.errors import DiagramError
+    with pytest.raises(DiagramError, match="block 'pid' has no output 'u'"):
+        linearize_diagram(cosim.load(MSD), ["pid.u"], ["plant.y"])
+
+
+def test_linearize_command_prints_margins_and_writes_a_bode_plot(tmp_path, capsys):
+    from cosim.cli import main
+    png, npz = tmp_path / "bode.png", tmp_path / "lin.npz"
+    assert main(["linearize", MSD, "--input", "pid.y", "--output", "pid.y", "--open", "--margins",
+                 "--bode", str(png), "--out", str(npz)]) == 0
+    out = capsys.readouterr().out
+    assert "phase margin 60.1" in out
+    assert png.stat().st_size > 10_000
+    assert np.load(npz)["A"].shape == (4, 4)

@@ -77,7 +77,7 @@ def test_csv_round_trip(tmp_path):
 
 
 def test_cli_fits_a_logged_run(tmp_path, capsys):
-    from cosim.identify.cli import main
+    from cosim.cli import main
 
     path = tmp_path / "run.csv"
     tm.write_csv(path, tm.run_experiment(tm.TwoMassParams(), rate=1000.0, duration=4.0, noise=0.0))
@@ -86,3 +86,14 @@ def test_cli_fits_a_logged_run(tmp_path, capsys):
     k = float(out.split("k = ")[1].split()[0])
     assert k == pytest.approx(1.7, rel=0.02) and "resonance 14.5" in out
     assert (tmp_path / "bode.png").exists()
+
+
+@pytest.mark.parametrize("dt", [1e-4, 1e-3, 0.1])
+def test_simulation_is_scipys_first_order_hold_discretization(dt):
+    import scipy.signal
+    p = tm.TwoMassParams()
+    sys = tm.state_space(p)
+    u = np.random.default_rng(0).standard_normal(3000)
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((sys.A, sys.B, sys.C, sys.D), dt, method="foh")
+    _, reference, _ = scipy.signal.dlsim((Ad, Bd, Cd, Dd, dt), u)
+    np.testing.assert_allclose(tm.simulate(p, dt, u), reference.ravel(), atol=1e-12 * np.abs(reference).max())
