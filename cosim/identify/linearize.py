@@ -108,6 +108,19 @@ def pid_transfer(P, I, D, filter_time=0.0):
     return P + I / s + D * s / (filter_time * s + 1)
 
 
+def pid_state_space(P, I, D, filter_time):
+    """The PID P + I/s + D s/(filter_time s + 1) (filter_time > 0 s) as a control.StateSpace.
+
+    States: the integral of the error and the derivative filter's state w,
+    with D s/(Tf s + 1) e = (D/Tf) (e - w), w' = (e - w)/Tf. Without I (I = 0)
+    the integral state is left out, so no pole sits at 0.
+    """
+    Tf = filter_time
+    if I == 0:
+        return control.ss([[-1.0 / Tf]], [[1.0 / Tf]], [[-D / Tf]], [[P + D / Tf]])
+    return control.ss([[0.0, 0.0], [0.0, -1.0 / Tf]], [[1.0], [1.0 / Tf]], [[I, -D / Tf]], [[P + D / Tf]])
+
+
 def closed_loop_poles(plant, gains, filter_time=0.0):
     """Poles of the plant with every joint's PID closing its loop (the full coupled closed loop).
 

@@ -113,7 +113,7 @@ def search(evaluate, start, requirements=Requirements(), max_evaluations=150, pe
                       meets=meets(best["figures"], requirements))
 
 
-def linear_evaluator(plant, references, duration, filter_time=1e-3, samples=2000):
+def linear_evaluator(plant, references, duration, filter_time=1e-3, samples=1000):
     """evaluate(gains) on the linearized plant with all joint loops closed, for a step in every reference.
 
     ``plant``: torque to motor angle (control.StateSpace, 3 in, 3 out) around
@@ -122,13 +122,13 @@ def linear_evaluator(plant, references, duration, filter_time=1e-3, samples=2000
     ``filter_time`` (s) so the loop is proper.
     """
     import control
-    from cosim.identify.linearize import pid_transfer
+    from cosim.identify.linearize import pid_state_space
 
     t = np.linspace(0.0, duration, samples)
     references = np.asarray(references, float)
 
     def evaluate(gains):
-        controller = control.append(*[control.tf2ss(pid_transfer(*g, filter_time)) for g in gains])
+        controller = control.append(*[pid_state_space(*g, filter_time) for g in gains])
         closed = control.feedback(plant * controller, np.eye(3)) * control.ss([], [], [], np.diag(references))
         if np.max(closed.poles().real) >= 0:
             raise ArithmeticError("unstable closed loop")

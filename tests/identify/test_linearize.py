@@ -151,3 +151,13 @@ def test_linearize_command_prints_margins_and_writes_a_bode_plot(tmp_path, capsy
     assert "phase margin 60.1" in out
     assert png.stat().st_size > 10_000
     assert np.load(npz)["A"].shape == (4, 4)
+
+
+def test_pid_state_space_is_the_pid_transfer_function():
+    from cosim.identify.linearize import pid_state_space
+    w = np.geomspace(0.01, 1e4, 40)
+    for gains in ((2.0, 0.7, 0.1), (2.0, 0.0, 0.1)):
+        ss_response = control.frequency_response(pid_state_space(*gains, 0.005), w).complex
+        tf_response = control.frequency_response(pid_transfer(*gains, 0.005), w).complex
+        np.testing.assert_allclose(np.squeeze(ss_response), np.squeeze(tf_response), rtol=1e-10)
+    assert pid_state_space(2.0, 0.0, 0.1, 0.005).nstates == 1

@@ -32,7 +32,7 @@ def test_search_meets_the_requirements_where_the_start_does_not():
     requirements = tune.Requirements()
     before = evaluate(start)
     assert not tune.meets(before, requirements)
-    result = tune.search(evaluate, start, requirements, max_evaluations=200)
+    result = tune.search(evaluate, start, requirements, max_evaluations=80)
     assert result.meets, result.figures
     assert all(row["overshoot"] <= 10.0 and row["stationary_error"] <= 10.0 for row in result.figures)
     # the figures returned are those of the returned gains
