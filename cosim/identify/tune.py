@@ -27,6 +27,7 @@ class Requirements:
     overshoot: float = 10.0
     stationary_error: float = 10.0
     aim: float = 0.6
+    torque_limit: float | None = None      # N.m; figures with 'torque_peak' above it count as violations
 
 
 def step_figures(t, y, y0, reference):
@@ -46,6 +47,8 @@ def violation(figures, requirements):
         for key in ("overshoot", "stationary_error"):
             aim = requirements.aim * getattr(requirements, key)
             total += max(0.0, row[key] - aim) / aim
+        if requirements.torque_limit is not None and "torque_peak" in row:
+            total += max(0.0, row["torque_peak"] - requirements.torque_limit) / requirements.torque_limit
     return total
 
 
@@ -118,21 +121,106 @@ def linear_evaluator(plant, references, duration, filter_time=1e-3, samples=1000
 
     ``plant``: torque to motor angle (control.StateSpace, 3 in, 3 out) around
     an operating point; ``references``: the steps of the motor angles (rad);
-    the responses run for ``duration`` s. The ideal derivative is filtered with
-    ``filter_time`` (s) so the loop is proper.
+    the responses run for ``duration`` s. The derivative is filtered with
+    ``filter_time`` (s). Figures per joint: step_figures plus 'torque_peak',
+    the largest |torque| (N.m) the controller asks for (no limit applied).
     """
     import control
     from cosim.identify.linearize import pid_state_space
 
     t = np.linspace(0.0, duration, samples)
     references = np.asarray(references, float)
+    steps = control.ss([], [], [], np.diag(references))
 
     def evaluate(gains):
         controller = control.append(*[pid_state_space(*g, filter_time) for g in gains])
-        closed = control.feedback(plant * controller, np.eye(3)) * control.ss([], [], [], np.diag(references))
+        closed = control.feedback(plant * controller, np.eye(3)) * steps
         if np.max(closed.poles().real) >= 0:
             raise ArithmeticError("unstable closed loop")
-        response = control.forced_response(closed, t, np.ones((3, t.size)))
-        return [step_figures(t, response.outputs[j], 0.0, references[j]) for j in range(3)]
+        effort = control.feedback(controller, plant) * steps
+        ones = np.ones((3, t.size))
+        y = control.forced_response(closed, t, ones).outputs
+        u = control.forced_response(effort, t, ones).outputs
+        return [dict(step_figures(t, y[j], 0.0, references[j]), torque_peak=float(np.max(np.abs(u[j]))))
+                for j in range(3)]
 
     return evaluate
+
+
+GAIN_NAMES = ("P", "I", "D")     # the JointController's gain parameters (3-vectors, one per joint)
+
+
+def step_rows(diagram, result):
+    """Per-joint figures of every 'step' metric of the diagram: cosim.metrics plus the normalized IAE (s).
+
+    Rows carry 'metric' (its name), 'joint' (1-based), 'overshoot' and
+    'stationary_error' (percent of the step, cosim.metrics.step_metrics) and
+    'iae': the integral of |reference(t_end) - actual| / |step|.
+    """
+    from cosim import metrics
+
+    specs = diagram.metrics if isinstance(diagram.metrics, list) else [diagram.metrics]
+    specs = [s for s in specs if s and s.get("kind") == "step"]
+    if not specs:
+        raise CosimError(f"{diagram.source or diagram.name}: tune needs a [metrics] table of kind \"step\" "
+                         "(signal and reference) to measure overshoot and stationary error")
+    rows = []
+    for spec in specs:
+        actual = np.atleast_2d(result[spec["signal"]].T).T
+        reference = np.atleast_2d(result[spec["reference"]].T).T
+        for j, row in enumerate(metrics.step_metrics(result.time, actual, reference)):
+            if row["stationary_error_pct"] is None:
+                continue                                  # this element does not move
+            error = np.abs(reference[-1, j] - actual[:, j]) / abs(row["step"])
+            rows.append({"metric": spec.get("name", "joints"), "joint": j + 1,
+                         "overshoot": row["overshoot_pct"], "stationary_error": row["stationary_error_pct"],
+                         "iae": float(np.trapezoid(error, result.time))})
+    return rows
+
+
+def gain_overrides(block, gains, names=GAIN_NAMES):
+    """--set style overrides {'block.P': [P1, P2, P3], ...} for a 3x3 gain array (rows joints)."""
+    return {f"{block}.{name}": [float(v) for v in np.asarray(gains)[:, k]] for k, name in enumerate(names)}
+
+
+def diagram_gains(diagram, block, names=GAIN_NAMES):
+    """The 3x3 gains (rows joints, columns P, I, D) of ``block`` in a loaded diagram."""
+    from cosim.errors import DiagramError
+
+    if block not in diagram.blocks:
+        raise DiagramError(f"{diagram.source}: tune --block {block}: no such block "
+                           f"(blocks: {', '.join(diagram.blocks)})")
+    values = diagram.blocks[block].values
+    missing = [n for n in names if n not in values]
+    if missing:
+        raise DiagramError(f"{diagram.source}: block '{block}' has no gain parameter '{missing[0]}' "
+                           f"(tune needs {', '.join(names)})")
+    return np.column_stack([np.broadcast_to(np.asarray(values[n], float), (3,)) for n in names])
+
+
+def diagram_evaluator(path, block, names=GAIN_NAMES, t_end=None):
+    """evaluate(gains): simulate the diagram file with the block's gains replaced; its step_rows."""
+    from cosim.loader import load
+
+    def evaluate(gains):
+        diagram = load(path, gain_overrides(block, gains, names))
+        return step_rows(diagram, diagram.simulate(t_end=t_end))
+
+    return evaluate
+
+
+def write_tuned(source, target, block, gains, names=GAIN_NAMES, note=""):
+    """Copy diagram file ``source`` to ``target`` with the block's gains replaced (TOML, comments become a header)."""
+    import os
+    import tomllib
+    import tomli_w
+
+    with open(source, "rb") as fh:
+        data = tomllib.load(fh)
+    for k, name in enumerate(names):
+        data["blocks"][block][name] = [float(f"{v:.6g}") for v in np.asarray(gains)[:, k]]
+    relative = os.path.relpath(os.path.abspath(source), os.path.dirname(os.path.abspath(target)))
+    header = f"# Tuned by `cosim tune` from {relative} (gains of block '{block}').\n"
+    header += "".join(f"# {line}\n" for line in note.splitlines())
+    with open(target, "w", encoding="utf-8") as fh:
+        fh.write(header + "\n" + tomli_w.dumps(data))

@@ -48,3 +48,17 @@ def test_search_keeps_fixed_gains():
     free = np.array([[True, False, True]] * 3)
     result = tune.search(evaluate, start, max_evaluations=30, free=free)
     assert np.all(result.gains[:, 1] == 0.0)
+
+
+def test_linear_evaluator_reports_the_torque_and_the_search_respects_its_limit():
+    plant = three_two_mass_joints()
+    evaluate = tune.linear_evaluator(plant, [1.0, 0.5, 0.8], duration=3.0, filter_time=2e-3)
+    start = np.array([[0.01, 0.0, 0.0005], [0.01, 0.0, 0.0005], [0.01, 0.0, 0.0]])
+    figures = evaluate(start)
+    # with a filtered derivative the first torque is (P + D/Tf) * step
+    assert figures[0]["torque_peak"] == pytest.approx((0.01 + 0.0005 / 2e-3) * 1.0, rel=1e-3)
+    free = tune.search(evaluate, start, max_evaluations=80)
+    limited = tune.search(evaluate, start, tune.Requirements(torque_limit=1.0), max_evaluations=80)
+    assert max(row["torque_peak"] for row in free.figures) > 3.0        # unlimited, the gains grow
+    assert all(row["torque_peak"] <= 1.05 for row in limited.figures), limited.figures
+    assert limited.meets
