@@ -54,6 +54,21 @@ def register(subparsers):
                            help="override a parameter before linearizing")
     linearize.set_defaults(handler=_linearize)
 
+    tune = subparsers.add_parser(
+        "tune", help="tune a JointController's PID gains to overshoot and stationary-error limits",
+        description="Search the P, I, D gains of the JointController BLOCK of DIAGRAM on the simulated "
+                    "nonlinear closed loop (started from a linearization of the robot) until the "
+                    "diagram's step metrics meet the limits; print the figures per joint and the "
+                    "stability margins, and write the tuned diagram.")
+    tune.add_argument("diagram")
+    tune.add_argument("--block", default="controller", help="the JointController block (default controller)")
+    tune.add_argument("--overshoot", type=float, default=10.0, help="overshoot limit, %% of the step (default 10)")
+    tune.add_argument("--stationary-error", type=float, default=10.0,
+                      help="stationary-error limit, %% of the step (default 10)")
+    tune.add_argument("--evaluations", type=int, default=150, help="simulations the search may run (default 150)")
+    tune.add_argument("--out", metavar="TUNED.toml", help="write the diagram with the tuned gains")
+    tune.set_defaults(handler=_tune)
+
 
 def _friction(args):
     from cosim.identify import friction
@@ -123,3 +138,27 @@ def _linearize(args):
                  inputs=sys.input_labels, outputs=sys.output_labels)
         print(f"matrices written to {args.out}")
     return 0
+
+
+def _tune(args):
+    import numpy as np
+    from cosim.identify import tune
+
+    requirements = tune.Requirements(overshoot=args.overshoot, stationary_error=args.stationary_error)
+    result, margins = tune.tune_diagram(args.diagram, args.block, requirements, max_evaluations=args.evaluations)
+    verdict = "meets" if result.meets else "does NOT meet"
+    print(f"tuned gains ({result.evaluations} simulations), {verdict} overshoot <= {args.overshoot:g} % "
+          f"and stationary error <= {args.stationary_error:g} %:")
+    for j, (P, I, D) in enumerate(result.gains):
+        print(f"  joint {j + 1}: P = {P:.6g} N.m/rad, I = {I:.6g} N.m/(rad.s), D = {D:.6g} N.m.s/rad")
+    print(tune.figures_text(result.figures))
+    for row in margins or ():
+        gm = "inf" if not np.isfinite(row["gain_margin"]) else f"{20 * np.log10(row['gain_margin']):.3g} dB"
+        print(f"  joint {row['joint']} loop (linearized): gain margin {gm}, phase margin "
+              f"{row['phase_margin']:.3g} deg at {row['gain_crossover']:.4g} rad/s"
+              + ("" if row["closed_loop_stable"] else " (linear closed loop UNSTABLE)"))
+    if args.out:
+        note = "\n".join(["figures of the simulated closed loop:"] + tune.figures_text(result.figures).splitlines())
+        tune.write_tuned(args.diagram, args.out, args.block, result.gains, note=note)
+        print(f"tuned diagram written to {args.out}")
+    return 0 if result.meets else 1

@@ -312,3 +312,11 @@ def _state_labels(plan):
         for i, name in zip(range(e.xs.start, e.xs.stop), names):
             labels[i] = (e.name, name)
     return labels
+
+
+def linearize_robot_block(block, analytic=True):
+    """linearize_robot for a FlexibleRobot block of a diagram: at its qa0, with its parameters, motor form, friction."""
+    from blocks.robot.plant import MOTOR_FORMS
+
+    return linearize_robot(block.qa0, block.p_robot, MOTOR_FORMS[block.motor_form], block.friction_model,
+                           analytic=analytic)

@@ -26,7 +26,7 @@ class Requirements:
     """Limits in percent of the step; ``aim`` is the fraction of each limit the search aims below."""
     overshoot: float = 10.0
     stationary_error: float = 10.0
-    aim: float = 0.6
+    aim: float = 0.5
     torque_limit: float | None = None      # N.m; figures with 'torque_peak' above it count as violations
 
 
@@ -224,3 +224,89 @@ def write_tuned(source, target, block, gains, names=GAIN_NAMES, note=""):
     header += "".join(f"# {line}\n" for line in note.splitlines())
     with open(target, "w", encoding="utf-8") as fh:
         fh.write(header + "\n" + tomli_w.dumps(data))
+
+
+def _robot_block(diagram):
+    """The diagram's FlexibleRobot block (top level), or None."""
+    try:
+        from blocks.robot.plant import FlexibleRobot
+    except ImportError:
+        return None
+    return next((b for b in diagram.blocks.values() if isinstance(b, FlexibleRobot)), None)
+
+
+def _rows_cost(rows, requirements, penalty=100.0):
+    return sum(row["iae"] for row in rows) + penalty * violation(rows, requirements)
+
+
+def tune_diagram(path, block, requirements=Requirements(), max_evaluations=150, linear_evaluations=100, log=print):
+    """Tune the P, I, D gains of JointController ``block`` in diagram file ``path`` on the nonlinear closed loop.
+
+    1. Linear start: when the diagram has a FlexibleRobot whose arm angles the
+       step metric measures, the plant is linearized at its qa0 (analytic
+       Jacobian) and the gains are searched on that linear closed loop for the
+       same motor-angle steps, with the controller's torque limit as a bound.
+    2. The better of the diagram's gains and the linear result starts the
+       search on the simulated diagram.
+    3. The margins of each joint loop with the tuned gains come from the
+       linearization. Returns (TuneResult, margins or None).
+    """
+    from cosim.loader import load
+    from cosim.identify.linearize import closed_loop_poles, joint_margins, linearize_robot_block
+
+    diagram = load(path)
+    start = diagram_gains(diagram, block)
+    controller = diagram.blocks[block]
+    filter_time = 1.0 / float(controller.values.get("N", 100.0))
+    evaluate = diagram_evaluator(path, block)
+    candidates = [start]
+    start_rows = evaluate(start)
+    log("start gains: " + _gains_text(start) + "\n" + figures_text(start_rows))
+    robot = _robot_block(diagram)
+    plant = None
+    specs = diagram.metrics if isinstance(diagram.metrics, list) else [diagram.metrics]
+    arm_metric = next((s for s in specs if s and s.get("kind") == "step" and robot is not None
+                       and s.get("signal") == f"{robot.name}.qa"), None)
+    if robot is not None:
+        plant = linearize_robot_block(robot)
+    if plant is not None and arm_metric is not None:
+        from blocks.robot.parameters import PARAM_INDEX
+        result = diagram.simulate()
+        reference = np.atleast_2d(result[arm_metric["reference"]].T).T
+        actual = np.atleast_2d(result[arm_metric["signal"]].T).T
+        ratios = robot.p_robot[[PARAM_INDEX[f"n{j}"] for j in (1, 2, 3)]]
+        motor_steps = (reference[-1] - actual[0]) / ratios
+        motor_steps = np.where(np.abs(motor_steps) > 1e-9, motor_steps, 1e-3)
+        limit = float(controller.values.get("torque_limit", np.inf))
+        linear = search(linear_evaluator(plant, motor_steps, diagram.settings.t_end, filter_time),
+                        start, Requirements(requirements.overshoot, requirements.stationary_error,
+                                            requirements.aim, limit if np.isfinite(limit) else None),
+                        max_evaluations=linear_evaluations)
+        log("linear start: " + _gains_text(linear.gains))
+        candidates.append(linear.gains)
+    scored = []
+    for gains in candidates:
+        try:
+            rows = start_rows if gains is start else evaluate(gains)
+        except (ArithmeticError, CosimError):
+            continue
+        scored.append((_rows_cost(rows, requirements), gains))
+    best_start = min(scored, key=lambda item: item[0])[1]
+    result = search(evaluate, best_start, requirements, max_evaluations=max_evaluations)
+    margins = None
+    if plant is not None:
+        margins = joint_margins(plant, result.gains, filter_time)
+        stable = bool(np.all(closed_loop_poles(plant, result.gains, filter_time).real < 0))
+        for row in margins:
+            row["closed_loop_stable"] = stable
+    return result, margins
+
+
+def _gains_text(gains):
+    return "; ".join(f"joint {j + 1}: P {g[0]:.4g}, I {g[1]:.4g}, D {g[2]:.4g}" for j, g in enumerate(gains))
+
+
+def figures_text(rows):
+    """One line per joint and metric: overshoot and stationary error in percent."""
+    return "\n".join(f"  {row['metric']} joint {row['joint']}: overshoot {row['overshoot']:.2f} %, "
+                     f"stationary error {row['stationary_error']:.2f} %" for row in rows)
