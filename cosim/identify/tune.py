@@ -41,14 +41,18 @@ def step_figures(t, y, y0, reference):
 
 
 def violation(figures, requirements):
-    """Sum over joints of how far each figure exceeds its aim, relative to the aim (0 when all are met)."""
+    """Sum over joints of how far each figure exceeds its aim, relative to the aim (0 when all are met).
+
+    A 'torque_peak' figure (N.m) counts against ``requirements.torque_limit`` itself.
+    """
     total = 0.0
     for row in figures:
         for key in ("overshoot", "stationary_error"):
             aim = requirements.aim * getattr(requirements, key)
             total += max(0.0, row[key] - aim) / aim
         if requirements.torque_limit is not None and "torque_peak" in row:
-            total += max(0.0, row["torque_peak"] - requirements.torque_limit) / requirements.torque_limit
+            # ten times the weight: beyond its limit the torque saturates and the linear model is void
+            total += 10.0 * max(0.0, row["torque_peak"] - requirements.torque_limit) / requirements.torque_limit
     return total
 
 
@@ -126,22 +130,34 @@ def linear_evaluator(plant, references, duration, filter_time=1e-3, samples=1000
     the largest |torque| (N.m) the controller asks for (no limit applied).
     """
     import control
+    import scipy.linalg
     from cosim.identify.linearize import pid_state_space
 
     t = np.linspace(0.0, duration, samples)
-    references = np.asarray(references, float)
-    steps = control.ss([], [], [], np.diag(references))
+    dt = t[1] - t[0]
+    r = np.asarray(references, float)
+    Ap, Bp, Cp = plant.A, plant.B, plant.C
+    n = Ap.shape[0]
 
     def evaluate(gains):
-        controller = control.append(*[pid_state_space(*g, filter_time) for g in gains])
-        closed = control.feedback(plant * controller, np.eye(3)) * steps
-        if np.max(closed.poles().real) >= 0:
+        c = control.append(*[pid_state_space(*g, filter_time) for g in gains])
+        Ac, Bc, Cc, Dc = c.A, c.B, c.C, c.D
+        # e = r - Cp xp, u = Cc xc + Dc e, xp' = Ap xp + Bp u, xc' = Ac xc + Bc e
+        A = np.block([[Ap - Bp @ Dc @ Cp, Bp @ Cc], [-Bc @ Cp, Ac]])
+        if np.max(np.linalg.eigvals(A).real) >= 0:
             raise ArithmeticError("unstable closed loop")
-        effort = control.feedback(controller, plant) * steps
-        ones = np.ones((3, t.size))
-        y = control.forced_response(closed, t, ones).outputs
-        u = control.forced_response(effort, t, ones).outputs
-        return [dict(step_figures(t, y[j], 0.0, references[j]), torque_peak=float(np.max(np.abs(u[j]))))
+        drive = np.concatenate([Bp @ Dc @ r, Bc @ r])
+        m = A.shape[0]
+        step = scipy.linalg.expm(np.block([[A, drive[:, None]], [np.zeros((1, m + 1))]]) * dt)
+        Phi, Gamma = step[:m, :m], step[:m, m]
+        X = np.empty((samples, m))
+        x = np.zeros(m)
+        for k in range(samples):
+            X[k] = x
+            x = Phi @ x + Gamma
+        y = X[:, :n] @ Cp.T
+        u = X[:, n:] @ Cc.T - X[:, :n] @ (Dc @ Cp).T + Dc @ r
+        return [dict(step_figures(t, y[:, j], 0.0, r[j]), torque_peak=float(np.max(np.abs(u[:, j]))))
                 for j in range(3)]
 
     return evaluate

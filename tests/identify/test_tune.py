@@ -52,13 +52,29 @@ def test_search_keeps_fixed_gains():
 
 def test_linear_evaluator_reports_the_torque_and_the_search_respects_its_limit():
     plant = three_two_mass_joints()
-    evaluate = tune.linear_evaluator(plant, [1.0, 0.5, 0.8], duration=3.0, filter_time=2e-3)
+    evaluate = tune.linear_evaluator(plant, [1.0, 0.5, 0.8], duration=3.0, filter_time=2e-3, samples=400)
     start = np.array([[0.01, 0.0, 0.0005], [0.01, 0.0, 0.0005], [0.01, 0.0, 0.0]])
     figures = evaluate(start)
     # with a filtered derivative the first torque is (P + D/Tf) * step
     assert figures[0]["torque_peak"] == pytest.approx((0.01 + 0.0005 / 2e-3) * 1.0, rel=1e-3)
     free = tune.search(evaluate, start, max_evaluations=80)
-    limited = tune.search(evaluate, start, tune.Requirements(torque_limit=1.0), max_evaluations=80)
+    limited = tune.search(evaluate, start, tune.Requirements(torque_limit=1.0), max_evaluations=150)
     assert max(row["torque_peak"] for row in free.figures) > 3.0        # unlimited, the gains grow
-    assert all(row["torque_peak"] <= 1.05 for row in limited.figures), limited.figures
+    assert all(row["torque_peak"] <= 1.0 for row in limited.figures), limited.figures
     assert limited.meets
+
+
+def test_linear_evaluator_agrees_with_controls_closed_loop_step_response():
+    from cosim.identify.linearize import pid_state_space
+    plant = three_two_mass_joints()
+    gains = np.array([[0.02, 0.01, 0.001], [0.03, 0.0, 0.002], [0.01, 0.02, 0.0005]])
+    references = np.array([1.0, 0.5, 0.8])
+    t = np.linspace(0.0, 2.0, 500)
+    figures = tune.linear_evaluator(plant, references, duration=2.0, filter_time=2e-3, samples=500)(gains)
+    controller = control.append(*[pid_state_space(*g, 2e-3) for g in gains])
+    closed = control.feedback(plant * controller, np.eye(3))
+    y = control.forced_response(closed, t, references[:, None] * np.ones((3, t.size))).outputs
+    for j in range(3):
+        expected = tune.step_figures(t, y[j], 0.0, references[j])
+        assert figures[j]["overshoot"] == pytest.approx(expected["overshoot"], rel=1e-6, abs=1e-9)
+        assert figures[j]["iae"] == pytest.approx(expected["iae"], rel=1e-6)
