@@ -154,7 +154,8 @@ C_PLANT_PROTOTYPES = """\
  *   integrated as the motor-side angle); 1: the consistent link-side form
  *   Imzz qmdd = tau - n (K e + D ed - F).
  * friction_model 0: viscous (6.2), 1: Coulomb + viscous (6.1), 2: Appendix C's Ffric.
- * stick_mode[j] = 1: motor j sticks (Coulomb model only), 0: it slips.
+ * stick_mode[j] = 1: motor j sticks (Coulomb model only), 0: it slips (at
+ *   exactly zero speed a slipping motor is held by up to a_j, Karnopp).
  * Same maths as blocks/robot/dynamics.py:plant_derivatives. */
 void robot_plant_derivatives(const double *x, const double *tau, const double *p,
                              int motor_form, int friction_model,
@@ -220,10 +221,18 @@ void robot_plant_derivatives(const double *x, const double *tau, const double *p
                             + p[ROBOT_P_D1 + j] * (x[3 + j] - n * x[9 + j]);
         rhs[j] = -C[j] - G[j] - spring;
         double qmdd;
+        const double v = n * x[9 + j];
         if (friction_model == 1 && stick_mode[j] != 0.0) {
             qmdd = 0.0;
         } else {
-            const double link = tau[j] / n + spring - friction(p, friction_model, j, n * x[9 + j]);
+            double link = tau[j] / n + spring;
+            if (friction_model == 1 && v == 0.0) {
+                /* at exactly zero speed Coulomb friction holds up to a (Karnopp) */
+                const double a = p[ROBOT_P_a1 + j];
+                link -= link > a ? a : (link < -a ? -a : link);
+            } else {
+                link -= friction(p, friction_model, j, v);
+            }
             const double imzz = p[ROBOT_P_Imzz1 + j];
             qmdd = motor_form == 0 ? link * n * n / imzz : link * n / imzz;
         }

@@ -22,7 +22,9 @@ and then
 friction_model: 0 viscous 6.2, f = c v; 1 Coulomb + viscous 6.1,
 f = a sign(v) + b v; 2 Appendix C's Ffric, f = Ffric v. With model 1,
 stick_mode[j] = 1 holds motor j still (qmdd_j = 0; the friction then takes
-whatever `stick_torque` says, as long as |stick_torque| <= a_j); 0 lets it slip.
+whatever `stick_torque` says, as long as |stick_torque| <= a_j); 0 lets it slip,
+and a slipping motor at exactly zero speed is held by up to a_j (Karnopp), so
+sign(0) never leaves the friction undefined.
 """
 import numpy as np
 from numba import njit
@@ -107,10 +109,16 @@ def plant_derivatives(x, tau, p, motor_form, friction_model, stick_mode, dx):
         n = p[_N + j]
         spring = p[_K + j] * (x[j] - n * x[6 + j]) + p[_D + j] * (x[3 + j] - n * x[9 + j])
         rhs[j] = -C[j] - G[j] - spring
+        v = n * x[9 + j]
         if friction_model == FRICTION_COULOMB and stick_mode[j] != 0.0:
             qmdd = 0.0
         else:
-            link = tau[j] / n + spring - friction_torque(p, friction_model, j, n * x[9 + j])
+            link = tau[j] / n + spring
+            if friction_model == FRICTION_COULOMB and v == 0.0:
+                # at exactly zero speed Coulomb friction holds up to a (Karnopp)
+                link -= min(max(link, -p[_A + j]), p[_A + j])
+            else:
+                link -= friction_torque(p, friction_model, j, v)
             qmdd = _motor_gain(p, motor_form, j) * link
         dx[j] = x[3 + j]
         dx[6 + j] = x[9 + j]

@@ -4,13 +4,15 @@
 `RobotParameters`. Its `vector` follows `PARAM_NAMES`, the fixed order that the
 generated numba and C code index by (`p[PARAM_INDEX["m2"]]`). Single values can
 be replaced (`overrides={"L2": 0.26}`) or multiplied (`scales={"m2": 1.25}`:
-mass of link 2 times 1.25); an unknown name is an error that names it.
+mass of link 2 times 1.25); an unknown name is a ParameterError that names it.
 """
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from cosim.errors import ParameterError
 
 DEFAULT_FILE = Path(__file__).with_name("parameters.toml")
 
@@ -36,7 +38,7 @@ NP = len(PARAM_NAMES)
 def _check_names(names, what):
     for name in names:
         if name not in PARAM_INDEX:
-            raise ValueError(
+            raise ParameterError(
                 f"robot parameters: unknown parameter '{name}' in {what}; "
                 f"known: {', '.join(PARAM_NAMES)}")
 
@@ -52,7 +54,7 @@ class RobotParameters:
         _check_names(self.values, "values")
         missing = [name for name in PARAM_NAMES if name not in self.values]
         if missing:
-            raise ValueError(f"robot parameters: missing {', '.join(missing)}")
+            raise ParameterError(f"robot parameters: missing {', '.join(missing)}")
 
     @property
     def vector(self):
@@ -81,7 +83,7 @@ def _as_float(value, name):
     try:
         return float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"robot parameters: '{name}' must be a number, got {value!r}") from None
+        raise ParameterError(f"robot parameters: '{name}' must be a number, got {value!r}") from None
 
 
 def load_parameters(path=DEFAULT_FILE, overrides=None, scales=None):
@@ -93,10 +95,10 @@ def load_parameters(path=DEFAULT_FILE, overrides=None, scales=None):
     for group, table in data.items():
         for name, entry in table.items():
             if not isinstance(entry, dict) or "value" not in entry or "unit" not in entry:
-                raise ValueError(f"{path}: [{group}] {name} must be {{value = ..., unit = \"...\"}}")
+                raise ParameterError(f"{path}: [{group}] {name} must be {{value = ..., unit = \"...\"}}")
             _check_names([name], f"{path} [{group}]")
             if name in values:
-                raise ValueError(f"{path}: parameter '{name}' given twice")
+                raise ParameterError(f"{path}: parameter '{name}' given twice")
             values[name] = _as_float(entry["value"], name)
             units[name] = entry["unit"]
     return RobotParameters(values, units).with_changes(overrides, scales)

@@ -652,10 +652,18 @@ void robot_plant_derivatives(const double *x, const double *tau, const double *p
                             + p[ROBOT_P_D1 + j] * (x[3 + j] - n * x[9 + j]);
         rhs[j] = -C[j] - G[j] - spring;
         double qmdd;
+        const double v = n * x[9 + j];
         if (friction_model == 1 && stick_mode[j] != 0.0) {
             qmdd = 0.0;
         } else {
-            const double link = tau[j] / n + spring - friction(p, friction_model, j, n * x[9 + j]);
+            double link = tau[j] / n + spring;
+            if (friction_model == 1 && v == 0.0) {
+                /* at exactly zero speed Coulomb friction holds up to a (Karnopp) */
+                const double a = p[ROBOT_P_a1 + j];
+                link -= link > a ? a : (link < -a ? -a : link);
+            } else {
+                link -= friction(p, friction_model, j, v);
+            }
             const double imzz = p[ROBOT_P_Imzz1 + j];
             qmdd = motor_form == 0 ? link * n * n / imzz : link * n / imzz;
         }

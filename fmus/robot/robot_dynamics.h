@@ -87,7 +87,8 @@ void robot_rigid_partials(const double *qa, const double *qad, const double *p, 
  *   integrated as the motor-side angle); 1: the consistent link-side form
  *   Imzz qmdd = tau - n (K e + D ed - F).
  * friction_model 0: viscous (6.2), 1: Coulomb + viscous (6.1), 2: Appendix C's Ffric.
- * stick_mode[j] = 1: motor j sticks (Coulomb model only), 0: it slips.
+ * stick_mode[j] = 1: motor j sticks (Coulomb model only), 0: it slips (at
+ *   exactly zero speed a slipping motor is held by up to a_j, Karnopp).
  * Same maths as blocks/robot/dynamics.py:plant_derivatives. */
 void robot_plant_derivatives(const double *x, const double *tau, const double *p,
                              int motor_form, int friction_model,

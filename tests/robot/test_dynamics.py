@@ -112,10 +112,14 @@ def test_coulomb_friction_and_stick_mode():
     stuck = derivatives(x, tau, friction=dy.FRICTION_COULOMB, stick=np.array([0.0, 1.0, 0.0]))
     assert stuck[10] == 0.0
     slipping = derivatives(x, tau, friction=dy.FRICTION_COULOMB)
-    # at zero speed sign(0) = 0: slipping acceleration is gain * the torque stiction would hold
-    assert slipping[10] == pytest.approx(N[1] ** 2 / P[PARAM_INDEX["Imzz2"]] * held[1], rel=1e-12)
+    # at exactly zero speed a slipping motor is held by up to a (Karnopp)
+    a2 = P[PARAM_INDEX["a2"]]
+    excess = held[1] - np.clip(held[1], -a2, a2)
+    assert slipping[10] == pytest.approx(N[1] ** 2 / P[PARAM_INDEX["Imzz2"]] * excess, rel=1e-12, abs=1e-12)
+    strong = derivatives(x, tau + [0, 5.0, 0], friction=dy.FRICTION_COULOMB)
+    assert strong[10] == pytest.approx(N[1] ** 2 / P[PARAM_INDEX["Imzz2"]] * (held[1] + 10.0 - a2), rel=1e-12)
     x[10] = 1e-3
-    a2, b2 = P[PARAM_INDEX["a2"]], P[PARAM_INDEX["b2"]]
+    b2 = P[PARAM_INDEX["b2"]]
     dy.stick_torque(x, tau, P, dy.FRICTION_COULOMB, held)
     moving = derivatives(x, tau, friction=dy.FRICTION_COULOMB)
     assert moving[10] == pytest.approx(N[1] ** 2 / P[PARAM_INDEX["Imzz2"]] * (held[1] - a2), rel=1e-12)

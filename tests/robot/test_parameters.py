@@ -2,6 +2,8 @@
 import numpy as np
 import pytest
 
+from cosim.errors import ParameterError
+
 from blocks.robot.parameters import (NP, PARAM_INDEX, PARAM_NAMES, RobotParameters,
                                      default_vector, load_parameters)
 
@@ -54,22 +56,22 @@ def test_override_and_scale():
 @pytest.mark.parametrize("kwargs", [{"overrides": {"mass2": 1.0}}, {"scales": {"m4": 2.0}}])
 def test_unknown_name_is_an_error_naming_it(kwargs):
     name = next(iter(next(iter(kwargs.values()))))
-    with pytest.raises(ValueError, match=f"unknown parameter '{name}'"):
+    with pytest.raises(ParameterError, match=f"unknown parameter '{name}'"):
         load_parameters(**kwargs)
 
 
 def test_non_number_is_an_error_naming_it():
-    with pytest.raises(ValueError, match="'m2' must be a number"):
+    with pytest.raises(ParameterError, match="'m2' must be a number"):
         load_parameters(overrides={"m2": "heavy"})
 
 
 def test_bad_file_entries(tmp_path):
     bad = tmp_path / "p.toml"
     bad.write_text('[mass]\nm1 = 0.79\n')
-    with pytest.raises(ValueError, match=r"\[mass\] m1 must be"):
+    with pytest.raises(ParameterError, match=r"\[mass\] m1 must be"):
         load_parameters(bad)
     bad.write_text('[mass]\nm1 = {value = 0.79, unit = "kg"}\n')
-    with pytest.raises(ValueError, match="missing m2"):
+    with pytest.raises(ParameterError, match="missing m2"):
         load_parameters(bad)
-    with pytest.raises(ValueError, match="unknown parameter 'x'"):
+    with pytest.raises(ParameterError, match="unknown parameter 'x'"):
         RobotParameters({**load_parameters().values, "x": 1.0})

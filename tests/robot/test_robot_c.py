@@ -72,7 +72,9 @@ def test_generated_functions_agree(lib):
 def test_plant_derivatives_agree(lib, motor_form, friction):
     rng = np.random.default_rng(5 + 3 * motor_form + friction)
     for stick in (np.zeros(3), np.array([1.0, 0.0, 1.0])):
-        for x, tau in _states(rng):
+        for k, (x, tau) in enumerate(_states(rng)):
+            if k % 2:
+                x[9:12] = 0.0   # motors at rest: the Karnopp branch of Coulomb friction
             ours, theirs = np.empty(12), np.empty(12)
             dy.plant_derivatives(x, tau, P, motor_form, friction, stick, ours)
             lib.robot_plant_derivatives(_ptr(x), _ptr(tau), _ptr(P), motor_form, friction,
