@@ -17,6 +17,7 @@ dM[9 k + 3 i + j] = dM_ij/dq_(k+1); d*_d*[3 i + k] = d(row i)/d(var k)):
   rigid_partials(qa, qad, p, dM, dC_dqa, dC_dqad, dG_dqa)
 In C they are prefixed `robot_`.
 """
+from functools import lru_cache
 from pathlib import Path
 
 import sympy as sp
@@ -56,6 +57,13 @@ def function_specs():
           ("dC_dqad", _flat(d.dC_dqad)), ("dG_dqa", _flat(d.dG_dqa))],
          "Partials: dM[9k+3i+j] = dM_ij/dq_k, dC_dqa[3i+k], dC_dqad[3i+k], dG_dqa[3i+k]."),
     ]
+
+
+@lru_cache(maxsize=1)
+def prepared_functions():
+    """[(name, args, output names, doc, inputs, cse replacements, assignments)], computed once."""
+    return [(name, args, [o for o, _ in outputs], doc, *_prepare(outputs))
+            for name, args, outputs, doc in function_specs()]
 
 
 def _prepare(outputs):
@@ -100,9 +108,7 @@ def python_source():
     printer = _NumbaPrinter({"fully_qualified_modules": True, "standard": "python3"})
     lines = [f'"""Robot rigid dynamics. {HEADER_NOTE}"""', "import math", "",
              "from numba import njit", ""]
-    for name, args, outputs, doc in function_specs():
-        out_names = [o for o, _ in outputs]
-        inputs, replacements, assignments = _prepare(outputs)
+    for name, args, out_names, doc, inputs, replacements, assignments in prepared_functions():
         lines += ["", "@njit(cache=True)", f"def {name}({', '.join(args + tuple(out_names))}):",
                   f'    """{doc}"""']
         lines += [f"    {var} = {arr}[{k}]" for var, (arr, k) in inputs]
@@ -111,8 +117,8 @@ def python_source():
     return "\n".join(lines) + "\n"
 
 
-def _c_prototype(name, args, outputs):
-    params = [f"const double *{a}" for a in args] + [f"double *{o}" for o, _ in outputs]
+def _c_prototype(name, args, out_names):
+    params = [f"const double *{a}" for a in args] + [f"double *{o}" for o in out_names]
     return f"void robot_{name}({', '.join(params)})"
 
 
@@ -124,8 +130,8 @@ def c_header():
              "enum robot_param_index {"]
     lines += [f"    ROBOT_P_{name} = {i}," for i, name in enumerate(PARAM_NAMES)]
     lines += ["};", "", "extern const char *ROBOT_PARAM_NAMES[];", ""]
-    for name, args, outputs, doc in function_specs():
-        lines += [f"/* {doc} */", _c_prototype(name, args, outputs) + ";"]
+    for name, args, out_names, doc, *_ in prepared_functions():
+        lines += [f"/* {doc} */", _c_prototype(name, args, out_names) + ";"]
     lines += ["", C_PLANT_PROTOTYPES, "#endif", ""]
     return "\n".join(lines)
 
@@ -137,9 +143,8 @@ def c_source():
              "const char *ROBOT_PARAM_NAMES[] = {"]
     lines += [f'    "{name}",' for name in PARAM_NAMES]
     lines += ["};"]
-    for name, args, outputs, doc in function_specs():
-        inputs, replacements, assignments = _prepare(outputs)
-        lines += ["", f"/* {doc} */", _c_prototype(name, args, outputs), "{"]
+    for name, args, out_names, doc, inputs, replacements, assignments in prepared_functions():
+        lines += ["", f"/* {doc} */", _c_prototype(name, args, out_names), "{"]
         lines += [f"    const double {var} = {arr}[{k}];" for var, (arr, k) in inputs]
         lines += [f"    const double {sym} = {printer.doprint(expr)};" for sym, expr in replacements]
         lines += [f"    {out}[{k}] = {printer.doprint(expr)};" for out, k, expr in assignments]
