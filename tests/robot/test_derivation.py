@@ -1,5 +1,6 @@
 """The derived M, C, G against the seed's closed forms and the textbook identities."""
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -7,7 +8,7 @@ from blocks.robot import codegen
 from blocks.robot import dynamics_generated as gen
 from blocks.robot.parameters import NP, default_vector
 
-from .seed_closed_forms import seed_G, seed_M
+from .seed_closed_forms import seed_C, seed_G, seed_M
 
 angle = st.floats(-np.pi, np.pi)
 speed = st.floats(-5.0, 5.0)
@@ -123,3 +124,38 @@ def test_generated_files_are_up_to_date():
     assert codegen.PY_FILE.read_text() == codegen.python_source()
     assert codegen.C_FILE.read_text() == codegen.c_source()
     assert codegen.H_FILE.read_text() == codegen.c_header()
+
+
+def _C(qa, qad, p):
+    M, C, G = np.empty(9), np.empty(3), np.empty(3)
+    gen.rigid_terms(qa, qad, p, M, C, G)
+    return C
+
+
+@SETTINGS
+@given(angles, angle, scale_vectors)
+def test_centrifugal_terms_equal_the_seed_CSim(qa, speed_value, scales):
+    p = _params(scales)
+    for j in range(3):
+        qad = np.zeros(3)
+        qad[j] = speed_value
+        np.testing.assert_allclose(_C(qa, qad, p), seed_C(qa, qad, p), rtol=1e-10, atol=1e-14)
+
+
+def test_seed_CSim_cross_terms_break_the_energy_identity_the_derivation_keeps():
+    """qd^T C = qd^T Mdot qd / 2 (no power from Coriolis forces) holds for the derived C but not
+    for Appendix C's CSim: e.g. its q1d q2d term in row 1 is about half of dM11/dq2, the
+    value the Christoffel symbols c_121 + c_211 give."""
+    p = default_vector()
+    qa, qad = np.array([0.3, 0.7, -0.4]), np.array([1.0, -0.8, 0.6])
+    dM, dC_dqa, dC_dqad, dG = np.empty(27), np.empty(9), np.empty(9), np.empty(9)
+    gen.rigid_partials(qa, qad, p, dM, dC_dqa, dC_dqad, dG)
+    half_power = 0.5 * qad @ np.tensordot(qad, dM.reshape(3, 3, 3), axes=1) @ qad
+    assert qad @ _C(qa, qad, p) == pytest.approx(half_power, rel=1e-12)
+    assert abs(qad @ seed_C(qa, qad, p) - half_power) > 0.1 * abs(half_power)
+    e1, e2 = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+    dM11_dq2 = dM[9 * 1 + 0]
+    ours = _C(qa, e1 + e2, p) - _C(qa, e1, p) - _C(qa, e2, p)
+    seeds = seed_C(qa, e1 + e2, p) - seed_C(qa, e1, p) - seed_C(qa, e2, p)
+    assert ours[0] == pytest.approx(dM11_dq2, rel=1e-10)
+    assert 0.4 < seeds[0] / dM11_dq2 < 0.6
