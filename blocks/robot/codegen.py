@@ -157,7 +157,7 @@ C_PLANT_PROTOTYPES = """\
  * (rad, rad/s; qm on the motor side), tau motor torques (N.m).
  * motor_form 0: Appendix C's literal motor equation (B = Imzz/n^2, tau/n,
  *   integrated as the motor-side angle); 1: the consistent link-side form
- *   Imzz qmdd = tau - n (K e + D ed - F).
+ *   Imzz qmdd = tau + n (K e + D ed - F), e = qa - n qm, F = friction(n qmd).
  * friction_model 0: viscous (6.2), 1: Coulomb + viscous (6.1), 2: Appendix C's Ffric.
  * stick_mode[j] = 1: motor j sticks (Coulomb model only), 0: it slips (at
  *   exactly zero speed a slipping motor is held by up to a_j, Karnopp).

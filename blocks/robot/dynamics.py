@@ -16,7 +16,7 @@ and then
     but integrates the result as the motor-side angle qm. So its qmdd is n
     times too large: the model behaves like a motor of inertia Imzz/n.
   motor_form 1 (MOTOR_CONSISTENT), derived from the link-side equation
-    (Imzz/n^2) (n qmdd) = T, i.e. Imzz qmdd = tau - n (-K e - D ed + F):
+    (Imzz/n^2) (n qmdd) = T, i.e. Imzz qmdd = tau + n (K e + D ed - F):
     qmdd = n T / Imzz. This is the Lagrangian model with the motor's kinetic
     energy Imzz qmd^2 / 2 and conserves the physical energy.
 friction_model: 0 viscous 6.2, f = c v; 1 Coulomb + viscous 6.1,

@@ -8,7 +8,7 @@ held by tau = n G(qa0)).
 motor_form "seed" is Appendix C's literal motor equation (B = Imzz/n^2 with
 torque tau/n, integrated as the motor-side angle: n times the acceleration of
 a consistent model, i.e. a motor of inertia Imzz/n); "consistent" is the
-link-side model Imzz qmdd = tau - n (friction and gear torques). The seed's
+link-side model Imzz qmdd = tau + n (K e + D ed - F), e = qa - n qm. The seed's
 figures are made with the literal form. See blocks/robot/dynamics.py.
 
 friction: "seed" Appendix C's viscous Ffric, "viscous" (6.2), "coulomb" (6.1,
