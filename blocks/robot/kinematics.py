@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from cosim.block import Block, Kernel, Param
 from cosim.errors import CosimError
 
 LINK_LENGTHS = np.array([0.17, 0.255, 0.15])  # L1, L2, L3 (m), Appendix C
@@ -192,3 +193,26 @@ def nearest_branch(p, q_prev, lengths=LINK_LENGTHS) -> np.ndarray:
         raise UnreachableError(f"the point {describe_point(p)} cannot be reached, {ik.reason}")
     candidates = ik.branches[ik.valid]
     return candidates[np.argmin(np.sum((candidates - q_prev) ** 2, axis=1))].copy()
+
+
+# ----------------------------------------------------------------------------- block
+
+
+@njit(cache=True)
+def _forward_kinematics_out(t, x, d, u, p, y):
+    forward_kinematics_into(u, p, y)
+
+
+class ForwardKinematics(Block):
+    """Tool position p (m) in room coordinates from the joint angles q (rad), (4.13)."""
+
+    params = {
+        "lengths": Param(LINK_LENGTHS.tolist(), "m", "link lengths L1, L2, L3 (Appendix C)", size=3, min=0.0),
+    }
+
+    def setup(self):
+        self.add_input("q", 3, "rad", doc="joint angles")
+        self.add_output("p", 3, "m", feedthrough=True, doc="tool position in room coordinates")
+
+    def kernel(self):
+        return Kernel(output=_forward_kinematics_out, params=np.asarray(self.lengths, dtype=float))
