@@ -115,7 +115,8 @@ def limit_violations(q) -> list[str]:
     out = []
     for j, (lo, hi) in enumerate(JOINT_LIMITS):
         if not lo - LIMIT_TOL <= q[j] <= hi + LIMIT_TOL:
-            out.append(f"q{j + 1} = {np.rad2deg(q[j]):.4g} deg outside [{np.rad2deg(lo):.4g}, {np.rad2deg(hi):.4g}] deg")
+            bounds = f"[{np.rad2deg(lo):.4g}, {np.rad2deg(hi):.4g}] deg"
+            out.append(f"q{j + 1} = {np.rad2deg(q[j]):.4g} deg outside {bounds}")
     return out
 
 
@@ -182,7 +183,7 @@ def inverse_kinematics(p, lengths=LINK_LENGTHS, theta1: float = 0.0) -> InverseK
 
 
 def nearest_branch(p, q_prev, lengths=LINK_LENGTHS) -> np.ndarray:
-    """The valid inverse-kinematics branch for p (m) nearest to q_prev (3, rad) in joint space.
+    """The valid inverse-kinematics branch for p (m) nearest to q_prev (3, rad): least sum of squares.
 
     Raises UnreachableError naming the point and why when it is out of reach or no branch
     is within the joint limits.

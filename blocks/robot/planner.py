@@ -52,7 +52,9 @@ class TrajectoryPlanner(Block):
         "speed": Param(0.10, "m/s", "line move: speed, t_f = |AB| / speed", min=0.0),
         "q_target": Param([0.0, 0.0, 0.0], "rad", "joint move: target joint angles", size=3),
         "joint_speed": Param(float(NI_JOINT_SPEED), "rad/s", "joint move: speed limit, one or per joint", min=0.0),
-        "joint_accel": Param(float(DEFAULT_JOINT_ACCEL), "rad/s2", "joint move: acceleration limit, one or per joint", min=0.0),
+        "joint_accel": Param(
+            float(DEFAULT_JOINT_ACCEL), "rad/s2", "joint move: acceleration limit, one or per joint", min=0.0
+        ),
         "profile": Param("quintic", kind="choice", choices=("quintic", "trapezoid"), doc="joint move: profile"),
         "t_start": Param(0.0, "s", "the move starts here; q0 is held before"),
         "N": Param(500, kind="int", min=1, doc="number of sample intervals of the plan"),
@@ -66,9 +68,8 @@ class TrajectoryPlanner(Block):
             if self.mode == "line":
                 plan = line_move(self.q0, self.B, self.speed, n=self.N, lengths=self.lengths)
             else:
-                plan = joint_move(
-                    self.q0, self.q_target, self.joint_speed, self.joint_accel, self.profile, n=self.N, lengths=self.lengths
-                )
+                plan = joint_move(self.q0, self.q_target, self.joint_speed, self.joint_accel,
+                                  self.profile, n=self.N, lengths=self.lengths)
         except CosimError as err:
             raise ParameterError(f"block '{self.name}' ({self.type_name()}): {err}") from None
         self.time = plan.time + self.t_start

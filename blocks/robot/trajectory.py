@@ -83,7 +83,8 @@ def _check_within_limits(what: str, q) -> np.ndarray:
     q = np.asarray(q, dtype=float).reshape(3)
     violations = limit_violations(q)
     if violations:
-        raise ParameterError(f"{what} {np.rad2deg(q).round(4).tolist()} deg are outside the joint limits (4.25): {', '.join(violations)}")
+        degrees = np.rad2deg(q).round(4).tolist()
+        raise ParameterError(f"{what} {degrees} deg are outside the joint limits (4.25): {', '.join(violations)}")
     return q
 
 
@@ -101,13 +102,15 @@ def _joint_path(q_prev, points, time, max_joint_step, lengths, elbow=0.0) -> np.
         try:
             q[k] = nearest_branch(point, reference, lengths)
         except UnreachableError as err:
-            raise UnreachableError(f"line move stopped at t = {t:.6g} s: {err}") from None
+            raise UnreachableError(f"line move stopped at t = {t:.6g} s (from its start): {err}") from None
         step = np.abs(q[k] - q_prev)
         if k > 0 and step.max() > max_joint_step:
             j = int(np.argmax(step))
             raise UnreachableError(
-                f"line move stopped at t = {t:.6g} s, point {describe_point(point)}: joint {j + 1} would jump by "
-                f"{np.rad2deg(step[j]):.4g} deg from the previous sample (max_joint_step {np.rad2deg(max_joint_step):.4g} deg): "
+                f"line move stopped at t = {t:.6g} s (from its start), point {describe_point(point)}: "
+                f"joint {j + 1} would jump by "
+                f"{np.rad2deg(step[j]):.4g} deg from the previous sample "
+                f"(max_joint_step {np.rad2deg(max_joint_step):.4g} deg): "
                 "the line passes where no branch continues (the z axis or a joint limit)"
             )
         q_prev = q[k]
@@ -160,7 +163,8 @@ def _trapezoid(time, t_f, t_blend):
 
 
 def joint_move(
-    q0, q_target, max_speed=NI_JOINT_SPEED, max_accel=DEFAULT_JOINT_ACCEL, profile="quintic", n=100, lengths=LINK_LENGTHS
+    q0, q_target, max_speed=NI_JOINT_SPEED, max_accel=DEFAULT_JOINT_ACCEL, profile="quintic", n=100,
+    lengths=LINK_LENGTHS,
 ) -> Trajectory:
     """Joint-space move from q0 to q_target (rad), all joints synchronised to the slowest.
 

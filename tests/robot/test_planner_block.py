@@ -121,7 +121,7 @@ def test_planner_joint_move_respects_the_joint_speed():
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        (dict(B=[0.40, 0.0, 0.30]), r"line move stopped at t = .* s: the point .* cm = .* m cannot be reached"),
+        (dict(B=[0.40, 0.0, 0.30]), r"line move stopped at t = .* s \(from its start\): the point .* cm = .* m cannot be reached"),
         (dict(q0=[0.0, -0.7, 0.5]), r"start angles .* q2 = -40.11 deg outside \[-30, 210\] deg"),
         (dict(speed=0.0), r"speed = 0.0 m/s must be positive"),
         (dict(mode="joint", q_target=[0.0, 0.0, 2.5]), r"target angles .* q3 = 143.2 deg outside"),

@@ -136,7 +136,8 @@ def test_a_stretched_start_tries_the_other_elbow_when_the_first_fails():
 
 
 @settings(max_examples=100, deadline=None)
-@given(joint_angles, joint_angles, st.sampled_from(["quintic", "trapezoid"]), st.floats(0.2, 3.0), st.floats(0.5, 20.0))
+@given(joint_angles, joint_angles, st.sampled_from(["quintic", "trapezoid"]), st.floats(0.2, 3.0),
+       st.floats(0.5, 20.0))
 def test_joint_moves_respect_the_speed_limit_and_are_synchronised(q0, q_target, profile, max_speed, max_accel):
     plan = joint_move(q0, q_target, max_speed, max_accel, profile=profile, n=400)
     delta = q_target - q0
