@@ -47,8 +47,10 @@ def test_equilibrium_is_an_equilibrium(qa0):
     for motor_form, friction in FORMS:
         dx = derivatives(x0, tau, motor_form=motor_form, friction=friction)
         np.testing.assert_allclose(dx, 0.0, atol=1e-8)
-    # and it is not one without the holding torque (joints 2, 3 carry gravity)
-    assert np.abs(derivatives(x0, np.zeros(3))[10:12]).min() > 1.0
+    # and it is not one without the holding torque where a joint carries gravity
+    loaded = np.abs(tau) > 1e-3
+    if loaded.any():
+        assert np.all(np.abs(derivatives(x0, np.zeros(3))[9:12][loaded]) > 1.0)
 
 
 def test_gravity_feedforward_is_appendix_e():
