@@ -32,6 +32,7 @@ class Fused:
     def __init__(self, module, params, work):
         self._outputs = module.outputs
         self._rhs = module.rhs
+        self._jac = module.jacobian
         self.P = params
         self.W = work
 
@@ -40,6 +41,9 @@ class Fused:
 
     def rhs(self, t, x, d, S):
         return self._rhs(t, x, d, S, self.P, self.W)
+
+    def jacobian(self, t, x, d, S):
+        return self._jac(t, x, d, S, self.P, self.W)
 
 
 def build_fused(plan):
@@ -137,4 +141,25 @@ def _module_text(imports, out_lines, der_lines, n_states):
              f"    dx = np.empty({n_states})"]
     body += ["    " + line for line in der_lines]
     body += ["    return dx", ""]
+    body += JACOBIAN.splitlines()
     return "\n".join(head + body)
+
+
+JACOBIAN = """
+@njit(cache=True)
+def jacobian(t, x, d, S, P, W):
+    # forward differences of rhs, column by column (step sqrt(eps) scaled by |x|)
+    n = x.size
+    f0 = rhs(t, x, d, S, P, W)
+    J = np.empty((n, n))
+    xp = x.copy()
+    for j in range(n):
+        h = 1.49e-8 * max(1.0, abs(x[j]))
+        xp[j] = x[j] + h
+        fj = rhs(t, xp, d, S, P, W)
+        for i in range(n):
+            J[i, j] = (fj[i] - f0[i]) / h
+        xp[j] = x[j]
+    rhs(t, x, d, S, P, W)
+    return J
+"""

@@ -111,6 +111,10 @@ class Plan:
             dx[e.xs] = e.block.derivative(t, x[e.xs], d[e.ds], e.inputs(S))
         return dx
 
+    def jacobian(self, t, x):
+        """d(rhs)/dx by forward differences inside the fused plan (None on the generic path)."""
+        return self.fused.jacobian(t, x, self.d, self.S)
+
     def zero_crossings(self, t, x):
         """All zero-crossing values at (t, x)."""
         self.continuous_outputs(t, x)

@@ -19,6 +19,7 @@ log = logging.getLogger("cosim")
 
 _CLASSES = {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.DOP853,
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
+IMPLICIT = ("Radau", "BDF", "LSODA")
 STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff
 
 
@@ -174,6 +175,8 @@ class Run:
         kwargs = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
         if h_last:
             kwargs["first_step"] = min(h_last, t_stop - t0)
+        if method in IMPLICIT and plan.fused is not None:
+            kwargs["jac"] = plan.jacobian
         solver = _CLASSES[method](plan.rhs, t0, x0, t_stop, **kwargs)
         while True:
             t_old = solver.t
