@@ -11,6 +11,7 @@ import sys
 import numpy as np
 from scipy import integrate, optimize
 
+from .block import Block
 from .diagram import SOLVERS
 from .errors import CosimError, SimulationError
 from .result import Result
@@ -60,6 +61,10 @@ class Run:
         self.columns, self.log_index, self.units = _log_layout(plan)
         self.times, self.rows = [], []
         self.info = {}
+        self.step_hooks = [e for e in plan.entries
+                           if type(e.block).step_completed is not Block.step_completed]
+        self.time_events = [e for e in plan.entries
+                            if type(e.block).next_time_event is not Block.next_time_event]
 
     # -- recording ----------------------------------------------------------------------
     def record(self, t):
@@ -150,7 +155,7 @@ class Run:
             t_stop = t_end
             for e in plan.discrete:
                 t_stop = min(t_stop, next_hit(e))
-            for e in plan.entries:
+            for e in self.time_events:
                 t_stop = min(t_stop, e.block.next_time_event(t))
             if plan.n_states == 0:
                 t, event = t_stop, False
@@ -212,8 +217,9 @@ class Run:
             elif solver.status != "finished":
                 plan.continuous_outputs(t_new, x_new)
                 self.record(t_new)
-            if any(e.block.step_completed(t_new, x_new[e.xs], plan.d[e.ds], e.inputs(plan.S))
-                   for e in plan.entries):
+            if self.step_hooks and any(
+                    e.block.step_completed(t_new, x_new[e.xs], plan.d[e.ds], e.inputs(plan.S))
+                    for e in self.step_hooks):
                 x_ev = plan.events(t_new, x_new.copy(), np.ones(plan.n_zero_crossings, bool))
                 plan.major_step(t_new, x_ev, [])
                 self.record_point(t_new)
