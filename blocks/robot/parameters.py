@@ -23,6 +23,12 @@ def _per_joint(*stems):
 
 # Appendix C's `parameters` order (1..46, with Kplastic/Kmetal and
 # Dplastic/Dmetal written out per joint), then friction 6.1 and 6.2, then g.
+# 0-based indices (as in p[i] of the numba and C code):
+#   0-2 m1..m3 (kg)            3-5 n1..n3 (1)           6-14 Gx1 Gy1 Gz1 .. Gx3 Gy3 Gz3 (m)
+#   15-17 Ixx1..3  18-20 Iyy1..3  21-23 Izz1..3  24-26 Ixy1..3  27-29 Ixz1..3  30-32 Iyz1..3 (kg.m2)
+#   33-35 L1..L3 (m)           36-38 Imzz1..3 (kg.m2)   39-41 K1..K3 (N.m/rad)
+#   42-44 D1..D3 (N.m.s/rad)   45-47 Ffric1..3 (N.m.s/rad)
+#   48-50 a1..a3 (N.m)         51-53 b1..b3, 54-56 c1..c3 (N.m.s/rad)       57 g (m/s2)
 PARAM_NAMES = (
     _per_joint("m", "n")
     + tuple(f"G{axis}{j}" for j in (1, 2, 3) for axis in "xyz")

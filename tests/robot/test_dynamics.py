@@ -46,7 +46,7 @@ def test_equilibrium_is_an_equilibrium(qa0):
     np.testing.assert_array_equal(x0[[3, 4, 5, 9, 10, 11]], 0.0)
     for motor_form, friction in FORMS:
         dx = derivatives(x0, tau, motor_form=motor_form, friction=friction)
-        np.testing.assert_allclose(dx, 0.0, atol=1e-8)
+        np.testing.assert_allclose(dx, 0.0, atol=1e-7)   # rounding of K (qa - n qm) times n^2/Imzz
     # and it is not one without the holding torque where a joint carries gravity
     loaded = np.abs(tau) > 1e-3
     if loaded.any():

@@ -75,3 +75,11 @@ def test_bad_file_entries(tmp_path):
         load_parameters(bad)
     with pytest.raises(ParameterError, match="unknown parameter 'x'"):
         RobotParameters({**load_parameters().values, "x": 1.0})
+
+
+def test_documented_indices():
+    assert NP == 58
+    expected = {"m1": 0, "n1": 3, "Gx1": 6, "Gz3": 14, "Ixx1": 15, "Izz1": 21, "Ixy1": 24, "Ixz1": 27,
+                "Iyz3": 32, "L1": 33, "Imzz1": 36, "K1": 39, "D1": 42, "Ffric1": 45, "a1": 48,
+                "b1": 51, "c1": 54, "g": 57}
+    assert {name: PARAM_INDEX[name] for name in expected} == expected
