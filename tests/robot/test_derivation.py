@@ -1,12 +1,16 @@
 """The derived M, C, G against the seed's closed forms and the textbook identities."""
+import re
+
 import numpy as np
 import pytest
+import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from blocks.robot import codegen
 from blocks.robot import dynamics_generated as gen
-from blocks.robot.parameters import NP, default_vector
+from blocks.robot.derivation import QD, Q, derive
+from blocks.robot.parameters import NP, PARAM_NAMES, default_vector
 
 from .seed_closed_forms import seed_C, seed_G, seed_M
 
@@ -119,8 +123,35 @@ def test_G_is_gradient_of_potential_and_partials_match_differences(qa, qad):
     np.testing.assert_allclose(dC_dqad.reshape(3, 3), _central(lambda qd: C_of(qa, qd), qad), atol=1e-7)
 
 
+def test_generated_code_evaluates_the_fresh_derivation():
+    """The committed numba code computes what a fresh derivation says (any sympy version)."""
+    fresh = derive()
+    args = (*Q, *QD, *(sp.Symbol(n, real=True) for n in PARAM_NAMES))
+    exprs = [*fresh.M, *fresh.C, *fresh.G, *fresh.coriolis_matrix, *fresh.dG_dqa,
+             *fresh.dC_dqa, *fresh.dC_dqad, *(e for m in fresh.dM_dqa for e in m)]
+    evaluate = sp.lambdify(args, exprs, modules="math", cse=True)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        qa, qad = rng.uniform(-3, 3, 3), rng.uniform(-3, 3, 3)
+        p = _params(rng.uniform(0.5, 1.5, NP))
+        expected = np.array(evaluate(*qa, *qad, *p))
+        M, C, G, Cm = np.empty(9), np.empty(3), np.empty(3), np.empty(9)
+        dM, dC_dqa, dC_dqad, dG = np.empty(27), np.empty(9), np.empty(9), np.empty(9)
+        gen.rigid_terms(qa, qad, p, M, C, G)
+        gen.coriolis_matrix(qa, qad, p, Cm)
+        gen.rigid_partials(qa, qad, p, dM, dC_dqa, dC_dqad, dG)
+        ours = np.concatenate([M, C, G, Cm, dG, dC_dqa, dC_dqad, dM])
+        np.testing.assert_allclose(ours, expected, rtol=1e-11, atol=1e-14)
+
+
 def test_generated_files_are_up_to_date():
-    """A fresh derivation generates exactly the committed code (run the codegen if this fails)."""
+    """A fresh derivation generates exactly the committed code (run the codegen if this fails).
+
+    cse output can change between sympy versions: the text is compared only under the
+    version that wrote it (the numeric test above covers the others)."""
+    written_with = re.search(r"with sympy (\S+):", codegen.PY_FILE.read_text()).group(1)
+    if written_with != sp.__version__:
+        pytest.skip(f"generated with sympy {written_with}, running {sp.__version__}")
     assert codegen.PY_FILE.read_text() == codegen.python_source()
     assert codegen.C_FILE.read_text() == codegen.c_source()
     assert codegen.H_FILE.read_text() == codegen.c_header()
