@@ -62,6 +62,7 @@ class Diagram:
         self.blocks: dict[str, Block] = {}
         self.connections: list[Connection] = []
         self.logged: list[Ref] = []
+        self.unused: list[Ref] = []
         self.settings = Settings()
         self.inports: dict[str, list[Ref]] = {}     # subsystem interface
         self.outports: dict[str, Ref] = {}
@@ -87,6 +88,11 @@ class Diagram:
         """Record these outputs in the result (all outputs if nothing is logged)."""
         for r in refs:
             self.logged.append(Ref.parse(r, self._where()))
+
+    def mark_unused(self, *refs):
+        """These outputs are left unconnected on purpose: no warning (Simulink's Terminator)."""
+        for r in refs:
+            self.unused.append(Ref.parse(r, self._where()))
 
     def inport(self, name, *targets):
         """Subsystem input `name` drives these inner inputs."""
@@ -158,6 +164,7 @@ class FlatDiagram:
     wires: dict = field(default_factory=dict)           # (block, input, element) -> (block, output, element)
     logged: list = field(default_factory=list)          # (block, output) or (block, output, element)
     warnings: list = field(default_factory=list)
+    unused: set = field(default_factory=set)            # (block, output) without warning
 
 
 def flatten(diagram):
@@ -173,7 +180,7 @@ def flatten(diagram):
                     raise DiagramError(diagram._where() +
                                        f"input '{name}.{port.name}{elem}' is not connected")
     used = {(b, o) for (b, o, _) in flat.wires.values()}
-    logged_ports = {(entry[0], entry[1]) for entry in flat.logged}
+    logged_ports = {(entry[0], entry[1]) for entry in flat.logged} | flat.unused
     for name, block in flat.blocks.items():
         for port in block.outputs:
             if (name, port.name) not in used and (name, port.name) not in logged_ports and flat.logged:
@@ -202,6 +209,9 @@ def _flatten_into(diagram, prefix, flat):
                     raise DiagramError(conn.where + f"input '{conn.dst}' has two drivers: "
                                        f"'{_name(old)}' and '{conn.src}'")
                 flat.wires[key] = (src_block, src_port, s)
+    for ref in diagram.unused:
+        src_block, src_port, _ = _resolve_source(diagram, prefix, ref, diagram._where())
+        flat.unused.add((src_block, src_port))
     for ref in diagram.logged:
         src_block, src_port, elems = _resolve_source(diagram, prefix, ref, diagram._where())
         if ref.index is None and len(elems) == flat.blocks[src_block].output_port(src_port).size \

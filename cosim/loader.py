@@ -3,6 +3,7 @@
     name = "joint step"                 # optional
     connections = ["step.y -> sum.u1", ["sum.y", "pid.e"]]
     log = ["robot.qa", "controller.tau[1]"]
+    unused = ["robot.qad"]              # outputs left unconnected on purpose (no warning)
 
     [simulation]                        # t_end, solver, rtol, atol, max_step, output_interval, fast
     t_end = 5.0
@@ -29,8 +30,8 @@ from .block import Param
 from .diagram import SOLVERS, Diagram, Subsystem
 from .errors import CosimError, DiagramError
 
-TOP_KEYS = {"name", "description", "simulation", "blocks", "connections", "log", "subsystems",
-            "inputs", "outputs", "metrics", "figures"}
+TOP_KEYS = {"name", "description", "simulation", "blocks", "connections", "log", "unused",
+            "subsystems", "inputs", "outputs", "metrics", "figures"}
 SIM_KEYS = {"t_end": float, "solver": str, "rtol": float, "atol": float, "max_step": float,
             "output_interval": float, "fast": bool}
 
@@ -107,6 +108,9 @@ def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=
     _expect(logged, list, loc, None, "log")
     for ref in logged:
         diagram.log(ref)
+    unused = data.get("unused", [])
+    _expect(unused, list, loc, None, "unused")
+    diagram.mark_unused(*unused)
     for name, targets in data.get("inputs", {}).items():
         targets = [targets] if isinstance(targets, str) else targets
         diagram.inport(name, *targets)

@@ -109,19 +109,19 @@ class Run:
         plan = self.plan
         plan.d[:] = plan.d0
         started = []
-        bar = _progress(self.t_end) if self.progress else None
+        self.bar = None
         try:
             for e in plan.entries:
                 e.block.initialize(0.0)
                 started.append(e)
-            self._loop(bar)
+            self._loop()
         except SimulationError:
             raise
         except CosimError as exc:
             raise SimulationError(str(exc), self.result()) from exc
         finally:
-            if bar is not None:
-                bar.close()
+            if self.bar is not None:
+                self.bar.close()
             errors = []
             for e in reversed(started):
                 try:
@@ -132,7 +132,7 @@ class Run:
                 log.warning("finalize failed: %s", "; ".join(errors))
         return self.result()
 
-    def _loop(self, bar):
+    def _loop(self):
         plan, t_end = self.plan, self.t_end
         t, x = 0.0, plan.x0.copy()
         hit_count = {e: 0 for e in plan.discrete}
@@ -149,6 +149,10 @@ class Run:
             hit_count[e] += 1
         self.record_point(t)
         method = self._choose_method(x)
+        if self.progress:          # after the first evaluations, which load or compile the plan
+            self.bar = bar = _progress(t_end)
+        else:
+            bar = None
         z_prev = plan.zero_crossings(t, x) if plan.n_zero_crossings else None
         h_last = None
         while t < t_end - 1e-12 * max(1.0, t_end):
@@ -160,7 +164,8 @@ class Run:
             if plan.n_states == 0:
                 t, event = t_stop, False
             else:
-                t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last, bar)
+                t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last,
+                                                              bar)
             if not event:
                 hits = due(t)
                 plan.major_step(t, x, hits)
