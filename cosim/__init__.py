@@ -1,4 +1,9 @@
 """cosim: a Modelica-style, FMI-based block-diagram co-simulator."""
+from ._cache import configure_numba_cache
+
+configure_numba_cache()   # before anything imports numba
+
+# the public API (imported after the cache is configured)
 from .block import Block, Constant, Continuous, Discrete, Kernel, Param, Port
 from .diagram import Diagram, Subsystem
 from .errors import CosimError, DiagramError, ParameterError, SimulationError

@@ -14,14 +14,14 @@ import sys
 
 import numpy as np
 
+from ._cache import cache_root
+
 log = logging.getLogger("cosim")
 
 
 def cache_dir():
-    """Where generated plans live ($COSIM_CACHE or ~/.cache/cosim)."""
-    root = os.environ.get("COSIM_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "cosim")
-    path = os.path.join(root, "plans")
+    """Where generated plans live ($COSIM_CACHE or ~/.cache/cosim, then plans/)."""
+    path = os.path.join(cache_root(), "plans")
     os.makedirs(path, exist_ok=True)
     return path
 
