@@ -105,6 +105,8 @@ class Block:
             self.values[key] = value
             setattr(self, key, value)
         self.setup()
+        if self.n_states == 0:      # a parameter named x0 (UnitDelay's) is not a continuous state
+            self.x0 = EMPTY
         self._kernel = self.kernel()
         self._output_slices = _slices([p.size for p in self.outputs])
 
