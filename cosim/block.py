@@ -93,7 +93,7 @@ class Block:
         self.d0 = EMPTY
         self.sample_time = Continuous()
         self.n_zero_crossings = 0
-        self.values = {}
+        self.param_values = {}     # every parameter, converted (a param may be named 'values')
         unknown = sorted(set(values) - set(self.params))
         if unknown:
             known = ", ".join(sorted(self.params)) or "none"
@@ -102,7 +102,7 @@ class Block:
         for key, spec in self.params.items():
             raw = values.get(key, spec.default)
             value = convert_param(raw, spec, f"block '{name}' ({self.type_name()}), parameter '{key}'")
-            self.values[key] = value
+            self.param_values[key] = value
             setattr(self, key, value)
         self.setup()
         if self.n_states == 0:      # a parameter named x0 (UnitDelay's) is not a continuous state
