@@ -191,9 +191,11 @@ class Function(Block):
     def setup(self):
         where = f"block '{self.name}' (Function)"
         self.fn = self.function if callable(self.function) else _import(self.function, where)
-        for name, size in dict(self.inputs).items():
+        ins, outs = dict(self.param_values["inputs"]), dict(self.param_values["outputs"])
+        self.inputs, self.outputs = [], []     # the parameters of these names shadowed the port lists
+        for name, size in ins.items():
             self.add_input(name, int(size))
-        for name, size in dict(self.outputs).items():
+        for name, size in outs.items():
             self.add_output(name, int(size))
 
     def output(self, t, x, d, u):
