@@ -187,6 +187,9 @@ class Run:
                 raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite at "
                                       f"t = {t_new:.6g} s", self.result())
             h = t_new - t_old
+            # a step ending within rounding of t_stop ends the interval (no sliver step, and a
+            # grid point at a sample hit is recorded after the hit, not just before it)
+            last = solver.status == "finished" or t_new >= t_stop - 1e-12 * max(1.0, abs(t_stop))
             dense = None
             if z_prev is not None:
                 z_new = plan.zero_crossings(t_new, x_new)
@@ -201,12 +204,11 @@ class Run:
                     return t_ev, x_ev, plan.zero_crossings(t_ev, x_ev), h, True
                 z_prev = z_new
             if self.grid is not None:
-                last = solver.status == "finished"
                 if dense is None and (self.grid_pos < len(self.grid)
                                       and self.grid[self.grid_pos] <= t_new):
                     dense = solver.dense_output()
                 self.record_grid(t_new, dense or (lambda s: x_new), inclusive=not last)
-            elif solver.status != "finished":
+            elif not last:
                 plan.continuous_outputs(t_new, x_new)
                 self.record(t_new)
             if any(e.block.step_completed(t_new, x_new[e.xs], plan.d[e.ds], e.inputs(plan.S))
@@ -217,8 +219,8 @@ class Run:
                 return t_new, x_ev, z_prev, h, True
             if bar is not None:
                 bar.update(t_new - bar.n)
-            if solver.status == "finished":
-                return t_new, x_new.copy(), z_prev, h, False
+            if last:
+                return t_stop, x_new.copy(), z_prev, h, False
 
     def _choose_method(self, x0):
         method = self.method
