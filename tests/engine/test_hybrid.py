@@ -1,0 +1,76 @@
+"""A hybrid diagram: a continuous plant, a ZOH and a discrete PI at 10 ms, samplers at 25 ms.
+
+Between the 10 ms hits the plant input is held, so the exact solution is the plant's
+zero-order-hold discretization: x[k+1] = Phi x[k] + Gamma u[k].
+"""
+import numpy as np
+import pytest
+
+import cosim
+from blocks.continuous import StateSpace
+from blocks.discrete import DiscretePID, ZeroOrderHold
+from blocks.math import Sum
+from blocks.sources import Constant
+
+A_POLE, B_GAIN, REF = 2.0, 3.0, 1.0       # plant x' = -a x + b u (1/s, 1/s), reference
+PERIOD, KP, KI = 0.01, 1.5, 4.0
+T_END, GRID = 0.5, 0.005
+
+
+def hybrid():
+    d = cosim.Diagram("hybrid")
+    d.add(Constant("ref", value=REF))
+    d.add(StateSpace("plant", A=[[-A_POLE]], B=[[B_GAIN]], C=[[1.0]], D=[[0.0]]))
+    d.add(ZeroOrderHold("sample", period=PERIOD))
+    d.add(Sum("err", signs="+-"))
+    d.add(DiscretePID("ctrl", kp=KP, ki=KI, period=PERIOD))
+    d.add(ZeroOrderHold("monitor", period=0.025))
+    d.add(ZeroOrderHold("late", period=0.025, offset=0.005))
+    for src, dst in [("ref.y", "err.u1"), ("sample.y", "err.u2"), ("err.y", "ctrl.e"),
+                     ("ctrl.y", "plant.u"), ("plant.y", "sample.u"), ("plant.y", "monitor.u"),
+                     ("plant.y", "late.u")]:
+        d.connect(src, dst)
+    d.log("plant.y", "ctrl.y", "monitor.y", "late.y")
+    return d
+
+
+def exact(t):
+    """Plant state and controller output at times t from the exact discretization."""
+    phi = np.exp(-A_POLE * PERIOD)
+    gamma = B_GAIN / A_POLE * (1.0 - phi)
+    n = int(round(T_END / PERIOD)) + 1
+    xs, us, integral, x = [], [], 0.0, 0.0
+    for _ in range(n):
+        e = REF - x
+        u = KP * e + KI * integral
+        xs.append(x)
+        us.append(u)
+        integral += PERIOD * e
+        x = phi * x + gamma * u
+    xs, us = np.array(xs), np.array(us)
+    k = np.floor(t / PERIOD + 1e-9).astype(int)
+    tau = t - k * PERIOD
+    decay = np.exp(-A_POLE * tau)
+    return decay * xs[k] + B_GAIN / A_POLE * (1.0 - decay) * us[k], us[k]
+
+
+@pytest.mark.parametrize("fast", [False, True], ids=["generic", "fused"])
+def test_hybrid_multirate_equals_the_exact_discretization(fast):
+    result = hybrid().simulate(T_END, rtol=1e-10, atol=1e-12, output_interval=GRID, fast=fast)
+    t = result.time
+    np.testing.assert_allclose(t, np.arange(0.0, T_END + 1e-9, GRID), atol=1e-12)
+    x, u = exact(t)
+    np.testing.assert_allclose(result["plant.y"], x, atol=1e-9)
+    np.testing.assert_allclose(result["ctrl.y"], u, atol=1e-9)
+    # the 25 ms samplers hold the plant output of their last hit (zero before the first)
+    for name, offset in (("monitor", 0.0), ("late", 0.005)):
+        k = np.floor((t - offset) / 0.025 + 1e-9)
+        hit = offset + 0.025 * k
+        expected = np.where(k >= 0, exact(np.maximum(hit, 0.0))[0], 0.0)
+        np.testing.assert_allclose(result[f"{name}.y"], expected, atol=1e-9, err_msg=name)
+
+
+def test_hybrid_without_grid_stops_at_every_hit():
+    result = hybrid().simulate(0.1, rtol=1e-8, atol=1e-10, fast=False)
+    for hit in np.concatenate([np.arange(0.0, 0.1, PERIOD), [0.025, 0.05, 0.075, 0.03, 0.055]]):
+        assert np.min(np.abs(result.time - hit)) < 1e-12, hit
