@@ -156,11 +156,11 @@ class Run:
             else:
                 t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last, bar)
             if not event:
+                self.record_grid(t, lambda s: x, inclusive=False)   # before the hits at t
                 hits = due(t)
                 plan.major_step(t, x, hits)
                 for e in hits:
                     hit_count[e] += 1
-                self.record_grid(t, lambda s: x, inclusive=False)
                 self.record_point(t)
                 if plan.n_zero_crossings:
                     z_prev = plan.zero_crossings(t, x)
