@@ -74,3 +74,18 @@ def test_hybrid_without_grid_stops_at_every_hit():
     result = hybrid().simulate(0.1, rtol=1e-8, atol=1e-10, fast=False)
     for hit in np.concatenate([np.arange(0.0, 0.1, PERIOD), [0.025, 0.05, 0.075, 0.03, 0.055]]):
         assert np.min(np.abs(result.time - hit)) < 1e-12, hit
+
+
+def test_stateless_sampled_diagram_on_a_grid_holds_between_hits():
+    # no continuous states: the run jumps from hit to hit; grid points in between must show
+    # the held sample of the last hit and the source at their own time
+    from blocks.sources import Sine
+    d = cosim.Diagram("sampled sine")
+    d.add(Sine("src", frequency=1.0))
+    d.add(ZeroOrderHold("zoh", period=0.1))
+    d.connect("src.y", "zoh.u")
+    result = d.simulate(0.5, output_interval=0.025, fast=False)
+    t = result.time
+    np.testing.assert_allclose(result["src.y"], np.sin(2 * np.pi * t), atol=1e-12)
+    hit = 0.1 * np.floor(t / 0.1 + 1e-9)
+    np.testing.assert_allclose(result["zoh.y"], np.sin(2 * np.pi * hit), atol=1e-12)
