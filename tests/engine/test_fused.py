@@ -1,0 +1,54 @@
+"""The fused numba plan gives the same result as the generic path (fast=False)."""
+import os
+
+import numpy as np
+import pytest
+
+import cosim
+from blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
+from blocks.math import Demux, Gain, Mux, Product, Saturation, Sum
+from blocks.sources import FromTable, Ramp, Sine, Step
+
+EXAMPLE = os.path.join(os.path.dirname(__file__), "..", "..", "diagrams", "examples", "msd_pid.toml")
+
+
+def every_kernel_block():
+    d = cosim.Diagram("kernels")
+    d.add(Sine("sine", amplitude=[1.0, 0.5], frequency=[0.7, 1.3]))
+    d.add(Ramp("ramp", slope=0.2))
+    d.add(FromTable("table", time=[0.0, 1.0, 2.0], values=[0.0, 1.0, -0.5]))
+    d.add(Step("step", step_time=0.4, final=2.0))
+    d.add(Mux("mux", sizes=[2, 1, 1]))
+    d.add(Gain("mix", k=[[1.0, 0.5, 0.0, 0.2], [0.0, -1.0, 1.0, 0.0], [0.3, 0.0, 0.0, 1.0]]))
+    d.add(Demux("split", sizes=[1, 1, 1]))
+    d.add(Saturation("sat", lower=-0.6, upper=0.6))
+    d.add(Product("prod", ops="**"))
+    d.add(Sum("err", signs="+-"))
+    d.add(PID("pid", kp=2.0, ki=1.0, kd=0.1, N=30.0, lower=-3.0, upper=3.0))
+    d.add(TransferFunction("plant", num=[1.0], den=[1.0, 0.6, 1.0]))
+    d.add(Integrator("limited", upper=0.8))
+    d.add(Derivative("rate", a=0.05))
+    d.add(StateSpace("ss", A=[[-1.0, 0.0], [1.0, -2.0]], B=[[1.0], [0.0]], C=[[0.0, 1.0]],
+                     D=[[0.5]]))
+    for src, dst in [("sine.y", "mux.u1"), ("ramp.y", "mux.u2"), ("table.y", "mux.u3"),
+                     ("mux.y", "mix.u"), ("mix.y", "split.u"), ("split.y1", "sat.u"),
+                     ("sat.y", "prod.u1"), ("split.y2", "prod.u2"), ("step.y", "err.u1"),
+                     ("plant.y", "err.u2"), ("err.y", "pid.e"), ("pid.y", "plant.u"),
+                     ("split.y3", "limited.u"), ("prod.y", "rate.u"), ("sine.y[2]", "ss.u")]:
+        d.connect(src, dst)
+    d.log("sat.y", "prod.y", "plant.y", "pid.y", "limited.y", "rate.y", "ss.y", "mix.y[2]")
+    return d
+
+
+@pytest.mark.parametrize("make", [every_kernel_block, lambda: cosim.load(EXAMPLE)],
+                         ids=["every kernel block", "msd example"])
+def test_fused_equals_generic(make):
+    options = dict(rtol=1e-8, atol=1e-10, output_interval=0.02)
+    diagram = make()
+    assert diagram.compile(fast=True).fused is not None
+    assert diagram.compile(fast=False).fused is None
+    fused = diagram.simulate(3.0, fast=True, **options)
+    generic = make().simulate(3.0, fast=False, **options)
+    assert fused.columns == generic.columns
+    np.testing.assert_allclose(fused.time, generic.time)
+    np.testing.assert_allclose(fused.data, generic.data, rtol=1e-9, atol=1e-11)
