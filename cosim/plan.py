@@ -42,7 +42,7 @@ class Plan:
         self.flat = flat
         self.warnings = flat.warnings
         names = list(flat.blocks)
-        order = _sort(flat, names)
+        order = _sort(flat, names, diagram._where())
         # signal buffer layout, in declaration order of blocks and ports
         offsets, n_signals = {}, 0
         for name in names:
@@ -163,7 +163,7 @@ def _kind(block):
     raise DiagramError(f"block '{block.name}': unknown sample time {st!r}")
 
 
-def _sort(flat, names):
+def _sort(flat, names, where=""):
     """Blocks in an order where every direct-feedthrough input is computed before it is read."""
     graph = {n: set() for n in names}
     for (dst, port, _), (src, _, _) in flat.wires.items():
@@ -175,7 +175,7 @@ def _sort(flat, names):
         order = list(sorter.static_order())
     except graphlib.CycleError as exc:
         cycle = exc.args[1]
-        raise DiagramError("algebraic loop (no state in the loop) through blocks: "
+        raise DiagramError(where + "algebraic loop (no state in the loop) through blocks: "
                            + " -> ".join(cycle) + "; break it with a state, e.g. a UnitDelay "
                            "or an Integrator") from None
     rank = {n: i for i, n in enumerate(names)}
