@@ -189,7 +189,7 @@ class Function(Block):
               "outputs": Param({"y": 1}, kind="any", doc="output name -> width")}
 
     def setup(self):
-        where = f"block '{self.name}' (Function)"
+        where = f"block '{self.name}' (Function), parameter 'function'"
         self.fn = self.function if callable(self.function) else _import(self.function, where)
         ins, outs = dict(self.param_values["inputs"]), dict(self.param_values["outputs"])
         self.inputs, self.outputs = [], []     # the parameters of these names shadowed the port lists

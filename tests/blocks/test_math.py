@@ -131,7 +131,7 @@ def test_function_from_a_callable_runs_against_time():
 
 
 def test_function_errors_name_the_block():
-    with pytest.raises(ParameterError, match=r"block 'f' \(Function\): cannot import"):
+    with pytest.raises(ParameterError, match=r"block 'f' \(Function\), parameter 'function': cannot import"):
         Function("f", function="tests.blocks.functions:missing")
     with pytest.raises(ParameterError, match="import path"):
         Function("f", function="no_colon_here")
