@@ -200,7 +200,7 @@ def _flatten_into(diagram, prefix, flat):
                 if key in flat.wires:
                     old = flat.wires[key]
                     raise DiagramError(conn.where + f"input '{conn.dst}' has two drivers: "
-                                       f"'{_name(old)}' and '{conn.src}'")
+                                       f"'{_name(flat, old)}' and '{conn.src}'")
                 flat.wires[key] = (src_block, src_port, s)
     for ref in diagram.logged:
         src_block, src_port, elems = _resolve_source(diagram, prefix, ref, diagram._where())
@@ -282,9 +282,9 @@ def _known(diagram):
     return f" (blocks: {names})"
 
 
-def _name(wire):
+def _name(flat, wire):
     b, p, e = wire
-    return f"{b}.{p}[{e + 1}]"
+    return f"{b}.{p}" + (f"[{e + 1}]" if flat.blocks[b].output_port(p).size > 1 else "")
 
 
 __all__ = ["Diagram", "Subsystem", "Ref", "Connection", "Settings", "flatten", "located"]
