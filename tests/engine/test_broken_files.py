@@ -1,0 +1,78 @@
+"""The corpus of broken diagram files in tests/data/broken: each gives its own clear one-line
+message naming the file (with the line where there is one), the block and the key."""
+import os
+
+import pytest
+
+import cosim
+from cosim.errors import CosimError
+
+BROKEN = os.path.join(os.path.dirname(__file__), "..", "data", "broken")
+
+# file -> (line named in the message or None, words the message must contain)
+EXPECTED = {
+    "unknown_type.toml": (8, ["block 'g'", "unknown block type 'Gian'"]),
+    "missing_type.toml": (2, ["block 'src'", "needs a 'type'"]),
+    "unknown_parameter.toml": (9, ["block 'g' (Gain)", "unknown parameter 'gain'", "known:", "k,"]),
+    "bad_arithmetic.toml": (4, ["block 'g'", "parameter 'value'", "'2 * x'", "not plain arithmetic"]),
+    "wrong_unit_dimension.toml": (5, ["block 'step'", "parameter 'step_time'",
+                                      "cannot convert 'm' to 's'"]),
+    "unknown_unit.toml": (4, ["block 'step'", "parameter 'final'", "unknown unit 'furlong'"]),
+    "bad_choice.toml": (6, ["block 'table'", "parameter 'interpolation'", "'linear', 'hold'",
+                            "got 'cubic'"]),
+    "not_an_integer.toml": (4, ["block 'g'", "parameter 'n'", "must be an integer", "1.5"]),
+    "table_not_increasing.toml": (4, ["block 'table'", "parameter 'time'", "strictly increasing"]),
+    "function_not_found.toml": (4, ["block 'f'", "parameter 'function'", "cannot import",
+                                    "no_such_function"]),
+    "bad_signs.toml": (4, ["block 's'", "parameter 'signs'", "only + and -"]),
+    "unit_mismatch.toml": (3, ["unit mismatch", "'speed.y'", "'rad/s'", "'angle.u'", "'rad'"]),
+    "size_mismatch.toml": (3, ["'src.y' (3 element(s))", "'g.u' (2 element(s))"]),
+    "dtype_mismatch.toml": (3, ["'count.y' is int32", "'g.u' is float64"]),
+    "unknown_block_in_wire.toml": (3, ["unknown block 'scr'", "'scr.y'", "blocks: g, src"]),
+    "unknown_port.toml": (3, ["block 'src'", "no output 'out'", "its outputs: y"]),
+    "index_out_of_range.toml": (3, ["'src.y[4]'", "element 4 is out of range", "has 3"]),
+    "index_zero.toml": (3, ["'src.y[0]'", "indices start at 1"]),
+    "bad_wire_syntax.toml": (3, ["connection 'src.y => g.u'", "a.y -> b.u"]),
+    "no_driver.toml": (None, ["input 'g.u' is not connected"]),
+    "two_drivers.toml": (4, ["input 'g.u' has two drivers", "'a.y'", "'b.y'"]),
+    "algebraic_loop.toml": (None, ["algebraic loop", "e -> k -> e"]),
+    "invalid_toml.toml": (None, ["not a valid TOML file", "line 3"]),
+    "unknown_top_key.toml": (2, ["unknown key 'conections'", "connections"]),
+    "unknown_setting.toml": (4, ["unknown simulation setting 'tolerance'", "rtol"]),
+    "unknown_solver.toml": (3, ["unknown solver 'Euler'", "RK45"]),
+    "negative_rtol.toml": (3, ["'rtol' must be > 0", "-0.001"]),
+    "setting_wrong_type.toml": (3, ["'t_end' must be", "'ten seconds'"]),
+    "subsystem_file_missing.toml": (2, ["subsystem 'ctrl'", "no_such_controller.toml", "not found"]),
+    "subsystem_table_missing.toml": (2, ["subsystem 'ctrl'", "no [subsystems.controller] table",
+                                         "defined: pi"]),
+    "subsystem_includes_itself.toml": (8, ["subsystem 'again' includes itself"]),
+    "subsystem_bad_set.toml": (7, ["subsystem 'ctrl'", "gain.k", "no such inner block parameter"]),
+    "log_unknown_signal.toml": (None, ["unknown block 'plant'", "'plant.y'"]),
+}
+
+
+def test_every_broken_file_has_an_expectation():
+    assert sorted(f for f in os.listdir(BROKEN) if f.endswith(".toml")) == sorted(EXPECTED)
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_broken_file_message(name):
+    line, words = EXPECTED[name]
+    path = os.path.join(BROKEN, name)
+    with pytest.raises(CosimError) as info:
+        cosim.load(path).compile(fast=False)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith(path + (f":{line}: " if line else ":")), message
+    for word in words:
+        assert word in message, f"{word!r} not in {message!r}"
+
+
+def test_the_messages_are_all_different():
+    messages = set()
+    for name in EXPECTED:
+        try:
+            cosim.load(os.path.join(BROKEN, name)).compile(fast=False)
+        except CosimError as exc:
+            messages.add(str(exc).split(": ", 1)[1])
+    assert len(messages) == len(EXPECTED)
