@@ -14,3 +14,8 @@ def scaled_time(t, u):
 
 def two_values(t, u):
     return u, u
+
+
+def not_finite_after_half_second(t, u):
+    """u until t = 0.5 s, then NaN (to test the not-finite message)."""
+    return u if t <= 0.5 else np.full_like(u, np.nan)
