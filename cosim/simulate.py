@@ -174,7 +174,14 @@ class Run:
         kwargs = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
         if h_last:
             kwargs["first_step"] = min(h_last, t_stop - t0)
-        solver = _CLASSES[method](plan.rhs, t0, x0, t_stop, **kwargs)
+        # inside the interval, signals that jump at t_stop (a Step, a held table) keep their
+        # value from the left: the solver's last stage at t_stop must not see the new value
+        t_left = float(np.nextafter(t_stop, -np.inf))
+
+        def rhs(t, x):
+            return plan.rhs(t if t < t_left else t_left, x)
+
+        solver = _CLASSES[method](rhs, t0, x0, t_stop, **kwargs)
         while True:
             t_old = solver.t
             message = solver.step()
@@ -192,11 +199,11 @@ class Run:
             last = solver.status == "finished" or t_new >= t_stop - 1e-12 * max(1.0, abs(t_stop))
             dense = None
             if z_prev is not None:
-                z_new = plan.zero_crossings(t_new, x_new)
+                z_new = plan.zero_crossings(min(t_new, t_left), x_new)
                 crossed = np.flatnonzero(_crossed(z_prev, z_new))
                 if crossed.size:
                     dense = solver.dense_output()
-                    t_ev, fired = _locate(plan, dense, t_old, t_new, z_prev, crossed)
+                    t_ev, fired = _locate(plan, dense, t_old, min(t_new, t_left), z_prev, crossed)
                     self.record_grid(t_ev, dense, inclusive=False)
                     x_ev = plan.events(t_ev, dense(t_ev), fired)
                     plan.major_step(t_ev, x_ev, [])
