@@ -287,7 +287,19 @@ def _locate(plan, dense, t_old, t_new, z_old, crossed):
 
 
 def _culprit(plan, t, x):
+    """Which block to blame for a solver failure at (t, x): a not-finite signal just after t,
+    else the fastest-changing states."""
     try:
+        for s in (t, t + 1e-12 * max(1.0, abs(t))):     # the solver failed to step past t
+            dx = plan.rhs(s, x)
+            bad = np.flatnonzero(~np.isfinite(plan.S))
+            if bad.size:
+                name, port = max((k for k, start in plan.signal_offsets.items() if start <= bad[0]),
+                                 key=plan.signal_offsets.get)
+                return f" (signal '{name}.{port}' is not finite there: block '{name}')"
+            if not np.all(np.isfinite(dx)):
+                i = int(np.flatnonzero(~np.isfinite(dx))[0])
+                return f" (the derivative of block '{plan.state_owner[i]}' is not finite there)"
         dx = np.abs(plan.rhs(t, x))
         return f" (fastest-changing states in block '{plan.state_owner[int(np.argmax(dx))]}')"
     except Exception:
