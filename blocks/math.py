@@ -189,11 +189,13 @@ class Function(Block):
               "outputs": Param({"y": 1}, kind="any", doc="output name -> width")}
 
     def setup(self):
-        where = f"block '{self.name}' (Function)"
+        where = f"block '{self.name}' (Function), parameter 'function'"
         self.fn = self.function if callable(self.function) else _import(self.function, where)
-        for name, size in dict(self.inputs).items():
+        ins, outs = dict(self.param_values["inputs"]), dict(self.param_values["outputs"])
+        self.inputs, self.outputs = [], []     # the parameters of these names shadowed the port lists
+        for name, size in ins.items():
             self.add_input(name, int(size))
-        for name, size in dict(self.outputs).items():
+        for name, size in outs.items():
             self.add_output(name, int(size))
 
     def output(self, t, x, d, u):
