@@ -56,17 +56,19 @@ def register(subparsers):
 
     tune = subparsers.add_parser(
         "tune", help="tune a JointController's PID gains to overshoot and stationary-error limits",
-        description="Search the P, I, D gains of the JointController BLOCK of DIAGRAM on the simulated "
-                    "nonlinear closed loop (started from a linearization of the robot) until the "
-                    "diagram's step metrics meet the limits; print the figures per joint and the "
-                    "stability margins, and write the tuned diagram.")
-    tune.add_argument("diagram")
+        description="Search the P, I, D gains of the JointController BLOCK on the simulated nonlinear "
+                    "closed loop of DIAGRAM (and of the other diagrams given, with the same gains: e.g. "
+                    "a joint move and a line move), started from a linearization of the robot, until "
+                    "every step metric meets the limits; print the figures per joint and the "
+                    "stability margins, and write the tuned diagrams.")
+    tune.add_argument("diagram", nargs="+", help="diagram file(s) with [metrics] of kind step")
     tune.add_argument("--block", default="controller", help="the JointController block (default controller)")
     tune.add_argument("--overshoot", type=float, default=10.0, help="overshoot limit, %% of the step (default 10)")
     tune.add_argument("--stationary-error", type=float, default=10.0,
                       help="stationary-error limit, %% of the step (default 10)")
     tune.add_argument("--evaluations", type=int, default=150, help="simulations the search may run (default 150)")
-    tune.add_argument("--out", metavar="TUNED.toml", help="write the diagram with the tuned gains")
+    tune.add_argument("--out", metavar="TUNED.toml", action="append", default=[],
+                      help="write the diagram with the tuned gains (once per diagram, in order)")
     tune.set_defaults(handler=_tune)
 
 
@@ -141,24 +143,31 @@ def _linearize(args):
 
 
 def _tune(args):
+    import logging
     import numpy as np
+    from cosim.errors import CosimError
     from cosim.identify import tune
 
+    if args.out and len(args.out) != len(args.diagram):
+        raise CosimError(f"tune: {len(args.diagram)} diagrams but {len(args.out)} --out files (give one per diagram)")
+    logging.getLogger("cosim").setLevel(logging.WARNING)     # no solver notes from every simulation
     requirements = tune.Requirements(overshoot=args.overshoot, stationary_error=args.stationary_error)
     result, margins = tune.tune_diagram(args.diagram, args.block, requirements, max_evaluations=args.evaluations)
     verdict = "meets" if result.meets else "does NOT meet"
-    print(f"tuned gains ({result.evaluations} simulations), {verdict} overshoot <= {args.overshoot:g} % "
+    print(f"tuned gains ({result.evaluations} simulation rounds), {verdict} overshoot <= {args.overshoot:g} % "
           f"and stationary error <= {args.stationary_error:g} %:")
     for j, (P, I, D) in enumerate(result.gains):
         print(f"  joint {j + 1}: P = {P:.6g} N.m/rad, I = {I:.6g} N.m/(rad.s), D = {D:.6g} N.m.s/rad")
     print(tune.figures_text(result.figures))
-    for row in margins or ():
-        gm = "inf" if not np.isfinite(row["gain_margin"]) else f"{20 * np.log10(row['gain_margin']):.3g} dB"
-        print(f"  joint {row['joint']} loop (linearized): gain margin {gm}, phase margin "
-              f"{row['phase_margin']:.3g} deg at {row['gain_crossover']:.4g} rad/s"
-              + ("" if row["closed_loop_stable"] else " (linear closed loop UNSTABLE)"))
-    if args.out:
-        note = "\n".join(["figures of the simulated closed loop:"] + tune.figures_text(result.figures).splitlines())
-        tune.write_tuned(args.diagram, args.out, args.block, result.gains, note=note)
-        print(f"tuned diagram written to {args.out}")
+    for label, rows in margins.items():
+        for row in rows:
+            gm = "inf" if not np.isfinite(row["gain_margin"]) else f"{20 * np.log10(row['gain_margin']):.3g} dB"
+            print(f"  {label} joint {row['joint']} loop (linearized): gain margin {gm}, phase margin "
+                  f"{row['phase_margin']:.3g} deg at {row['gain_crossover']:.4g} rad/s, "
+                  f"stability margin {row['stability_margin']:.3g}")
+    note = "\n".join(["figures of the simulated closed loops with these gains:"]
+                     + tune.figures_text(result.figures).splitlines())
+    for source, target in zip(args.diagram, args.out):
+        tune.write_tuned(source, target, args.block, result.gains, note=note)
+        print(f"tuned diagram written to {target}")
     return 0 if result.meets else 1

@@ -155,25 +155,76 @@ def closed_loop_poles(plant, gains, filter_time=0.0):
     return np.linalg.eigvals(Acl)
 
 
-def joint_margins(plant, gains, filter_time=0.0, omega=None):
+def joint_responses(plant, omega=None):
+    """(omega, responses): frequencies (rad/s, default 1e-2..1e5, 4000 points) and plant[j, j](i omega) per joint."""
+    omega = np.geomspace(1e-2, 1e5, 4000) if omega is None else np.asarray(omega, float)
+    return omega, [np.squeeze(control.frequency_response(plant[j, j], omega).complex)
+                   for j in range(min(plant.ninputs, plant.noutputs))]
+
+
+def joint_margins(plant, gains, filter_time=0.0, omega=None, responses=None):
     """Stability margins of each joint loop: PID_j times plant[j, j] (torque j to motor angle j).
 
     ``gains`` is ((P1, I1, D1), (P2, ...), ...). The loop's frequency response
-    is computed from the state space on ``omega`` (rad/s, default 1e-2..1e5,
-    4000 points) and its margins by control.stability_margins. Returns one
-    dict per joint (1-based 'joint'): 'gain_margin' (factor; inf if the phase
-    never crosses -180 deg), 'phase_margin' (deg), 'phase_crossover' and
-    'gain_crossover' (rad/s).
+    is computed from the state space on ``omega`` (see joint_responses; pass
+    ``responses`` = joint_responses(plant) to reuse them) and its margins by
+    loop_margins. Returns one dict per joint (1-based 'joint'):
+    'gain_margin' (factor; inf if the phase never crosses -180 deg),
+    'phase_margin' (deg), 'stability_margin' (min |1 + L|, 1/peak
+    sensitivity), 'phase_crossover' and 'gain_crossover' (rad/s).
     """
-    omega = np.geomspace(1e-2, 1e5, 4000) if omega is None else omega
+    omega, plant_responses = responses if responses is not None else joint_responses(plant, omega)
     rows = []
     for j, (P, I, D) in enumerate(gains):
-        plant_response = np.squeeze(control.frequency_response(plant[j, j], omega).complex)
-        pid_response = np.squeeze(control.frequency_response(pid_transfer(P, I, D, filter_time), omega).complex)
-        gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(pid_response * plant_response, omega))
-        rows.append({"joint": j + 1, "gain_margin": float(gm), "phase_margin": float(pm),
-                     "phase_crossover": float(wpc), "gain_crossover": float(wgc)})
+        s = 1j * omega
+        pid = P + I / s + D * s / (filter_time * s + 1)
+        rows.append(dict(joint=j + 1, **loop_margins(pid * plant_responses[j], omega)))
     return rows
+
+
+def loop_margins(loop, omega):
+    """Margins of a loop transfer L from its frequency response ``loop`` on the grid ``omega`` (rad/s).
+
+    Crossings are interpolated between grid points (log frequency): the gain
+    crossover where |L| = 1 (the phase margin is the smallest 180 + arg L
+    there, deg), the phase crossover where arg L = -180 deg (mod 360; the
+    gain margin is the smallest 1/|L| there above 1, else the largest below),
+    and the stability margin min |1 + L|. inf/nan where there is no crossing.
+    """
+    loop = np.asarray(loop, complex)
+    logw = np.log(omega)
+    magnitude = np.log(np.abs(loop))
+    phase = np.degrees(np.unwrap(np.angle(loop)))
+
+    def crossings(values):
+        i = np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)
+        frac = values[i] / (values[i] - values[i + 1])
+        return i, frac
+
+    i, frac = crossings(magnitude)
+    phases = phase[i] + frac * (phase[i + 1] - phase[i])
+    margins = (phases + 180.0) % 360.0
+    margins = np.where(margins > 180.0, margins - 360.0, margins)
+    k = int(np.argmin(np.abs(margins))) if margins.size else None
+    phase_margin = float(margins[k]) if k is not None else np.inf
+    gain_crossover = float(np.exp(logw[i[k]] + frac[k] * (logw[i[k] + 1] - logw[i[k]]))) if k is not None else np.nan
+
+    shifted = (phase + 180.0) % 360.0
+    wrapped = np.where(shifted > 180.0, shifted - 360.0, shifted)     # arg L + 180 in (-180, 180]
+    i, frac = crossings(wrapped)
+    jumps = np.abs(wrapped[i + 1] - wrapped[i]) < 180.0                # true crossings, not the wrap at +-180
+    i, frac = i[jumps], frac[jumps]
+    gains = np.exp(magnitude[i] + frac * (magnitude[i + 1] - magnitude[i]))
+    if gains.size:
+        below = gains < 1.0
+        k = int(np.argmax(gains * below)) if np.any(below) else int(np.argmin(gains))
+        gain_margin = float(1.0 / gains[k])
+        phase_crossover = float(np.exp(logw[i[k]] + frac[k] * (logw[i[k] + 1] - logw[i[k]])))
+    else:
+        gain_margin, phase_crossover = np.inf, np.nan
+    return {"gain_margin": gain_margin, "phase_margin": phase_margin,
+            "stability_margin": float(np.min(np.abs(1.0 + loop))),
+            "phase_crossover": phase_crossover, "gain_crossover": gain_crossover}
 
 
 def resonances_hz(plant, joint, damping_below=0.5):

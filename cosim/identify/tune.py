@@ -28,6 +28,8 @@ class Requirements:
     stationary_error: float = 10.0
     aim: float = 0.5
     torque_limit: float | None = None      # N.m; figures with 'torque_peak' above it count as violations
+    phase_margin: float = 45.0             # deg, least phase margin of each linearized joint loop
+    stability_margin: float = 0.5          # least min |1 + L| (peak sensitivity at most 2, i.e. 6 dB)
 
 
 def step_figures(t, y, y0, reference):
@@ -41,15 +43,22 @@ def step_figures(t, y, y0, reference):
 
 
 def violation(figures, requirements):
-    """Sum over joints of how far each figure exceeds its aim, relative to the aim (0 when all are met).
+    """Sum over rows of how far each figure exceeds its aim, relative to the aim (0 when all are met).
 
-    A 'torque_peak' figure (N.m) counts against ``requirements.torque_limit`` itself.
+    A 'torque_peak' figure (N.m) counts against ``requirements.torque_limit``
+    itself; rows with 'phase_margin' (deg) and 'stability_margin' count when
+    below the requirements' least values.
     """
     total = 0.0
     for row in figures:
         for key in ("overshoot", "stationary_error"):
-            aim = requirements.aim * getattr(requirements, key)
-            total += max(0.0, row[key] - aim) / aim
+            if key in row:
+                aim = requirements.aim * getattr(requirements, key)
+                total += max(0.0, row[key] - aim) / aim
+        for key in ("phase_margin", "stability_margin"):
+            if key in row:
+                least = getattr(requirements, key)
+                total += max(0.0, least - row[key]) / least
         if requirements.torque_limit is not None and "torque_peak" in row:
             # ten times the weight: beyond its limit the torque saturates and the linear model is void
             total += 10.0 * max(0.0, row["torque_peak"] - requirements.torque_limit) / requirements.torque_limit
@@ -57,9 +66,9 @@ def violation(figures, requirements):
 
 
 def meets(figures, requirements):
-    """True when every joint is within the limits (not the aims) of ``requirements``."""
+    """True when every step row is within the limits (not the aims) of ``requirements``; margin rows are advisory."""
     return all(row["overshoot"] <= requirements.overshoot and row["stationary_error"] <= requirements.stationary_error
-               for row in figures)
+               for row in figures if "overshoot" in row)
 
 
 @dataclass
@@ -102,7 +111,7 @@ def search(evaluate, start, requirements=Requirements(), max_evaluations=150, pe
             figures = evaluate(gains)
         except (ArithmeticError, CosimError):
             return 1e6
-        value = sum(row["iae"] for row in figures) + penalty * violation(figures, requirements)
+        value = sum(row.get("iae", 0.0) for row in figures) + penalty * violation(figures, requirements)
         if not np.isfinite(value):
             return 1e6
         if value < best["cost"]:
@@ -206,7 +215,7 @@ def diagram_gains(diagram, block, names=GAIN_NAMES):
     if block not in diagram.blocks:
         raise DiagramError(f"{diagram.source}: tune --block {block}: no such block "
                            f"(blocks: {', '.join(diagram.blocks)})")
-    values = diagram.blocks[block].values
+    values = diagram.blocks[block].param_values
     missing = [n for n in names if n not in values]
     if missing:
         raise DiagramError(f"{diagram.source}: block '{block}' has no gain parameter '{missing[0]}' "
@@ -235,6 +244,8 @@ def write_tuned(source, target, block, gains, names=GAIN_NAMES, note=""):
         data = tomllib.load(fh)
     for k, name in enumerate(names):
         data["blocks"][block][name] = [float(f"{v:.6g}") for v in np.asarray(gains)[:, k]]
+    if "name" in data:
+        data["name"] += ", tuned gains"
     relative = os.path.relpath(os.path.abspath(source), os.path.dirname(os.path.abspath(target)))
     header = f"# Tuned by `cosim tune` from {relative} (gains of block '{block}').\n"
     header += "".join(f"# {line}\n" for line in note.splitlines())
@@ -252,69 +263,124 @@ def _robot_block(diagram):
 
 
 def _rows_cost(rows, requirements, penalty=100.0):
-    return sum(row["iae"] for row in rows) + penalty * violation(rows, requirements)
+    return sum(row.get("iae", 0.0) for row in rows) + penalty * violation(rows, requirements)
 
 
-def tune_diagram(path, block, requirements=Requirements(), max_evaluations=150, linear_evaluations=100, log=print):
-    """Tune the P, I, D gains of JointController ``block`` in diagram file ``path`` on the nonlinear closed loop.
+def _linear_start(diagram, controller, robot, requirements, evaluations, margin_rows):
+    """Gains searched on the robot linearized at its qa0, for the motor-angle steps of the diagram's arm-angle metric.
 
-    1. Linear start: when the diagram has a FlexibleRobot whose arm angles the
-       step metric measures, the plant is linearized at its qa0 (analytic
-       Jacobian) and the gains are searched on that linear closed loop for the
-       same motor-angle steps, with the controller's torque limit as a bound.
-    2. The better of the diagram's gains and the linear result starts the
-       search on the simulated diagram.
-    3. The margins of each joint loop with the tuned gains come from the
-       linearization. Returns (TuneResult, margins or None).
+    ``margin_rows(gains)`` adds the margins (and raises on instability) of
+    every operating point being tuned. None when the diagram has no step
+    metric on the robot's arm angles qa.
     """
-    from cosim.loader import load
-    from cosim.identify.linearize import closed_loop_poles, joint_margins, linearize_robot_block
+    from blocks.robot.parameters import PARAM_INDEX
+    from cosim.identify.linearize import linearize_robot_block
 
-    diagram = load(path)
-    start = diagram_gains(diagram, block)
-    controller = diagram.blocks[block]
-    filter_time = 1.0 / float(controller.values.get("N", 100.0))
-    evaluate = diagram_evaluator(path, block)
-    candidates = [start]
-    start_rows = evaluate(start)
-    log("start gains: " + _gains_text(start) + "\n" + figures_text(start_rows))
-    robot = _robot_block(diagram)
-    plant = None
     specs = diagram.metrics if isinstance(diagram.metrics, list) else [diagram.metrics]
-    arm_metric = next((s for s in specs if s and s.get("kind") == "step" and robot is not None
-                       and s.get("signal") == f"{robot.name}.qa"), None)
-    if robot is not None:
-        plant = linearize_robot_block(robot)
-    if plant is not None and arm_metric is not None:
-        from blocks.robot.parameters import PARAM_INDEX
-        result = diagram.simulate()
-        reference = np.atleast_2d(result[arm_metric["reference"]].T).T
-        actual = np.atleast_2d(result[arm_metric["signal"]].T).T
-        ratios = robot.p_robot[[PARAM_INDEX[f"n{j}"] for j in (1, 2, 3)]]
-        motor_steps = (reference[-1] - actual[0]) / ratios
-        motor_steps = np.where(np.abs(motor_steps) > 1e-9, motor_steps, 1e-3)
-        limit = float(controller.values.get("torque_limit", np.inf))
-        linear = search(linear_evaluator(plant, motor_steps, diagram.settings.t_end, filter_time),
-                        start, Requirements(requirements.overshoot, requirements.stationary_error,
-                                            requirements.aim, limit if np.isfinite(limit) else None),
-                        max_evaluations=linear_evaluations)
-        log("linear start: " + _gains_text(linear.gains))
-        candidates.append(linear.gains)
+    metric = next((s for s in specs if s and s.get("kind") == "step" and s.get("signal") == f"{robot.name}.qa"),
+                  None)
+    if metric is None:
+        return None
+    result = diagram.simulate()
+    reference = np.atleast_2d(result[metric["reference"]].T).T
+    actual = np.atleast_2d(result[metric["signal"]].T).T
+    ratios = robot.p_robot[[PARAM_INDEX[f"n{j}"] for j in (1, 2, 3)]]
+    motor_steps = (reference[-1] - actual[0]) / ratios
+    motor_steps = np.where(np.abs(motor_steps) > 1e-9, motor_steps, 1e-3)
+    limit = float(controller.param_values.get("torque_limit", np.inf))
+    bounded = Requirements(requirements.overshoot, requirements.stationary_error, requirements.aim,
+                           limit if np.isfinite(limit) else None)
+    plant = linearize_robot_block(robot)
+    filter_time = 1.0 / float(controller.param_values.get("N", 100.0))
+    steps = linear_evaluator(plant, motor_steps, diagram.settings.t_end, filter_time)
+
+    def evaluate(gains):
+        return steps(gains) + margin_rows(gains)
+
+    return search(evaluate, diagram_gains(diagram, controller.name), bounded, max_evaluations=evaluations).gains
+
+
+def tune_diagram(paths, block, requirements=Requirements(), max_evaluations=150, linear_evaluations=100,
+                 log=print):
+    """Tune the P, I, D gains of JointController ``block``, the same in every diagram file of ``paths``.
+
+    The figures are the step metrics of all the diagrams (e.g. a joint move and
+    a line move, as section 1.2 asks), each row's 'metric' prefixed by its
+    diagram's file name.
+    1. Linear start: for the first diagram with a FlexibleRobot whose arm
+       angles a step metric measures, the plant is linearized at its qa0
+       (analytic Jacobian) and the gains are searched on that linear closed
+       loop for the same motor-angle steps, with the controller's torque
+       limit as a bound.
+    2. The better of the first diagram's gains and the linear result starts
+       the search on the simulated diagrams.
+    3. Every evaluation also checks, on each diagram's robot linearized at its
+       qa0, that the closed loop is stable and each joint loop has the phase
+       margin and stability margin (min |1 + L|) of ``requirements``; short
+       margins count as violations. Returns (TuneResult with the step figures,
+       {diagram name: margin rows of joint_margins}).
+    """
+    import os
+    from cosim.loader import load
+    from cosim.identify.linearize import closed_loop_poles, joint_margins, joint_responses, linearize_robot_block
+
+    paths = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
+    diagrams = [load(path) for path in paths]
+    evaluators = [diagram_evaluator(path, block) for path in paths]
+    labels = [os.path.splitext(os.path.basename(path))[0] for path in paths]
+
+    loops = []                                  # (label, plant, responses, filter time) per diagram with a robot
+    for label, diagram in zip(labels, diagrams):
+        robot = _robot_block(diagram)
+        if robot is not None:
+            plant = linearize_robot_block(robot)
+            loops.append((label, plant, joint_responses(plant),
+                          1.0 / float(diagram.blocks[block].param_values.get("N", 100.0))))
+
+    def margin_rows(gains):
+        rows = []
+        for label, plant, responses, filter_time in loops:
+            if np.max(closed_loop_poles(plant, gains, filter_time).real) >= 0:
+                raise ArithmeticError(f"{label}: the linearized closed loop is unstable")
+            rows += [dict(row, metric=f"{label} margins") for row in
+                     joint_margins(plant, gains, filter_time, responses=responses)]
+        return rows
+
+    def evaluate(gains):
+        rows = margin_rows(gains)
+        for label, single in zip(labels, evaluators):
+            rows += [dict(row, metric=f"{label} {row['metric']}") for row in single(gains)]
+        return rows
+
+    start = diagram_gains(diagrams[0], block)
+    candidates = [start]
+    for diagram in diagrams:
+        robot = _robot_block(diagram)
+        linear = None if robot is None else _linear_start(diagram, diagram.blocks[block], robot, requirements,
+                                                           linear_evaluations, margin_rows)
+        if linear is not None:
+            log("linear start: " + _gains_text(linear))
+            candidates.append(linear)
+            break
     scored = []
     for gains in candidates:
         try:
-            rows = start_rows if gains is start else evaluate(gains)
-        except (ArithmeticError, CosimError):
+            rows = evaluate(gains)
+        except (ArithmeticError, CosimError) as exc:
+            log(f"start {_gains_text(gains)}: {exc}")
             continue
+        log("start " + _gains_text(gains) + "\n" + figures_text(rows))
         scored.append((_rows_cost(rows, requirements), gains))
+    if not scored:
+        raise CosimError("tune: neither the diagram's gains nor the linear start give a stable closed loop")
     best_start = min(scored, key=lambda item: item[0])[1]
     result = search(evaluate, best_start, requirements, max_evaluations=max_evaluations)
-    margins = None
-    if plant is not None:
-        margins = joint_margins(plant, result.gains, filter_time)
-        stable = bool(np.all(closed_loop_poles(plant, result.gains, filter_time).real < 0))
-        for row in margins:
-            row["closed_loop_stable"] = stable
+    margins = {label: [row for row in margin_rows(result.gains) if row["metric"] == f"{label} margins"]
+               for label, *_ in loops}
+    for rows in margins.values():
+        for row in rows:
+            row["closed_loop_stable"] = True      # margin_rows raised otherwise
+    result.figures = [row for row in result.figures if "overshoot" in row]
     return result, margins
 
 
@@ -323,6 +389,13 @@ def _gains_text(gains):
 
 
 def figures_text(rows):
-    """One line per joint and metric: overshoot and stationary error in percent."""
-    return "\n".join(f"  {row['metric']} joint {row['joint']}: overshoot {row['overshoot']:.2f} %, "
-                     f"stationary error {row['stationary_error']:.2f} %" for row in rows)
+    """One line per joint and metric: overshoot and stationary error in percent (margin rows: the margins)."""
+    lines = []
+    for row in rows:
+        if "overshoot" in row:
+            lines.append(f"  {row['metric']} joint {row['joint']}: overshoot {row['overshoot']:.2f} %, "
+                         f"stationary error {row['stationary_error']:.2f} %")
+        else:
+            lines.append(f"  {row['metric']} joint {row['joint']}: phase margin {row['phase_margin']:.3g} deg, "
+                         f"stability margin {row['stability_margin']:.3g}")
+    return "\n".join(lines)

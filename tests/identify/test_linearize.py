@@ -161,3 +161,17 @@ def test_pid_state_space_is_the_pid_transfer_function():
         tf_response = control.frequency_response(pid_transfer(*gains, 0.005), w).complex
         np.testing.assert_allclose(np.squeeze(ss_response), np.squeeze(tf_response), rtol=1e-10)
     assert pid_state_space(2.0, 0.0, 0.1, 0.005).nstates == 1
+
+
+def test_loop_margins_equal_controls_stability_margins():
+    from cosim.identify.linearize import loop_margins
+    s = control.tf("s")
+    w = np.geomspace(1e-2, 1e5, 4000)
+    for loop in (pid_transfer(40.0, 20.0, 8.0, 0.01) * control.tf([1.0], [1.0, 0.5, 2.0]),
+                 10 / (s * (s + 1) * (s + 5)), 2 / (s + 1) ** 3):
+        gm, pm, sm, wpc, wgc, _ = control.stability_margins(loop)
+        mine = loop_margins(np.squeeze(control.frequency_response(loop, w).complex), w)
+        assert mine["gain_margin"] == pytest.approx(gm, rel=1e-3)
+        assert mine["phase_margin"] == pytest.approx(pm, abs=0.01)
+        assert mine["stability_margin"] == pytest.approx(sm, rel=1e-3)
+        assert mine["gain_crossover"] == pytest.approx(wgc, rel=1e-3)

@@ -78,3 +78,87 @@ def test_linear_evaluator_agrees_with_controls_closed_loop_step_response():
         expected = tune.step_figures(t, y[j], 0.0, references[j])
         assert figures[j]["overshoot"] == pytest.approx(expected["overshoot"], rel=1e-6, abs=1e-9)
         assert figures[j]["iae"] == pytest.approx(expected["iae"], rel=1e-6)
+
+
+# -- the robot diagrams --------------------------------------------------------------------
+
+import tomllib
+
+TUNED = {"diagrams/joint_step_tuned.toml": "diagrams/joint_step_noff.toml",
+         "diagrams/trajectory_ab_tuned.toml": "diagrams/trajectory_ab.toml"}
+
+
+def _step_rows(path):
+    import cosim
+    from cosim import metrics
+    diagram = cosim.load(path)
+    result = diagram.simulate()
+    out = metrics.compute(result, diagram.metrics)
+    return [row for rows in out.values() if isinstance(rows, list) for row in rows]
+
+
+def test_the_seed_gains_fail_the_joint_step_without_feed_forward():
+    rows = _step_rows("diagrams/joint_step_noff.toml")
+    assert rows[1]["stationary_error_pct"] > 100.0          # joint 2 sags under gravity (Figure 29)
+
+
+@pytest.mark.parametrize("tuned", sorted(TUNED))
+def test_tuned_diagrams_meet_the_seed_requirements_on_every_joint(tuned):
+    rows = _step_rows(tuned)
+    assert len(rows) == 3
+    for row in rows:
+        assert row["overshoot_pct"] <= 10.0, rows
+        assert row["stationary_error_pct"] <= 10.0, rows
+
+
+@pytest.mark.parametrize("tuned", sorted(TUNED))
+def test_tuned_diagrams_differ_from_their_sources_only_in_the_gains(tuned):
+    with open(tuned, "rb") as fh:
+        mine = tomllib.load(fh)
+    with open(TUNED[tuned], "rb") as fh:
+        source = tomllib.load(fh)
+    for name in ("P", "I", "D"):
+        mine["blocks"]["controller"].pop(name)
+        source["blocks"]["controller"].pop(name)
+    assert mine.pop("name") == source.pop("name") + ", tuned gains"
+    assert mine == source
+
+
+def test_tuned_gains_are_the_same_in_both_diagrams_and_robust_on_the_linearization():
+    import cosim
+    from cosim.identify.linearize import closed_loop_poles, joint_margins, linearize_robot_block
+    gains = [tune.diagram_gains(cosim.load(path), "controller") for path in sorted(TUNED)]
+    np.testing.assert_array_equal(gains[0], gains[1])
+    for path in sorted(TUNED):
+        diagram = cosim.load(path)
+        plant = linearize_robot_block(diagram.blocks["robot"])
+        assert np.all(closed_loop_poles(plant, gains[0], 0.01).real < 0)
+        for row in joint_margins(plant, gains[0], 0.01):
+            assert row["phase_margin"] >= 40.0 and row["stability_margin"] >= 0.4, row
+
+
+def test_write_tuned_round_trip(tmp_path):
+    import cosim
+    gains = np.array([[2.0, 0.1, 0.2], [3.0, 0.2, 0.3], [4.0, 0.3, 0.01]])
+    target = tmp_path / "tuned.toml"
+    tune.write_tuned("diagrams/joint_step_noff.toml", target, "controller", gains, note="a note")
+    assert target.read_text().startswith("# Tuned by `cosim tune`")
+    np.testing.assert_allclose(tune.diagram_gains(cosim.load(target), "controller"), gains)
+
+
+def test_unknown_block_is_a_clear_error():
+    import cosim
+    from cosim.errors import DiagramError
+    with pytest.raises(DiagramError, match="no such block"):
+        tune.diagram_gains(cosim.load("diagrams/joint_step_noff.toml"), "pid")
+
+
+def test_tune_command_runs_a_short_search_and_writes_the_diagram(tmp_path, capsys):
+    from cosim.cli import main
+    out = tmp_path / "short.toml"
+    code = main(["tune", "diagrams/joint_step_noff.toml", "--block", "controller", "--overshoot", "10",
+                 "--stationary-error", "10", "--evaluations", "4", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code in (0, 1)
+    assert "joint_step_noff joints joint 2: overshoot" in text and "phase margin" in text
+    assert out.exists()
