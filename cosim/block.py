@@ -93,6 +93,9 @@ class Block:
         self.d0 = EMPTY
         self.sample_time = Continuous()
         self.n_zero_crossings = 0
+        # a block that overrides step_completed is called after every step; setup() may
+        # switch that off when its parameters need no such call (it costs the fast paths)
+        self.wants_step_completed = type(self).step_completed is not Block.step_completed
         self.param_values = {}     # every parameter, converted (a param may be named 'values')
         unknown = sorted(set(values) - set(self.params))
         if unknown:

@@ -33,6 +33,7 @@ class Fused:
         self._outputs = module.outputs
         self._rhs = module.rhs
         self._jac = module.jacobian
+        self._rows = module.output_rows
         self.P = params
         self.W = work
 
@@ -44,6 +45,10 @@ class Fused:
 
     def jacobian(self, t, x, d, S):
         return self._jac(t, x, d, S, self.P, self.W)
+
+    def output_rows(self, times, X, d, S, index):
+        """S[index] after the outputs at each (times[k], X[k]): a (len(times), len(index)) array."""
+        return self._rows(times, X, d, S, self.P, self.W, index)
 
 
 def build_fused(plan):
@@ -162,4 +167,14 @@ def jacobian(t, x, d, S, P, W):
         xp[j] = x[j]
     rhs(t, x, d, S, P, W)
     return J
+
+
+@njit(cache=True)
+def output_rows(times, X, d, S, P, W, index):
+    rows = np.empty((times.size, index.size))
+    for k in range(times.size):
+        outputs(times[k], X[k], d, S, P, W)
+        for j in range(index.size):
+            rows[k, j] = S[index[j]]
+    return rows
 """

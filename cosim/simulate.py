@@ -61,14 +61,15 @@ class Run:
         self.columns, self.log_index, self.units = _log_layout(plan)
         self.times, self.rows = [], []
         self.info = {}
-        self.step_hooks = [e for e in plan.entries
-                           if type(e.block).step_completed is not Block.step_completed]
+        self.step_hooks = [e for e in plan.entries if e.block.wants_step_completed]
         self.time_events = [e for e in plan.entries
                             if type(e.block).next_time_event is not Block.next_time_event]
 
     # -- recording ----------------------------------------------------------------------
     def record(self, t):
-        row = self.plan.S[self.log_index].copy()
+        self.record_row(t, self.plan.S[self.log_index].copy())
+
+    def record_row(self, t, row):
         if not np.all(np.isfinite(row)):
             bad = self.columns[int(np.flatnonzero(~np.isfinite(row))[0])]
             self.times.append(t)
@@ -163,6 +164,8 @@ class Run:
                 t_stop = min(t_stop, e.block.next_time_event(t))
             if plan.n_states == 0:
                 t, event = t_stop, False
+            elif self.whole_segments(method):
+                (t, x), event = self._integrate_segment(t, x, t_stop), False
             else:
                 t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last,
                                                               bar)
@@ -178,6 +181,66 @@ class Run:
             if bar is not None:
                 bar.update(t - bar.n)
         self.record_grid(t_end, lambda s: x, inclusive=True)
+
+    def whole_segments(self, method):
+        """True when a segment can run in ODEPACK's own loop: LSODA, an output grid, and no
+        zero crossings or step hooks that need every step."""
+        return (method == "LSODA" and self.grid is not None and not self.plan.n_zero_crossings
+                and not self.step_hooks)
+
+    def _integrate_segment(self, t0, x0, t_stop):
+        """Integrate t0 -> t_stop with odeint (LSODA, stepping in Fortran); record the grid."""
+        plan = self.plan
+        t_left = float(np.nextafter(t_stop, -np.inf))
+
+        def rhs(t, x):
+            return plan.rhs(t if t < t_left else t_left, x)
+
+        jac = None
+        if plan.fused is not None:
+            def jac(t, x):
+                return plan.jacobian(t if t < t_left else t_left, x)
+        g = self.grid
+        lo = self.grid_pos
+        while lo < len(g) and g[lo] <= t0 + 1e-12:
+            lo += 1
+        hi = lo
+        while hi < len(g) and g[hi] < t_stop - 1e-12:
+            hi += 1
+        times = np.concatenate([[t0], g[lo:hi], [t_stop]])
+        hmax = self.max_step if np.isfinite(self.max_step) else 0.0
+        ys, info = integrate.odeint(rhs, x0, times, Dfun=jac, tfirst=True, rtol=self.rtol,
+                                    atol=self.atol, hmax=hmax, mxstep=10**7, full_output=True,
+                                    tcrit=[t_stop])
+        self.info["rhs_evaluations"] = self.info.get("rhs_evaluations", 0) + int(info["nfe"][-1])
+        self.info["steps"] = self.info.get("steps", 0) + int(info["nst"][-1])
+        if info["message"] != "Integration successful.":
+            done = np.flatnonzero(info["tcur"] > 0)
+            t_fail = float(info["tcur"][done[-1]]) if done.size else t0
+            for tg, y in zip(times[1:-1], ys[1:-1]):
+                if tg < t_fail and np.all(np.isfinite(y)):
+                    plan.continuous_outputs(tg, y)
+                    self.record(tg)
+            raise SimulationError(f"solver LSODA failed at t = {t_fail:.6g} s: {info['message']}"
+                                  f"{_culprit(plan, t_fail, ys[-1])}", self.result())
+        if not np.all(np.isfinite(ys)):
+            i = int(np.flatnonzero(~np.isfinite(ys).all(axis=0))[0])
+            raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite "
+                                  f"before t = {t_stop:.6g} s", self.result())
+        if plan.fused is not None and hi > lo:
+            rows = plan.fused.output_rows(times[1:-1], ys[1:-1], plan.d, plan.S, self.log_index)
+            if np.all(np.isfinite(rows)):
+                self.times.extend(times[1:-1].tolist())
+                self.rows.extend(rows)
+            else:
+                for tg, row in zip(times[1:-1], rows):
+                    self.record_row(tg, row)
+        else:
+            for tg, y in zip(times[1:-1], ys[1:-1]):
+                plan.continuous_outputs(tg, y)
+                self.record(tg)
+        self.grid_pos = hi
+        return t_stop, ys[-1].copy()
 
     def _integrate(self, method, t0, x0, t_stop, z_prev, h_last, bar):
         """Integrate from t0 towards t_stop; stop early at an event. Returns (t, x, z, h, event)."""

@@ -92,6 +92,7 @@ class FlexibleRobot(Block):
         coulomb = self.friction_model == dy.FRICTION_COULOMB
         self.add_discrete_states([1.0, 1.0, 1.0] if coulomb else [0.0, 0.0, 0.0])
         self.n_zero_crossings = 3 if coulomb else 0
+        self.wants_step_completed = coulomb
         self.p = np.concatenate([self.p_robot, [MOTOR_FORMS[self.motor_form], self.friction_model]])
 
     def kernel(self):
