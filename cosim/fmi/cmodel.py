@@ -1,0 +1,118 @@
+"""The contract between a block that can give C code of itself and the FMU exporter.
+
+A block returns a `CModel`: what the FMU offers (inputs, outputs, parameters,
+states, event indicators, default experiment) and the C99 sources that
+implement the model.  The sources define these four functions:
+
+    void model_initial_state(const double *rp, const int *ip, double *x0);
+    void model_derivatives(double t, const double *x, const double *u,
+                           const double *rp, const int *ip, double *dx);
+    void model_outputs(double t, const double *x, const double *u,
+                       const double *rp, const int *ip, double *y);
+    void model_event_indicators(double t, const double *x, const double *u,
+                                const double *rp, const int *ip, double *z);
+
+x: states in declared order; u: all inputs concatenated in declared order;
+y: all outputs concatenated; rp: the real parameters flattened in declared
+order; ip: the integer parameters in declared order; z: event indicators
+(the function may do nothing when there are none).  The sources may
+`#include "model.h"`, which the exporter writes: it declares the four
+functions and holds `CModel.include`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+C_FUNCTIONS = ("model_initial_state", "model_derivatives", "model_outputs", "model_event_indicators")
+
+
+@dataclass(frozen=True)
+class Signal:
+    """An input or output vector, exported as scalars `name[1]`..`name[size]` (`name` when size 1).
+
+    depends_on: for an output, the scalar state and input names it depends on
+    (None: every state and input).  Ignored for inputs.
+    """
+    name: str
+    size: int = 1
+    unit: str = "1"
+    description: str = ""
+    start: float = 0.0
+    depends_on: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
+class RealParameter:
+    """A real parameter (value in `unit`, SI); exported as `name[i]` when size > 1."""
+    name: str
+    value: float | tuple[float, ...] | list[float]
+    unit: str = "1"
+    description: str = ""
+
+    @property
+    def values(self) -> tuple[float, ...]:
+        return tuple(float(v) for v in np.atleast_1d(np.asarray(self.value, dtype=float)).ravel())
+
+    @property
+    def size(self) -> int:
+        return len(self.values)
+
+
+@dataclass(frozen=True)
+class IntegerParameter:
+    """An integer parameter (a mode switch); `allowed` maps each allowed value to its meaning."""
+    name: str
+    value: int
+    description: str = ""
+    allowed: dict[int, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DefaultExperiment:
+    """Default experiment of the FMU (s); tolerance is relative and is also the CS integrator's."""
+    start: float = 0.0
+    stop: float = 1.0
+    step: float = 1e-3
+    tolerance: float = 1e-6
+
+
+@dataclass(frozen=True)
+class CModel:
+    """Everything the exporter needs to build an FMU of a model given in C.
+
+    name: model identifier (a C identifier, also the binary's name).
+    c_sources: (file name, text) pairs; `.c` files are compiled, others (headers) only shipped.
+    states: scalar state names, e.g. "qa[1]"; the derivative of each is named "der(<state>)".
+    """
+    name: str
+    description: str
+    c_sources: list[tuple[str, str]]
+    include: str = ""
+    inputs: list[Signal] = field(default_factory=list)
+    outputs: list[Signal] = field(default_factory=list)
+    real_parameters: list[RealParameter] = field(default_factory=list)
+    integer_parameters: list[IntegerParameter] = field(default_factory=list)
+    states: list[str] = field(default_factory=list)
+    n_event_indicators: int = 0
+    default_experiment: DefaultExperiment = field(default_factory=DefaultExperiment)
+
+    def __post_init__(self):
+        if not self.name.isidentifier():
+            raise ValueError(f"CModel name {self.name!r} is not a C identifier")
+        for p in self.integer_parameters:
+            if p.allowed and p.value not in p.allowed:
+                raise ValueError(f"integer parameter {p.name} of {self.name}: value {p.value} "
+                                 f"not among the allowed {sorted(p.allowed)}")
+        if not any(fname.endswith(".c") for fname, _ in self.c_sources):
+            raise ValueError(f"CModel {self.name} has no .c source")
+
+
+def scalar_names(signal: Signal | RealParameter) -> list[str]:
+    """The exported scalar names of a vector signal or parameter: `tau[1]`, `tau[2]`, ... (1-based);
+    just `name` when the size is 1."""
+    if signal.size == 1:
+        return [signal.name]
+    return [f"{signal.name}[{i + 1}]" for i in range(signal.size)]

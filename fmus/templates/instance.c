@@ -1,0 +1,199 @@
+/* See instance.h. */
+#include "instance.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "solver.h"
+
+#define TIME (inst->d.r[VR_TIME])
+#define U (inst->d.r + VR_U)
+#define Y (inst->d.r + VR_Y)
+#define RP (inst->d.r + VR_RP)
+#define X (inst->d.r + VR_X)
+#define DX (inst->d.r + VR_DX)
+#define Z (inst->d.r + VR_Z)
+
+void instance_log(Instance *inst, int status, const char *category, const char *format, ...) {
+    if (!inst->log || (!inst->logging_on && status < STATUS_ERROR)) return;
+    char message[1024];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format, args);
+    va_end(args);
+    inst->log(inst, status, category, message);
+}
+
+void instance_reset(Instance *inst) {
+    memset(&inst->d, 0, sizeof inst->d);
+    for (int i = 0; i < NU; i++) U[i] = U_START[i];
+    for (int i = 0; i < NRP; i++) RP[i] = RP_START[i];
+    for (int i = 0; i < NIP; i++) inst->d.ip[i] = IP_START[i];
+    inst->d.mode = MODE_INSTANTIATED;
+    inst->d.tolerance = DEFAULT_TOLERANCE;
+}
+
+Instance *instance_new(const char *name, int co_simulation, LogFunction log, int logging_on) {
+    Instance *inst = calloc(1, sizeof(Instance));
+    if (!inst) return NULL;
+    inst->name = malloc(strlen(name ? name : "") + 1);
+    inst->work = calloc(POSITIVE(solver_work_size(NX)), sizeof(double));
+    inst->ipiv = calloc(POSITIVE(NX), sizeof(int));
+    if (!inst->name || !inst->work || !inst->ipiv) { instance_free(inst); return NULL; }
+    strcpy(inst->name, name ? name : "");
+    inst->co_simulation = co_simulation;
+    inst->log = log;
+    inst->logging_on = logging_on;
+    instance_reset(inst);
+    return inst;
+}
+
+void instance_free(Instance *inst) {
+    if (!inst) return;
+    free(inst->name);
+    free(inst->work);
+    free(inst->ipiv);
+    free(inst);
+}
+
+static void compute_initial_state(Instance *inst) {
+    if (!inst->d.state_computed) {
+        model_initial_state(RP, inst->d.ip, X);
+        inst->d.state_computed = 1;
+        inst->d.computed = 0;
+    }
+}
+
+void instance_update(Instance *inst) {
+    if (inst->d.mode == MODE_INSTANTIATED || inst->d.mode == MODE_INITIALIZATION) compute_initial_state(inst);
+    if (inst->d.computed) return;
+    model_outputs(TIME, X, U, RP, inst->d.ip, Y);
+    model_derivatives(TIME, X, U, RP, inst->d.ip, DX);
+    if (NZ > 0) model_event_indicators(TIME, X, U, RP, inst->d.ip, Z);
+    inst->d.computed = 1;
+}
+
+static int is_parameter(unsigned vr) { return vr >= VR_RP && vr < VR_RP + NRP; }
+
+int instance_get_real(Instance *inst, unsigned vr, double *value) {
+    if (vr >= N_REAL_VR) {
+        instance_log(inst, STATUS_ERROR, "logStatusError", "%s: no Float64 variable with value reference %u", inst->name, vr);
+        return STATUS_ERROR;
+    }
+    if (vr >= VR_Y && !is_parameter(vr)) instance_update(inst);
+    *value = inst->d.r[vr];
+    return STATUS_OK;
+}
+
+int instance_set_real(Instance *inst, unsigned vr, double value) {
+    Mode mode = inst->d.mode;
+    if (vr >= VR_U && vr < VR_U + NU) {
+        U[vr - VR_U] = value;
+        inst->d.computed = 0;
+        return STATUS_OK;
+    }
+    if (is_parameter(vr)) {
+        if (mode != MODE_INSTANTIATED && mode != MODE_INITIALIZATION) {
+            instance_log(inst, STATUS_ERROR, "logStatusError",
+                         "%s: fixed parameter (value reference %u) set after initialization", inst->name, vr);
+            return STATUS_ERROR;
+        }
+        RP[vr - VR_RP] = value;
+        inst->d.computed = inst->d.state_computed = 0;
+        return STATUS_OK;
+    }
+    instance_log(inst, STATUS_ERROR, "logStatusError", "%s: Float64 variable with value reference %u cannot be set",
+                 inst->name, vr);
+    return STATUS_ERROR;
+}
+
+int instance_get_integer(Instance *inst, unsigned vr, int *value) {
+    if (vr < VR_IP || vr >= VR_IP + NIP) {
+        instance_log(inst, STATUS_ERROR, "logStatusError", "%s: no Int32 variable with value reference %u", inst->name, vr);
+        return STATUS_ERROR;
+    }
+    *value = inst->d.ip[vr - VR_IP];
+    return STATUS_OK;
+}
+
+int instance_set_integer(Instance *inst, unsigned vr, int value) {
+    if (vr < VR_IP || vr >= VR_IP + NIP) {
+        instance_log(inst, STATUS_ERROR, "logStatusError", "%s: no Int32 variable with value reference %u", inst->name, vr);
+        return STATUS_ERROR;
+    }
+    if (inst->d.mode != MODE_INSTANTIATED && inst->d.mode != MODE_INITIALIZATION) {
+        instance_log(inst, STATUS_ERROR, "logStatusError",
+                     "%s: fixed parameter (value reference %u) set after initialization", inst->name, vr);
+        return STATUS_ERROR;
+    }
+    if (!integer_parameter_allowed((int)(vr - VR_IP), value)) {
+        instance_log(inst, STATUS_ERROR, "logStatusError", "%s: value %d not allowed for integer parameter %s",
+                     inst->name, value, IP_NAMES[vr - VR_IP]);
+        return STATUS_ERROR;
+    }
+    inst->d.ip[vr - VR_IP] = value;
+    inst->d.computed = inst->d.state_computed = 0;
+    return STATUS_OK;
+}
+
+int instance_enter_initialization(Instance *inst, double start_time, int tolerance_defined, double tolerance) {
+    TIME = start_time;
+    if (tolerance_defined && tolerance > 0.0) inst->d.tolerance = tolerance;
+    inst->d.mode = MODE_INITIALIZATION;
+    inst->d.computed = 0;
+    return STATUS_OK;
+}
+
+int instance_exit_initialization(Instance *inst) {
+    compute_initial_state(inst);
+    inst->d.mode = inst->co_simulation ? MODE_STEP : MODE_EVENT;
+    instance_update(inst);
+    for (int i = 0; i < NX; i++) {
+        if (!isfinite(X[i])) {
+            instance_log(inst, STATUS_ERROR, "logStatusError", "%s: initial state %s is not finite",
+                         inst->name, STATE_NAMES[i]);
+            return STATUS_ERROR;
+        }
+    }
+    return STATUS_OK;
+}
+
+void instance_set_time(Instance *inst, double t) {
+    TIME = t;
+    inst->d.computed = 0;
+}
+
+void instance_set_states(Instance *inst, const double *x) {
+    memcpy(X, x, sizeof(double) * NX);
+    inst->d.state_computed = 1;
+    inst->d.computed = 0;
+}
+
+static void rhs(void *context, double t, const double *x, double *dx) {
+    Instance *inst = context;
+    model_derivatives(t, x, U, RP, inst->d.ip, dx);
+}
+
+int instance_do_step(Instance *inst, double t, double h) {
+    char message[256];
+    double t_now = t;
+    if (fabs(t - TIME) > 1e-9 * fmax(1.0, fabs(t))) {
+        instance_log(inst, STATUS_ERROR, "logStatusError",
+                     "%s: doStep from t=%.17g s but the FMU is at t=%.17g s", inst->name, t, TIME);
+        return STATUS_ERROR;
+    }
+    if (solver_integrate(rhs, inst, NX, &t_now, t + h, X, &inst->d.step_size, inst->d.tolerance,
+                         inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message) != 0) {
+        instance_log(inst, STATUS_ERROR, "logStatusError", "%s: %s", inst->name, message);
+        return STATUS_ERROR;
+    }
+    TIME = t + h;
+    inst->d.computed = 0;
+    instance_update(inst);
+    instance_log(inst, STATUS_OK, "logEvents", "%s: step to t=%g s, next internal step %g s",
+                 inst->name, TIME, inst->d.step_size);
+    return STATUS_OK;
+}

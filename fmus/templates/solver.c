@@ -1,0 +1,181 @@
+/* Rodas3 (Sandu et al. 1997, as in KPP) with a finite-difference Jacobian. See solver.h. */
+#include "solver.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#define STAGES 4
+#define GAMMA 0.5
+#define ORDER_ERROR 3.0
+#define FAC_MIN 0.2
+#define FAC_MAX 6.0
+#define FAC_SAFE 0.9
+#define FAC_REJECT 0.1
+#define MAX_STEPS 500000
+
+/* lower-triangular coefficients, row i (stage i+1) has i entries */
+static const double A[STAGES][STAGES] = {{0}, {0.0}, {2.0, 0.0}, {2.0, 0.0, 1.0}};
+static const double C[STAGES][STAGES] = {{0}, {4.0}, {1.0, -1.0}, {1.0, -1.0, -8.0 / 3.0}};
+static const int NEW_F[STAGES] = {1, 0, 1, 1};
+static const double M[STAGES] = {2.0, 0.0, 1.0, 1.0};
+static const double E[STAGES] = {0.0, 0.0, 0.0, 1.0};
+static const double ALPHA[STAGES] = {0.0, 0.0, 1.0, 1.0};
+static const double GAMMAS[STAGES] = {0.5, 1.5, 0.0, 0.0};
+
+size_t solver_work_size(int n) {
+    /* J, LU matrix, K (4 stages), f0, fcn, dfdt, ynew, yerr, tmp */
+    return (size_t)n * n * 2 + (size_t)n * (STAGES + 6);
+}
+
+/* LU decomposition with partial pivoting of the n x n row-major a, in place. 0: ok. */
+static int lu_factor(int n, double *a, int *ipiv) {
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        double big = fabs(a[k * n + k]);
+        for (int i = k + 1; i < n; i++) {
+            if (fabs(a[i * n + k]) > big) { big = fabs(a[i * n + k]); p = i; }
+        }
+        if (big == 0.0) return -1;
+        ipiv[k] = p;
+        if (p != k) {
+            for (int j = 0; j < n; j++) {
+                double s = a[k * n + j]; a[k * n + j] = a[p * n + j]; a[p * n + j] = s;
+            }
+        }
+        for (int i = k + 1; i < n; i++) {
+            double l = a[i * n + k] / a[k * n + k];
+            a[i * n + k] = l;
+            for (int j = k + 1; j < n; j++) a[i * n + j] -= l * a[k * n + j];
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(int n, const double *lu, const int *ipiv, double *b) {
+    for (int k = 0; k < n; k++) {
+        if (ipiv[k] != k) { double s = b[k]; b[k] = b[ipiv[k]]; b[ipiv[k]] = s; }
+    }
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < i; j++) b[i] -= lu[i * n + j] * b[j];
+    for (int i = n - 1; i >= 0; i--) {
+        for (int j = i + 1; j < n; j++) b[i] -= lu[i * n + j] * b[j];
+        b[i] /= lu[i * n + i];
+    }
+}
+
+/* J = df/dx and dfdt by forward differences around (t, x), f0 = f(t, x) given. */
+static void jacobian(solver_rhs f, void *ctx, int n, double t, double *x, const double *f0,
+                     double *J, double *dfdt, double *tmp) {
+    const double sqeps = sqrt(DBL_EPSILON);
+    for (int j = 0; j < n; j++) {
+        double xj = x[j];
+        double d = sqeps * fmax(1.0, fabs(xj));
+        x[j] = xj + d;
+        d = x[j] - xj;
+        f(ctx, t, x, tmp);
+        x[j] = xj;
+        for (int i = 0; i < n; i++) J[i * n + j] = (tmp[i] - f0[i]) / d;
+    }
+    double dt = sqeps * fmax(1.0, fabs(t));
+    f(ctx, t + dt, x, tmp);
+    for (int i = 0; i < n; i++) dfdt[i] = (tmp[i] - f0[i]) / dt;
+}
+
+static double error_norm(int n, const double *y, const double *ynew, const double *yerr,
+                         double rtol, double atol) {
+    double s = 0.0;
+    for (int i = 0; i < n; i++) {
+        double scale = atol + rtol * fmax(fabs(y[i]), fabs(ynew[i]));
+        double e = yerr[i] / scale;
+        s += e * e;
+    }
+    return n > 0 ? sqrt(s / n) : 0.0;
+}
+
+int solver_integrate(solver_rhs f, void *ctx, int n, double *t, double t_end, double *x,
+                     double *h, double rtol, double atol, double *work, int *ipiv,
+                     char *message, size_t message_size) {
+    double *J = work, *lu = J + n * n, *K = lu + n * n;
+    double *f0 = K + STAGES * n, *fcn = f0 + n, *dfdt = fcn + n;
+    double *ynew = dfdt + n, *yerr = ynew + n, *tmp = yerr + n;
+    double span = t_end - *t;
+    if (span <= 0.0) return 0;
+    if (n == 0) { *t = t_end; return 0; }
+    double hh = *h > 0.0 ? *h : fmin(span, 1e-3 * fmax(1.0, fabs(t_end)));
+    hh = fmax(hh, 1e-6 * span);
+    int rejected_last = 0;
+
+    for (int steps = 0; *t < t_end; steps++) {
+        if (steps >= MAX_STEPS) {
+            snprintf(message, message_size, "Rodas3: more than %d steps between t=%g s and t=%g s",
+                     MAX_STEPS, *t, t_end);
+            return -1;
+        }
+        double h_proposal = hh;
+        int last = 0;
+        if (*t + hh >= t_end || t_end - (*t + hh) < 1e-12 * fabs(t_end)) { hh = t_end - *t; last = 1; }
+
+        f(ctx, *t, x, f0);
+        jacobian(f, ctx, n, *t, x, f0, J, dfdt, tmp);
+
+        for (;;) {  /* try steps of size hh until one is accepted */
+            if (hh < 1e-14 * fmax(1.0, fabs(*t))) {
+                snprintf(message, message_size, "Rodas3: step size %g s too small at t=%g s", hh, *t);
+                return -1;
+            }
+            double ghinv = 1.0 / (GAMMA * hh);
+            for (int i = 0; i < n * n; i++) lu[i] = -J[i];
+            for (int i = 0; i < n; i++) lu[i * n + i] += ghinv;
+            if (lu_factor(n, lu, ipiv) != 0) {
+                snprintf(message, message_size, "Rodas3: singular iteration matrix at t=%g s", *t);
+                return -1;
+            }
+            for (int s = 0; s < STAGES; s++) {
+                double *Ks = K + s * n;
+                if (s == 0) {
+                    memcpy(fcn, f0, sizeof(double) * n);
+                } else if (NEW_F[s]) {
+                    memcpy(ynew, x, sizeof(double) * n);
+                    for (int j = 0; j < s; j++)
+                        for (int i = 0; i < n; i++) ynew[i] += A[s][j] * K[j * n + i];
+                    f(ctx, *t + ALPHA[s] * hh, ynew, fcn);
+                }
+                memcpy(Ks, fcn, sizeof(double) * n);
+                for (int j = 0; j < s; j++)
+                    for (int i = 0; i < n; i++) Ks[i] += C[s][j] / hh * K[j * n + i];
+                if (GAMMAS[s] != 0.0)
+                    for (int i = 0; i < n; i++) Ks[i] += hh * GAMMAS[s] * dfdt[i];
+                lu_solve(n, lu, ipiv, Ks);
+            }
+            int finite = 1;
+            for (int i = 0; i < n; i++) {
+                ynew[i] = x[i];
+                yerr[i] = 0.0;
+                for (int s = 0; s < STAGES; s++) {
+                    ynew[i] += M[s] * K[s * n + i];
+                    yerr[i] += E[s] * K[s * n + i];
+                }
+                if (!isfinite(ynew[i])) finite = 0;
+            }
+            double err = finite ? error_norm(n, x, ynew, yerr, rtol, atol) : INFINITY;
+            double fac = err > 0.0 ? FAC_SAFE / pow(err, 1.0 / ORDER_ERROR) : FAC_MAX;
+            fac = fmin(FAC_MAX, fmax(FAC_MIN, fac));
+            if (err <= 1.0) {
+                memcpy(x, ynew, sizeof(double) * n);
+                *t = last ? t_end : *t + hh;
+                if (rejected_last) fac = fmin(fac, 1.0);
+                rejected_last = 0;
+                /* a step shortened to hit t_end does not shrink the next proposal */
+                hh = last ? fmax(h_proposal, hh * fac) : hh * fac;
+                break;
+            }
+            hh *= rejected_last ? FAC_REJECT : fac;
+            rejected_last = 1;
+            last = 0;
+        }
+    }
+    *h = hh;
+    return 0;
+}

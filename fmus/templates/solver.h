@@ -1,0 +1,23 @@
+/* Rodas3: an L-stable, stiffly accurate Rosenbrock method of order 3 (embedded order 2)
+   with step-size control and a finite-difference Jacobian. Used by the Co-Simulation
+   interface of the exported FMUs to integrate a possibly stiff plant over one
+   communication step. */
+#ifndef COSIM_SOLVER_H
+#define COSIM_SOLVER_H
+
+#include <stddef.h>
+
+/* dx = f(t, x) */
+typedef void (*solver_rhs)(void *context, double t, const double *x, double *dx);
+
+/* Number of doubles of work space solver_integrate needs for n states. */
+size_t solver_work_size(int n);
+
+/* Integrate x from *t to t_end (in place). *h: proposed step size in, next proposal out
+   (<= 0: choose one). rtol, atol: local error tolerances. work: solver_work_size(n)
+   doubles, ipiv: n ints. Returns 0 on success; otherwise writes a reason into message. */
+int solver_integrate(solver_rhs f, void *context, int n, double *t, double t_end, double *x,
+                     double *h, double rtol, double atol, double *work, int *ipiv,
+                     char *message, size_t message_size);
+
+#endif
