@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cosim.errors import CosimError, ParameterError
+
 C_FUNCTIONS = ("model_initial_state", "model_derivatives", "model_outputs", "model_event_indicators")
 
 
@@ -101,13 +103,13 @@ class CModel:
 
     def __post_init__(self):
         if not self.name.isidentifier():
-            raise ValueError(f"CModel name {self.name!r} is not a C identifier")
+            raise CosimError(f"CModel name {self.name!r} is not a C identifier")
         for p in self.integer_parameters:
             if p.allowed and p.value not in p.allowed:
-                raise ValueError(f"integer parameter {p.name} of {self.name}: value {p.value} "
+                raise ParameterError(f"integer parameter {p.name} of {self.name}: value {p.value} "
                                  f"not among the allowed {sorted(p.allowed)}")
         if not any(fname.endswith(".c") for fname, _ in self.c_sources):
-            raise ValueError(f"CModel {self.name} has no .c source")
+            raise CosimError(f"CModel {self.name} has no .c source")
 
 
 def scalar_names(signal: Signal | RealParameter) -> list[str]:

@@ -24,6 +24,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from cosim import units
+from cosim.errors import CosimError, UnitError
 from cosim.fmi.cmodel import C_FUNCTIONS, CModel, scalar_names
 
 TEMPLATES = Path(__file__).resolve().parents[2] / "fmus" / "templates"
@@ -33,60 +35,34 @@ INTERFACES = ("me", "cs", "both")
 GENERATION_TOOL = "cosim export-fmu"
 
 
-class ExportError(ValueError):
+class ExportError(CosimError):
     """An FMU could not be exported (one line naming the model and the cause)."""
 
 
 # ---------------------------------------------------------------- units
 
-_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-# unit symbol -> (factor to SI, exponents of the base units)
-_ATOMS = {
-    "m": (1.0, {"m": 1}), "s": (1.0, {"s": 1}), "g": (1e-3, {"kg": 1}), "A": (1.0, {"A": 1}),
-    "K": (1.0, {"K": 1}), "mol": (1.0, {"mol": 1}), "cd": (1.0, {"cd": 1}), "rad": (1.0, {"rad": 1}),
-    "deg": (math.pi / 180, {"rad": 1}), "rev": (2 * math.pi, {"rad": 1}),
-    "N": (1.0, {"kg": 1, "m": 1, "s": -2}), "J": (1.0, {"kg": 1, "m": 2, "s": -2}),
-    "W": (1.0, {"kg": 1, "m": 2, "s": -3}), "Pa": (1.0, {"kg": 1, "m": -1, "s": -2}),
-    "V": (1.0, {"kg": 1, "m": 2, "s": -3, "A": -1}), "Hz": (1.0, {"s": -1}),
-    "min": (60.0, {"s": 1}), "h": (3600.0, {"s": 1}), "1": (1.0, {}),
-}
-_PREFIXES = {"G": 1e9, "M": 1e6, "k": 1e3, "c": 1e-2, "m": 1e-3, "u": 1e-6, "n": 1e-9}
-_FACTOR = re.compile(r"^([A-Za-z]+|1)(-?\d+)?$")
-
-
-def _atom(symbol: str, unit: str):
-    if symbol in _ATOMS:
-        return _ATOMS[symbol]
-    if len(symbol) > 1 and symbol[0] in _PREFIXES and symbol[1:] in _ATOMS:
-        factor, dims = _ATOMS[symbol[1:]]
-        return _PREFIXES[symbol[0]] * factor, dims
-    raise ExportError(f"unknown unit symbol {symbol!r} in unit {unit!r}")
+# FMI BaseUnit attributes in the order of cosim.units' dimension exponents (m, kg, s, A, K, rad)
+_DIMENSIONS = ("m", "kg", "s", "A", "K", "rad")
+_FMI_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 def base_unit(unit: str) -> tuple[float, dict[str, int]]:
-    """SI factor and base-unit exponents of a Modelica unit string, e.g. "N.m/rad" -> (1, {kg:1, m:2, s:-2, rad:-1})."""
-    numerator, _, denominator = unit.partition("/")
-    factor, dims = 1.0, {}
-    for part, sign in ((numerator, 1), (denominator.strip("()"), -1)):
-        if not part:
-            continue
-        for term in part.split("."):
-            match = _FACTOR.match(term)
-            if not match:
-                raise ExportError(f"cannot read unit {unit!r} (at {term!r})")
-            f, d = _atom(match.group(1), unit)
-            exponent = sign * int(match.group(2) or 1)
-            factor *= f ** exponent
-            for name, e in d.items():
-                dims[name] = dims.get(name, 0) + e * exponent
-    return factor, {name: e for name, e in dims.items() if e}
+    """SI factor and base-unit exponents of a Modelica unit string,
+    e.g. "N.m/rad" -> (1.0, {"kg": 1, "m": 2, "s": -2, "rad": -1}); a parenthesised
+    denominator "N.m/(rad.s)" is read as in Modelica."""
+    numerator, slash, denominator = unit.partition("/")
+    try:
+        scale, dims = units.parse(numerator + slash + denominator.strip("()"))
+    except UnitError as exc:
+        raise ExportError(f"cannot export unit: {exc}") from None
+    return scale, {name: e for name, e in zip(_DIMENSIONS, dims) if e}
 
 
 def _unit_definitions(units: list[str]) -> str:
     lines = ["  <UnitDefinitions>"]
     for unit in units:
         factor, dims = base_unit(unit)
-        attributes = " ".join(f'{name}="{dims[name]}"' for name in _BASE if name in dims)
+        attributes = " ".join(f'{name}="{dims[name]}"' for name in _FMI_ORDER if name in dims)
         if factor != 1.0:
             attributes += f' factor="{factor!r}"'
         lines.append(f"    <Unit name={quoteattr(unit)}><BaseUnit {attributes}/></Unit>")
@@ -457,12 +433,21 @@ def _compile(model: CModel, source_dir: Path, sources: list[str], library: Path)
     if gcc is None:
         raise ExportError(f"cannot build FMU {model.name}: gcc not found on PATH")
     command = [gcc, "-shared", "-fPIC", "-O2", "-std=c99", "-I", str(source_dir),
-               *[str(source_dir / s) for s in sources], "-o", str(library), "-lm"]
+               *[str(source_dir / s) for s in sources], "-o", str(library), "-lm", "-Wl,--no-undefined"]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
-        lines = result.stderr.splitlines()
-        first = next((line for line in lines if "error" in line), lines[0] if lines else "no message")
-        raise ExportError(f"gcc failed to build FMU {model.name}: {first.replace(str(source_dir) + os.sep, '')}")
+        raise ExportError(f"gcc failed to build FMU {model.name}: {_first_error(result.stderr, source_dir)}")
+
+
+def _first_error(stderr: str, source_dir: Path) -> str:
+    """gcc's first error line, with the build directory taken out of file names."""
+    lines = [line.replace(str(source_dir) + os.sep, "") for line in stderr.splitlines()]
+    for line in lines:
+        if "undefined reference" in line:
+            return "link error: " + line[line.index("undefined reference"):]
+        if "error:" in line and not line.startswith("collect2"):
+            return line
+    return lines[0] if lines else "no message"
 
 
 def export_fmu(model: CModel, out: str | os.PathLike, fmi_version: int = 2, interface: str = "both") -> Path:

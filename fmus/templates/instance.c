@@ -193,7 +193,5 @@ int instance_do_step(Instance *inst, double t, double h) {
     TIME = t + h;
     inst->d.computed = 0;
     instance_update(inst);
-    instance_log(inst, STATUS_OK, "logEvents", "%s: step to t=%g s, next internal step %g s",
-                 inst->name, TIME, inst->d.step_size);
     return STATUS_OK;
 }

@@ -1,0 +1,257 @@
+"""The FMU exporter on a small test model (tests/fmi/models.py): real FMUs built with gcc,
+checked by fmpy's validation, simulated by fmpy and compared with scipy."""
+import dataclasses
+from concurrent.futures import ThreadPoolExecutor
+import shutil
+import zipfile
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.build import build_platform_binary
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+from scipy.integrate import solve_ivp
+
+from cosim.errors import CosimError, ParameterError
+from cosim.fmi.cmodel import CModel, IntegerParameter, RealParameter, Signal
+from cosim.fmi.export import ExportError, base_unit, block_c_model, export_fmu
+from tests.fmi.models import OSCILLATOR_C, oscillator_model, oscillator_rhs
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+BUILDS = [(fmi, interface) for fmi in (2, 3) for interface in ("me", "cs", "both")]
+PLATFORM = {2: "linux64", 3: "x86_64-linux"}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    """Every (FMI version, interface) build of the oscillator, once per session."""
+    out = tmp_path_factory.mktemp("oscillator_fmus")
+    build = lambda key: str(export_fmu(oscillator_model(), out / f"osc_{key[0]}_{key[1]}.fmu", *key))
+    with ThreadPoolExecutor(2) as pool:
+        return dict(zip(BUILDS, pool.map(build, BUILDS)))
+
+
+@pytest.mark.parametrize("fmi, interface", BUILDS)
+def test_fmu_passes_fmpy_validation(fmus, fmi, interface):
+    assert validate_fmu(fmus[(fmi, interface)]) == []
+    md = fmpy.read_model_description(fmus[(fmi, interface)])
+    assert (md.modelExchange is not None) == (interface in ("me", "both"))
+    assert (md.coSimulation is not None) == (interface in ("cs", "both"))
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_binary_and_sources_are_in_the_fmu(fmus, fmi):
+    with zipfile.ZipFile(fmus[(fmi, "both")]) as z:
+        names = set(z.namelist())
+        assert f"binaries/{PLATFORM[fmi]}/oscillator.so" in names
+        for source in (f"fmi{fmi}.c", "instance.c", "solver.c", "oscillator.c", "model.h", "model_config.h",
+                       f"fmi{fmi}Functions.h"):
+            assert f"sources/{source}" in names
+    md = fmpy.read_model_description(fmus[(fmi, "both")])
+    (config,) = md.buildConfigurations
+    assert config.modelIdentifier == "oscillator"
+    assert config.sourceFileSets[0].sourceFiles == [f"fmi{fmi}.c", "instance.c", "solver.c", "oscillator.c"]
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake")
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_the_sources_alone_build_the_fmu_with_fmpy(fmus, fmi, tmp_path):
+    """Another platform's route: fmpy compiles the FMU from sources/ (its own CMake project)."""
+    unzipped = tmp_path / "fmu"
+    with zipfile.ZipFile(fmus[(fmi, "cs")]) as z:
+        z.extractall(unzipped)
+    shutil.rmtree(unzipped / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(unzipped, build_dir=tmp_path / "build")
+    assert (unzipped / "binaries" / PLATFORM[fmi] / "oscillator.so").exists()
+    rebuilt = fmpy.simulate_fmu(str(unzipped), start_values={"F[1]": 1.0}, stop_time=0.5)
+    original = fmpy.simulate_fmu(fmus[(fmi, "cs")], start_values={"F[1]": 1.0}, stop_time=0.5)
+    np.testing.assert_allclose(rebuilt["pos"], original["pos"], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_description_is_what_the_cmodel_says(fmus, fmi):
+    md = fmpy.read_model_description(fmus[(fmi, "both")])
+    v = {var.name: var for var in md.modelVariables}
+    assert [var.name for var in md.modelVariables] == [
+        "time", "F[1]", "F[2]", "acc", "m", "c", "k", "b[1]", "b[2]", "pos0", "vel0", "pos", "vel",
+        "der(pos)", "der(vel)", "z[1]", "damping_law"]
+    assert len({var.valueReference for var in md.modelVariables}) == len(md.modelVariables)
+    units = {name: var.unit for name, var in v.items()}
+    assert units == {"time": "s", "F[1]": "N", "F[2]": "N", "acc": "m/s2", "m": "kg", "c": "N.s/m", "k": "N/m",
+                     "b[1]": None, "b[2]": None, "pos0": "m", "vel0": "m/s", "pos": "m", "vel": "m/s",
+                     "der(pos)": "m/s", "der(vel)": "m/s2", "z[1]": None, "damping_law": None}
+    assert [v[n].causality for n in ("F[1]", "acc", "pos", "vel", "m", "damping_law", "der(pos)")] == [
+        "input", "output", "output", "output", "parameter", "parameter", "local"]
+    assert float(v["b[2]"].start) == 0.5 and float(v["k"].start) == 50.0
+    assert v["damping_law"].type == ("Integer" if fmi == 2 else "Int32")
+    assert (int(v["damping_law"].min), int(v["damping_law"].max)) == (0, 1)
+    assert v["der(vel)"].derivative is v["vel"]
+    assert [u.variable.name for u in md.derivatives] == ["der(pos)", "der(vel)"]
+    assert [u.variable.name for u in md.outputs] == ["acc", "pos", "vel"]
+    outputs = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
+    assert outputs == {"acc": ["F[1]", "F[2]", "pos", "vel"], "pos": ["pos"], "vel": ["vel"]}
+    assert md.numberOfEventIndicators == 1 and md.numberOfContinuousStates == 2
+    e = md.defaultExperiment
+    assert (float(e.startTime), float(e.stopTime), float(e.stepSize), float(e.tolerance)) == (0.0, 2.0, 1e-3, 1e-8)
+    definitions = {u.name: u.baseUnit for u in md.unitDefinitions}
+    assert (definitions["N.s/m"].kg, definitions["N.s/m"].s, definitions["N.s/m"].m) == (1, -1, 0)
+    assert (definitions["m/s2"].m, definitions["m/s2"].s) == (1, -2)
+
+
+def test_base_units():
+    assert base_unit("N.m.s/rad") == (1.0, {"m": 2, "kg": 1, "s": -1, "rad": -1})
+    assert base_unit("N.m/(rad.s)") == (1.0, {"m": 2, "kg": 1, "s": -3, "rad": -1})
+    scale, dims = base_unit("deg/s")
+    assert scale == pytest.approx(np.pi / 180) and dims == {"rad": 1, "s": -1}
+
+
+def _reference(rhs, t, x0=(0.1, 0.0)):
+    sol = solve_ivp(rhs, (t[0], t[-1]), x0, method="DOP853", t_eval=t, rtol=1e-11, atol=1e-13,
+                    max_step=0.01)
+    return sol.y
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_model_exchange_with_cvode_matches_scipy(fmus, fmi):
+    """Constant inputs: fmpy's CVode loop updates inputs only between its steps."""
+    start = {"F[1]": 4.0, "F[2]": -2.0, "pos0": -0.05, "vel0": 1.0}
+    result = fmpy.simulate_fmu(fmus[(fmi, "me")], fmi_type="ModelExchange", solver="CVode", start_values=start,
+                               relative_tolerance=1e-10, output_interval=0.01, stop_time=2.0,
+                               record_events=False)
+    t = result["time"]
+    pos, vel = _reference(oscillator_rhs(lambda t: (4.0, -2.0)), t, x0=(-0.05, 1.0))
+    np.testing.assert_allclose(result["pos"], pos, atol=1e-6)
+    np.testing.assert_allclose(result["vel"], vel, atol=1e-5)
+    acc = (4.0 + 0.5 * -2.0 - 0.8 * vel - 50.0 * pos) / 2.0
+    np.testing.assert_allclose(result["acc"], acc, atol=1e-4)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+@pytest.mark.parametrize("damping_law", (0, 1))
+def test_co_simulation_matches_scipy(fmus, fmi, damping_law):
+    start = {"F[1]": 3.0, "F[2]": -1.0, "damping_law": damping_law, "vel0": 0.5, "c": 1.5}
+    result = fmpy.simulate_fmu(fmus[(fmi, "cs")], fmi_type="CoSimulation", start_values=start,
+                               output_interval=2e-3, stop_time=2.0)
+    t = result["time"]
+    rhs = oscillator_rhs(lambda t: (3.0, -1.0), damping_law=damping_law, c=1.5)
+    pos, vel = _reference(rhs, t, x0=(0.1, 0.5))
+    np.testing.assert_allclose(result["pos"], pos, atol=1e-6)
+    np.testing.assert_allclose(result["vel"], vel, atol=1e-5)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_both_interfaces_in_one_fmu_agree(fmus, fmi):
+    runs = [fmpy.simulate_fmu(fmus[(fmi, "both")], fmi_type=kind, start_values={"F[1]": 1.0},
+                              relative_tolerance=1e-9, output_interval=0.01, stop_time=1.0, record_events=False)
+            for kind in ("ModelExchange", "CoSimulation")]
+    np.testing.assert_allclose(runs[0]["pos"], runs[1]["pos"], atol=1e-6)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_a_disallowed_integer_value_is_refused_with_the_fmus_message(fmus, fmi):
+    messages = []
+    if fmi == 2:
+        def logger(env, name, status, category, message):
+            messages.append(message.decode())
+    else:
+        def logger(env, status, category, message):
+            messages.append(message.decode())
+    with pytest.raises(Exception):
+        fmpy.simulate_fmu(fmus[(fmi, "cs")], start_values={"damping_law": 7}, logger=logger, validate=False)
+    assert any("value 7 not allowed for integer parameter damping_law" in m for m in messages)
+
+
+def _slave(path, fmi, tmp_path):
+    md = fmpy.read_model_description(path)
+    unzipped = fmpy.extract(path, str(tmp_path / f"unzipped{fmi}"))
+    cls = FMU2Slave if fmi == 2 else FMU3Slave
+    fmu = cls(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="osc")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return fmu, vr
+
+
+# fmpy's method names per FMI version: get state, set state, serialize, deserialize, get reals
+STATE_API = {2: ("getFMUstate", "setFMUstate", "serializeFMUstate", "deSerializeFMUstate", "getReal"),
+             3: ("getFMUState", "setFMUState", "serializeFMUState", "deserializeFMUState", "getFloat64")}
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_get_set_and_serialize_fmu_state(fmus, fmi, tmp_path):
+    fmu, vr = _slave(fmus[(fmi, "cs")], fmi, tmp_path)
+    get_state, set_state, serialize, deserialize, get_real = (getattr(fmu, n) for n in STATE_API[fmi])
+    fmu.instantiate()
+    if fmi == 2:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([vr["F[1]"]], [2.0])
+    else:
+        fmu.enterInitializationMode(startTime=0.0)
+        fmu.setFloat64([vr["F[1]"]], [2.0])
+    fmu.exitInitializationMode()
+
+    def run(t0, steps, h=0.01):
+        for k in range(steps):
+            fmu.doStep(currentCommunicationPoint=t0 + k * h, communicationStepSize=h)
+        return get_real([vr["pos"], vr["vel"]])
+
+    run(0.0, 30)
+    state = get_state()
+    serialized = serialize(state)
+    first = run(0.3, 40)
+    set_state(state)
+    assert run(0.3, 40) == first
+    set_state(deserialize(serialized))
+    assert run(0.3, 40) == first
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def _broken(**changes):
+    return dataclasses.replace(oscillator_model("broken"), **changes)
+
+
+def test_gcc_errors_are_one_line_with_gccs_first_error(tmp_path):
+    bad = OSCILLATOR_C.replace("dx[0] = x[1];", "dx[0] = x[1]")
+    with pytest.raises(ExportError, match=r"^gcc failed to build FMU broken: oscillator.c:\d+:\d+: error: ") as e:
+        export_fmu(_broken(c_sources=[("oscillator.c", bad)]), tmp_path / "broken.fmu")
+    assert "\n" not in str(e.value)
+    assert not (tmp_path / "broken.fmu").exists()
+
+
+def test_a_missing_model_function_is_a_link_error(tmp_path):
+    without = OSCILLATOR_C[:OSCILLATOR_C.index("void model_event_indicators")]
+    with pytest.raises(ExportError, match="undefined reference to `model_event_indicators'"):
+        export_fmu(_broken(c_sources=[("oscillator.c", without)]), tmp_path / "broken.fmu")
+
+
+def test_bad_models_and_options_are_clear_errors(tmp_path):
+    model = oscillator_model()
+    with pytest.raises(ExportError, match="FMI version 1 not supported"):
+        export_fmu(model, tmp_path / "x.fmu", fmi_version=1)
+    with pytest.raises(ExportError, match="interface 'hybrid' not supported"):
+        export_fmu(model, tmp_path / "x.fmu", interface="hybrid")
+    with pytest.raises(ExportError, match="unknown unit 'furlong'"):
+        export_fmu(_broken(inputs=[Signal("F", 2, "furlong")]), tmp_path / "x.fmu")
+    with pytest.raises(ExportError, match="variable names used twice: k"):
+        export_fmu(_broken(real_parameters=model.real_parameters + [RealParameter("k", 1.0)]), tmp_path / "x.fmu")
+    with pytest.raises(ExportError, match="output acc depends on 'nothing'"):
+        export_fmu(_broken(outputs=model.outputs[:2] + [Signal("acc", 1, "m/s2", depends_on=("nothing",))]),
+                   tmp_path / "x.fmu")
+    with pytest.raises(ParameterError, match="damping_law of broken: value 3 not among the allowed"):
+        _broken(integer_parameters=[IntegerParameter("damping_law", 3, "", {0: "a", 1: "b"})])
+    with pytest.raises(CosimError, match="no .c source"):
+        CModel("x", "", c_sources=[("x.h", "")])
+
+
+def test_blocks_without_c_code_are_refused():
+    class NoC:
+        pass
+
+    with pytest.raises(ExportError, match="no block named 'robot'"):
+        block_c_model(None, "robot")
+    with pytest.raises(ExportError, match=r"block 'gain' \(NoC\) cannot be exported: it gives no C code"):
+        block_c_model(NoC(), "gain")
