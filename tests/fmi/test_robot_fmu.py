@@ -1,0 +1,168 @@
+"""The robot plant exported as a native FMU: validated by fmpy, simulated by fmpy (Model
+Exchange with CVode, Co-Simulation at 1 ms) and by libcosim, compared with scipy on the
+numba plant of blocks/robot/dynamics.py."""
+import shutil
+from concurrent.futures import ThreadPoolExecutor
+from functools import lru_cache
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+from scipy.integrate import solve_ivp
+
+from blocks.robot import dynamics as dy
+from blocks.robot.parameters import PARAM_NAMES, load_parameters
+from cosim.errors import ParameterError
+from cosim.fmi.export import export_fmu
+from fmus.robot.robot_cmodel import robot_c_model_from
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+PARAMETERS = load_parameters()
+TAU = (0.05, 0.3, -0.05)   # constant motor torques (N.m)
+QA0 = (0.2, 0.5, -0.3)     # start angles of the exported FMU (rad)
+# (motor_form, friction_model, start values beyond tau): the FMU's defaults, and other switches,
+# another start position and link 2 25 % heavier, all set as start values
+CASES = {
+    "defaults": (0, 0, {}),
+    "changed": (1, 2, {"motor_form": 1, "friction_model": 2, "qa0[1]": -0.4, "qa0[2]": 0.9, "qa0[3]": 0.6,
+                       "m2": 1.25 * PARAMETERS["m2"]}),
+}
+STATES = [f"{s}[{j}]" for s in ("qa", "qad", "qm", "qmd") for j in (1, 2, 3)]
+
+
+@pytest.fixture(scope="module")
+def robot_fmus(tmp_path_factory):
+    out = tmp_path_factory.mktemp("robot_fmus")
+    model = robot_c_model_from(PARAMETERS, qa0=QA0)
+    with ThreadPoolExecutor(2) as pool:
+        paths = pool.map(lambda fmi: str(export_fmu(model, out / f"robot{fmi}.fmu", fmi, "both")), (2, 3))
+        return dict(zip((2, 3), paths))
+
+
+@lru_cache(maxsize=None)
+def reference(case):
+    """scipy (Radau, analytic Jacobian) on the numba plant over 1 s: (t, x(t)) on a 1 ms grid."""
+    motor_form, friction_model, start = CASES[case]
+    p = PARAMETERS.with_changes(overrides={k: v for k, v in start.items() if k in PARAMETERS.values}).vector
+    qa0 = np.array([start.get(f"qa0[{j}]", QA0[j - 1]) for j in (1, 2, 3)])
+    tau, stick = np.array(TAU), np.zeros(3)
+    x0 = np.empty(12)
+    dy.equilibrium(qa0, p, x0)
+
+    def rhs(t, x):
+        dx = np.empty(12)
+        dy.plant_derivatives(x, tau, p, motor_form, friction_model, stick, dx)
+        return dx
+
+    def jac(t, x):
+        J = np.empty((12, 12))
+        dy.plant_jacobian(x, tau, p, motor_form, friction_model, stick, J)
+        return J
+
+    t = np.linspace(0.0, 1.0, 1001)
+    sol = solve_ivp(rhs, (0.0, 1.0), x0, method="Radau", jac=jac, t_eval=t, rtol=1e-10, atol=1e-12)
+    assert sol.success
+    return t, sol.y
+
+
+def simulate(path, kind, case):
+    start = {f"tau[{j}]": TAU[j - 1] for j in (1, 2, 3)} | CASES[case][2]
+    return fmpy.simulate_fmu(path, fmi_type=kind, start_values=start, stop_time=1.0, output_interval=1e-3,
+                             relative_tolerance=1e-9 if kind == "ModelExchange" else None, record_events=False)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_robot_fmu_passes_fmpy_validation(robot_fmus, fmi):
+    assert validate_fmu(robot_fmus[fmi]) == []
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_robot_description_names_units_and_references(robot_fmus, fmi):
+    md = fmpy.read_model_description(robot_fmus[fmi])
+    v = {var.name: var for var in md.modelVariables}
+    assert [(n, v[n].causality, v[n].unit) for n in ("tau[1]", "tau[2]", "tau[3]")] == [
+        (f"tau[{j}]", "input", "N.m") for j in (1, 2, 3)]
+    assert [u.variable.name for u in md.outputs] == STATES
+    assert [v[s].unit for s in STATES] == ["rad"] * 3 + ["rad/s"] * 3 + ["rad"] * 3 + ["rad/s"] * 3
+    assert [d.variable.name for d in md.derivatives] == [f"der({s})" for s in STATES]
+    assert [d.variable.derivative.name for d in md.derivatives] == STATES
+    assert [v[f"der({s})"].unit for s in STATES[3:6]] == ["rad/s2"] * 3
+    for name in PARAM_NAMES:
+        assert v[name].causality == "parameter" and v[name].unit == (
+            None if PARAMETERS.units[name] == "1" else PARAMETERS.units[name])
+        assert float(v[name].start) == PARAMETERS[name]
+    assert v["K1"].unit == "N.m/rad" and v["Imzz2"].unit == "kg.m2"
+    assert [float(v[f"qa0[{j}]"].start) for j in (1, 2, 3)] == list(QA0)
+    assert int(v["motor_form"].start) == 0 and int(v["friction_model"].start) == 0
+    # value references: tau, then outputs, parameters in declared order
+    vrs = [v[n].valueReference for n in ["tau[1]", "tau[2]", "tau[3]", *PARAM_NAMES, "qa0[1]"]]
+    assert vrs == sorted(vrs) and len(set(vrs)) == len(vrs)
+    assert md.numberOfContinuousStates == 12 and md.numberOfEventIndicators == 0
+    assert float(md.defaultExperiment.stepSize) == 1e-3
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_model_exchange_matches_scipy_within_1e_4_rad(robot_fmus, fmi, case):
+    result = simulate(robot_fmus[fmi], "ModelExchange", case)
+    t, x = reference(case)
+    np.testing.assert_allclose(result["time"], t, atol=1e-12)
+    for i, name in enumerate(STATES[:3] + STATES[6:9]):
+        row = i if i < 3 else i + 3
+        assert np.max(np.abs(result[name] - x[row])) < 1e-4, name
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_co_simulation_at_1_ms_matches_scipy_within_1e_3_rad(robot_fmus, fmi, case):
+    result = simulate(robot_fmus[fmi], "CoSimulation", case)
+    t, x = reference(case)
+    np.testing.assert_allclose(result["time"], t, atol=1e-12)
+    for j in range(3):
+        assert np.max(np.abs(result[f"qa[{j + 1}]"] - x[j])) < 1e-3
+        assert np.max(np.abs(result[f"qm[{j + 1}]"] - x[6 + j])) < 1e-3
+
+
+def test_libcosim_runs_the_co_simulation_fmu_like_fmpy(robot_fmus):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.WARNING)
+    path = robot_fmus[2]
+    vr = {var.name: var.valueReference for var in fmpy.read_model_description(path).modelVariables}
+    execution = CosimExecution.from_step_size(step_size=1_000_000)   # 1 ms in ns
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    slave = execution.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="robot"))
+    for j in (1, 2, 3):
+        assert execution.real_initial_value(slave, vr[f"tau[{j}]"], TAU[j - 1])
+    ours = simulate(path, "CoSimulation", "defaults")
+    for t_ms in (250, 500, 1000):
+        assert execution.simulate_until(target_time=t_ms * 1_000_000)
+        values = observer.last_real_values(slave, [vr[s] for s in ("qa[1]", "qa[2]", "qa[3]", "qm[2]")])
+        row = ours[t_ms]
+        assert row["time"] == pytest.approx(t_ms / 1000)
+        np.testing.assert_allclose(values, [row["qa[1]"], row["qa[2]"], row["qa[3]"], row["qm[2]"]],
+                                   rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_coulomb_friction_cannot_be_set_in_the_fmu(robot_fmus, fmi):
+    messages = []
+    logger = ((lambda env, name, status, category, message: messages.append(message.decode())) if fmi == 2
+              else (lambda env, status, category, message: messages.append(message.decode())))
+    with pytest.raises(Exception):
+        fmpy.simulate_fmu(robot_fmus[fmi], start_values={"friction_model": 1}, logger=logger, stop_time=0.01)
+    assert any("value 1 not allowed for integer parameter friction_model" in m for m in messages)
+
+
+def test_coulomb_friction_is_refused_at_export():
+    with pytest.raises(ParameterError, match=r"Coulomb friction \(6.1\) cannot be exported"):
+        robot_c_model_from(PARAMETERS, friction_model="coulomb")
+    with pytest.raises(ParameterError, match="qa0 must have 3 angles"):
+        robot_c_model_from(PARAMETERS, qa0=(0.0, 1.0))
+    with pytest.raises(ParameterError, match="motor_form 'fast' unknown"):
+        robot_c_model_from(PARAMETERS, motor_form="fast")
