@@ -488,15 +488,28 @@ def export_fmu(model: CModel, out: str | os.PathLike, fmi_version: int = 2, inte
     return out
 
 
-def block_c_model(block, block_name: str) -> CModel:
-    """The CModel of a block, or a clear error when the block cannot give C code of itself."""
+def find_block(diagram, name: str):
+    """The block `name` of a diagram ("sub/inner" inside subsystems), or None."""
+    *path, leaf = name.split("/")
+    for part in path:
+        sub = diagram.blocks.get(part)
+        diagram = getattr(sub, "diagram", None)
+        if diagram is None:
+            return None
+    return diagram.blocks.get(leaf)
+
+
+def block_c_model(block, block_name: str, where: str = "") -> CModel:
+    """The CModel of a block, or a clear error when the block cannot give C code of itself;
+    `where` (e.g. the diagram file) prefixes the messages."""
+    prefix = f"{where}: " if where else ""
     if block is None:
-        raise ExportError(f"no block named {block_name!r} in the diagram")
+        raise ExportError(f"{prefix}no block named {block_name!r} in the diagram")
     c_model = getattr(block, "c_model", None)
     if c_model is None:
-        raise ExportError(f"block {block_name!r} ({type(block).__name__}) cannot be exported: it gives no C code "
-                          "(no c_model method)")
+        raise ExportError(f"{prefix}block {block_name!r} ({type(block).__name__}) cannot be exported: "
+                          "it gives no C code (no c_model method)")
     model = c_model()
     if not isinstance(model, CModel):
-        raise ExportError(f"block {block_name!r}: c_model() returned {type(model).__name__}, not a CModel")
+        raise ExportError(f"{prefix}block {block_name!r}: c_model() returned {type(model).__name__}, not a CModel")
     return model

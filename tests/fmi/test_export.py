@@ -14,6 +14,8 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
+import cosim
+from cosim import cli
 from cosim.errors import CosimError, ParameterError
 from cosim.fmi.cmodel import CModel, IntegerParameter, RealParameter, Signal
 from cosim.fmi.export import ExportError, base_unit, block_c_model, export_fmu
@@ -255,3 +257,61 @@ def test_blocks_without_c_code_are_refused():
         block_c_model(None, "robot")
     with pytest.raises(ExportError, match=r"block 'gain' \(NoC\) cannot be exported: it gives no C code"):
         block_c_model(NoC(), "gain")
+
+
+DIAGRAM = """
+name = "oscillator under constant forces"
+connections = ["force.y -> osc.F"]
+log = ["osc.pos", "osc.vel"]
+
+[simulation]
+t_end = 1.0
+rtol = 1e-10
+atol = 1e-12
+output_interval = 0.01
+
+[blocks.force]
+type = "Constant"
+value = [1.0, 2.0]
+unit = "N"
+
+[blocks.osc]
+type = "tests.fmi.models:Oscillator"
+k = 20.0
+pos0 = -0.2
+"""
+
+
+@pytest.fixture(scope="module")
+def diagram_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("diagram") / "oscillator.toml"
+    path.write_text(DIAGRAM)
+    return str(path)
+
+
+def test_cli_exports_a_diagram_block_that_runs_like_the_engine(diagram_file, tmp_path, capsys):
+    out = tmp_path / "build" / "osc.fmu"
+    code = cli.main(["export-fmu", diagram_file, "--block", "osc", "--out", str(out), "--fmi", "3",
+                     "--interface", "me", "--set", "osc.c=2.0"])
+    assert code == 0
+    assert f"wrote {out} (FMI 3.0, Model Exchange, model osc)" in capsys.readouterr().out
+    assert validate_fmu(str(out)) == []
+    md = fmpy.read_model_description(str(out))
+    starts = {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter"}
+    assert (starts["k"], starts["c"], starts["pos0"]) == (20.0, 2.0, -0.2)
+    fmu = fmpy.simulate_fmu(str(out), start_values={"F[1]": 1.0, "F[2]": 2.0}, stop_time=1.0,
+                            relative_tolerance=1e-10, output_interval=0.01, record_events=False)
+    engine = cosim.load(diagram_file, {"osc.c": 2.0}).simulate(progress=False)
+    for name in ("pos", "vel"):
+        np.testing.assert_allclose(fmu[name], engine[f"osc.{name}"].ravel(), atol=1e-6)
+
+
+@pytest.mark.parametrize("block, message", [
+    ("nope", "no block named 'nope' in the diagram"),
+    ("force", "block 'force' (Constant) cannot be exported: it gives no C code (no c_model method)"),
+])
+def test_cli_errors_are_one_line(diagram_file, tmp_path, capsys, block, message):
+    assert cli.main(["export-fmu", diagram_file, "--block", block, "--out", str(tmp_path / "x.fmu")]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {diagram_file}: {message}\n"
+    assert not (tmp_path / "x.fmu").exists()
