@@ -180,6 +180,10 @@ static void rhs(void *context, double t, const double *x, double *dx) {
 int instance_do_step(Instance *inst, double t, double h) {
     char message[256];
     double t_now = t;
+    if (!(h >= 0.0)) {
+        instance_log(inst, STATUS_ERROR, "logStatusError", "%s: doStep with step size %g s < 0", inst->name, h);
+        return STATUS_ERROR;
+    }
     if (fabs(t - TIME) > 1e-9 * fmax(1.0, fabs(t))) {
         instance_log(inst, STATUS_ERROR, "logStatusError",
                      "%s: doStep from t=%.17g s but the FMU is at t=%.17g s", inst->name, t, TIME);

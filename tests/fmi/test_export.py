@@ -212,6 +212,33 @@ def test_get_set_and_serialize_fmu_state(fmus, fmi, tmp_path):
     fmu.freeInstance()
 
 
+GAIN_C = r"""
+#include "model.h"
+void model_initial_state(const double *rp, const int *ip, double *x0) { (void)rp; (void)ip; (void)x0; }
+void model_derivatives(double t, const double *x, const double *u, const double *rp, const int *ip, double *dx) {
+    (void)t; (void)x; (void)u; (void)rp; (void)ip; (void)dx;
+}
+void model_outputs(double t, const double *x, const double *u, const double *rp, const int *ip, double *y) {
+    (void)t; (void)x; (void)ip; y[0] = rp[0] * u[0];
+}
+void model_event_indicators(double t, const double *x, const double *u, const double *rp, const int *ip,
+                            double *z) {
+    (void)t; (void)x; (void)u; (void)rp; (void)ip; (void)z;
+}
+"""
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_a_model_without_states_exports_and_runs(fmi, tmp_path):
+    gain = CModel("gain", "y = k u", [("gain.c", GAIN_C)], inputs=[Signal("u", 1, "rad")],
+                  outputs=[Signal("y", 1, "rad")], real_parameters=[RealParameter("k", 2.0)])
+    path = str(export_fmu(gain, tmp_path / "gain.fmu", fmi))
+    assert validate_fmu(path) == []
+    for kind in ("ModelExchange", "CoSimulation"):
+        result = fmpy.simulate_fmu(path, fmi_type=kind, start_values={"u": 1.5, "k": 3.0}, stop_time=0.1)
+        np.testing.assert_array_equal(result["y"], 4.5)
+
+
 def _broken(**changes):
     return dataclasses.replace(oscillator_model("broken"), **changes)
 
