@@ -14,10 +14,21 @@ implement the model.  The sources define these four functions:
 
 x: states in declared order; u: all inputs concatenated in declared order;
 y: all outputs concatenated; rp: the real parameters flattened in declared
-order; ip: the integer parameters in declared order; z: event indicators
-(the function may do nothing when there are none).  The sources may
-`#include "model.h"`, which the exporter writes: it declares the four
-functions and holds `CModel.include`.
+order; ip: the integer parameters in declared order, followed by the model's
+integer modes (discrete states, `CModel.modes`); z: event indicators (the
+function may do nothing when there are none).
+
+A model with modes (e.g. stick/slip of Coulomb friction) also implements
+
+    int model_event(double t, double *x, const double *u, const double *rp, int *ip);
+
+called once the initial state is known and at every event (a sign change of an
+event indicator): it updates the modes ip[n_integer_parameters + k] and may
+change x; it returns 1 | 2 as the modes | the states changed (0: nothing); the
+FMU calls it again until the modes settle.
+
+The sources may `#include "model.h"`, which the exporter writes: it declares
+these functions and holds `CModel.include`.
 """
 
 from __future__ import annotations
@@ -28,7 +39,8 @@ import numpy as np
 
 from cosim.errors import CosimError, ParameterError
 
-C_FUNCTIONS = ("model_initial_state", "model_derivatives", "model_outputs", "model_event_indicators")
+C_FUNCTIONS = ("model_initial_state", "model_derivatives", "model_outputs", "model_event_indicators",
+               "model_event")
 
 
 @dataclass(frozen=True)
@@ -88,6 +100,7 @@ class CModel:
     name: model identifier (a C identifier, also the binary's name).
     c_sources: (file name, text) pairs; `.c` files are compiled, others (headers) only shipped.
     states: scalar state names, e.g. "qa[1]"; the derivative of each is named "der(<state>)".
+    modes: names of integer discrete states (start 0, set by model_event), e.g. "stick[1]".
     """
     name: str
     description: str
@@ -99,6 +112,7 @@ class CModel:
     integer_parameters: list[IntegerParameter] = field(default_factory=list)
     states: list[str] = field(default_factory=list)
     n_event_indicators: int = 0
+    modes: list[str] = field(default_factory=list)
     default_experiment: DefaultExperiment = field(default_factory=DefaultExperiment)
 
     def __post_init__(self):

@@ -4,7 +4,9 @@ into the robot FMU.
 FMU interface: input tau[1..3] (N.m, motor torques); outputs qa, qad (arm side) and qm,
 qmd (motor side), each [1..3] (rad, rad/s), which are also the 12 states; parameters:
 every robot parameter of blocks/robot/parameters.py with its unit, qa0[1..3] (rad, the
-arm angles of the static equilibrium it starts in), motor_form and friction_model.
+arm angles of the static equilibrium it starts in), motor_form and friction_model; modes
+slip[1..3] (Coulomb friction: 0 motor j stuck, +1 / -1 slipping forward / backward) with
+three event indicators (see robot_model.c for the stick/slip rule).
 The C code is fmus/robot/robot_model.c on top of robot_dynamics.c (generated from the
 same sympy model as the numba plant in blocks/robot/dynamics.py).
 """
@@ -22,7 +24,8 @@ ROBOT_DIR = Path(__file__).resolve().parent
 C_FILES = ("robot_model.c", "robot_dynamics.c", "robot_dynamics.h")
 MOTOR_FORMS = {MOTOR_SEED: "seed's literal motor equation (Appendix C)",
                MOTOR_CONSISTENT: "consistent link-side motor equation"}
-FRICTION_MODELS = {FRICTION_VISCOUS: "viscous 6.2", FRICTION_SEED: "Appendix C viscous Ffric"}
+FRICTION_MODELS = {FRICTION_VISCOUS: "viscous 6.2", FRICTION_COULOMB: "Coulomb and viscous 6.1, stick/slip",
+                   FRICTION_SEED: "Appendix C viscous Ffric"}
 MOTOR_FORM_NAMES = {"seed": MOTOR_SEED, "consistent": MOTOR_CONSISTENT}
 FRICTION_NAMES = {"viscous": FRICTION_VISCOUS, "coulomb": FRICTION_COULOMB, "seed": FRICTION_SEED}
 
@@ -61,9 +64,6 @@ def robot_c_model_from(parameters: RobotParameters, qa0=(0.0, 0.0, 0.0), motor_f
     (codes of blocks.robot.dynamics or names: "seed"/"consistent", "viscous"/"coulomb"/"seed")."""
     motor_form = _code(motor_form, MOTOR_FORM_NAMES, "motor_form")
     friction_model = _code(friction_model, FRICTION_NAMES, "friction_model")
-    if friction_model == FRICTION_COULOMB:
-        raise ParameterError("robot: Coulomb friction (6.1) cannot be exported as an FMU: its stick/slip "
-                             "modes need discrete states; use friction_model viscous (6.2) or seed")
     if motor_form not in MOTOR_FORMS or friction_model not in FRICTION_MODELS:
         raise ParameterError(f"robot: motor_form {motor_form} / friction_model {friction_model} unknown")
     qa0 = np.asarray(qa0, dtype=float).ravel()
@@ -86,7 +86,8 @@ def robot_c_model_from(parameters: RobotParameters, qa0=(0.0, 0.0, 0.0), motor_f
         integer_parameters=[IntegerParameter("motor_form", motor_form, "motor equation", MOTOR_FORMS),
                             IntegerParameter("friction_model", friction_model, "friction model", FRICTION_MODELS)],
         states=[f"{s}[{j}]" for s, _, _ in signals for j in (1, 2, 3)],
-        n_event_indicators=0,
+        n_event_indicators=3,
+        modes=[f"slip[{j}]" for j in (1, 2, 3)],
         default_experiment=DefaultExperiment(start=0.0, stop=1.0, step=1e-3, tolerance=1e-6),
     )
 

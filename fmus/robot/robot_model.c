@@ -1,15 +1,34 @@
 /* The FlexibleRobot plant as an exportable model (the model_* functions of
    cosim/fmi/cmodel.py) on top of robot_dynamics.c.
    rp = [robot parameters (ROBOT_NP, order of blocks/robot/parameters.py), qa0 (3, rad)];
-   ip = [motor_form, friction_model]; x = [qa, qad, qm, qmd]; u = tau (3, N.m);
-   y = x. Coulomb friction (friction_model 1) is refused by the exporter: its
-   stick/slip modes would need discrete states, so every motor slips here. */
+   ip = [motor_form, friction_model, slip[1..3]]; x = [qa, qad, qm, qmd]; u = tau (3, N.m); y = x.
+
+   Coulomb friction (friction_model 1, seed 6.1) sticks and slips, with one mode per motor:
+   slip[j] = 0 while motor j sticks (qmdd_j = 0), +1 / -1 while it slips forward / backward.
+   While slipping, the Coulomb term is a_j slip[j] (not a_j sign(qmd_j)), so the equations are
+   smooth between events. Events: a stuck motor starts to slip, in the direction of the torque,
+   when the link-side torque its friction must hold (robot_stick_torque) exceeds a_j; a
+   slipping motor whose speed reaches zero sticks if |that torque| <= a_j, and otherwise
+   slips on in the torque's direction. Event indicators: |torque_j| - a_j while stuck, qmd_j
+   while slipping. The viscous friction models have no events (indicators constant 1). */
+#include <math.h>
+
 #include "model.h"
 #include "robot_dynamics.h"
 
-enum { MOTOR_FORM, FRICTION_MODEL };
+#define STICK_SPEED 1e-6  /* rad/s: a slipping motor this slow (or reversed) at an event has stopped */
+#define COULOMB 1
+#define MOTOR_SEED 0
 
-static const double SLIPPING[3] = {0.0, 0.0, 0.0};
+enum { MOTOR_FORM, FRICTION_MODEL, SLIP };
+
+static double sign(double v) { return (v > 0.0) - (v < 0.0); }
+
+/* qmdd_j per unit of link-side motor torque (as _motor_gain in blocks/robot/dynamics.py). */
+static double motor_gain(const double *rp, int motor_form, int j) {
+    double n = rp[ROBOT_P_n1 + j];
+    return (motor_form == MOTOR_SEED ? n * n : n) / rp[ROBOT_P_Imzz1 + j];
+}
 
 void model_initial_state(const double *rp, const int *ip, double *x0) {
     (void)ip;
@@ -17,8 +36,18 @@ void model_initial_state(const double *rp, const int *ip, double *x0) {
 }
 
 void model_derivatives(double t, const double *x, const double *u, const double *rp, const int *ip, double *dx) {
+    double stuck[3];
     (void)t;
-    robot_plant_derivatives(x, u, rp, ip[MOTOR_FORM], ip[FRICTION_MODEL], SLIPPING, dx);
+    for (int j = 0; j < 3; j++) stuck[j] = ip[SLIP + j] == 0;
+    robot_plant_derivatives(x, u, rp, ip[MOTOR_FORM], ip[FRICTION_MODEL], stuck, dx);
+    if (ip[FRICTION_MODEL] != COULOMB) return;
+    for (int j = 0; j < 3; j++) {  /* the Coulomb term a sign(n qmd) becomes a slip */
+        if (ip[SLIP + j] != 0) {
+            double n = rp[ROBOT_P_n1 + j];
+            dx[9 + j] += motor_gain(rp, ip[MOTOR_FORM], j) * rp[ROBOT_P_a1 + j] *
+                         (sign(n * x[9 + j]) - ip[SLIP + j]);
+        }
+    }
 }
 
 void model_outputs(double t, const double *x, const double *u, const double *rp, const int *ip, double *y) {
@@ -28,5 +57,34 @@ void model_outputs(double t, const double *x, const double *u, const double *rp,
 
 void model_event_indicators(double t, const double *x, const double *u, const double *rp, const int *ip,
                             double *z) {
-    (void)t; (void)x; (void)u; (void)rp; (void)ip; (void)z;
+    double torque[3];
+    (void)t;
+    if (ip[FRICTION_MODEL] != COULOMB) {
+        for (int j = 0; j < 3; j++) z[j] = 1.0;
+        return;
+    }
+    robot_stick_torque(x, u, rp, ip[FRICTION_MODEL], torque);
+    for (int j = 0; j < 3; j++)
+        z[j] = ip[SLIP + j] == 0 ? fabs(torque[j]) - rp[ROBOT_P_a1 + j] : x[9 + j];
+}
+
+int model_event(double t, double *x, const double *u, const double *rp, int *ip) {
+    double torque[3];
+    int changed = 0;
+    (void)t;
+    if (ip[FRICTION_MODEL] != COULOMB) return 0;
+    robot_stick_torque(x, u, rp, ip[FRICTION_MODEL], torque);
+    for (int j = 0; j < 3; j++) {
+        int slip = ip[SLIP + j];
+        int held = fabs(torque[j]) <= rp[ROBOT_P_a1 + j];
+        if (slip == 0 && !held) {
+            ip[SLIP + j] = (int)sign(torque[j]);
+            changed |= 1;
+        } else if (slip != 0 && x[9 + j] * slip <= STICK_SPEED) {
+            int next = held ? 0 : (int)sign(torque[j]);
+            if (next != slip) { ip[SLIP + j] = next; changed |= 1; }
+            if (held && x[9 + j] != 0.0) { x[9 + j] = 0.0; changed |= 2; }
+        }
+    }
+    return changed;
 }

@@ -212,10 +212,11 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     CHECK_INSTANCE;
-    info->newDiscreteStatesNeeded = fmi2False;
+    int changed = instance_event_update(INST);
+    info->newDiscreteStatesNeeded = fmi2False;  /* the modes are iterated to a fixed point */
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = (changed & 2) ? fmi2True : fmi2False;
     info->nextEventTimeDefined = fmi2False;
     info->nextEventTime = 0.0;
     return fmi2OK;

@@ -358,7 +358,7 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
     CHECK_INSTANCE;
-    return fmi3OK;  /* no discrete states */
+    return fmi3OK;  /* modes change only in fmi3UpdateDiscreteStates */
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
@@ -367,10 +367,11 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime) {
     CHECK_INSTANCE;
-    if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
+    int changed = instance_event_update(INST);
+    if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;  /* modes iterated to a fixed point */
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
-    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
+    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = (changed & 2) ? fmi3True : fmi3False;
     if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
     if (nextEventTime) *nextEventTime = 0.0;
     return fmi3OK;

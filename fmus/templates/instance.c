@@ -42,7 +42,15 @@ Instance *instance_new(const char *name, int co_simulation, LogFunction log, int
     inst->name = malloc(strlen(name ? name : "") + 1);
     inst->work = calloc(POSITIVE(solver_work_size(NX)), sizeof(double));
     inst->ipiv = calloc(POSITIVE(NX), sizeof(int));
-    if (!inst->name || !inst->work || !inst->ipiv) { instance_free(inst); return NULL; }
+    inst->x_start = calloc(POSITIVE(NX), sizeof(double));
+    inst->x_mid = calloc(POSITIVE(NX), sizeof(double));
+    inst->z_start = calloc(POSITIVE(NZ), sizeof(double));
+    inst->z_mid = calloc(POSITIVE(NZ), sizeof(double));
+    if (!inst->name || !inst->work || !inst->ipiv || !inst->x_start || !inst->x_mid || !inst->z_start ||
+        !inst->z_mid) {
+        instance_free(inst);
+        return NULL;
+    }
     strcpy(inst->name, name ? name : "");
     inst->co_simulation = co_simulation;
     inst->log = log;
@@ -56,14 +64,39 @@ void instance_free(Instance *inst) {
     free(inst->name);
     free(inst->work);
     free(inst->ipiv);
+    free(inst->x_start);
+    free(inst->x_mid);
+    free(inst->z_start);
+    free(inst->z_mid);
     free(inst);
+}
+
+#define MAX_MODE_ITERATIONS 20
+
+int instance_event_update(Instance *inst) {
+    int changed = 0;
+#if NMODES > 0
+    for (int k = 0; k < MAX_MODE_ITERATIONS; k++) {
+        int flags = model_event(TIME, X, U, RP, inst->d.ip);
+        changed |= flags;
+        if (!(flags & 1)) break;
+        if (k == MAX_MODE_ITERATIONS - 1)
+            instance_log(inst, STATUS_WARNING, "logEvents", "%s: modes did not settle at t=%g s", inst->name, TIME);
+    }
+    if (changed) inst->d.computed = 0;
+#else
+    (void)inst;
+#endif
+    return changed;
 }
 
 static void compute_initial_state(Instance *inst) {
     if (!inst->d.state_computed) {
         model_initial_state(RP, inst->d.ip, X);
+        for (int k = 0; k < NMODES; k++) inst->d.ip[NIP + k] = 0;
         inst->d.state_computed = 1;
         inst->d.computed = 0;
+        instance_event_update(inst);
     }
 }
 
@@ -111,10 +144,11 @@ int instance_set_real(Instance *inst, unsigned vr, double value) {
 }
 
 int instance_get_integer(Instance *inst, unsigned vr, int *value) {
-    if (vr < VR_IP || vr >= VR_IP + NIP) {
+    if (vr < VR_IP || vr >= VR_IP + NIP + NMODES) {
         instance_log(inst, STATUS_ERROR, "logStatusError", "%s: no Int32 variable with value reference %u", inst->name, vr);
         return STATUS_ERROR;
     }
+    if (vr >= VR_IP + NIP) instance_update(inst);  /* a mode: known once the initial state is */
     *value = inst->d.ip[vr - VR_IP];
     return STATUS_OK;
 }
@@ -149,6 +183,7 @@ int instance_enter_initialization(Instance *inst, double start_time, int toleran
 
 int instance_exit_initialization(Instance *inst) {
     compute_initial_state(inst);
+    instance_event_update(inst);  /* the modes with the inputs as they are now */
     inst->d.mode = inst->co_simulation ? MODE_STEP : MODE_EVENT;
     instance_update(inst);
     for (int i = 0; i < NX; i++) {
@@ -177,9 +212,36 @@ static void rhs(void *context, double t, const double *x, double *dx) {
     model_derivatives(t, x, U, RP, inst->d.ip, dx);
 }
 
+static int crossed(const double *z0, const double *z1) {
+    for (int i = 0; i < NZ; i++)
+        if (z0[i] * z1[i] < 0.0 || (z1[i] == 0.0 && z0[i] != 0.0)) return 1;
+    return 0;
+}
+
+/* After a step from (t0, x_start) to (TIME, X) in which an event indicator changed sign: move
+   (TIME, X) to just after the first crossing, by bisection on re-integrations from t0. */
+static int locate_event(Instance *inst, double t0, char *message, size_t size) {
+    double lo = t0, hi = TIME;
+    while (hi - lo > 1e-12 * fmax(1.0, fabs(hi))) {
+        double mid = 0.5 * (lo + hi), t = t0, h = mid - t0;
+        memcpy(inst->x_mid, inst->x_start, sizeof(double) * NX);
+        if (solver_integrate(rhs, inst, NX, &t, mid, inst->x_mid, &h, inst->d.tolerance, inst->d.tolerance,
+                             inst->work, inst->ipiv, message, size) != 0)
+            return -1;
+        model_event_indicators(mid, inst->x_mid, U, RP, inst->d.ip, inst->z_mid);
+        if (crossed(inst->z_start, inst->z_mid)) {
+            hi = mid;
+            memcpy(X, inst->x_mid, sizeof(double) * NX);
+        } else {
+            lo = mid;
+        }
+    }
+    TIME = hi;
+    return 0;
+}
+
 int instance_do_step(Instance *inst, double t, double h) {
     char message[256];
-    double t_now = t;
     if (!(h >= 0.0)) {
         instance_log(inst, STATUS_ERROR, "logStatusError", "%s: doStep with step size %g s < 0", inst->name, h);
         return STATUS_ERROR;
@@ -189,12 +251,34 @@ int instance_do_step(Instance *inst, double t, double h) {
                      "%s: doStep from t=%.17g s but the FMU is at t=%.17g s", inst->name, t, TIME);
         return STATUS_ERROR;
     }
-    if (solver_integrate(rhs, inst, NX, &t_now, t + h, X, &inst->d.step_size, inst->d.tolerance,
-                         inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message) != 0) {
-        instance_log(inst, STATUS_ERROR, "logStatusError", "%s: %s", inst->name, message);
-        return STATUS_ERROR;
+    double t_end = t + h;
+    TIME = t;
+    for (long steps = 0; TIME < t_end; steps++) {
+        double t0 = TIME;
+        int status = 0;
+        if (NZ == 0 || NMODES == 0) {
+            status = solver_integrate(rhs, inst, NX, &TIME, t_end, X, &inst->d.step_size, inst->d.tolerance,
+                                      inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
+        } else {
+            memcpy(inst->x_start, X, sizeof(double) * NX);
+            model_event_indicators(t0, X, U, RP, inst->d.ip, inst->z_start);
+            status = solver_step(rhs, inst, NX, &TIME, t_end, X, &inst->d.step_size, inst->d.tolerance,
+                                 inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
+            if (status == 0) {
+                model_event_indicators(TIME, X, U, RP, inst->d.ip, inst->z_mid);
+                if (crossed(inst->z_start, inst->z_mid)) {
+                    status = locate_event(inst, t0, message, sizeof message);
+                    if (status == 0) instance_event_update(inst);
+                }
+            }
+        }
+        if (status != 0 || steps > 10000000) {
+            instance_log(inst, STATUS_ERROR, "logStatusError", "%s: %s", inst->name,
+                         status != 0 ? message : "too many steps");
+            return STATUS_ERROR;
+        }
     }
-    TIME = t + h;
+    TIME = t_end;
     inst->d.computed = 0;
     instance_update(inst);
     return STATUS_OK;

@@ -1,7 +1,8 @@
 /* The state of one FMU instance, shared by the FMI 2 and FMI 3 wrappers (fmi2.c, fmi3.c).
    Real variables live in one array indexed by value reference (see model_config.h,
    which the exporter generates): time, inputs, outputs, real parameters, states,
-   derivatives, event indicators; integer parameters follow in their own array. */
+   derivatives, event indicators; integer parameters and then the model's modes
+   (integer discrete states) follow in their own array. */
 #ifndef COSIM_INSTANCE_H
 #define COSIM_INSTANCE_H
 
@@ -20,7 +21,7 @@ typedef enum {
 /* Everything that makes up the FMU state (copied by get/set FMU state). */
 typedef struct {
     double r[N_REAL_VR];
-    int ip[POSITIVE(NIP)];
+    int ip[POSITIVE(NIP + NMODES)];
     int computed;        /* outputs, derivatives and event indicators are up to date */
     int state_computed;  /* states hold model_initial_state of the current parameters */
     Mode mode;
@@ -42,6 +43,7 @@ typedef struct Instance {
     void (*log_message)(void);
     double *work;        /* integrator work space */
     int *ipiv;
+    double *x_start, *x_mid, *z_start, *z_mid;  /* event location in doStep */
 } Instance;
 
 Instance *instance_new(const char *name, int co_simulation, LogFunction log, int logging_on);
@@ -59,6 +61,7 @@ int instance_exit_initialization(Instance *inst);
 void instance_set_time(Instance *inst, double t);
 void instance_set_states(Instance *inst, const double *x);
 void instance_update(Instance *inst);  /* outputs, derivatives, event indicators */
+int instance_event_update(Instance *inst);  /* at an event: 1 | 2 if modes | states changed */
 int instance_do_step(Instance *inst, double t, double h);
 
 #endif

@@ -65,13 +65,14 @@ static void lu_solve(int n, const double *lu, const int *ipiv, double *b) {
     }
 }
 
-/* J = df/dx and dfdt by forward differences around (t, x), f0 = f(t, x) given. */
+/* J = df/dx and dfdt by one-sided differences around (t, x), f0 = f(t, x) given. */
 static void jacobian(solver_rhs f, void *ctx, int n, double t, double *x, const double *f0,
                      double *J, double *dfdt, double *tmp) {
     const double sqeps = sqrt(DBL_EPSILON);
     for (int j = 0; j < n; j++) {
         double xj = x[j];
-        double d = sqeps * fmax(1.0, fabs(xj));
+        /* perturb away from zero, so that a switch at x_j = 0 (a friction sign) is not crossed */
+        double d = xj < 0.0 ? -sqeps * fmax(1.0, -xj) : sqeps * fmax(1.0, xj);
         x[j] = xj + d;
         d = x[j] - xj;
         f(ctx, t, x, tmp);
@@ -94,9 +95,9 @@ static double error_norm(int n, const double *y, const double *ynew, const doubl
     return n > 0 ? sqrt(s / n) : 0.0;
 }
 
-int solver_integrate(solver_rhs f, void *ctx, int n, double *t, double t_end, double *x,
-                     double *h, double rtol, double atol, double *work, int *ipiv,
-                     char *message, size_t message_size) {
+int solver_step(solver_rhs f, void *ctx, int n, double *t, double t_end, double *x,
+                double *h, double rtol, double atol, double *work, int *ipiv,
+                char *message, size_t message_size) {
     double *J = work, *lu = J + n * n, *K = lu + n * n;
     double *f0 = K + STAGES * n, *fcn = f0 + n, *dfdt = fcn + n;
     double *ynew = dfdt + n, *yerr = ynew + n, *tmp = yerr + n;
@@ -105,77 +106,80 @@ int solver_integrate(solver_rhs f, void *ctx, int n, double *t, double t_end, do
     if (n == 0) { *t = t_end; return 0; }
     double hh = *h > 0.0 ? *h : fmin(span, 1e-3 * fmax(1.0, fabs(t_end)));
     hh = fmax(hh, 1e-6 * span);
-    int rejected_last = 0;
+    double h_proposal = hh;
+    int last = 0, rejected_last = 0;
+    if (*t + hh >= t_end || t_end - (*t + hh) < 1e-12 * fabs(t_end)) { hh = t_end - *t; last = 1; }
 
+    f(ctx, *t, x, f0);
+    jacobian(f, ctx, n, *t, x, f0, J, dfdt, tmp);
+
+    for (;;) {  /* try steps of size hh until one is accepted */
+        if (hh < 1e-14 * fmax(1.0, fabs(*t))) {
+            snprintf(message, message_size, "Rodas3: step size %g s too small at t=%g s", hh, *t);
+            return -1;
+        }
+        double ghinv = 1.0 / (GAMMA * hh);
+        for (int i = 0; i < n * n; i++) lu[i] = -J[i];
+        for (int i = 0; i < n; i++) lu[i * n + i] += ghinv;
+        if (lu_factor(n, lu, ipiv) != 0) {
+            snprintf(message, message_size, "Rodas3: singular iteration matrix at t=%g s", *t);
+            return -1;
+        }
+        for (int s = 0; s < STAGES; s++) {
+            double *Ks = K + s * n;
+            if (s == 0) {
+                memcpy(fcn, f0, sizeof(double) * n);
+            } else if (NEW_F[s]) {
+                memcpy(ynew, x, sizeof(double) * n);
+                for (int j = 0; j < s; j++)
+                    for (int i = 0; i < n; i++) ynew[i] += A[s][j] * K[j * n + i];
+                f(ctx, *t + ALPHA[s] * hh, ynew, fcn);
+            }
+            memcpy(Ks, fcn, sizeof(double) * n);
+            for (int j = 0; j < s; j++)
+                for (int i = 0; i < n; i++) Ks[i] += C[s][j] / hh * K[j * n + i];
+            if (GAMMAS[s] != 0.0)
+                for (int i = 0; i < n; i++) Ks[i] += hh * GAMMAS[s] * dfdt[i];
+            lu_solve(n, lu, ipiv, Ks);
+        }
+        int finite = 1;
+        for (int i = 0; i < n; i++) {
+            ynew[i] = x[i];
+            yerr[i] = 0.0;
+            for (int s = 0; s < STAGES; s++) {
+                ynew[i] += M[s] * K[s * n + i];
+                yerr[i] += E[s] * K[s * n + i];
+            }
+            if (!isfinite(ynew[i])) finite = 0;
+        }
+        double err = finite ? error_norm(n, x, ynew, yerr, rtol, atol) : INFINITY;
+        double fac = err > 0.0 ? FAC_SAFE / pow(err, 1.0 / ORDER_ERROR) : FAC_MAX;
+        fac = fmin(FAC_MAX, fmax(FAC_MIN, fac));
+        if (err <= 1.0) {
+            memcpy(x, ynew, sizeof(double) * n);
+            *t = last ? t_end : *t + hh;
+            if (rejected_last) fac = fmin(fac, 1.0);
+            /* a step shortened to hit t_end does not shrink the next proposal */
+            *h = last ? fmax(h_proposal, hh * fac) : hh * fac;
+            return 0;
+        }
+        hh *= rejected_last ? FAC_REJECT : fac;
+        rejected_last = 1;
+        last = 0;
+    }
+}
+
+int solver_integrate(solver_rhs f, void *ctx, int n, double *t, double t_end, double *x,
+                     double *h, double rtol, double atol, double *work, int *ipiv,
+                     char *message, size_t message_size) {
     for (int steps = 0; *t < t_end; steps++) {
         if (steps >= MAX_STEPS) {
             snprintf(message, message_size, "Rodas3: more than %d steps between t=%g s and t=%g s",
                      MAX_STEPS, *t, t_end);
             return -1;
         }
-        double h_proposal = hh;
-        int last = 0;
-        if (*t + hh >= t_end || t_end - (*t + hh) < 1e-12 * fabs(t_end)) { hh = t_end - *t; last = 1; }
-
-        f(ctx, *t, x, f0);
-        jacobian(f, ctx, n, *t, x, f0, J, dfdt, tmp);
-
-        for (;;) {  /* try steps of size hh until one is accepted */
-            if (hh < 1e-14 * fmax(1.0, fabs(*t))) {
-                snprintf(message, message_size, "Rodas3: step size %g s too small at t=%g s", hh, *t);
-                return -1;
-            }
-            double ghinv = 1.0 / (GAMMA * hh);
-            for (int i = 0; i < n * n; i++) lu[i] = -J[i];
-            for (int i = 0; i < n; i++) lu[i * n + i] += ghinv;
-            if (lu_factor(n, lu, ipiv) != 0) {
-                snprintf(message, message_size, "Rodas3: singular iteration matrix at t=%g s", *t);
-                return -1;
-            }
-            for (int s = 0; s < STAGES; s++) {
-                double *Ks = K + s * n;
-                if (s == 0) {
-                    memcpy(fcn, f0, sizeof(double) * n);
-                } else if (NEW_F[s]) {
-                    memcpy(ynew, x, sizeof(double) * n);
-                    for (int j = 0; j < s; j++)
-                        for (int i = 0; i < n; i++) ynew[i] += A[s][j] * K[j * n + i];
-                    f(ctx, *t + ALPHA[s] * hh, ynew, fcn);
-                }
-                memcpy(Ks, fcn, sizeof(double) * n);
-                for (int j = 0; j < s; j++)
-                    for (int i = 0; i < n; i++) Ks[i] += C[s][j] / hh * K[j * n + i];
-                if (GAMMAS[s] != 0.0)
-                    for (int i = 0; i < n; i++) Ks[i] += hh * GAMMAS[s] * dfdt[i];
-                lu_solve(n, lu, ipiv, Ks);
-            }
-            int finite = 1;
-            for (int i = 0; i < n; i++) {
-                ynew[i] = x[i];
-                yerr[i] = 0.0;
-                for (int s = 0; s < STAGES; s++) {
-                    ynew[i] += M[s] * K[s * n + i];
-                    yerr[i] += E[s] * K[s * n + i];
-                }
-                if (!isfinite(ynew[i])) finite = 0;
-            }
-            double err = finite ? error_norm(n, x, ynew, yerr, rtol, atol) : INFINITY;
-            double fac = err > 0.0 ? FAC_SAFE / pow(err, 1.0 / ORDER_ERROR) : FAC_MAX;
-            fac = fmin(FAC_MAX, fmax(FAC_MIN, fac));
-            if (err <= 1.0) {
-                memcpy(x, ynew, sizeof(double) * n);
-                *t = last ? t_end : *t + hh;
-                if (rejected_last) fac = fmin(fac, 1.0);
-                rejected_last = 0;
-                /* a step shortened to hit t_end does not shrink the next proposal */
-                hh = last ? fmax(h_proposal, hh * fac) : hh * fac;
-                break;
-            }
-            hh *= rejected_last ? FAC_REJECT : fac;
-            rejected_last = 1;
-            last = 0;
-        }
+        if (solver_step(f, ctx, n, t, t_end, x, h, rtol, atol, work, ipiv, message, message_size) != 0)
+            return -1;
     }
-    *h = hh;
     return 0;
 }

@@ -13,6 +13,11 @@ typedef void (*solver_rhs)(void *context, double t, const double *x, double *dx)
 /* Number of doubles of work space solver_integrate needs for n states. */
 size_t solver_work_size(int n);
 
+/* One accepted step from *t towards t_end (never past it); arguments as solver_integrate. */
+int solver_step(solver_rhs f, void *context, int n, double *t, double t_end, double *x,
+                double *h, double rtol, double atol, double *work, int *ipiv,
+                char *message, size_t message_size);
+
 /* Integrate x from *t to t_end (in place). *h: proposed step size in, next proposal out
    (<= 0: choose one). rtol, atol: local error tolerances. work: solver_work_size(n)
    doubles, ipiv: n ints. Returns 0 on success; otherwise writes a reason into message. */

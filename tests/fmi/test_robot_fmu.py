@@ -1,6 +1,7 @@
 """The robot plant exported as a native FMU: validated by fmpy, simulated by fmpy (Model
 Exchange with CVode, Co-Simulation at 1 ms) and by libcosim, compared with scipy on the
-numba plant of blocks/robot/dynamics.py."""
+numba plant of blocks/robot/dynamics.py; Coulomb friction (6.1) with stick/slip events
+against an event-driven scipy solution of the same rule (fmus/robot/robot_model.c)."""
 import shutil
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
@@ -12,7 +13,7 @@ from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from blocks.robot import dynamics as dy
-from blocks.robot.parameters import PARAM_NAMES, load_parameters
+from blocks.robot.parameters import PARAM_INDEX, PARAM_NAMES, load_parameters
 from cosim.errors import ParameterError
 from cosim.fmi.export import export_fmu
 from fmus.robot.robot_cmodel import robot_c_model_from
@@ -66,10 +67,91 @@ def reference(case):
     return t, sol.y
 
 
-def simulate(path, kind, case):
-    start = {f"tau[{j}]": TAU[j - 1] for j in (1, 2, 3)} | CASES[case][2]
+TAU_COULOMB = (0.2, -0.3, 0.05)   # N.m: motors 1 and 2 slip at once, motor 3 sticks and slips
+STICK_SPEED = 1e-6                # rad/s, as in robot_model.c
+
+
+@lru_cache(maxsize=None)
+def coulomb_reference():
+    """scipy (LSODA with events) on the numba plant with Coulomb friction, stick/slip per motor:
+    slip[j] = 0 stuck, +1/-1 slipping forward/backward with the Coulomb term a_j slip[j]."""
+    p = PARAMETERS.vector
+    tau = np.array(TAU_COULOMB)
+    a = p[PARAM_INDEX["a1"]:PARAM_INDEX["a1"] + 3]
+    n = p[PARAM_INDEX["n1"]:PARAM_INDEX["n1"] + 3]
+    gain = n * n / p[PARAM_INDEX["Imzz1"]:PARAM_INDEX["Imzz1"] + 3]   # seed motor form
+    torque = np.empty(3)
+
+    def hold(x):
+        dy.stick_torque(x, tau, p, dy.FRICTION_COULOMB, torque)
+        return torque.copy()
+
+    def update(x, slip, started=()):
+        """The event rule; `started`: motors whose torque has just crossed a_j."""
+        for _ in range(20):
+            T, changed = hold(x), False
+            for j in range(3):
+                held = abs(T[j]) <= a[j] and j not in started
+                if slip[j] == 0 and not held:
+                    slip[j], changed = int(np.sign(T[j])), True
+                elif slip[j] != 0 and x[9 + j] * slip[j] <= STICK_SPEED:
+                    after = 0 if held else int(np.sign(T[j]))
+                    changed |= after != slip[j]
+                    slip[j] = after
+                    if held:
+                        x[9 + j] = 0.0
+            if not changed:
+                return
+
+    def rhs(t, x, slip):
+        dx = np.empty(12)
+        dy.plant_derivatives(x, tau, p, dy.MOTOR_SEED, dy.FRICTION_COULOMB, (slip == 0).astype(float), dx)
+        dx[9:12] += np.where(slip != 0, gain * a * (np.sign(n * x[9:12]) - slip), 0.0)
+        return dx
+
+    def jac(t, x, slip):
+        J = np.empty((12, 12))
+        dy.plant_jacobian(x, tau, p, dy.MOTOR_SEED, dy.FRICTION_COULOMB, (slip == 0).astype(float), J)
+        return J
+
+    def events(slip):
+        out = []
+        for j in range(3):
+            if slip[j] == 0:
+                event = lambda t, x, *_, j=j: abs(hold(x)[j]) - a[j]
+                event.direction = 1.0
+            else:
+                event = lambda t, x, *_, j=j: x[9 + j]
+                event.direction = -float(slip[j])
+            event.terminal = True
+            out.append(event)
+        return out
+
+    x = np.empty(12)
+    dy.equilibrium(np.array(QA0), p, x)
+    slip = np.zeros(3, dtype=int)
+    update(x, slip)
+    grid, t, pieces, history = np.linspace(0.0, 1.0, 1001), 0.0, [], []
+    while len(grid):
+        before = slip.copy()
+        sol = solve_ivp(rhs, (t, 1.0), x, method="LSODA", args=(before,), events=events(before), jac=jac,
+                        dense_output=True, rtol=1e-9, atol=1e-11)
+        inside = grid <= sol.t[-1]
+        if inside.any():
+            pieces.append(sol.sol(grid[inside]))
+        grid = grid[~inside]
+        t, x = sol.t[-1], sol.y[:, -1].copy()
+        if sol.status == 1:
+            update(x, slip, started=[j for j in range(3) if before[j] == 0 and sol.t_events[j].size])
+            history.append(tuple(slip))
+    return np.concatenate(pieces, axis=1), history
+
+
+def simulate(path, kind, case=None, torques=TAU, **start_values):
+    start = {f"tau[{j}]": torques[j - 1] for j in (1, 2, 3)} | (CASES[case][2] if case else {}) | start_values
     return fmpy.simulate_fmu(path, fmi_type=kind, start_values=start, stop_time=1.0, output_interval=1e-3,
-                             relative_tolerance=1e-9 if kind == "ModelExchange" else None, record_events=False)
+                             relative_tolerance=1e-9 if kind == "ModelExchange" else None, record_events=False,
+                             output=STATES + ["slip[1]", "slip[2]", "slip[3]"])
 
 
 @pytest.mark.parametrize("fmi", (2, 3))
@@ -98,7 +180,9 @@ def test_robot_description_names_units_and_references(robot_fmus, fmi):
     # value references: tau, then outputs, parameters in declared order
     vrs = [v[n].valueReference for n in ["tau[1]", "tau[2]", "tau[3]", *PARAM_NAMES, "qa0[1]"]]
     assert vrs == sorted(vrs) and len(set(vrs)) == len(vrs)
-    assert md.numberOfContinuousStates == 12 and md.numberOfEventIndicators == 0
+    assert md.numberOfContinuousStates == 12 and md.numberOfEventIndicators == 3
+    assert [(v[f"slip[{j}]"].type, v[f"slip[{j}]"].variability) for j in (1, 2, 3)] == [
+        ("Integer" if fmi == 2 else "Int32", "discrete")] * 3
     assert float(md.defaultExperiment.stepSize) == 1e-3
 
 
@@ -149,20 +233,33 @@ def test_libcosim_runs_the_co_simulation_fmu_like_fmpy(robot_fmus):
                                    rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("kind, tolerance", [("ModelExchange", 1e-4), ("CoSimulation", 1e-3)])
 @pytest.mark.parametrize("fmi", (2, 3))
-def test_coulomb_friction_cannot_be_set_in_the_fmu(robot_fmus, fmi):
+def test_coulomb_stick_slip_matches_scipy_with_events(robot_fmus, fmi, kind, tolerance):
+    result = simulate(robot_fmus[fmi], kind, torques=TAU_COULOMB, friction_model=1)
+    x, history = coulomb_reference()
+    assert len(history) >= 5   # the motors stick and slip several times
+    for j in range(3):
+        assert np.max(np.abs(result[f"qa[{j + 1}]"] - x[j])) < tolerance
+        assert np.max(np.abs(result[f"qm[{j + 1}]"] - x[6 + j])) < tolerance
+    assert tuple(int(result[f"slip[{j}]"][-1]) for j in (1, 2, 3)) == history[-1]
+    stuck = result["slip[2]"] == 0
+    assert stuck.any() and np.all(result["qmd[2]"][stuck] == 0.0)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_an_unknown_friction_model_cannot_be_set_in_the_fmu(robot_fmus, fmi):
     messages = []
     logger = ((lambda env, name, status, category, message: messages.append(message.decode())) if fmi == 2
               else (lambda env, status, category, message: messages.append(message.decode())))
     with pytest.raises(Exception):
-        fmpy.simulate_fmu(robot_fmus[fmi], start_values={"friction_model": 1}, logger=logger, stop_time=0.01)
-    assert any("value 1 not allowed for integer parameter friction_model" in m for m in messages)
+        fmpy.simulate_fmu(robot_fmus[fmi], start_values={"friction_model": 5}, logger=logger, stop_time=0.01)
+    assert any("value 5 not allowed for integer parameter friction_model" in m for m in messages)
 
 
-def test_coulomb_friction_is_refused_at_export():
-    with pytest.raises(ParameterError, match=r"Coulomb friction \(6.1\) cannot be exported"):
-        robot_c_model_from(PARAMETERS, friction_model="coulomb")
+def test_bad_robot_switches_are_refused_at_export():
     with pytest.raises(ParameterError, match="qa0 must have 3 angles"):
         robot_c_model_from(PARAMETERS, qa0=(0.0, 1.0))
     with pytest.raises(ParameterError, match="motor_form 'fast' unknown"):
         robot_c_model_from(PARAMETERS, motor_form="fast")
+    assert robot_c_model_from(PARAMETERS, friction_model="coulomb").integer_parameters[1].value == 1
