@@ -5,8 +5,8 @@
 
    Coulomb friction (friction_model 1, seed 6.1) sticks and slips, with one mode per motor:
    slip[j] = 0 while motor j sticks (qmdd_j = 0), +1 / -1 while it slips forward / backward.
-   While slipping, the Coulomb term is a_j slip[j] (not a_j sign(qmd_j)), so the equations are
-   smooth between events. Events: a stuck motor starts to slip, in the direction of the torque,
+   While slipping, the Coulomb term is a_j slip[j] (robot_plant_derivatives' a_j sign(qmd_j), or
+   its clamp at zero speed, is replaced), so the equations are smooth between events. Events: a stuck motor starts to slip, in the direction of the torque,
    when the link-side torque its friction must hold (robot_stick_torque) exceeds a_j; a
    slipping motor whose speed reaches zero sticks if |that torque| <= a_j, and otherwise
    slips on in the torque's direction. Event indicators: |torque_j| - a_j while stuck, qmd_j
@@ -41,11 +41,17 @@ void model_derivatives(double t, const double *x, const double *u, const double 
     for (int j = 0; j < 3; j++) stuck[j] = ip[SLIP + j] == 0;
     robot_plant_derivatives(x, u, rp, ip[MOTOR_FORM], ip[FRICTION_MODEL], stuck, dx);
     if (ip[FRICTION_MODEL] != COULOMB) return;
-    for (int j = 0; j < 3; j++) {  /* the Coulomb term a sign(n qmd) becomes a slip */
+    double torque[3];
+    int at_rest = 0;
+    for (int j = 0; j < 3; j++) at_rest |= ip[SLIP + j] != 0 && x[9 + j] == 0.0;
+    if (at_rest) robot_stick_torque(x, u, rp, ip[FRICTION_MODEL], torque);
+    for (int j = 0; j < 3; j++) {
+        /* replace the plant's Coulomb term (a sign(n qmd), or Karnopp's clamp at zero speed)
+           by a slip[j] */
         if (ip[SLIP + j] != 0) {
-            double n = rp[ROBOT_P_n1 + j];
-            dx[9 + j] += motor_gain(rp, ip[MOTOR_FORM], j) * rp[ROBOT_P_a1 + j] *
-                         (sign(n * x[9 + j]) - ip[SLIP + j]);
+            double a = rp[ROBOT_P_a1 + j], v = rp[ROBOT_P_n1 + j] * x[9 + j];
+            double plant = v != 0.0 ? a * sign(v) : fmin(fmax(torque[j], -a), a);
+            dx[9 + j] += motor_gain(rp, ip[MOTOR_FORM], j) * (plant - a * ip[SLIP + j]);
         }
     }
 }

@@ -106,7 +106,9 @@ def coulomb_reference():
     def rhs(t, x, slip):
         dx = np.empty(12)
         dy.plant_derivatives(x, tau, p, dy.MOTOR_SEED, dy.FRICTION_COULOMB, (slip == 0).astype(float), dx)
-        dx[9:12] += np.where(slip != 0, gain * a * (np.sign(n * x[9:12]) - slip), 0.0)
+        v = n * x[9:12]
+        plant = np.where(v != 0.0, a * np.sign(v), np.clip(hold(x), -a, a))   # the plant's Coulomb term
+        dx[9:12] += np.where(slip != 0, gain * (plant - a * slip), 0.0)
         return dx
 
     def jac(t, x, slip):
