@@ -1,0 +1,444 @@
+"""The FMU block: an FMU (FMI 2.0 or 3.0) in a diagram, run through fmpy.
+
+Model Exchange: the FMU's continuous states join the diagram's state vector and the
+diagram's solver integrates them.  Its event indicators are the block's zero
+crossings, plus one more, `t - nextEventTime`, for the FMU's time events; an event
+(state, time or step event) runs the FMI event iteration and may reset the states.
+Co-Simulation: the block is sampled every `step` seconds; at each hit its outputs are
+the FMU's current outputs, then the inputs are set and `doStep(t, step)` advances it.
+
+The FMU is instantiated with debug logging on, so that it reports the cause of a
+failing call (some FMUs, PythonFMU's among them, report nothing otherwise); its
+warnings and errors go to the `cosim` logger, its other messages too when `logging`
+is true.  The last messages are quoted in the error raised for a failed call.
+"""
+import ctypes
+import logging
+import os
+import shutil
+import tempfile
+import weakref
+import zipfile
+from collections import deque
+
+import fmpy
+import numpy as np
+from fmpy.model_description import ValidationError
+
+from cosim.block import Block, Continuous, Discrete, Param
+
+from . import variables as fmivars
+from .errors import FMUError
+
+log = logging.getLogger("cosim")
+
+_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+_DOUBLES = ctypes.POINTER(ctypes.c_double)
+
+
+class FMU(Block):
+    """An FMU as a block: ports, states and events from its model description."""
+
+    params = {
+        "path": Param("", kind="path", doc="the .fmu file (relative to the diagram file)"),
+        "interface": Param("auto", kind="choice", choices=("auto", "me", "cs"),
+                           doc="Model Exchange, Co-Simulation, or auto (Co-Simulation if the "
+                               "FMU offers it, else Model Exchange)"),
+        "step": Param(0.0, "s", "communication step of Co-Simulation (0: the step size of "
+                      "the FMU's default experiment)", min=0.0),
+        "start": Param({}, kind="any", doc="start values by variable name, e.g. "
+                       "{k = 2.0, \"b\" = [1.0, 0.5], x0 = {value = 10, unit = \"deg\"}}"),
+        "instance": Param("", kind="str", doc="instance name ('' = the block's name)"),
+        "logging": Param(False, kind="bool", doc="log every FMU message, not only its "
+                         "warnings and errors"),
+    }
+
+    def setup(self):
+        self.where = f"block '{self.name}' (FMU '{self.path}')"
+        self.md = _read_description(self.path, self.where)
+        self.fmi = self.md.fmiMajorVersion
+        self.kind = self._choose_interface()
+        self.model_identifier = (self.md.modelExchange if self.kind == "me"
+                                 else self.md.coSimulation).modelIdentifier
+        _check_binary(self.path, self.fmi, self.model_identifier, self.where)
+        self.input_specs = fmivars.ports(self.md, "input", self.where)
+        self.output_specs = fmivars.ports(self.md, "output", self.where)
+        for spec in self.input_specs:
+            self.add_input(spec.name, spec.size, spec.unit, dtype=spec.dtype, doc=spec.description)
+        for spec in self.output_specs:
+            feed = fmivars.feedthrough(self.md, spec, self.input_specs) if self.kind == "me" else ()
+            self.add_output(spec.name, spec.size, spec.unit, feedthrough=feed, dtype=spec.dtype,
+                            doc=spec.description)
+        self.start_values = fmivars.start_values(self.md, self.start, self.where)
+        self._inputs = _Values([v for s in self.input_specs for v in s.variables], self.fmi)
+        self._outputs = _Values([v for s in self.output_specs for v in s.variables], self.fmi)
+        self._out_slices = _slices([s.size for s in self.output_specs])
+        self._unzipdir = None
+        self._instance = None
+        if self.kind == "me":
+            self.nx = self.md.numberOfContinuousStates
+            self.nz = self.md.numberOfEventIndicators
+            self.sample_time = Continuous()
+            self.n_zero_crossings = self.nz + 1        # + the time-event indicator
+            names = [u.variable.derivative.name if u.variable.derivative is not None
+                     else f"x[{i + 1}]" for i, u in enumerate(self.md.derivatives)]
+            x0 = self._probe_initial_states()
+            self.add_states(self.nx, x0, names if len(names) == self.nx else None)
+            me = self.md.modelExchange
+            self.needs_step_call = (me.needsCompletedIntegratorStep if self.fmi == 3
+                                    else not me.completedIntegratorStepNotNeeded)
+        else:
+            step = self.step
+            if step == 0:
+                default = self.md.defaultExperiment
+                step = float(default.stepSize) if default and default.stepSize else 0.0
+            if not step > 0:
+                raise FMUError(f"{self.where}: set parameter 'step' (the communication step, s); "
+                               f"the FMU gives no default step size")
+            self.h = step
+            self.sample_time = Discrete(step)
+
+    def _choose_interface(self):
+        offers = [k for k, attr in (("me", "modelExchange"), ("cs", "coSimulation"))
+                  if getattr(self.md, attr) is not None]
+        if self.interface == "auto":
+            if not offers:
+                raise FMUError(f"{self.where}: the FMU offers neither Model Exchange nor "
+                               f"Co-Simulation")
+            return "cs" if "cs" in offers else "me"
+        if self.interface not in offers:
+            names = {"me": "Model Exchange", "cs": "Co-Simulation"}
+            raise FMUError(f"{self.where}: the FMU does not offer {names[self.interface]} "
+                           f"(it offers: {', '.join(names[k] for k in offers) or 'none'})")
+        return self.interface
+
+    # -- life cycle -------------------------------------------------------------------------
+    def _unzipped(self):
+        if self._unzipdir is None:
+            directory = tempfile.mkdtemp(prefix=f"cosim_fmu_{self.model_identifier}_")
+            weakref.finalize(self, shutil.rmtree, directory, ignore_errors=True)
+            try:
+                fmpy.extract(self.path, directory)
+            except Exception as exc:
+                raise FMUError(f"{self.where}: cannot extract the FMU ({exc})") from None
+            self._unzipdir = directory
+        return self._unzipdir
+
+    def _start_instance(self, t0):
+        """Instantiate, set the start values, run the initialization (and its event iteration)."""
+        inst = _Instance(self, self._unzipped())
+        try:
+            inst.initialize(t0, self.start_values)
+            if self.kind == "me":
+                self.next_event = inst.event_iteration()
+                inst.call("enterContinuousTimeMode", inst.fmu.enterContinuousTimeMode)
+        except BaseException:
+            inst.close(after_error=True)
+            raise
+        return inst
+
+    def _probe_initial_states(self):
+        """The FMU's initial continuous states: one initialization with the start values."""
+        inst = self._start_instance(0.0)
+        try:
+            return inst.get_states(self.nx)
+        finally:
+            inst.close()
+
+    def initialize(self, t0):
+        self._last = None
+        self._instance = self._start_instance(t0)
+        if self.kind == "cs":
+            self._y = self._outputs.get(self._instance)
+
+    def finalize(self):
+        inst, self._instance = self._instance, None
+        if inst is not None:
+            inst.close()
+
+    # -- Model Exchange ---------------------------------------------------------------------
+    def _set(self, t, x, u):
+        """Give the FMU time, states and inputs (skipped when they did not change)."""
+        inst = self._running()
+        x = np.ascontiguousarray(x, dtype=float)
+        flat = np.concatenate(u) if len(u) > 1 else (np.asarray(u[0], dtype=float) if u
+                                                     else np.zeros(0))
+        last = self._last
+        if last is not None and last[0] == t and np.array_equal(last[1], x) \
+                and np.array_equal(last[2], flat):
+            return inst
+        inst.call("setTime", inst.fmu.setTime, t)
+        if self.nx:
+            inst.call("setContinuousStates", inst.fmu.setContinuousStates,
+                      x.ctypes.data_as(_DOUBLES), self.nx)
+        self._inputs.set(inst, flat)
+        self._last = (t, x.copy(), flat.copy())
+        return inst
+
+    def output(self, t, x, d, u):
+        if self.kind == "cs":
+            return tuple(self._y[s].copy() for s in self._out_slices)
+        y = self._outputs.get(self._set(t, x, u))
+        return tuple(y[s] for s in self._out_slices)
+
+    def derivative(self, t, x, d, u):
+        inst = self._set(t, x, u)
+        dx = np.empty(self.nx)
+        get = inst.fmu.getDerivatives if self.fmi == 2 else inst.fmu.getContinuousStateDerivatives
+        inst.call("getDerivatives", get, dx.ctypes.data_as(_DOUBLES), self.nx)
+        return dx
+
+    def zero_crossings(self, t, x, d, u):
+        inst = self._set(t, x, u)
+        z = np.empty(self.nz + 1)
+        if self.nz:
+            inst.call("getEventIndicators", inst.fmu.getEventIndicators,
+                      z.ctypes.data_as(_DOUBLES), self.nz)
+        z[self.nz] = t - self.next_event if self.next_event is not None else -1.0
+        return z
+
+    def on_event(self, t, x, d, u):
+        inst = self._set(t, x, u)
+        inst.call("enterEventMode", inst.fmu.enterEventMode)
+        self.next_event = inst.event_iteration(t)
+        inst.call("enterContinuousTimeMode", inst.fmu.enterContinuousTimeMode)
+        if inst.states_changed:
+            x = inst.get_states(self.nx)
+        self._last = None
+        return x, d
+
+    def next_time_event(self, t):
+        if self.kind == "me" and self.next_event is not None and self.next_event > t:
+            return self.next_event
+        return np.inf
+
+    def step_completed(self, t, x, d, u):
+        if self.kind != "me" or not self.needs_step_call:
+            return False
+        inst = self._set(t, x, u)
+        enter, terminate = inst.call("completedIntegratorStep", inst.fmu.completedIntegratorStep)
+        if terminate:
+            raise FMUError(f"{self.where}: the FMU asked to end the simulation at t = {t:.6g} s")
+        return bool(enter)
+
+    # -- Co-Simulation ----------------------------------------------------------------------
+    def update(self, t, x, d, u):
+        inst = self._running()
+        self._inputs.set(inst, np.concatenate(u) if u else np.zeros(0))
+        status = inst.call(f"doStep(t = {t:.6g} s, h = {self.h:.6g} s)", inst.fmu.doStep, t, self.h)
+        if self.fmi == 3 and status[1]:
+            raise FMUError(f"{self.where}: the FMU asked to end the simulation at "
+                           f"t = {t + self.h:.6g} s")
+        self._y = self._outputs.get(inst)
+        return d
+
+    def _running(self):
+        if self._instance is None:
+            raise FMUError(f"{self.where}: the FMU is not initialized (call initialize first)")
+        return self._instance
+
+
+class _Instance:
+    """One instantiated FMU: FMI 2/3 differences, log capture, failed calls as FMUError."""
+
+    def __init__(self, block, unzipdir):
+        self.block = block
+        self.where = block.where
+        self.fmi, self.kind = block.fmi, block.kind
+        self.messages = deque(maxlen=8)
+        self.forward_all = block.logging
+        self.failed = False
+        self.initialized = False
+        self.states_changed = False
+        md = block.md
+        classes = {(2, "me"): fmpy.fmi2.FMU2Model, (2, "cs"): fmpy.fmi2.FMU2Slave,
+                   (3, "me"): fmpy.fmi3.FMU3Model, (3, "cs"): fmpy.fmi3.FMU3Slave}
+        name = block.instance or block.name
+        try:
+            self.fmu = classes[(self.fmi, self.kind)](
+                guid=md.guid, modelIdentifier=block.model_identifier, unzipDirectory=unzipdir,
+                instanceName=name)
+        except Exception as exc:
+            raise FMUError(f"{self.where}: cannot load its binary ({exc})") from None
+        try:
+            if self.fmi == 2:
+                self.callbacks = _fmi2_callbacks(self._log2)
+                self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+            else:
+                self.fmu.instantiate(loggingOn=True, logMessage=self._log3)
+        except Exception:
+            self.fmu.freeLibrary()
+            raise FMUError(f"{self.where}: instantiate failed{self._last_message()}") from None
+
+    # -- logging ----------------------------------------------------------------------------
+    def _log2(self, env, instance_name, status, category, message):
+        self._record(status, category, message)
+
+    def _log3(self, env, status, category, message):
+        self._record(status, category, message)
+
+    def _record(self, status, category, message):
+        try:
+            text = (message or b"").decode("utf-8", "replace").strip()
+            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+            self.messages.append(text)
+            if status >= 1:
+                log.warning("%s: FMU %s: %s", self.where, label, text)
+            elif self.forward_all:
+                log.info("%s: FMU: %s", self.where, text)
+        except Exception:       # a logger callback must never raise into the FMU
+            pass
+
+    def _last_message(self):
+        return f": {self.messages[-1]}" if self.messages else " (the FMU logged no message)"
+
+    # -- calls ------------------------------------------------------------------------------
+    def call(self, what, fn, *args):
+        """fn(*args); a failing FMI call becomes an FMUError quoting the FMU's last message."""
+        try:
+            return fn(*args)
+        except Exception as exc:
+            self.failed = True
+            status = getattr(exc, "status", None)
+            label = f" with status {_STATUS[status]}" if isinstance(status, int) \
+                and 0 <= status < len(_STATUS) else ""
+            detail = self._last_message() if self.messages or status is not None else f" ({exc})"
+            raise FMUError(f"{self.where}: {what} failed{label}{detail}") from None
+
+    def initialize(self, t0, start_values):
+        fmu = self.fmu
+        if self.fmi == 2:
+            self.call("setupExperiment", fmu.setupExperiment, None, t0)
+        for variable, value in start_values:
+            setter = getattr(fmu, "set" + _accessor(variable.type, self.fmi))
+            self.call(f"setting the start value of '{variable.name}'", setter,
+                      [variable.valueReference], [value])
+        if self.fmi == 2:
+            self.call("enterInitializationMode", fmu.enterInitializationMode)
+        else:
+            self.call("enterInitializationMode", fmu.enterInitializationMode, None, t0)
+        self.call("exitInitializationMode", fmu.exitInitializationMode)
+        self.initialized = True
+
+    def event_iteration(self, t=None):
+        """Update the discrete states until they settle; returns the next time event or None."""
+        update = self.fmu.newDiscreteStates if self.fmi == 2 else self.fmu.updateDiscreteStates
+        self.states_changed = False
+        for _ in range(1000):
+            needed, terminate, _, changed, defined, next_time = self.call(
+                "newDiscreteStates" if self.fmi == 2 else "updateDiscreteStates", update)
+            self.states_changed |= bool(changed)
+            if terminate:
+                when = f" at t = {t:.6g} s" if t is not None else " at the start"
+                raise FMUError(f"{self.where}: the FMU asked to end the simulation{when}")
+            if not needed:
+                return float(next_time) if defined else None
+        raise FMUError(f"{self.where}: the FMU's event iteration did not settle in 1000 rounds")
+
+    def get_states(self, nx):
+        x = np.empty(nx)
+        if nx:
+            self.call("getContinuousStates", self.fmu.getContinuousStates,
+                      x.ctypes.data_as(_DOUBLES), nx)
+        return x
+
+    def close(self, after_error=False):
+        """Terminate (if initialized and healthy) and free the instance and its library."""
+        fmu = self.fmu
+        try:
+            if self.initialized and not (self.failed or after_error):
+                self.call("terminate", fmu.terminate)
+        finally:
+            try:
+                fmu.freeInstance()
+            except Exception as exc:
+                log.warning("%s: freeInstance failed (%s)", self.where, exc)
+
+
+class _Values:
+    """Get and set a fixed list of FMU variables as one float64 vector."""
+
+    def __init__(self, variables, fmi):
+        groups = {}
+        for i, v in enumerate(variables):
+            groups.setdefault(_accessor(v.type, fmi), []).append((i, v.valueReference))
+        self.size = len(variables)
+        self.groups = [(name, np.array([i for i, _ in items], dtype=np.intp),
+                        [vr for _, vr in items]) for name, items in groups.items()]
+
+    def get(self, inst):
+        out = np.empty(self.size)
+        for name, index, vrs in self.groups:
+            out[index] = inst.call(f"get{name}", getattr(inst.fmu, "get" + name), vrs)
+        return out
+
+    def set(self, inst, values):
+        for name, index, vrs in self.groups:
+            chosen = values[index]
+            if name == "Boolean":
+                chosen = [bool(v) for v in chosen]
+            elif name not in ("Real", "Float64", "Float32"):
+                chosen = [int(round(v)) for v in chosen]
+            inst.call(f"set{name}", getattr(inst.fmu, "set" + name), vrs, list(chosen))
+
+
+def _accessor(fmi_type, fmi):
+    """The fmpy get/set suffix for a variable type: 'Real', 'Integer', 'Float64', 'Int32', ..."""
+    if fmi == 2:
+        return "Integer" if fmi_type == "Enumeration" else fmi_type
+    return "Int64" if fmi_type == "Enumeration" else fmi_type
+
+
+def _fmi2_callbacks(logger):
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+    addLoggerProxy(ctypes.byref(callbacks))
+    return callbacks
+
+
+def _read_description(path, where):
+    if not path:
+        raise FMUError(f"{where}: parameter 'path' (the .fmu file) is not set")
+    if not os.path.isfile(path):
+        raise FMUError(f"{where}: file not found")
+    if not zipfile.is_zipfile(path):
+        raise FMUError(f"{where}: not an FMU (not a zip archive)")
+    with zipfile.ZipFile(path) as archive:
+        if "modelDescription.xml" not in archive.namelist():
+            raise FMUError(f"{where}: not an FMU (no modelDescription.xml in the archive)")
+    try:
+        md = fmpy.read_model_description(path)
+    except ValidationError as exc:
+        first = exc.problems[0] if getattr(exc, "problems", None) else str(exc)
+        raise FMUError(f"{where}: invalid modelDescription.xml: {first}") from None
+    except Exception as exc:
+        raise FMUError(f"{where}: cannot read modelDescription.xml ({exc})") from None
+    version = md.fmiVersion or "?"
+    if not (version.startswith("2.") or version.startswith("3.")):
+        raise FMUError(f"{where}: FMI version {version} is not supported (FMI 2.0 and 3.0 are)")
+    return md
+
+
+def _check_binary(path, fmi, model_identifier, where):
+    platform = fmpy.platform if fmi == 2 else fmpy.platform_tuple
+    wanted = f"binaries/{platform}/{model_identifier}{fmpy.sharedLibraryExtension}"
+    with zipfile.ZipFile(path) as archive:
+        names = archive.namelist()
+    if wanted not in names:
+        found = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
+                        and n.split("/")[1]})
+        raise FMUError(f"{where}: no binary for this platform ({wanted} is missing; the FMU has "
+                       f"binaries for: {', '.join(found) or 'none'})")
+
+
+def _slices(sizes):
+    out, start = [], 0
+    for n in sizes:
+        out.append(slice(start, start + n))
+        start += n
+    return out
