@@ -20,6 +20,7 @@ import tempfile
 import weakref
 import zipfile
 from collections import deque
+from xml.etree import ElementTree
 
 import fmpy
 import numpy as np
@@ -247,7 +248,7 @@ class _Instance:
         self.fmi, self.kind = block.fmi, block.kind
         self.messages = deque(maxlen=8)
         self.forward_all = block.logging
-        self.failed = False
+        self.failed = None           # None, "error" or "fatal": the worst failed call
         self.initialized = False
         self.states_changed = False
         md = block.md
@@ -262,7 +263,7 @@ class _Instance:
             raise FMUError(f"{self.where}: cannot load its binary ({exc})") from None
         try:
             if self.fmi == 2:
-                self.callbacks = _fmi2_callbacks(self._log2)
+                self.callbacks = _fmi2_callbacks(self)
                 self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
             else:
                 self.fmu.instantiate(loggingOn=True, logMessage=self._log3)
@@ -271,15 +272,12 @@ class _Instance:
             raise FMUError(f"{self.where}: instantiate failed{self._last_message()}") from None
 
     # -- logging ----------------------------------------------------------------------------
-    def _log2(self, env, instance_name, status, category, message):
-        self._record(status, category, message)
-
     def _log3(self, env, status, category, message):
         self._record(status, category, message)
 
     def _record(self, status, category, message):
         try:
-            text = (message or b"").decode("utf-8", "replace").strip()
+            text = "; ".join(line.strip() for line in (message or b"").decode("utf-8", "replace").splitlines() if line.strip())
             label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
             self.messages.append(text)
             if status >= 1:
@@ -298,8 +296,8 @@ class _Instance:
         try:
             return fn(*args)
         except Exception as exc:
-            self.failed = True
             status = getattr(exc, "status", None)
+            self.failed = "fatal" if status == 4 else "error"
             label = f" with status {_STATUS[status]}" if isinstance(status, int) \
                 and 0 <= status < len(_STATUS) else ""
             detail = self._last_message() if self.messages or status is not None else f" ({exc})"
@@ -343,8 +341,13 @@ class _Instance:
         return x
 
     def close(self, after_error=False):
-        """Terminate (if initialized and healthy) and free the instance and its library."""
+        """Terminate (if initialized and healthy), free the instance, unload the library.
+
+        After a fatal status the FMI standard allows no further call, not even freeInstance
+        (PythonFMU's crashes the interpreter then): the instance is left as it is."""
         fmu = self.fmu
+        if self.failed == "fatal":
+            return
         try:
             if self.initialized and not (self.failed or after_error):
                 self.call("terminate", fmu.terminate)
@@ -389,14 +392,33 @@ def _accessor(fmi_type, fmi):
     return "Int64" if fmi_type == "Enumeration" else fmi_type
 
 
-def _fmi2_callbacks(logger):
+_FMI2_TARGETS = weakref.WeakValueDictionary()     # componentEnvironment -> _Instance
+_FMI2_LOGGER = []                                 # the one logger callback, never freed
+
+
+def _fmi2_dispatch(env, instance_name, status, category, message):
+    target = _FMI2_TARGETS.get(env or 0)
+    if target is not None:
+        target._record(status, category, message)
+
+
+def _fmi2_callbacks(target):
+    """FMI 2 callbacks whose logger reaches `target`.
+
+    fmpy's proxy that formats the variadic message keeps ONE logger in a static variable,
+    so every instance shares one permanent callback that dispatches on componentEnvironment."""
     from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                            fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
     from fmpy.logging import addLoggerProxy
+    if not _FMI2_LOGGER:
+        _FMI2_LOGGER.append(fmi2CallbackLoggerTYPE(_fmi2_dispatch))
+    key = id(target)
+    _FMI2_TARGETS[key] = target
     callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.logger = _FMI2_LOGGER[0]
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+    callbacks.componentEnvironment = key
     addLoggerProxy(ctypes.byref(callbacks))
     return callbacks
 
@@ -411,17 +433,20 @@ def _read_description(path, where):
     with zipfile.ZipFile(path) as archive:
         if "modelDescription.xml" not in archive.namelist():
             raise FMUError(f"{where}: not an FMU (no modelDescription.xml in the archive)")
+        try:
+            root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+        except ElementTree.ParseError as exc:
+            raise FMUError(f"{where}: modelDescription.xml is not valid XML ({exc})") from None
+    version = root.get("fmiVersion") or "?"
+    if not (version.startswith("2.") or version.startswith("3.")):
+        raise FMUError(f"{where}: FMI version {version} is not supported (FMI 2.0 and 3.0 are)")
     try:
-        md = fmpy.read_model_description(path)
+        return fmpy.read_model_description(path)
     except ValidationError as exc:
         first = exc.problems[0] if getattr(exc, "problems", None) else str(exc)
         raise FMUError(f"{where}: invalid modelDescription.xml: {first}") from None
     except Exception as exc:
         raise FMUError(f"{where}: cannot read modelDescription.xml ({exc})") from None
-    version = md.fmiVersion or "?"
-    if not (version.startswith("2.") or version.startswith("3.")):
-        raise FMUError(f"{where}: FMI version {version} is not supported (FMI 2.0 and 3.0 are)")
-    return md
 
 
 def _check_binary(path, fmi, model_identifier, where):
