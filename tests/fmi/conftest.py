@@ -23,3 +23,16 @@ def python_fmus(tmp_path_factory):
                        check=True, capture_output=True)
         built[name] = str(out / f"{name}.fmu")
     return built
+
+
+@pytest.fixture(scope="session")
+def oscillator_fmus(tmp_path_factory):
+    """{FMI version: path} of the exporter's test oscillator (tests/fmi/models.py), Model
+    Exchange and Co-Simulation in one FMU, built with gcc."""
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    from cosim.fmi.export import export_fmu
+    from tests.fmi.models import oscillator_model
+    out = tmp_path_factory.mktemp("oscillator")
+    return {fmi: str(export_fmu(oscillator_model(f"osc{fmi}"), out / f"osc{fmi}.fmu", fmi, "both"))
+            for fmi in (2, 3)}
