@@ -11,7 +11,7 @@ import math
 import re
 from dataclasses import dataclass, field
 
-from cosim import units
+from cosim import expr, units
 from cosim.errors import UnitError
 
 from .errors import FMUError
@@ -128,7 +128,8 @@ def start_values(md, table, where):
     """Check a table {variable name: value} against the model description.
 
     A name may also be a vector base name (`b = [1.0, 0.5]` sets `b[1]`, `b[2]`); a value
-    may be `{value, unit}` to convert to the variable's unit.  Returns a list of
+    may be `{value, unit}` to convert to the variable's unit, a real one also an arithmetic
+    string such as "2*pi".  Returns a list of
     (variable, value) with values of the variable's Python type (float, int, bool, str)."""
     if not isinstance(table, dict):
         raise FMUError(f"{where}: parameter 'start' must be a table of variable names and "
@@ -185,7 +186,10 @@ def _check_settable(v, where):
 
 def _convert(v, raw, where):
     what = f"{where}: start value of '{v.name}' ({v.type})"
+    kind = dtype_of(v.type)
     if isinstance(raw, dict):
+        if kind != "float64":
+            raise FMUError(f"{what}: only real variables take a {{value, unit}} table")
         if set(raw) != {"value", "unit"}:
             raise FMUError(f"{what}: a table must be {{value = ..., unit = \"...\"}}, got {raw!r}")
         unit = unit_of(v)
@@ -196,8 +200,12 @@ def _convert(v, raw, where):
         except UnitError as exc:
             raise FMUError(f"{what}: {exc}") from None
         raw = _convert(v, raw["value"], where) * factor
-    kind = dtype_of(v.type)
     if kind == "float64":
+        if isinstance(raw, str):              # plain arithmetic, as block parameters take it
+            try:
+                raw = expr.evaluate(raw)
+            except ValueError:
+                pass
         if isinstance(raw, bool) or not isinstance(raw, (int, float)):
             raise FMUError(f"{what} must be a number, got {raw!r}")
         value = float(raw)

@@ -6,6 +6,7 @@ The ball falls from h0 under gravity g and bounces on h = 0 with restitution e (
 event: the event indicator is h; the event resets v).  At t_kick a time event adds `kick`
 to its velocity.  Outputs: h (m), v (m/s), bounces (Integer) and steps, the number of
 completedIntegratorStep calls (Integer)."""
+import logging
 import shutil
 import subprocess
 import zipfile
@@ -67,6 +68,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (b->r[G] <= 0) { say(b, fmi2Error, "gravity g must be > 0"); return fmi2Error; }
     b->r[H] = b->r[H0]; b->r[V] = 0.0; b->kicked = 0; b->i[BOUNCES] = 0; b->i[STEPS] = 0;
     derivatives(b);
+    say(b, fmi2OK, "ball initialized");
     return fmi2OK;
 }
 fmi2Status fmi2Terminate(fmi2Component c) { return fmi2OK; }
@@ -269,7 +271,7 @@ def test_ports_states_and_units_of_the_ball(ball_fmu):
 
 def test_state_and_time_events_match_the_exact_solution(ball_fmu):
     d = Diagram("ball")
-    d.add(FMU("ball", path=ball_fmu, start={"h0": 1.5}))
+    d.add(FMU("ball", path=ball_fmu, start={"h0": "3/2"}))       # arithmetic, as parameters
     r = d.simulate(t_end=2.5, rtol=1e-9, atol=1e-12, max_step=0.01)
     height, events = ball_reference(r.time, h0=1.5)
     np.testing.assert_allclose(r["ball.h"], height, atol=1e-7)
@@ -295,3 +297,11 @@ def test_start_value_outside_the_declared_range(ball_fmu):
 def test_start_value_with_a_unit_is_converted(ball_fmu):
     ball = FMU("ball", path=ball_fmu, start={"h0": {"value": 150.0, "unit": "cm"}})
     np.testing.assert_allclose(ball.x0, [1.5, 0.0])
+
+
+@pytest.mark.parametrize("logging_on", [True, False])
+def test_logging_forwards_the_fmus_other_messages(ball_fmu, caplog, logging_on):
+    with caplog.at_level(logging.INFO, logger="cosim"):
+        FMU("ball", path=ball_fmu, logging=logging_on)
+    infos = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
+    assert any("ball initialized" in m for m in infos) == logging_on
