@@ -24,6 +24,8 @@ from xml.etree import ElementTree
 
 import fmpy
 import numpy as np
+from fmpy.fmi2 import FMU2Model, FMU2Slave
+from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.model_description import ValidationError
 
 from cosim.block import Block, Continuous, Discrete, Param
@@ -252,8 +254,8 @@ class _Instance:
         self.initialized = False
         self.states_changed = False
         md = block.md
-        classes = {(2, "me"): fmpy.fmi2.FMU2Model, (2, "cs"): fmpy.fmi2.FMU2Slave,
-                   (3, "me"): fmpy.fmi3.FMU3Model, (3, "cs"): fmpy.fmi3.FMU3Slave}
+        classes = {(2, "me"): FMU2Model, (2, "cs"): FMU2Slave,
+                   (3, "me"): FMU3Model, (3, "cs"): FMU3Slave}
         name = block.instance or block.name
         try:
             self.fmu = classes[(self.fmi, self.kind)](
@@ -297,7 +299,7 @@ class _Instance:
             return fn(*args)
         except Exception as exc:
             status = getattr(exc, "status", None)
-            self.failed = "fatal" if status == 4 else "error"
+            self.failed = "fatal" if status == 4 or self.failed == "fatal" else "error"
             label = f" with status {_STATUS[status]}" if isinstance(status, int) \
                 and 0 <= status < len(_STATUS) else ""
             detail = self._last_message() if self.messages or status is not None else f" ({exc})"
