@@ -4,8 +4,9 @@ compiled with gcc once per session.
 
 The ball falls from h0 under gravity g and bounces on h = 0 with restitution e (a state
 event: the event indicator is h; the event resets v).  At t_kick a time event adds `kick`
-to its velocity.  Outputs: h (m), v (m/s), bounces (Integer) and steps, the number of
-completedIntegratorStep calls (Integer)."""
+to its velocity; every `step_event_every` completed integrator steps it asks for a step
+event.  Outputs: h (m), v (m/s), bounces, steps (completedIntegratorStep calls) and
+events (enterEventMode calls), all three Integer."""
 import logging
 import shutil
 import subprocess
@@ -29,7 +30,7 @@ BALL_C = r"""
 #include "fmi2Functions.h"
 
 enum { H, DER_H, V, DER_V, G, E, H0, T_KICK, KICK, NR };
-enum { BOUNCES, STEPS, NI };
+enum { BOUNCES, STEPS, EVENTS, EVERY, NI };
 
 typedef struct {
     double r[NR];
@@ -66,7 +67,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return fmi2OK; }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Ball *b = c;
     if (b->r[G] <= 0) { say(b, fmi2Error, "gravity g must be > 0"); return fmi2Error; }
-    b->r[H] = b->r[H0]; b->r[V] = 0.0; b->kicked = 0; b->i[BOUNCES] = 0; b->i[STEPS] = 0;
+    b->r[H] = b->r[H0]; b->r[V] = 0.0; b->kicked = 0; b->i[BOUNCES] = 0; b->i[STEPS] = 0; b->i[EVENTS] = 0;
     derivatives(b);
     say(b, fmi2OK, "ball initialized");
     return fmi2OK;
@@ -91,7 +92,11 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     for (size_t k = 0; k < n; k++) { if (vr[k] < G || vr[k] >= NR) return fmi2Error; b->r[vr[k]] = v[k]; }
     return fmi2OK;
 }
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { return n ? fmi2Error : fmi2OK; }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
+    Ball *b = c;
+    for (size_t k = 0; k < n; k++) { if (vr[k] != EVERY) return fmi2Error; b->i[EVERY] = v[k]; }
+    return fmi2OK;
+}
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { return n ? fmi2Error : fmi2OK; }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { return n ? fmi2Error : fmi2OK; }
 
@@ -104,7 +109,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                         const fmi2ValueReference z[], size_t nz, const fmi2Real dv[], fmi2Real dz[]) { return fmi2Error; }
 
-fmi2Status fmi2EnterEventMode(fmi2Component c) { return fmi2OK; }
+fmi2Status fmi2EnterEventMode(fmi2Component c) { ((Ball *)c)->i[EVENTS]++; return fmi2OK; }
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     Ball *b = c;
     memset(info, 0, sizeof *info);
@@ -127,7 +132,8 @@ fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { return fmi2OK; }
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSet, fmi2Boolean *enter, fmi2Boolean *stop) {
     Ball *b = c;
     b->i[STEPS]++;
-    *enter = fmi2False; *stop = fmi2False;
+    *enter = b->i[EVERY] > 0 && b->i[STEPS] % b->i[EVERY] == 0;   /* a step event */
+    *stop = fmi2False;
     return fmi2OK;
 }
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { ((Ball *)c)->time = t; return fmi2OK; }
@@ -193,6 +199,10 @@ BALL_XML = """<?xml version="1.0" encoding="UTF-8"?>
       <Integer/></ScalarVariable>
     <ScalarVariable name="steps" valueReference="1" causality="output" variability="discrete" initial="calculated">
       <Integer/></ScalarVariable>
+    <ScalarVariable name="events" valueReference="2" causality="output" variability="discrete" initial="calculated">
+      <Integer/></ScalarVariable>
+    <ScalarVariable name="step_event_every" valueReference="3" causality="parameter" variability="fixed" initial="exact">
+      <Integer start="0"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -200,6 +210,7 @@ BALL_XML = """<?xml version="1.0" encoding="UTF-8"?>
       <Unknown index="3" dependencies=""/>
       <Unknown index="10" dependencies=""/>
       <Unknown index="11" dependencies=""/>
+      <Unknown index="12" dependencies=""/>
     </Outputs>
     <Derivatives>
       <Unknown index="2" dependencies="3"/>
@@ -212,6 +223,7 @@ BALL_XML = """<?xml version="1.0" encoding="UTF-8"?>
       <Unknown index="4" dependencies="5"/>
       <Unknown index="10"/>
       <Unknown index="11"/>
+      <Unknown index="12"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
@@ -265,7 +277,7 @@ def test_ports_states_and_units_of_the_ball(ball_fmu):
     assert ball.n_zero_crossings == 2                 # h, and the time-event indicator
     assert [(p.name, p.unit, p.dtype) for p in ball.outputs] == [
         ("h", "m", "float64"), ("v", "m/s", "float64"), ("bounces", None, "int"),
-        ("steps", None, "int")]
+        ("steps", None, "int"), ("events", None, "int")]
     assert all(p.feedthrough == () for p in ball.outputs)
 
 
@@ -277,10 +289,22 @@ def test_state_and_time_events_match_the_exact_solution(ball_fmu):
     np.testing.assert_allclose(r["ball.h"], height, atol=1e-7)
     n_bounces = sum(1 for te in events if te < 2.5) - 1      # one event is the kick
     assert r["ball.bounces"][-1] == n_bounces >= 3
+    assert r["ball.events"][-1] == n_bounces + 1            # no spurious event iteration
     for te in events[events < 2.5]:                  # every event is a recorded point
         assert np.min(np.abs(r.time - te)) < 1e-9
     assert r["ball.h"].min() > -1e-9
     assert r["ball.steps"][-1] >= 240                # completedIntegratorStep after every step
+
+
+def test_step_events_run_the_event_iteration(ball_fmu):
+    d = Diagram("ball")
+    d.add(FMU("ball", path=ball_fmu, start={"step_event_every": 5}))
+    r = d.simulate(t_end=1.0, rtol=1e-9, atol=1e-12, max_step=0.01)
+    steps, events = r["ball.steps"][-1], r["ball.events"][-1]
+    state_and_time_events = 2                       # the first bounce and the kick
+    assert steps // 5 <= events - state_and_time_events <= steps // 5 + 1
+    height, _ = ball_reference(r.time)
+    np.testing.assert_allclose(r["ball.h"], height, atol=1e-7)
 
 
 def test_a_failing_initialization_quotes_the_fmus_message(ball_fmu):
