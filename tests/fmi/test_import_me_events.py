@@ -296,6 +296,16 @@ def test_state_and_time_events_match_the_exact_solution(ball_fmu):
     assert r["ball.steps"][-1] >= 240                # completedIntegratorStep after every step
 
 
+def test_events_with_an_output_grid(ball_fmu):
+    """With output_interval the result holds just the grid, computed from dense output."""
+    d = Diagram("ball")
+    d.add(FMU("ball", path=ball_fmu))
+    r = d.simulate(t_end=2.0, rtol=1e-9, atol=1e-12, output_interval=0.01)
+    np.testing.assert_allclose(r.time, np.linspace(0.0, 2.0, 201), atol=1e-12)
+    height, _ = ball_reference(r.time)
+    np.testing.assert_allclose(r["ball.h"], height, atol=1e-7)
+
+
 def test_step_events_run_the_event_iteration(ball_fmu):
     d = Diagram("ball")
     d.add(FMU("ball", path=ball_fmu, start={"step_event_every": 5}))
