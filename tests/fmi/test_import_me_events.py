@@ -565,3 +565,13 @@ def test_logging_forwards_the_fmus_other_messages(ball_fmu, caplog, logging_on):
         FMU("ball", path=ball_fmu, logging=logging_on)
     infos = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
     assert any("ball initialized" in m for m in infos) == logging_on
+
+
+def test_two_instances_of_one_fmu_are_independent(ball_fmu):
+    d = Diagram("two balls")
+    d.add(FMU("low", path=ball_fmu, start={"h0": 0.5}))
+    d.add(FMU("high", path=ball_fmu, start={"h0": 2.0}))
+    r = d.simulate(t_end=2.0, rtol=1e-9, atol=1e-12, output_interval=0.01)
+    for name, h0 in (("low", 0.5), ("high", 2.0)):
+        height, _ = ball_reference(r.time, h0=h0)
+        np.testing.assert_allclose(r[f"{name}.h"], height, atol=1e-7)
