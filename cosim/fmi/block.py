@@ -2,8 +2,9 @@
 
 Model Exchange: the FMU's continuous states join the diagram's state vector and the
 diagram's solver integrates them.  Its event indicators are the block's zero
-crossings, plus one more, `t - nextEventTime`, for the FMU's time events; an event
-(state, time or step event) runs the FMI event iteration and may reset the states.
+crossings, plus one more that changes sign at the FMU's next time event (the
+integration also stops there); an event (state, time or step event) runs the FMI
+event iteration and may reset the states.
 Co-Simulation: the block is sampled every `step` seconds; at each hit its outputs are
 the FMU's current outputs, then the inputs are set and `doStep(t, step)` advances it.
 
@@ -197,8 +198,21 @@ class FMU(Block):
         if self.nz:
             inst.call("getEventIndicators", inst.fmu.getEventIndicators,
                       z.ctypes.data_as(_DOUBLES), self.nz)
-        z[self.nz] = t - self.next_event if self.next_event is not None else -1.0
+        z[self.nz] = self._time_indicator(t)
         return z
+
+    def _time_indicator(self, t):
+        """Negative before the next time event T, positive from T to T + delta, negative after.
+
+        The integration stops at T (next_time_event), where the engine may evaluate the
+        indicators just left of T; so the sign change is seen on the step that ends at T or
+        on the first step after it, and the event runs at a time >= T either way."""
+        when = self.next_event
+        if when is None:
+            return -1.0
+        if t < when:
+            return t - when
+        return when + 1e-12 * max(1.0, abs(when)) - t
 
     def on_event(self, t, x, d, u):
         inst = self._set(t, x, u)

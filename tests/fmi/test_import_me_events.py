@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from fmpy.fmi3 import FMU3Model
 
+from blocks.discrete import ZeroOrderHold
 from cosim.diagram import Diagram
 from cosim.fmi.block import FMU
 from cosim.fmi.errors import FMUError
@@ -575,3 +576,18 @@ def test_two_instances_of_one_fmu_are_independent(ball_fmu):
     for name, h0 in (("low", 0.5), ("high", 2.0)):
         height, _ = ball_reference(r.time, h0=h0)
         np.testing.assert_allclose(r[f"{name}.h"], height, atol=1e-7)
+
+
+def test_a_time_event_at_a_sample_hit(ball_fmu):
+    """The kick at t = 0.55 s falls on a hit of a block sampled every 0.05 s."""
+    d = Diagram("sampled ball")
+    d.add(FMU("ball", path=ball_fmu))
+    d.add(ZeroOrderHold("zoh", period=0.05, unit="m"))
+    d.connect("ball.h", "zoh.u")
+    r = d.simulate(t_end=1.5, rtol=1e-9, atol=1e-12)
+    height, events = ball_reference(r.time)
+    np.testing.assert_allclose(r["ball.h"], height, atol=1e-7)
+    assert r["ball.events"][-1] == np.sum(events < 1.5)
+    hits = np.round(r.time / 0.05) * 0.05
+    on_hits = np.abs(r.time - hits) < 1e-12
+    np.testing.assert_allclose(r["zoh.y"][on_hits], ball_reference(hits[on_hits])[0], atol=1e-7)
