@@ -88,6 +88,13 @@ class Plan:
             from .fused import build_fused
             self.fused = build_fused(self)
 
+    def initial_state(self):
+        """The blocks' x0 as they are now (after initialize(), which may set them), flat."""
+        x = np.empty(self.n_states)
+        for e in self.stateful:
+            x[e.xs] = e.block.x0
+        return x
+
     # -- evaluation ---------------------------------------------------------------------
     def continuous_outputs(self, t, x):
         """Compute the outputs of every continuous block at (t, x) into S."""

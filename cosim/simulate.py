@@ -135,7 +135,7 @@ class Run:
 
     def _loop(self):
         plan, t_end = self.plan, self.t_end
-        t, x = 0.0, plan.x0.copy()
+        t, x = 0.0, plan.initial_state()
         hit_count = {e: 0 for e in plan.discrete}
 
         def next_hit(e):
@@ -246,7 +246,7 @@ class Run:
         """Integrate from t0 towards t_stop; stop early at an event. Returns (t, x, z, h, event)."""
         plan = self.plan
         kwargs = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
-        if h_last:
+        if h_last and t_stop > t0:
             kwargs["first_step"] = min(h_last, t_stop - t0)
         # inside the interval, signals that jump at t_stop (a Step, a held table) keep their
         # value from the left: the solver's last stage at t_stop must not see the new value
@@ -285,7 +285,7 @@ class Run:
                     plan.major_step(t_ev, x_ev, [])
                     self.record_point(t_ev)
                     return t_ev, x_ev, plan.zero_crossings(t_ev, x_ev), h, True
-                z_prev = z_new
+                z_prev = np.where(z_new == 0.0, z_prev, z_new)    # remember the last sign
             if self.grid is not None:
                 if dense is None and (self.grid_pos < len(self.grid)
                                       and self.grid[self.grid_pos] <= t_new):
