@@ -34,6 +34,15 @@ def register(subparsers):
     two_mass.add_argument("--plot", metavar="F.png", help="write Bode plots of the initial and fitted models")
     two_mass.set_defaults(handler=_two_mass)
 
+    study = kinds.add_parser("sampling-study", help="the seed's 7.1 failure: two-mass fit quality against sampling",
+                             description="Simulate sum-of-sines runs of a two-mass joint resonating near "
+                                         "14.5 Hz, log them at each sampling rate (or jittered range low-high "
+                                         "Hz) and fit the model to each log: loss and parameter error per rate.")
+    study.add_argument("--rates", nargs="+", default=["1000", "200", "100", "50", "10", "8-14"],
+                       help="rates in Hz, or low-high for jittered sampling (default 1000 200 100 50 10 8-14)")
+    study.add_argument("--duration", type=float, default=10.0, help="length of each run, s (default 10)")
+    study.set_defaults(handler=_sampling_study)
+
     linearize = subparsers.add_parser(
         "linearize", help="linearize a diagram around its initial state into a state-space model",
         description="Linearize DIAGRAM at its initial state (t = 0) from perturbations of the --input "
@@ -108,6 +117,27 @@ def _two_mass(args):
     return 0
 
 
+def _sampling_study(args):
+    from cosim.errors import CosimError
+    from cosim.identify import two_mass
+
+    rates = []
+    for text in args.rates:
+        try:
+            rates.append(tuple(float(v) for v in text.split("-")) if "-" in text else float(text))
+        except ValueError:
+            raise CosimError(f"identify sampling-study --rates: '{text}' is not a rate (Hz) or a range low-high") from None
+    true = two_mass.TwoMassParams()
+    initial = two_mass.TwoMassParams(J_m=1e-4, J_a=2e-3, k=1.0, d=3e-3, f_m=1e-4)
+    print(f"true joint: resonance {two_mass.resonance_hz(true):.3g} Hz, antiresonance "
+          f"{two_mass.antiresonance_hz(true):.3g} Hz; {args.duration:g} s sum-of-sines runs, 1 % output noise")
+    print(f"{'sampling':>20} {'samples':>8} {'loss (rad/s)^2':>15} {'fit %':>7} {'max parameter error %':>22}")
+    for row in two_mass.sampling_study(true, rates, initial, duration=args.duration):
+        print(f"{row['sampling']:>20} {row['samples']:>8} {row['loss']:>15.3g} {100 * row['fit']:>7.1f} "
+              f"{100 * row['max_rel_error']:>22.3g}")
+    return 0
+
+
 def _linearize(args):
     import numpy as np
     import control
@@ -128,6 +158,9 @@ def _linearize(args):
         if not args.open:
             raise CosimError("linearize --margins needs --open (the loops cut at the inputs)")
         for i in range(pairs):
+            if sys.input_labels[i] != sys.output_labels[i]:
+                raise CosimError(f"linearize --margins: pair {i + 1} goes from {sys.input_labels[i]} to "
+                                 f"{sys.output_labels[i]}; a loop needs the same signal as input and output")
             loop = -sys[i, i]
             gm, pm, _, wpc, wgc, _ = control.stability_margins(loop)
             print(f"loop at {sys.input_labels[i]}: gain margin {20 * np.log10(gm):.4g} dB at {wpc:.4g} rad/s, "

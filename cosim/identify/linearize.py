@@ -246,17 +246,17 @@ def bode_pairs(sys, path, loop=False, f_min=0.1, f_max=1000.0):
     """Bode plot of input i to output i of ``sys`` for each i, resonances dotted, to ``path`` (PNG).
 
     For the robot plant these are motor torque j to motor angle j; with
-    ``loop`` the pairs are loops cut open (see linearize_diagram) and -G is
-    drawn, the loop transfer.
+    ``loop`` a pair whose input and output are the same cut signal (see
+    linearize_diagram) is drawn as -G, the loop transfer.
     """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     freq = np.geomspace(f_min, f_max, 1500)
-    sign = -1.0 if loop else 1.0
     fig, (ax_mag, ax_phase) = plt.subplots(2, 1, sharex=True, figsize=(7, 5.5))
     for j in range(min(sys.ninputs, sys.noutputs)):
+        sign = -1.0 if loop and sys.input_labels[j] == sys.output_labels[j] else 1.0
         response = sign * np.squeeze(control.frequency_response(sys[j, j], 2 * np.pi * freq).complex)
         label = f"{sys.input_labels[j]} to {sys.output_labels[j]}"
         line, = ax_mag.loglog(freq, np.abs(response), label=label)
@@ -264,7 +264,7 @@ def bode_pairs(sys, path, loop=False, f_min=0.1, f_max=1000.0):
         for f_res in resonances_hz(sys, j + 1):
             if f_min < f_res < f_max:
                 ax_mag.axvline(f_res, color=line.get_color(), ls=":", lw=0.8)
-    ax_mag.set_ylabel("loop gain" if loop else "magnitude (output unit / input unit)")
+    ax_mag.set_ylabel("magnitude (output unit / input unit)")
     ax_phase.set_ylabel("phase [deg]")
     ax_phase.set_xlabel("frequency [Hz] (dotted: resonances)")
     for ax in (ax_mag, ax_phase):

@@ -175,3 +175,8 @@ def test_loop_margins_equal_controls_stability_margins():
         assert mine["phase_margin"] == pytest.approx(pm, abs=0.01)
         assert mine["stability_margin"] == pytest.approx(sm, rel=1e-3)
         assert mine["gain_crossover"] == pytest.approx(wgc, rel=1e-3)
+
+
+def test_margins_need_a_loop_pair():
+    from cosim.cli import main
+    assert main(["linearize", MSD, "--input", "pid.y", "--output", "plant.y", "--open", "--margins"]) == 2

@@ -97,3 +97,12 @@ def test_simulation_is_scipys_first_order_hold_discretization(dt):
     Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((sys.A, sys.B, sys.C, sys.D), dt, method="foh")
     _, reference, _ = scipy.signal.dlsim((Ad, Bd, Cd, Dd, dt), u)
     np.testing.assert_allclose(tm.simulate(p, dt, u), reference.ravel(), atol=1e-12 * np.abs(reference).max())
+
+
+def test_sampling_study_command_prints_one_row_per_rate(capsys):
+    from cosim.cli import main
+    assert main(["identify", "sampling-study", "--rates", "1000", "8-14", "--duration", "4"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "resonance 14.6 Hz" in lines[0]
+    rows = {line.split("Hz")[0].strip(): float(line.split()[-1]) for line in lines[2:]}
+    assert rows["1000"] < 2.0 and rows["8-14"] > 50.0          # max parameter error, %
