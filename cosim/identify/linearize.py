@@ -54,7 +54,7 @@ def linearize(f, x0, u0, g=None, jacobian=None, states=None, inputs=None, output
     return control.ss(A, B.reshape(n, u0.size), C, D, **kwargs)
 
 
-def robot_operating_point(qa0, p, motor_form, friction_model):
+def robot_operating_point(qa0, p):
     """Rest state x0 (12) of the robot plant at arm angles qa0 (rad) and the motor torques tau0 (N.m) holding it."""
     from blocks.robot import dynamics
 
@@ -77,7 +77,7 @@ def linearize_robot(qa0, p, motor_form, friction_model, analytic=True):
     from blocks.robot import dynamics
 
     stick = np.zeros(3)
-    x0, tau0 = robot_operating_point(qa0, p, motor_form, friction_model)
+    x0, tau0 = robot_operating_point(qa0, p)
 
     def f(x, tau):
         dx = np.empty(dynamics.N_STATES)
@@ -131,8 +131,9 @@ def closed_loop_poles(plant, gains, filter_time=0.0):
     """
     A, B, C = plant.A, plant.B, plant.C
     n = A.shape[0]
-    # closed-loop matrix assembled as x' = A x + B u, u = K_x x + K_s s over extra states s
-    extra_rows, Kx, Ks_cols = [], np.zeros((B.shape[1], n)), []
+    # x' = A x + B u with u = Kx x + (gains of the controller states z, w); extra_rows hold
+    # (row of the state's derivative over x, its own diagonal term, joint, gain into u_joint)
+    extra_rows, Kx = [], np.zeros((B.shape[1], n))
     for j, (P, I, D) in enumerate(gains):
         c = C[j]
         if filter_time > 0:

@@ -8,7 +8,10 @@ joint), the summed tracking cost of the responses plus a heavy penalty for
 every figure above its aim (a fraction of the limit, so that the result has
 room to spare). The responses come from an ``evaluate(gains)`` callable:
 ``linear_evaluator`` uses the linearized closed loop (fast; the start), and
-the diagram evaluator simulates the nonlinear closed loop.
+``diagram_evaluator`` simulates the nonlinear closed loop of a diagram file.
+``tune_diagram`` tunes one gain set for several diagrams at once (a joint
+move and a line move) and checks every candidate's phase and stability
+margins on the linearized robot.
 """
 
 from dataclasses import dataclass
@@ -235,7 +238,12 @@ def diagram_evaluator(path, block, names=GAIN_NAMES, t_end=None):
 
 
 def write_tuned(source, target, block, gains, names=GAIN_NAMES, note=""):
-    """Copy diagram file ``source`` to ``target`` with the block's gains replaced (TOML, comments become a header)."""
+    """Copy diagram file ``source`` to ``target`` with the block's gains replaced.
+
+    The copy is rewritten from the parsed TOML: the source's comments are not
+    kept; a header names the source and carries ``note``. Paths inside the
+    diagram (subsystem files) stay as written, relative to the target's folder.
+    """
     import os
     import tomllib
     import tomli_w
