@@ -180,3 +180,18 @@ def test_loop_margins_equal_controls_stability_margins():
 def test_margins_need_a_loop_pair():
     from cosim.cli import main
     assert main(["linearize", MSD, "--input", "pid.y", "--output", "plant.y", "--open", "--margins"]) == 2
+
+
+def test_cutting_the_robot_diagram_at_the_torque_gives_the_joint_loops_of_the_seed_pid():
+    # the diagram's loop at controller.tau[j] (the other joints closed) against PID_j times the
+    # plant linearized on its own (the other joints open): the coupling is weak, the margins agree
+    import cosim
+    from cosim.identify.linearize import joint_margins, linearize_robot_block, loop_margins
+    diagram = cosim.load("diagrams/joint_step_noff.toml")
+    cut = linearize_diagram(diagram, ["controller.tau"], ["controller.tau"], open_loop=True)
+    w = np.geomspace(1e-2, 1e5, 4000)
+    seed_gains = ((1.0, 0.0, 0.1), (1.0, 0.0, 0.1), (1.0, 0.0, 0.0))
+    alone = joint_margins(linearize_robot_block(diagram.blocks["robot"]), seed_gains, filter_time=0.01)
+    for j in range(3):
+        loop = -np.squeeze(control.frequency_response(cut[j, j], w).complex)
+        assert loop_margins(loop, w)["phase_margin"] == pytest.approx(alone[j]["phase_margin"], abs=1.0)
