@@ -100,6 +100,11 @@ class FlexibleRobot(Block):
         return Kernel(output=_plant_output, derivative=_plant_derivative, params=self.p,
                       zero_crossings=_plant_zero_crossings if coulomb else None)
 
+    def c_model(self):
+        """This plant as C code for FMU export (fmus/robot/robot_cmodel.py)."""
+        from fmus.robot.robot_cmodel import robot_c_model
+        return robot_c_model(self)
+
     def _held(self, x, u):
         held = np.empty(3)
         dy.stick_torque(x, np.asarray(u[0], dtype=float), self.p_robot, self.friction_model, held)

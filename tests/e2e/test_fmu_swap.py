@@ -1,0 +1,82 @@
+"""The robot swapped for its exported FMU (issue 4 item 4): the diagram files with
+`robot` of type FMU give the native block's results, Model Exchange and Co-Simulation."""
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+import cosim
+from cosim.fmi.export import block_c_model, export_fmu
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+DIAGRAMS = os.path.join(ROOT, "diagrams")
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+
+
+@pytest.fixture(scope="module")
+def robot_fmu(tmp_path_factory):
+    """The plant of joint_step_ff.toml exported as `cosim export-fmu` does (FMI 2, ME + CS)."""
+    diagram = cosim.load(os.path.join(DIAGRAMS, "joint_step_ff.toml"))
+    model = block_c_model(diagram.blocks["robot"], "robot")
+    return str(export_fmu(model, tmp_path_factory.mktemp("fmu") / "robot.fmu"))
+
+
+# both sides at tolerances tight enough that what differs is the model, not the solver's error
+TIGHT = {"rtol": 1e-6, "atol": 1e-9}
+
+
+@pytest.fixture(scope="module")
+def native():
+    return {name: cosim.load(os.path.join(DIAGRAMS, name)).simulate(**TIGHT)
+            for name in ("joint_step_ff.toml", "trajectory_ab.toml")}
+
+
+def run_fmu(fmu_name, path, interface, step=None):
+    overrides = {"robot.path": path, "robot.interface": interface}
+    if step is not None:
+        overrides["robot.step"] = step
+    diagram = cosim.load(os.path.join(DIAGRAMS, fmu_name), overrides)
+    assert diagram.blocks["robot"].type_name() == "FMU"
+    return diagram.simulate(**TIGHT)
+
+
+def qa_error(result, reference):
+    np.testing.assert_allclose(result.time, reference.time)
+    assert result.columns == reference.columns
+    return np.max(np.abs(result["robot.qa"] - reference["robot.qa"]))
+
+
+@pytest.mark.parametrize("native_name, fmu_name", [("joint_step_ff.toml", "joint_step_ff_fmu.toml"),
+                                                   ("trajectory_ab.toml", "trajectory_ab_fmu.toml")])
+def test_model_exchange_fmu_matches_the_native_block(robot_fmu, native, native_name, fmu_name):
+    """Our solver integrates the FMU's states: the same model, within 1e-4 rad."""
+    assert qa_error(run_fmu(fmu_name, robot_fmu, "me"), native[native_name]) < 1e-4
+
+
+@pytest.mark.parametrize("native_name, fmu_name, bound", [
+    ("joint_step_ff.toml", "joint_step_ff_fmu.toml", 2.5e-2),
+    ("trajectory_ab.toml", "trajectory_ab_fmu.toml", 5e-3)])
+def test_co_simulation_fmu_at_1ms_is_one_step_of_delay_off(robot_fmu, native, native_name,
+                                                          fmu_name, bound):
+    """At a 1 ms communication step the sample-and-hold coupling delays torque and motor angle
+    by about a step; the D gain acts on a motor whose time constant is about 1.3 ms, so the
+    loop differs by up to 1.9e-2 rad in the step's transient and 4e-3 rad on the line move."""
+    assert qa_error(run_fmu(fmu_name, robot_fmu, "cs", 1e-3), native[native_name]) < bound
+
+
+def test_co_simulation_error_falls_with_the_communication_step(robot_fmu, native):
+    """First order in the step: a quarter of the step, a quarter of the error (line move)."""
+    coarse = qa_error(run_fmu("trajectory_ab_fmu.toml", robot_fmu, "cs", 1e-3),
+                      native["trajectory_ab.toml"])
+    fine = qa_error(run_fmu("trajectory_ab_fmu.toml", robot_fmu, "cs", 2.5e-4),
+                    native["trajectory_ab.toml"])
+    assert fine < coarse / 3
+    assert fine < 1.5e-3
+
+
+def test_fmu_diagram_names_the_missing_fmu():
+    """Before `cosim export-fmu` the FMU file is missing: a clear error naming it."""
+    with pytest.raises(cosim.CosimError, match="robot"):
+        cosim.load(os.path.join(DIAGRAMS, "joint_step_ff_fmu.toml"),
+                   {"robot.path": os.path.join(ROOT, "fmus", "build", "no_such.fmu")})
