@@ -16,7 +16,7 @@ import numpy as np
 
 from blocks.robot.dynamics import (FRICTION_COULOMB, FRICTION_SEED, FRICTION_VISCOUS, MOTOR_CONSISTENT,
                                    MOTOR_SEED)
-from blocks.robot.parameters import NP, PARAM_NAMES, RobotParameters
+from blocks.robot.parameters import NP, PARAM_NAMES, RobotParameters, load_parameters
 from cosim.errors import ParameterError
 from cosim.fmi.cmodel import CModel, DefaultExperiment, IntegerParameter, RealParameter, Signal
 
@@ -93,7 +93,9 @@ def robot_c_model_from(parameters: RobotParameters, qa0=(0.0, 0.0, 0.0), motor_f
 
 
 def robot_c_model(block) -> CModel:
-    """The CModel of a FlexibleRobot block, from its attributes `robot_parameters` (RobotParameters),
-    `qa0` (rad), `motor_form` and `friction_model`; the FMU is named after the block."""
+    """The CModel of a FlexibleRobot block (blocks/robot/plant.py): its parameter vector p_robot
+    (overrides and scales applied), qa0, motor_form and friction; the FMU is named after the block."""
+    units = load_parameters().units
+    parameters = RobotParameters(dict(zip(PARAM_NAMES, (float(v) for v in block.p_robot))), units)
     name = block.name if str(block.name).isidentifier() else "robot"
-    return robot_c_model_from(block.robot_parameters, block.qa0, block.motor_form, block.friction_model, name)
+    return robot_c_model_from(parameters, block.qa0, block.motor_form, block.friction, name)

@@ -16,7 +16,10 @@ from blocks.robot import dynamics as dy
 from blocks.robot.parameters import PARAM_INDEX, PARAM_NAMES, load_parameters
 from cosim.errors import ParameterError
 from cosim.fmi.export import export_fmu
-from fmus.robot.robot_cmodel import robot_c_model_from
+from blocks.robot.plant import FlexibleRobot
+from blocks.sources import Constant
+from cosim.diagram import Diagram
+from fmus.robot.robot_cmodel import robot_c_model, robot_c_model_from
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 PARAMETERS = load_parameters()
@@ -265,3 +268,26 @@ def test_bad_robot_switches_are_refused_at_export():
     with pytest.raises(ParameterError, match="motor_form 'fast' unknown"):
         robot_c_model_from(PARAMETERS, motor_form="fast")
     assert robot_c_model_from(PARAMETERS, friction_model="coulomb").integer_parameters[1].value == 1
+
+
+@pytest.mark.parametrize("params, tolerance", [
+    ({"motor_form": "consistent", "friction": "viscous", "scales": {"m2": 1.25}}, 1e-4),
+    # the block starts with all motors stuck and frees them only after its first solver step, which
+    # delays motors 1 and 2 (2.5e-4 rad after 1 s; the FMU follows the event-driven scipy solution)
+    ({"friction": "coulomb"}, 1e-3),
+])
+def test_the_fmu_of_a_flexible_robot_block_runs_like_the_block(params, tolerance, tmp_path):
+    """The block's own parameters go into the FMU; fmpy (ME) and the engine agree."""
+    robot = FlexibleRobot("robot", qa0=list(QA0), **params)
+    path = str(export_fmu(robot_c_model(robot), tmp_path / "robot.fmu", 3, "me"))
+    diagram = Diagram("robot under constant torques")
+    diagram.add(Constant("tau", value=list(TAU_COULOMB)))
+    diagram.add(robot)
+    diagram.connect("tau.y", "robot.tau")
+    diagram.log("robot.qa", "robot.qm")
+    engine = diagram.simulate(t_end=1.0, solver="LSODA", rtol=1e-9, atol=1e-11, output_interval=1e-3)
+    fmu = simulate(path, "ModelExchange", torques=TAU_COULOMB)
+    np.testing.assert_allclose(fmu["time"], engine.time, atol=1e-12)
+    for j in (1, 2, 3):
+        assert np.max(np.abs(fmu[f"qa[{j}]"] - engine[f"robot.qa[{j}]"])) < tolerance
+        assert np.max(np.abs(fmu[f"qm[{j}]"] - engine[f"robot.qm[{j}]"])) < tolerance
