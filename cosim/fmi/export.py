@@ -254,6 +254,15 @@ def _units_used(variables_: list[Variable]) -> list[str]:
     return sorted({v.unit for v in variables_ if v.unit})
 
 
+LOG_CATEGORIES = {"logEvents": "events: mode changes", "logStatusWarning": "warnings",
+                  "logStatusError": "errors (always reported)"}
+
+
+def _log_categories() -> str:
+    items = "".join(f"\n    <Category name={quoteattr(n)} description={quoteattr(d)}/>" for n, d in LOG_CATEGORIES.items())
+    return f"  <LogCategories>{items}\n  </LogCategories>"
+
+
 def _default_experiment(model: CModel) -> str:
     e = model.default_experiment
     return (f"  <DefaultExperiment{_attrs(startTime=_number(float(e.start)), stopTime=_number(float(e.stop)), tolerance=_number(float(e.tolerance)), stepSize=_number(float(e.step)))}/>")
@@ -277,6 +286,7 @@ def model_description_fmi2(model: CModel, guid: str, interface: str, sources: li
                      f'canHandleVariableCommunicationStepSize="true"><SourceFiles>{files}</SourceFiles></CoSimulation>')
     if _units_used(vs):
         lines.append(_unit_definitions(_units_used(vs)))
+    lines.append(_log_categories())
     lines.append(_default_experiment(model))
     lines.append("  <ModelVariables>")
     for v in vs:
@@ -320,6 +330,7 @@ def model_description_fmi3(model: CModel, token: str, interface: str) -> str:
                      'canHandleVariableCommunicationStepSize="true" hasEventMode="false"/>')
     if _units_used(vs):
         lines.append(_unit_definitions(_units_used(vs)))
+    lines.append(_log_categories())
     lines.append(_default_experiment(model))
     lines.append("  <ModelVariables>")
     for v in vs:

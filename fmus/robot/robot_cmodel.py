@@ -82,7 +82,7 @@ def robot_c_model_from(parameters: RobotParameters, qa0=(0.0, 0.0, 0.0), motor_f
         outputs=[Signal(s, 3, unit, doc) for s, unit, doc in signals],
         real_parameters=[RealParameter(p, parameters[p], parameters.units.get(p, "1"), _description(p))
                          for p in PARAM_NAMES]
-        + [RealParameter("qa0", tuple(qa0), "rad", "arm angles of the initial static equilibrium")],
+        + [RealParameter("qa0", tuple(float(v) for v in qa0), "rad", "arm angles of the initial static equilibrium")],
         integer_parameters=[IntegerParameter("motor_form", motor_form, "motor equation", MOTOR_FORMS),
                             IntegerParameter("friction_model", friction_model, "friction model", FRICTION_MODELS)],
         states=[f"{s}[{j}]" for s, _, _ in signals for j in (1, 2, 3)],

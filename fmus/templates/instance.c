@@ -81,9 +81,13 @@ int instance_event_update(Instance *inst) {
         changed |= flags;
         if (!(flags & 1)) break;
         if (k == MAX_MODE_ITERATIONS - 1)
-            instance_log(inst, STATUS_WARNING, "logEvents", "%s: modes did not settle at t=%g s", inst->name, TIME);
+            instance_log(inst, STATUS_WARNING, "logStatusWarning", "%s: modes did not settle at t=%g s", inst->name, TIME);
     }
-    if (changed) inst->d.computed = 0;
+    if (changed) {
+        inst->d.computed = 0;
+        instance_log(inst, STATUS_OK, "logEvents", "%s: event at t=%.17g s: %s", inst->name, TIME,
+                     (changed & 2) ? "modes and states changed" : "modes changed");
+    }
 #else
     (void)inst;
 #endif

@@ -253,6 +253,19 @@ def test_coulomb_stick_slip_matches_scipy_with_events(robot_fmus, fmi, kind, tol
 
 
 @pytest.mark.parametrize("fmi", (2, 3))
+def test_events_are_logged_through_the_callback_when_logging_is_on(robot_fmus, fmi):
+    messages = []
+    logger = ((lambda env, name, status, category, message: messages.append((category, message))) if fmi == 2
+              else (lambda env, status, category, message: messages.append((category, message))))
+    fmpy.simulate_fmu(robot_fmus[fmi], fmi_type="CoSimulation", stop_time=0.01, debug_logging=True, logger=logger,
+                      start_values={"friction_model": 1} | {f"tau[{j}]": TAU_COULOMB[j - 1] for j in (1, 2, 3)})
+    events = [m.decode() for c, m in messages if c == b"logEvents"]
+    assert len(events) >= 3 and events[0].startswith("robot: event at t=")
+    md = fmpy.read_model_description(robot_fmus[fmi])
+    assert [c.name for c in md.logCategories] == ["logEvents", "logStatusWarning", "logStatusError"]
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
 def test_an_unknown_friction_model_cannot_be_set_in_the_fmu(robot_fmus, fmi):
     messages = []
     logger = ((lambda env, name, status, category, message: messages.append(message.decode())) if fmi == 2
