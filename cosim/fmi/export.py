@@ -58,9 +58,9 @@ def base_unit(unit: str) -> tuple[float, dict[str, int]]:
     return scale, {name: e for name, e in zip(_DIMENSIONS, dims) if e}
 
 
-def _unit_definitions(units: list[str]) -> str:
+def _unit_definitions(unit_names: list[str]) -> str:
     lines = ["  <UnitDefinitions>"]
-    for unit in units:
+    for unit in unit_names:
         factor, dims = base_unit(unit)
         attributes = " ".join(f'{name}="{dims[name]}"' for name in _FMI_ORDER if name in dims)
         if factor != 1.0:
@@ -77,7 +77,7 @@ class Variable:
     """One scalar FMU variable; vr doubles as the index into the C instance's arrays."""
     name: str
     vr: int
-    kind: str                # time, input, output, parameter, state, derivative, indicator, integer
+    kind: str   # time, input, output, parameter, state, derivative, indicator, integer, mode
     causality: str
     variability: str
     initial: str | None
@@ -265,7 +265,9 @@ def _log_categories() -> str:
 
 def _default_experiment(model: CModel) -> str:
     e = model.default_experiment
-    return (f"  <DefaultExperiment{_attrs(startTime=_number(float(e.start)), stopTime=_number(float(e.stop)), tolerance=_number(float(e.tolerance)), stepSize=_number(float(e.step)))}/>")
+    attributes = _attrs(startTime=repr(float(e.start)), stopTime=repr(float(e.stop)),
+                        tolerance=repr(float(e.tolerance)), stepSize=repr(float(e.step)))
+    return f"  <DefaultExperiment{attributes}/>"
 
 
 def model_description_fmi2(model: CModel, guid: str, interface: str, sources: list[str]) -> str:

@@ -239,6 +239,34 @@ def test_a_model_without_states_exports_and_runs(fmi, tmp_path):
         np.testing.assert_array_equal(result["y"], 4.5)
 
 
+STIFF_C = r"""
+#include <math.h>
+#include "model.h"
+/* dx/dt = lambda (x - cos t) - sin t, x(0) = x0: x = cos t + (x0 - 1) exp(lambda t) */
+void model_initial_state(const double *rp, const int *ip, double *x0) { (void)ip; x0[0] = rp[1]; }
+void model_derivatives(double t, const double *x, const double *u, const double *rp, const int *ip, double *dx) {
+    (void)u; (void)ip; dx[0] = rp[0] * (x[0] - cos(t)) - sin(t);
+}
+void model_outputs(double t, const double *x, const double *u, const double *rp, const int *ip, double *y) {
+    (void)t; (void)u; (void)rp; (void)ip; y[0] = x[0];
+}
+void model_event_indicators(double t, const double *x, const double *u, const double *rp, const int *ip,
+                            double *z) {
+    (void)t; (void)x; (void)u; (void)rp; (void)ip; (void)z;
+}
+"""
+
+
+def test_the_co_simulation_integrator_takes_long_steps_on_a_stiff_model(tmp_path):
+    """Rodas3 is L-stable: a 1e6 /s decay is integrated in communication steps of 0.1 s."""
+    stiff = CModel("stiff", "stiff decay onto cos t", [("stiff.c", STIFF_C)], outputs=[Signal("x")],
+                   real_parameters=[RealParameter("lam", -1e6, "1/s"), RealParameter("x0", 2.0)], states=["x"])
+    path = str(export_fmu(stiff, tmp_path / "stiff.fmu", 3, "cs"))
+    result = fmpy.simulate_fmu(path, stop_time=10.0, output_interval=0.1)
+    t = result["time"]
+    np.testing.assert_allclose(result["x"][1:], np.cos(t[1:]), atol=1e-5)
+
+
 def _broken(**changes):
     return dataclasses.replace(oscillator_model("broken"), **changes)
 
