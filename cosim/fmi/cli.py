@@ -1,6 +1,6 @@
 """`cosim export-fmu DIAGRAM --block NAME`: a block that gives C code of itself (the robot
-plant) as a native FMU. Registered into the `cosim` command by `register(subparsers)`."""
-import argparse
+plant) as a native FMU. Registered into the `cosim` command by `register(subparsers)`; nothing
+heavy is imported before the command runs."""
 
 
 def register(subparsers):
