@@ -155,6 +155,20 @@ class AxesClient:
             0, count=R.N_REGISTERS, device_id=self.device_id))
         return Measurement.from_words(r.registers)
 
+    def read_fresh(self, within_s=1.0, poll_s=0.002):
+        """The first Measurement published after this call (raises TimeoutError)."""
+        first = self.read().update_count
+        deadline = time.monotonic() + within_s
+        for _ in range(max(1, int(within_s / poll_s)) + 1):
+            m = self.read()
+            if m.update_count != first:
+                return m
+            if time.monotonic() > deadline:
+                break
+            time.sleep(poll_s)
+        raise TimeoutError(f"hil: the axes at {self.where} published nothing new within "
+                           f"{within_s:g} s")
+
     def write(self, address, words):
         """Write raw registers from address (used for commands and by tests)."""
         words = [int(w) for w in words]

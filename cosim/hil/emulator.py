@@ -135,30 +135,25 @@ class Controller:
         self.table[reg.address:reg.end] = R.encode(reg, value)
 
     def _refresh(self):
-        """Publish the measurements (what the host reads until the next refresh)."""
+        """Publish a consistent snapshot: what the host reads until the next refresh."""
         ax = self.axes
         self.update_count = (self.update_count + 1) & 0xFFFF
-        qm, qmd, ferr, st = ax.qm, ax.qmd, ax.following_error, self.axis_status()
+        qm, qmd, ferr, st, target = (ax.qm, ax.qmd, ax.following_error, self.axis_status(),
+                                     ax.target)
         self._put("MAP_VERSION", R.MAP_VERSION)
         self._put("STATUS", self.status())
         self._put("WATCHDOG_MS", round(self.watchdog_ticks * ax.dt * 1000))
         self._put("UPDATE_COUNT", self.update_count)
         self._put("TIME_MS", round(ax.ticks * ax.dt * 1000) & 0xFFFFFFFF)
+        self._put("COMMAND", self.command)
+        self._put("HEARTBEAT", self.heartbeat)
         for j in range(R.N_AXES):
+            self._put(f"QM_REF[{j + 1}]", target[j])
             self._put(f"QM[{j + 1}]", qm[j])
             self._put(f"QMD[{j + 1}]", qmd[j])
             self._put(f"FOLLOWING_ERROR[{j + 1}]", ferr[j])
             self._put(f"AXIS_STATUS[{j + 1}]", st[j])
         self.next_refresh = ax.ticks + self._interval_ticks()
-
-    def read_table(self):
-        """The whole register table: published measurements, live read/write values."""
-        self._put("COMMAND", self.command)
-        self._put("HEARTBEAT", self.heartbeat)
-        target = self.axes.target
-        for j in range(R.N_AXES):
-            self._put(f"QM_REF[{j + 1}]", target[j])
-        return self.table
 
     # -- writes ---------------------------------------------------------------
     def write(self, address, words):
@@ -225,16 +220,18 @@ class Controller:
 
     async def on_access(self, function_code, start_address, address, count, registers,
                         set_values):
-        """pymodbus SimDevice action: refresh the table on reads, check and apply writes."""
+        """pymodbus SimDevice action: reads get the published table; writes are checked."""
         if set_values is None:
-            registers[:R.N_REGISTERS] = self.read_table()
+            registers[:R.N_REGISTERS] = self.table
             return None
         try:
             self.write(address, [int(v) for v in set_values])
         except Refused as exc:
             log.warning("refused write (function %d) at %d..%d: %s", function_code, address,
                         address + count - 1, exc)
-            return exc.code
+            from pymodbus.constants import ExcCodes
+
+            return ExcCodes(exc.code)
         return None
 
 
@@ -271,8 +268,9 @@ def motor_range(gear):
 def _server_device(controller):
     from pymodbus.simulator import DataType, SimData, SimDevice
 
-    simdata = [SimData(r.address, count=r.width, values=0, datatype=DataType.REGISTERS,
-                       readonly=r.access == "R") for r in R.REGISTERS]
+    # access is checked (and refusals logged) by Controller.write, not by pymodbus
+    simdata = [SimData(r.address, count=r.width, values=0, datatype=DataType.REGISTERS)
+               for r in R.REGISTERS]
     return SimDevice(id=0, simdata=simdata, action=controller.on_access)
 
 
