@@ -51,5 +51,5 @@ def register(subparsers):
         "hil-emulator", help="emulate the NI cRIO-9022 and its three NI 9514 axes over "
         "Modbus/TCP", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     add_arguments(parser)
-    parser.set_defaults(func=_run)
+    parser.set_defaults(handler=_run)
     return parser

@@ -2,8 +2,8 @@
 
 One host cycle is one Modbus transaction (function 23, read/write multiple
 registers): write the heartbeat and the three motor-angle set-points, read the
-whole table back. Errors: a refused request raises ValueError (with the Modbus
-exception code); no answer within the timeout raises TimeoutError; a lost or
+whole table back. Errors: a refused request raises ValueError (its attribute
+modbus_code is the Modbus exception code); no answer within the timeout raises TimeoutError; a lost or
 refused connection raises ConnectionError, after `reconnect` attempts to
 reconnect and repeat the request.
 """
@@ -17,6 +17,11 @@ from cosim.hil import registers as R
 
 EXCEPTION_NAMES = {1: "illegal function", 2: "illegal data address", 3: "illegal data value",
                    4: "server device failure", 6: "server device busy"}
+
+
+def exception_text(code):
+    """'Modbus exception 3 (illegal data value)'."""
+    return f"Modbus exception {code} ({EXCEPTION_NAMES.get(code, 'unknown')})"
 
 
 @dataclass(frozen=True)
@@ -144,8 +149,10 @@ class AxesClient:
                 continue
             if response.isError():
                 code = getattr(response, "exception_code", 0)
-                raise ValueError(f"hil: the axes at {self.where} refused {what}: Modbus "
-                                 f"exception {code} ({EXCEPTION_NAMES.get(code, 'unknown')})")
+                exc = ValueError(f"hil: the axes at {self.where} refused {what}: "
+                                 f"{exception_text(code)}")
+                exc.modbus_code = code
+                raise exc
             return response
         raise last
 

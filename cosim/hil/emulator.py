@@ -325,8 +325,8 @@ async def serve(controller, host, port, duration_s=0.0, chunk_s=0.002, max_lag_s
 
 def run(args):
     """Entry point of `cosim hil-emulator` (args from cosim.hil.cli.add_arguments)."""
-    logging.basicConfig(level=getattr(logging, args.log_level.upper()),
-                        format="%(asctime)s hil-emulator %(levelname)s %(message)s")
+    logging.basicConfig(format="%(asctime)s hil-emulator %(levelname)s %(message)s")
+    log.setLevel(getattr(logging, args.log_level.upper()))
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         log.warning("binding to %s: reachable from other machines", args.host)
     log.info("preparing the robot plant (numba compile on first run)")

@@ -1,0 +1,132 @@
+"""The HIL block in a diagram, against the real emulator process."""
+
+import math
+import threading
+
+import numpy as np
+import pytest
+
+from blocks.sources import Constant, Step
+from cosim.diagram import Diagram
+from cosim.errors import CosimError, ParameterError, SimulationError
+from cosim.hil.block import HIL
+
+from .conftest import free_port
+
+
+def diagram(port, source, rate=50.0, **hil):
+    d = Diagram("hil test")
+    d.add(source)
+    d.add(HIL("hil", port=port, rate=rate, **hil))
+    d.connect(f"{source.name}.y", "hil.qm_ref")
+    d.log("hil.qm", "hil.qmd", "hil.period", "hil.late", f"{source.name}.y")
+    return d
+
+
+def rest_qm():
+    """Motor angles of the robot at rest at qa = 0 (the emulator's start)."""
+    from blocks.robot.dynamics import equilibrium
+    from blocks.robot.parameters import load_parameters
+
+    x0 = np.zeros(12)
+    equilibrium(np.zeros(3), load_parameters().vector, x0)
+    return x0[6:9]
+
+
+def test_a_sequence_of_setpoints_drives_the_measured_angles(start_emulator):
+    emu = start_emulator()
+    q0 = rest_qm()
+    step1 = q0 + np.radians([10.0, 6.0, -8.0])
+    step2 = q0 + np.radians([-5.0, 12.0, 4.0])
+    source = Step("ref", step_time=0.6, initial=step1.tolist(), final=step2.tolist(),
+                  unit="rad")
+    result = diagram(emu.port, source).simulate(t_end=1.6)
+    t = result.time
+    qm = np.column_stack([result[f"hil.qm[{i}]"] for i in (1, 2, 3)])
+    at = np.searchsorted(t, 0.58)
+    assert np.degrees(np.abs(qm[at] - step1)).max() < 1.0
+    assert np.degrees(np.abs(qm[-1] - step2)).max() < 1.0
+    # the measured speed never exceeds the axes' 60 deg/s profile by much
+    qmd = np.column_stack([result[f"hil.qmd[{i}]"] for i in (1, 2, 3)])
+    assert np.degrees(np.abs(qmd)).max() < 90.0
+    period = result["hil.period"][2:]
+    assert np.median(period) == pytest.approx(0.02, rel=0.2)
+    assert result["hil.late"][-1] >= 0
+    assert "enable" in emu.log() and "reset" in emu.log()
+
+
+def test_killing_the_emulator_mid_run_keeps_the_data_and_ends_clearly(start_emulator):
+    emu = start_emulator()
+    source = Constant("ref", value=rest_qm().tolist(), unit="rad")
+    d = diagram(emu.port, source, timeout=0.3)
+    killer = threading.Timer(0.6, emu.kill)
+    killer.start()
+    try:
+        with pytest.raises(SimulationError) as err:
+            d.simulate(t_end=5.0)
+    finally:
+        killer.cancel()
+    message = str(err.value)
+    assert "block 'hil'" in message and f"127.0.0.1:{emu.port}" in message
+    assert "lost the axes" in message and "\n" not in message
+    partial = err.value.partial
+    assert partial is not None and partial.time.size > 10
+    assert 0.3 < partial.time[-1] < 2.0
+
+
+def test_the_watchdog_trips_when_the_host_stalls(start_emulator):
+    emu = start_emulator("--watchdog-s", "0.15")
+    source = Constant("ref", value=rest_qm().tolist(), unit="rad")
+    block = HIL("hil", port=emu.port, rate=50.0)
+    d = Diagram("stall")
+    d.add(source)
+    d.add(block)
+    d.connect("ref.y", "hil.qm_ref")
+    original = block.update
+    calls = {"n": 0}
+
+    def stalling_update(t, x, d_, u):
+        calls["n"] += 1
+        if calls["n"] == 10:  # the host hangs for longer than the watchdog allows
+            threading.Event().wait(0.4)
+        return original(t, x, d_, u)
+
+    block.update = stalling_update
+    with pytest.raises(SimulationError, match="watchdog has tripped") as err:
+        d.simulate(t_end=3.0)
+    assert "t = 0.18 s" in str(err.value)  # the 10th hit at 50 Hz
+    assert "watchdog tripped" in emu.log()
+
+
+def test_a_setpoint_out_of_range_is_refused_and_stops_the_run(start_emulator):
+    emu = start_emulator()
+    source = Constant("ref", value=[0.0, math.radians(-70.0), 0.0], unit="rad")
+    with pytest.raises(SimulationError, match=r"refused set-point .*illegal data value"):
+        diagram(emu.port, source).simulate(t_end=1.0)
+    assert "refused write" in emu.log()
+
+
+def test_a_non_finite_setpoint_never_leaves_the_host(start_emulator):
+    emu = start_emulator()
+    source = Constant("ref", value=[0.0, float("nan"), 0.0], unit="rad")
+    with pytest.raises(SimulationError, match="not finite"):
+        diagram(emu.port, source).simulate(t_end=1.0)
+    assert "refused write" not in emu.log()
+
+
+def test_no_emulator_gives_a_clear_start_error():
+    port = free_port()
+    source = Constant("ref", value=[0.0, 0.0, 0.0], unit="rad")
+    with pytest.raises(CosimError, match=f"cannot start the axes.*127.0.0.1:{port}"):
+        diagram(port, source, timeout=0.3).simulate(t_end=1.0)
+
+
+@pytest.mark.parametrize("values, match", [
+    ({"rate": 0.0}, "'rate'"),
+    ({"timeout": 0.0}, "'timeout'"),
+    ({"port": 70000}, "'port'"),
+    ({"reconnect": -1}, "'reconnect'"),
+])
+def test_bad_parameters_are_named(values, match):
+    with pytest.raises(ParameterError, match=match):
+        HIL("hil", **values)
