@@ -49,7 +49,7 @@ def register(subparsers):
     """Add `hil-emulator` to the `cosim` command's subparsers."""
     parser = subparsers.add_parser(
         "hil-emulator", help="emulate the NI cRIO-9022 and its three NI 9514 axes over "
-        "Modbus/TCP", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "Modbus/TCP")
     add_arguments(parser)
     parser.set_defaults(handler=_run)
     return parser

@@ -1,7 +1,8 @@
 """The Modbus register map of the emulated NI cRIO-9022 with three NI 9514 axes.
 
 All values live in one table of 16-bit holding registers (function codes 3, 6,
-16, 22, 23; function code 4 reads the same table). Addresses are the 0-based
+16, 22, 23; function code 4 reads the same table). Reads return the snapshot
+the controller published at its last refresh (read/write values included). Addresses are the 0-based
 addresses of the Modbus PDU. A float32 or uint32 occupies two registers in
 big-endian word order: the HIGH word at the lower address, each word itself
 big-endian on the wire (the "ABCD" order, pymodbus ``word_order="big"``).
@@ -71,9 +72,10 @@ def _build():
     add("WATCHDOG_MS", "u16", "ms", "R", "watchdog timeout: the longest the heartbeat may stall")
     add("UPDATE_COUNT", "u16", "1", "R", "count of host-visible refreshes, modulo 65536")
     add("TIME_MS", "u32", "ms", "R", "controller time at the last refresh")
-    add("COMMAND", "u16", "1", "RW", "write 1 enable, 2 stop, 3 reset; reads the last accepted")
+    add("COMMAND", "u16", "1", "RW", "write 1 enable, 2 stop, 3 reset; reads the last "
+        "accepted command")
     add("HEARTBEAT", "u16", "1", "RW", "the host writes a new value every cycle (previous + 1 "
-        "modulo 65536); reads the last written")
+        "modulo 65536); reads the last accepted value")
     for i in range(1, N_AXES + 1):
         add(f"QM_REF[{i}]", "f32", "rad", "RW", f"motor-angle set-point of axis {i}")
     for i in range(1, N_AXES + 1):

@@ -151,3 +151,12 @@ def test_reconnect_reaches_a_restarted_emulator(start_emulator):
     m = c.read()  # the old connection is dead: the client reconnects and repeats
     assert m.heartbeat == 0
     c.close()
+
+
+def test_docs_show_every_register_at_its_address():
+    from pathlib import Path
+
+    doc = (Path(__file__).parents[2] / "docs" / "hil.md").read_text()
+    for reg in R.REGISTERS:
+        addr = f"{reg.address}" if reg.width == 1 else f"{reg.address}-{reg.end - 1}"
+        assert f"| {addr} | `{reg.name}` | {reg.type} | {reg.unit} | {reg.access} |" in doc
