@@ -137,7 +137,8 @@ class HIL(Block):
         try:
             m = self.client.read()
             if m.watchdog_tripped:
-                state = ": their watchdog has tripped (the heartbeat stalled too long); axes stopped"
+                state = (": their watchdog has tripped (the heartbeat stalled too long); "
+                         "axes stopped")
             elif m.fault:
                 state = f": they report a fault (status {m.status:#06x})"
             elif not m.enabled:

@@ -3,9 +3,9 @@
 One host cycle is one Modbus transaction (function 23, read/write multiple
 registers): write the heartbeat and the three motor-angle set-points, read the
 whole table back. Errors: a refused request raises ValueError (its attribute
-modbus_code is the Modbus exception code); no answer within the timeout raises TimeoutError; a lost or
-refused connection raises ConnectionError, after `reconnect` attempts to
-reconnect and repeat the request.
+modbus_code is the Modbus exception code); no answer within the timeout raises
+TimeoutError; a lost or refused connection raises ConnectionError, after
+`reconnect` attempts to reconnect and repeat the request.
 """
 
 import time
@@ -104,10 +104,6 @@ class AxesClient:
     def close(self):
         """Close the connection (idempotent)."""
         self._client.close()
-
-    @property
-    def connected(self):
-        return bool(self._client.connected)
 
     def __enter__(self):
         self.connect()

@@ -10,7 +10,6 @@ big-endian on the wire (the "ABCD" order, pymodbus ``word_order="big"``).
 The map is data (``REGISTERS``); docs/hil.md shows it as a table.
 """
 
-import math
 import struct
 from dataclasses import dataclass
 
@@ -30,8 +29,6 @@ ST_FAULT = 1 << 1
 ST_IN_POSITION = 1 << 2
 ST_WATCHDOG = 1 << 3
 ST_MOVING = 1 << 4
-STATUS_BITS = {ST_ENABLED: "enabled", ST_FAULT: "fault", ST_IN_POSITION: "in position",
-               ST_WATCHDOG: "watchdog tripped", ST_MOVING: "moving"}
 
 WIDTH = {"u16": 1, "u32": 2, "f32": 2}
 
@@ -135,15 +132,6 @@ def decode(register, words):
     return int(words[0])
 
 
-def decode_table(words, start=0):
-    """Dict name -> value of every register wholly inside words read from start."""
-    out = {}
-    for r in REGISTERS:
-        if r.address >= start and r.end <= start + len(words):
-            out[r.name] = decode(r, words[r.address - start:r.end - start])
-    return out
-
-
-def is_finite_f32(words):
-    """True when two registers hold a finite float32 (not NaN, not infinite)."""
-    return math.isfinite(decode_f32(words))
+def decode_table(words):
+    """Dict name -> value of every register wholly inside words read from address 0."""
+    return {r.name: decode(r, words[r.address:r.end]) for r in REGISTERS if r.end <= len(words)}

@@ -168,7 +168,8 @@ class ServoAxes:
         """Run n_ticks servo ticks."""
         if n_ticks > 0:
             servo_ticks(int(n_ticks), self.x, self.c, self.enabled, self.gains,
-                        self.p, self.opts, self.stick, self.gear, self.half_gap, self.dt, self.n_sub)
+                        self.p, self.opts, self.stick, self.gear, self.half_gap, self.dt,
+                        self.n_sub)
             self.ticks += int(n_ticks)
 
     def enable(self):
@@ -211,6 +212,11 @@ class ServoAxes:
     def target(self):
         """Set-points (rad)."""
         return self.c[TARGET].copy()
+
+    @property
+    def torque(self):
+        """Motor torques of the last tick (N.m)."""
+        return self.c[TAU].copy()
 
     @property
     def following_error(self):
