@@ -83,8 +83,9 @@ class HIL(Block):
             self.client.enable()
             m = self._wait_enabled()
         except (OSError, ValueError) as exc:
+            reason = self._reason(exc)
             self._close()
-            raise CosimError(f"{self._where()}: cannot start the axes: {_reason(exc)}") from None
+            raise CosimError(f"{self._where()}: cannot start the axes: {reason}") from None
         self._qm, self._qmd = m.qm, m.qmd
         log.info("%s: axes enabled at qm = %s rad", self._where(), np.round(m.qm, 4).tolist())
 
@@ -122,7 +123,7 @@ class HIL(Block):
             self._fail(self._refusal(t, qm_ref, exc))
         except OSError as exc:
             self._lost = True
-            self._fail(f"lost the axes at t = {t:.6g} s: {_reason(exc)}")
+            self._fail(f"lost the axes at t = {t:.6g} s: {self._reason(exc)}")
         if time.monotonic() > target + self.sample_time.period:
             self._late += 1
         self._qm, self._qmd = m.qm, m.qmd
@@ -159,7 +160,7 @@ class HIL(Block):
         try:
             self.client.stop()
         except (OSError, ValueError) as exc:
-            log.warning("%s: could not stop the axes: %s", self._where(), _reason(exc))
+            log.warning("%s: could not stop the axes: %s", self._where(), self._reason(exc))
 
     def finalize(self):
         if self.client is None:
@@ -171,13 +172,20 @@ class HIL(Block):
             self.client.stop()
             self.client.reset()
         except (OSError, ValueError) as exc:
-            log.warning("%s: could not stop the axes at the end: %s", self._where(), _reason(exc))
+            log.warning("%s: could not stop the axes at the end: %s", self._where(),
+                        self._reason(exc))
         self._close()
 
     def _close(self):
         if self.client is not None:
             self.client.close()
             self.client = None
+
+    def _reason(self, exc):
+        """A client error's message without the client's prefix (the block names the axes)."""
+        text = str(exc)
+        prefix = self.client.prefix if self.client is not None else ""
+        return text[len(prefix):] if prefix and text.startswith(prefix) else text
 
     # -- timing summary -----------------------------------------------------------------
     def timing(self):
@@ -187,9 +195,3 @@ class HIL(Block):
             return {"count": 0, "late": self._late}
         return {"count": int(p.size), "median": float(np.median(p)),
                 "p99": float(np.percentile(p, 99)), "max": float(p.max()), "late": self._late}
-
-
-def _reason(exc):
-    """The message of a client error without its 'hil: ' prefix."""
-    text = str(exc)
-    return text[5:] if text.startswith("hil: ") else text

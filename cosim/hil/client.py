@@ -8,6 +8,7 @@ TimeoutError; a lost or refused connection raises ConnectionError, after
 `reconnect` attempts to reconnect and repeat the request.
 """
 
+import logging
 import time
 from dataclasses import dataclass
 
@@ -75,13 +76,18 @@ class Measurement:
 
 class AxesClient:
     """Client of the axes at host:port. timeout (s) bounds connecting and each request;
-    reconnect is how many times a failed request reconnects and is repeated."""
+    reconnect is how many times a failed request reconnects and is repeated. Error
+    messages start with `prefix` ("hil: the axes at host:port: ")."""
 
     def __init__(self, host="127.0.0.1", port=5020, timeout=1.0, reconnect=0,
                  reconnect_delay=0.1, device_id=1):
         from pymodbus.client import ModbusTcpClient
 
+        quiet = logging.getLogger("pymodbus")
+        if quiet.level == logging.NOTSET:  # this client reports every failure itself
+            quiet.setLevel(logging.CRITICAL)
         self.where = f"{host}:{port}"
+        self.prefix = f"hil: the axes at {self.where}: "
         self.timeout = float(timeout)
         self.reconnect = int(reconnect)
         self.reconnect_delay = float(reconnect_delay)
@@ -98,8 +104,7 @@ class AxesClient:
 
     def _open(self):
         if not self._client.connect():
-            raise ConnectionError(f"hil: cannot connect to the axes at {self.where} "
-                                  f"(timeout {self.timeout:g} s)")
+            raise ConnectionError(f"{self.prefix}cannot connect (timeout {self.timeout:g} s)")
 
     def close(self):
         """Close the connection (idempotent)."""
@@ -130,23 +135,20 @@ class AxesClient:
             try:
                 response = call()
             except ConnectionException as exc:
-                last = ConnectionError(f"hil: connection to the axes at {self.where} lost "
-                                       f"during {what}")
+                last = ConnectionError(f"{self.prefix}connection lost during {what}")
                 last.__cause__ = exc
                 continue
             except ModbusIOException as exc:
                 if not self._client.connected:
-                    last = ConnectionError(f"hil: connection to the axes at {self.where} "
-                                           f"lost during {what}")
+                    last = ConnectionError(f"{self.prefix}connection lost during {what}")
                 else:
-                    last = TimeoutError(f"hil: no answer from the axes at {self.where} to "
-                                        f"{what} within {self.timeout:g} s")
+                    last = TimeoutError(f"{self.prefix}no answer to {what} within "
+                                        f"{self.timeout:g} s")
                 last.__cause__ = exc
                 continue
             if response.isError():
                 code = getattr(response, "exception_code", 0)
-                exc = ValueError(f"hil: the axes at {self.where} refused {what}: "
-                                 f"{exception_text(code)}")
+                exc = ValueError(f"{self.prefix}refused {what}: {exception_text(code)}")
                 exc.modbus_code = code
                 raise exc
             return response
@@ -169,8 +171,7 @@ class AxesClient:
             if time.monotonic() > deadline:
                 break
             time.sleep(poll_s)
-        raise TimeoutError(f"hil: the axes at {self.where} published nothing new within "
-                           f"{within_s:g} s")
+        raise TimeoutError(f"{self.prefix}published nothing new within {within_s:g} s")
 
     def write(self, address, words):
         """Write raw registers from address (used for commands and by tests)."""

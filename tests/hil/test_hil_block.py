@@ -117,7 +117,7 @@ def test_a_non_finite_setpoint_never_leaves_the_host(start_emulator):
 def test_no_emulator_gives_a_clear_start_error():
     port = free_port()
     source = Constant("ref", value=[0.0, 0.0, 0.0], unit="rad")
-    with pytest.raises(CosimError, match=f"cannot start the axes.*127.0.0.1:{port}"):
+    with pytest.raises(CosimError, match=f"{port}.*cannot start the axes: cannot connect"):
         diagram(port, source, timeout=0.3).simulate(t_end=1.0)
 
 
