@@ -317,3 +317,53 @@ def test_watchdog_trips_over_tcp_when_the_host_stops(start_emulator):
         c.reset()
         assert not c.read_fresh().fault
     assert "watchdog tripped" in emu.log()
+
+
+def test_servo_integration_matches_a_tight_reference():
+    # the plant alone (all gains 0, brakes off) swinging from rest away from equilibrium:
+    # RK4 at 0.1 ms against scipy's DOP853 at rtol 1e-11 over 0.2 s (Radau agrees)
+    from scipy.integrate import solve_ivp
+
+    from blocks.robot.dynamics import plant_derivatives
+
+    zero = {k: 0.0 for k in ("kp", "ki", "kd", "kv", "kvff")}
+    axes = robot_axes(gains=zero)
+    axes.x[0:3] = [0.2, 0.4, -0.3]          # arm off its rest: springs and gravity act
+    x0 = axes.x.copy()
+    axes.enable()
+    axes.advance(2000)
+    stick = np.zeros(3)
+
+    def f(t, x):
+        dx = np.empty(12)
+        plant_derivatives(x, np.zeros(3), axes.p, int(axes.opts[0]), int(axes.opts[1]), stick,
+                          dx)
+        return dx
+
+    ref = solve_ivp(f, (0.0, 0.2), x0, method="DOP853", rtol=1e-11, atol=1e-12).y[:, -1]
+    assert np.abs(ref[6:9] - x0[6:9]).max() > 0.5           # a large, fast swing
+    assert np.abs(axes.x[0:3] - ref[0:3]).max() < 1e-5      # rad
+    assert np.abs(axes.x[6:9] - ref[6:9]).max() < 1e-5
+
+
+def test_inside_the_gap_no_joint_torque_passes():
+    from blocks.robot.dynamics import plant_derivatives
+    from blocks.robot.parameters import PARAM_INDEX
+    from cosim.hil.servo import _rhs
+
+    axes = robot_axes(backlash_deg=5.0)
+    x = axes.x.copy()
+    x[0:3] += np.radians([1.0, -2.0, 2.4])   # twist inside the 2.5 deg half gap
+    x[3:6] = [0.3, -0.2, 0.1]
+    x[9:12] = [1.0, 2.0, -1.0]
+    tau = np.array([0.1, -0.2, 0.3])
+    free = axes.p.copy()
+    for name in ("K", "D"):
+        free[PARAM_INDEX[f"{name}1"]:PARAM_INDEX[f"{name}1"] + 3] = 0.0
+    expected = np.empty(12)
+    plant_derivatives(x, tau, free, int(axes.opts[0]), int(axes.opts[1]), np.zeros(3), expected)
+    dx = np.empty(12)
+    work = [np.empty(12) for _ in range(3)]
+    _rhs(x, tau, axes.p, axes.opts, np.zeros(3), axes.gear, axes.half_gap,
+         np.zeros(3, dtype=np.bool_), dx, *work)
+    assert dx == pytest.approx(expected, rel=1e-12, abs=1e-12)
