@@ -90,13 +90,16 @@ class HIL(Block):
         log.info("%s: axes enabled at qm = %s rad", self._where(), np.round(m.qm, 4).tolist())
 
     def _wait_enabled(self):
+        """The first published Measurement showing the axes enabled."""
         deadline = time.monotonic() + self.settle_timeout
-        m = self.client.read_fresh(within_s=self.settle_timeout)
-        while not m.enabled:
-            if time.monotonic() > deadline:
-                raise ValueError(f"the axes did not report enabled within "
-                                 f"{self.settle_timeout:g} s (status {m.status:#06x})")
+        m = None
+        for _ in range(1000):
             m = self.client.read_fresh(within_s=self.settle_timeout)
+            if m.enabled or time.monotonic() > deadline:
+                break
+        if not m.enabled:
+            raise ValueError(f"the axes did not report enabled within {self.settle_timeout:g} s "
+                             f"(status {m.status:#06x})")
         return m
 
     def output(self, t, x, d, u):

@@ -10,7 +10,8 @@ classical RK4 substeps (of at most 0.1 ms in the emulator: the plant's
 eigenvalues near -2000 and -200 +- 1800j rad/s lie well inside RK4's stability
 region at that step).
 A disabled axis has its motor brake engaged (motor angle held, zero torque);
-the arm still swings on the joint spring.
+the arm still swings on the joint spring. Enabling releases the brakes
+bumplessly (the integrators start at the torque the brakes held).
 
 Optional backlash: a dead zone of total width `backlash` (rad, arm side) in the
 joint deflection qa - n*qm; inside the gap no spring or damper torque passes.
@@ -22,7 +23,7 @@ qm(3), qmd(3)] (rad, rad/s), whose joint coupling is K(qa - n qm) + D(qad - n qm
 import numba
 import numpy as np
 
-from blocks.robot.dynamics import plant_derivatives
+from blocks.robot.dynamics import plant_derivatives, stick_torque
 
 # Rows of the gains array (one column per axis).
 KP, KI, KD, KV, KVFF, VMAX, TAU_MAX = range(7)
@@ -173,11 +174,18 @@ class ServoAxes:
             self.ticks += int(n_ticks)
 
     def enable(self):
-        """Release the brakes and hold the present motor angles."""
+        """Release the brakes bumplessly and hold the present motor angles.
+
+        The integrators start at the torque the brakes were holding (tau = -n times
+        the link-side joint torque), so the arm does not sag when they open."""
         if not self.enabled.all():
+            link = np.empty(3)
+            stick_torque(self.x, np.zeros(3), self.p, int(self.opts[1]), link)
+            ki = self.gains[KI]
+            held = -self.gear * link
+            self.c[INTEG] = np.divide(held, ki, out=np.zeros(3), where=ki > 0)
             self.c[PROF] = self.x[6:9]
             self.c[TARGET] = self.x[6:9]
-            self.c[INTEG] = 0.0
             self.c[EPREV] = 0.0
             self.enabled[:] = True
 

@@ -91,8 +91,11 @@ def test_enable_holds_the_present_angles_and_stop_ends_the_move():
     rest = ax.qm
     ctrl.write(CMD, [R.CMD_ENABLE])
     assert ax.target == pytest.approx(rest)
-    run_host(ctrl, 1.5)
-    assert np.degrees(np.abs(ax.qm - rest)).max() < 0.5
+    sag = 0.0
+    for _ in range(100):  # the brakes open bumplessly: the arm does not sag
+        run_host(ctrl, 0.01)
+        sag = max(sag, np.degrees(np.abs(ax.qm - rest)).max())
+    assert sag < 0.05
     target = rest + np.radians([40.0, 40.0, 40.0])
     run_host(ctrl, 0.2, qm_ref=target)
     ctrl.write(CMD, [R.CMD_STOP])

@@ -33,8 +33,8 @@ def rest_qm():
     return x0[6:9]
 
 
-def test_a_sequence_of_setpoints_drives_the_measured_angles(start_emulator):
-    emu = start_emulator()
+def test_a_sequence_of_setpoints_drives_the_measured_angles(emulator):
+    emu = emulator
     q0 = rest_qm()
     step1 = q0 + np.radians([10.0, 6.0, -8.0])
     step2 = q0 + np.radians([-5.0, 12.0, 4.0])
@@ -82,36 +82,27 @@ def test_the_watchdog_trips_when_the_host_stalls(start_emulator):
     d.add(source)
     d.add(block)
     d.connect("ref.y", "hil.qm_ref")
-    original = block.update
-    calls = {"n": 0}
-
-    def stalling_update(t, x, d_, u):
-        calls["n"] += 1
-        if calls["n"] == 10:  # the host hangs for longer than the watchdog allows
-            threading.Event().wait(0.4)
-        return original(t, x, d_, u)
-
-    block.update = stalling_update
+    stalling(block, 10, 0.4)  # the host hangs for longer than the watchdog allows
     with pytest.raises(SimulationError, match="watchdog has tripped") as err:
         d.simulate(t_end=3.0)
     assert "t = 0.18 s" in str(err.value)  # the 10th hit at 50 Hz
     assert "watchdog tripped" in emu.log()
 
 
-def test_a_setpoint_out_of_range_is_refused_and_stops_the_run(start_emulator):
-    emu = start_emulator()
+def test_a_setpoint_out_of_range_is_refused_and_stops_the_run(emulator):
+    refused = emulator.log().count("refused write")
     source = Constant("ref", value=[0.0, math.radians(-70.0), 0.0], unit="rad")
     with pytest.raises(SimulationError, match=r"refused set-point .*illegal data value"):
-        diagram(emu.port, source).simulate(t_end=1.0)
-    assert "refused write" in emu.log()
+        diagram(emulator.port, source).simulate(t_end=1.0)
+    assert emulator.log().count("refused write") == refused + 1
 
 
-def test_a_non_finite_setpoint_never_leaves_the_host(start_emulator):
-    emu = start_emulator()
+def test_a_non_finite_setpoint_never_leaves_the_host(emulator):
+    refused = emulator.log().count("refused write")
     source = Constant("ref", value=[0.0, float("nan"), 0.0], unit="rad")
     with pytest.raises(SimulationError, match="not finite"):
-        diagram(emu.port, source).simulate(t_end=1.0)
-    assert "refused write" not in emu.log()
+        diagram(emulator.port, source).simulate(t_end=1.0)
+    assert emulator.log().count("refused write") == refused
 
 
 def test_no_emulator_gives_a_clear_start_error():
@@ -130,3 +121,45 @@ def test_no_emulator_gives_a_clear_start_error():
 def test_bad_parameters_are_named(values, match):
     with pytest.raises(ParameterError, match=match):
         HIL("hil", **values)
+
+
+def stalling(block, at_call, seconds):
+    """Make the host hang for `seconds` before its `at_call`-th exchange."""
+    original = block.update
+    calls = {"n": 0}
+
+    def update(t, x, d, u):
+        calls["n"] += 1
+        if calls["n"] == at_call:
+            threading.Event().wait(seconds)
+        return original(t, x, d, u)
+
+    block.update = update
+
+
+def test_a_slow_host_records_late_hits_and_long_periods(emulator):
+    source = Constant("ref", value=rest_qm().tolist(), unit="rad")
+    d = diagram(emulator.port, source, rate=50.0)
+    stalling(d.blocks["hil"], 10, 0.1)
+    result = d.simulate(t_end=0.8)
+    assert result["hil.late"][-1] >= 1
+    assert result["hil.period"].max() >= 0.1
+    timing = d.blocks["hil"].timing()
+    assert timing["count"] == 40 and timing["max"] >= 0.1 and timing["late"] >= 1
+
+
+def test_a_frozen_emulator_gives_a_timeout_error(start_emulator):
+    import os
+    import signal
+
+    emu = start_emulator()
+    source = Constant("ref", value=rest_qm().tolist(), unit="rad")
+    d = diagram(emu.port, source, timeout=0.3)
+    freezer = threading.Timer(0.5, os.kill, (emu.process.pid, signal.SIGSTOP))
+    freezer.start()
+    try:
+        with pytest.raises(SimulationError, match=r"no answer to a set-point write within 0.3 s"):
+            d.simulate(t_end=5.0)
+    finally:
+        freezer.cancel()
+        os.kill(emu.process.pid, signal.SIGCONT)
