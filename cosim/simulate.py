@@ -109,19 +109,19 @@ class Run:
         plan = self.plan
         plan.d[:] = plan.d0
         started = []
-        bar = _progress(self.t_end) if self.progress else None
+        self.bar = None
         try:
             for e in plan.entries:
                 e.block.initialize(0.0)
                 started.append(e)
-            self._loop(bar)
+            self._loop()
         except SimulationError:
             raise
         except CosimError as exc:
             raise SimulationError(str(exc), self.result()) from exc
         finally:
-            if bar is not None:
-                bar.close()
+            if self.bar is not None:
+                self.bar.close()
             errors = []
             for e in reversed(started):
                 try:
@@ -132,7 +132,7 @@ class Run:
                 log.warning("finalize failed: %s", "; ".join(errors))
         return self.result()
 
-    def _loop(self, bar):
+    def _loop(self):
         plan, t_end = self.plan, self.t_end
         t, x = 0.0, plan.x0.copy()
         hit_count = {e: 0 for e in plan.discrete}
@@ -149,6 +149,10 @@ class Run:
             hit_count[e] += 1
         self.record_point(t)
         method = self._choose_method(x)
+        if self.progress:          # after the first evaluations, which load or compile the plan
+            self.bar = bar = _progress(t_end)
+        else:
+            bar = None
         z_prev = plan.zero_crossings(t, x) if plan.n_zero_crossings else None
         h_last = None
         while t < t_end - 1e-12 * max(1.0, t_end):
@@ -160,13 +164,14 @@ class Run:
             if plan.n_states == 0:
                 t, event = t_stop, False
             else:
-                t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last, bar)
+                t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last,
+                                                              bar)
             if not event:
+                self.record_grid(t, lambda s: x, inclusive=False)   # before the hits at t
                 hits = due(t)
                 plan.major_step(t, x, hits)
                 for e in hits:
                     hit_count[e] += 1
-                self.record_grid(t, lambda s: x, inclusive=False)
                 self.record_point(t)
                 if plan.n_zero_crossings:
                     z_prev = plan.zero_crossings(t, x)
@@ -180,9 +185,16 @@ class Run:
         kwargs = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
         if h_last:
             kwargs["first_step"] = min(h_last, t_stop - t0)
+        # inside the interval, signals that jump at t_stop (a Step, a held table) keep their
+        # value from the left: the solver's last stage at t_stop must not see the new value
+        t_left = float(np.nextafter(t_stop, -np.inf))
+
+        def rhs(t, x):
+            return plan.rhs(t if t < t_left else t_left, x)
+
         if method in IMPLICIT and plan.fused is not None:
-            kwargs["jac"] = plan.jacobian
-        solver = _CLASSES[method](plan.rhs, t0, x0, t_stop, **kwargs)
+            kwargs["jac"] = lambda t, x: plan.jacobian(t if t < t_left else t_left, x)
+        solver = _CLASSES[method](rhs, t0, x0, t_stop, **kwargs)
         while True:
             t_old = solver.t
             message = solver.step()
@@ -195,13 +207,16 @@ class Run:
                 raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite at "
                                       f"t = {t_new:.6g} s", self.result())
             h = t_new - t_old
+            # a step ending within rounding of t_stop ends the interval (no sliver step, and a
+            # grid point at a sample hit is recorded after the hit, not just before it)
+            last = solver.status == "finished" or t_new >= t_stop - 1e-12 * max(1.0, abs(t_stop))
             dense = None
             if z_prev is not None:
-                z_new = plan.zero_crossings(t_new, x_new)
+                z_new = plan.zero_crossings(min(t_new, t_left), x_new)
                 crossed = np.flatnonzero(_crossed(z_prev, z_new))
                 if crossed.size:
                     dense = solver.dense_output()
-                    t_ev, fired = _locate(plan, dense, t_old, t_new, z_prev, crossed)
+                    t_ev, fired = _locate(plan, dense, t_old, min(t_new, t_left), z_prev, crossed)
                     self.record_grid(t_ev, dense, inclusive=False)
                     x_ev = plan.events(t_ev, dense(t_ev), fired)
                     plan.major_step(t_ev, x_ev, [])
@@ -209,12 +224,11 @@ class Run:
                     return t_ev, x_ev, plan.zero_crossings(t_ev, x_ev), h, True
                 z_prev = z_new
             if self.grid is not None:
-                last = solver.status == "finished"
                 if dense is None and (self.grid_pos < len(self.grid)
                                       and self.grid[self.grid_pos] <= t_new):
                     dense = solver.dense_output()
                 self.record_grid(t_new, dense or (lambda s: x_new), inclusive=not last)
-            elif solver.status != "finished":
+            elif not last:
                 plan.continuous_outputs(t_new, x_new)
                 self.record(t_new)
             if self.step_hooks and any(
@@ -226,8 +240,8 @@ class Run:
                 return t_new, x_ev, z_prev, h, True
             if bar is not None:
                 bar.update(t_new - bar.n)
-            if solver.status == "finished":
-                return t_new, x_new.copy(), z_prev, h, False
+            if last:
+                return t_stop, x_new.copy(), z_prev, h, False
 
     def _choose_method(self, x0):
         method = self.method
@@ -287,7 +301,19 @@ def _locate(plan, dense, t_old, t_new, z_old, crossed):
 
 
 def _culprit(plan, t, x):
+    """Which block to blame for a solver failure at (t, x): a not-finite signal just after t,
+    else the fastest-changing states."""
     try:
+        for s in (t, t + 1e-12 * max(1.0, abs(t))):     # the solver failed to step past t
+            dx = plan.rhs(s, x)
+            bad = np.flatnonzero(~np.isfinite(plan.S))
+            if bad.size:
+                name, port = max((k for k, start in plan.signal_offsets.items() if start <= bad[0]),
+                                 key=plan.signal_offsets.get)
+                return f" (signal '{name}.{port}' is not finite there: block '{name}')"
+            if not np.all(np.isfinite(dx)):
+                i = int(np.flatnonzero(~np.isfinite(dx))[0])
+                return f" (the derivative of block '{plan.state_owner[i]}' is not finite there)"
         dx = np.abs(plan.rhs(t, x))
         return f" (fastest-changing states in block '{plan.state_owner[int(np.argmax(dx))]}')"
     except Exception:

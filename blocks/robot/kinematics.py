@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from cosim.block import Block, Kernel, Param
 from cosim.errors import CosimError
 
 LINK_LENGTHS = np.array([0.17, 0.255, 0.15])  # L1, L2, L3 (m), Appendix C
@@ -114,7 +115,8 @@ def limit_violations(q) -> list[str]:
     out = []
     for j, (lo, hi) in enumerate(JOINT_LIMITS):
         if not lo - LIMIT_TOL <= q[j] <= hi + LIMIT_TOL:
-            out.append(f"q{j + 1} = {np.rad2deg(q[j]):.4g} deg outside [{np.rad2deg(lo):.4g}, {np.rad2deg(hi):.4g}] deg")
+            bounds = f"[{np.rad2deg(lo):.4g}, {np.rad2deg(hi):.4g}] deg"
+            out.append(f"q{j + 1} = {np.rad2deg(q[j]):.4g} deg outside {bounds}")
     return out
 
 
@@ -181,7 +183,7 @@ def inverse_kinematics(p, lengths=LINK_LENGTHS, theta1: float = 0.0) -> InverseK
 
 
 def nearest_branch(p, q_prev, lengths=LINK_LENGTHS) -> np.ndarray:
-    """The valid inverse-kinematics branch for p (m) nearest to q_prev (3, rad) in joint space.
+    """The valid inverse-kinematics branch for p (m) nearest to q_prev (3, rad): least sum of squares.
 
     Raises UnreachableError naming the point and why when it is out of reach or no branch
     is within the joint limits.
@@ -192,3 +194,26 @@ def nearest_branch(p, q_prev, lengths=LINK_LENGTHS) -> np.ndarray:
         raise UnreachableError(f"the point {describe_point(p)} cannot be reached, {ik.reason}")
     candidates = ik.branches[ik.valid]
     return candidates[np.argmin(np.sum((candidates - q_prev) ** 2, axis=1))].copy()
+
+
+# ----------------------------------------------------------------------------- block
+
+
+@njit(cache=True)
+def _forward_kinematics_out(t, x, d, u, p, y):
+    forward_kinematics_into(u, p, y)
+
+
+class ForwardKinematics(Block):
+    """Tool position p (m) in room coordinates from the joint angles q (rad), (4.13)."""
+
+    params = {
+        "lengths": Param(LINK_LENGTHS.tolist(), "m", "link lengths L1, L2, L3 (Appendix C)", size=3, min=0.0),
+    }
+
+    def setup(self):
+        self.add_input("q", 3, "rad", doc="joint angles")
+        self.add_output("p", 3, "m", feedthrough=True, doc="tool position in room coordinates")
+
+    def kernel(self):
+        return Kernel(output=_forward_kinematics_out, params=np.asarray(self.lengths, dtype=float))
