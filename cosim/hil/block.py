@@ -26,8 +26,9 @@ log = logging.getLogger("cosim.hil")
 
 
 class HIL(Block):
-    """Hardware in the loop: motor-angle set-points qm_ref (rad) out to the axes, measured
-    motor angles qm (rad) and speeds qmd (rad/s) back, at the communication rate."""
+    """Hardware in the loop: the NI 9514 axes over Modbus/TCP (qm_ref out, qm and qmd in).
+
+    Set-points qm_ref and measured angles qm are motor angles (rad), speeds qmd rad/s."""
 
     params = {
         "host": Param("127.0.0.1", kind="str", doc="address of the axes' controller"),
