@@ -12,6 +12,7 @@ import asyncio
 import logging
 import math
 import signal
+import sys
 import time
 
 import numpy as np
@@ -290,8 +291,13 @@ async def serve(controller, host, port, duration_s=0.0, chunk_s=0.002, max_lag_s
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
-    task = asyncio.create_task(server.serve_forever())
-    await asyncio.sleep(0)
+    try:
+        await server.serve_forever(background=True)
+    except RuntimeError:
+        from cosim.errors import CosimError
+
+        raise CosimError(f"hil-emulator: cannot listen on {host}:{port} (in use, or not an "
+                         f"address of this machine)") from None
     log.info("serving Modbus/TCP on %s:%d (servo %.0f Hz, refresh %.1f Hz, jitter %.2f, "
              "watchdog %.3f s)", host, port, 1.0 / controller.axes.dt, controller.update_hz,
              controller.jitter, controller.watchdog_ticks * controller.axes.dt)
@@ -300,7 +306,7 @@ async def serve(controller, host, port, duration_s=0.0, chunk_s=0.002, max_lag_s
     t0 = time.monotonic() - ax.ticks * dt
     max_lag = max(1, round(max_lag_s / dt))
     try:
-        while not stop.is_set() and not task.done():
+        while not stop.is_set():
             now = time.monotonic()
             if duration_s > 0 and now - t0 >= duration_s:
                 break
@@ -318,8 +324,6 @@ async def serve(controller, host, port, duration_s=0.0, chunk_s=0.002, max_lag_s
                 pass
     finally:
         await server.shutdown()
-        if not task.done():
-            task.cancel()
         log.info("stopped after %.3f s emulated", ax.ticks * dt)
 
 
@@ -333,7 +337,8 @@ def run(args):
     axes = robot_axes(qa0=args.qa0, backlash_deg=args.backlash_deg,
                       speed_deg_s=args.speed_deg_s, servo_hz=args.servo_hz,
                       motor_form=args.motor_form, friction=args.friction)
-    axes.advance(1)  # compile before serving
+    axes.advance(1)  # compile (or load) the numba code before serving
+    axes.holding_torque()
     controller = Controller(axes, motor_range(axes.gear), watchdog_s=args.watchdog_s,
                             update_hz=args.update_hz, jitter=args.jitter,
                             rng=np.random.default_rng(args.seed))
@@ -347,9 +352,15 @@ def main(argv=None):
 
     from cosim.hil.cli import add_arguments
 
+    from cosim.errors import CosimError
+
     parser = argparse.ArgumentParser(prog="hil-emulator", description=__doc__.splitlines()[0])
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    try:
+        return run(parser.parse_args(argv))
+    except CosimError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

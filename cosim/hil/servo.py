@@ -33,16 +33,13 @@ N_CTL = 15
 
 
 @numba.njit(cache=True)
-def _rhs(x, tau, p, opts, stick, gear, half_gap, brake, dx, xa, xb, dxb):
-    """dx of the plant with optional backlash and the motor brake."""
-    if half_gap[0] == 0.0 and half_gap[1] == 0.0 and half_gap[2] == 0.0:
-        plant_derivatives(x, tau, p, opts[0], opts[1], stick, dx)
-    else:
+def _rhs(x, tau, p, opts, stick, gear, half_gap, brake, dx, xs, dxs):
+    """dx of the plant with optional backlash and the motor brake (xs: 2x12, dxs: 12 work)."""
+    gap = half_gap[0] != 0.0 or half_gap[1] != 0.0 or half_gap[2] != 0.0
+    xs[0, :] = x
+    xs[1, :] = x
+    if gap:
         for j in range(3):
-            xa[j] = x[j]
-            xa[3 + j] = x[3 + j]
-            xb[6 + j] = x[6 + j]
-            xb[9 + j] = x[9 + j]
             n = gear[j]
             delta = x[j] - n * x[6 + j]
             contact = True
@@ -53,24 +50,29 @@ def _rhs(x, tau, p, opts, stick, gear, half_gap, brake, dx, xa, xb, dxb):
             else:
                 dz = 0.0
                 contact = False
-            # arm side sees a motor at (qa - dz)/n; motor side sees an arm at n qm + dz
-            xa[6 + j] = (x[j] - dz) / n
-            xb[j] = n * x[6 + j] + dz
-            if contact:
-                xa[9 + j] = x[9 + j]
-                xb[3 + j] = x[3 + j]
-            else:  # no damper torque across the gap
-                xa[9 + j] = x[3 + j] / n
-                xb[3 + j] = n * x[9 + j]
-        plant_derivatives(xa, tau, p, opts[0], opts[1], stick, dx)
-        plant_derivatives(xb, tau, p, opts[0], opts[1], stick, dxb)
-        for j in range(3):
-            dx[6 + j] = x[9 + j]
-            dx[9 + j] = dxb[9 + j]
+            # the arm sees a motor at (qa - dz)/n; the motor sees an arm at n qm + dz
+            xs[0, 6 + j] = (x[j] - dz) / n
+            xs[1, j] = n * x[6 + j] + dz
+            if not contact:  # no damper torque across the gap
+                xs[0, 9 + j] = x[3 + j] / n
+                xs[1, 3 + j] = n * x[9 + j]
+    for k in range(2 if gap else 1):
+        plant_derivatives(xs[k], tau, p, opts[0], opts[1], stick, dxs)
+        if k == 0:
+            dx[:] = dxs
+        else:  # the motor part from the second evaluation
+            for j in range(3):
+                dx[9 + j] = dxs[9 + j]
     for j in range(3):
+        dx[6 + j] = x[9 + j]
         if brake[j]:
             dx[6 + j] = 0.0
             dx[9 + j] = 0.0
+
+
+# Classical RK4: stage k evaluates at x + A[k] h dx_{k-1}; the step adds h sum(W[k] dx_k).
+_RK4_A = np.array([0.0, 0.5, 0.5, 1.0])
+_RK4_W = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
 
 @numba.njit(cache=True)
@@ -78,14 +80,11 @@ def servo_ticks(n_ticks, x, c, enabled, gains, p, opts, stick, gear, half_gap, d
                 n_sub):
     """Advance n_ticks servo ticks of length dt (s); x and c are updated in place."""
     tau = np.zeros(3)
-    dx1 = np.empty(12)
-    dx2 = np.empty(12)
-    dx3 = np.empty(12)
-    dx4 = np.empty(12)
-    xs = np.empty(12)
-    xa = np.empty(12)
-    xb = np.empty(12)
-    dxb = np.empty(12)
+    dx = np.zeros(12)
+    acc = np.empty(12)
+    xk = np.empty(12)
+    xs = np.empty((2, 12))
+    dxs = np.empty(12)
     brake = np.zeros(3, dtype=np.bool_)
     h = dt / n_sub
     for _ in range(n_ticks):
@@ -122,18 +121,15 @@ def servo_ticks(n_ticks, x, c, enabled, gains, p, opts, stick, gear, half_gap, d
                 tau[j] = 0.0
             c[12 + j] = tau[j]
         for _s in range(n_sub):
-            _rhs(x, tau, p, opts, stick, gear, half_gap, brake, dx1, xa, xb, dxb)
+            acc[:] = 0.0
+            for k in range(4):
+                for i in range(12):
+                    xk[i] = x[i] + _RK4_A[k] * h * dx[i]
+                _rhs(xk, tau, p, opts, stick, gear, half_gap, brake, dx, xs, dxs)
+                for i in range(12):
+                    acc[i] += _RK4_W[k] * dx[i]
             for i in range(12):
-                xs[i] = x[i] + 0.5 * h * dx1[i]
-            _rhs(xs, tau, p, opts, stick, gear, half_gap, brake, dx2, xa, xb, dxb)
-            for i in range(12):
-                xs[i] = x[i] + 0.5 * h * dx2[i]
-            _rhs(xs, tau, p, opts, stick, gear, half_gap, brake, dx3, xa, xb, dxb)
-            for i in range(12):
-                xs[i] = x[i] + h * dx3[i]
-            _rhs(xs, tau, p, opts, stick, gear, half_gap, brake, dx4, xa, xb, dxb)
-            for i in range(12):
-                x[i] += h / 6.0 * (dx1[i] + 2.0 * dx2[i] + 2.0 * dx3[i] + dx4[i])
+                x[i] += h * acc[i]
 
 
 class ServoAxes:
@@ -179,15 +175,18 @@ class ServoAxes:
         The integrators start at the torque the brakes were holding (tau = -n times
         the link-side joint torque), so the arm does not sag when they open."""
         if not self.enabled.all():
-            link = np.empty(3)
-            stick_torque(self.x, np.zeros(3), self.p, int(self.opts[1]), link)
             ki = self.gains[KI]
-            held = -self.gear * link
-            self.c[INTEG] = np.divide(held, ki, out=np.zeros(3), where=ki > 0)
+            self.c[INTEG] = np.divide(self.holding_torque(), ki, out=np.zeros(3), where=ki > 0)
             self.c[PROF] = self.x[6:9]
             self.c[TARGET] = self.x[6:9]
             self.c[EPREV] = 0.0
             self.enabled[:] = True
+
+    def holding_torque(self):
+        """Motor torques (N.m) that keep the motors still in the present state."""
+        link = np.empty(3)
+        stick_torque(self.x, np.zeros(3), self.p, int(self.opts[1]), link)
+        return -self.gear * link
 
     def disable(self):
         """Engage the brakes (zero torque, motor angles held)."""

@@ -366,7 +366,6 @@ def test_inside_the_gap_no_joint_torque_passes():
     expected = np.empty(12)
     plant_derivatives(x, tau, free, int(axes.opts[0]), int(axes.opts[1]), np.zeros(3), expected)
     dx = np.empty(12)
-    work = [np.empty(12) for _ in range(3)]
     _rhs(x, tau, axes.p, axes.opts, np.zeros(3), axes.gear, axes.half_gap,
-         np.zeros(3, dtype=np.bool_), dx, *work)
+         np.zeros(3, dtype=np.bool_), dx, np.empty((2, 12)), np.empty(12))
     assert dx == pytest.approx(expected, rel=1e-12, abs=1e-12)
