@@ -1,10 +1,13 @@
 """The `HIL` block: the robot's three NI 9514 axes in the loop, over Modbus/TCP.
 
-A sampled block at the communication rate. At each hit its outputs are the
-angles measured at the previous exchange; its update paces simulation time to
-the wall clock (soft real time: it sleeps until the hit's wall time), then in
-one Modbus transaction writes the set-points qm_ref, advances the heartbeat and
-reads the axes back. Outputs `period` (s, the measured time between exchanges)
+A sampled block at the communication rate. initialize() connects and resets
+the axes (brakes on). The first sample interval is a warm-up (the engine's
+first step, where numba compiles, may take long): the axes are enabled at the
+second hit, t = 1/rate, and from then on each hit's update paces simulation
+time to the wall clock (soft real time: it sleeps until the hit's wall time),
+then in one Modbus transaction writes the set-points qm_ref, advances the
+heartbeat and reads the axes back. At each hit the outputs are the angles
+measured at the previous exchange. Outputs `period` (s, the measured time between exchanges)
 and `late` (missed deadlines so far: exchanges that ended after the next hit's
 wall time) record the loop's timing in the result.
 
@@ -64,6 +67,7 @@ class HIL(Block):
         self._period = 0.0
         self._late = 0
         self._wall0 = None
+        self._hits = 0
         self._last_exchange = None
         self._lost = False
         self.periods = []
@@ -81,12 +85,20 @@ class HIL(Block):
         try:
             self.client.connect()
             self.client.reset()
-            self.client.enable()
-            m = self._wait_enabled()
+            m = self.client.read_fresh(within_s=self.settle_timeout)
         except (OSError, ValueError) as exc:
             reason = self._reason(exc)
             self._close()
-            raise CosimError(f"{self._where()}: cannot start the axes: {reason}") from None
+            raise CosimError(f"{self._where()}: cannot reach the axes: {reason}") from None
+        self._qm, self._qmd = m.qm, m.qmd
+
+    def _enable(self, t):
+        """Enable the axes (at the second hit) and wait until they report it."""
+        try:
+            self.client.enable()
+            m = self._wait_enabled()
+        except (OSError, ValueError) as exc:
+            self._fail(f"cannot enable the axes at t = {t:.6g} s: {self._reason(exc)}")
         self._qm, self._qmd = m.qm, m.qmd
         log.info("%s: axes enabled at qm = %s rad", self._where(), np.round(m.qm, 4).tolist())
 
@@ -110,9 +122,13 @@ class HIL(Block):
         qm_ref = np.asarray(u[0], dtype=float)
         if not np.all(np.isfinite(qm_ref)):
             self._fail(f"set-point qm_ref = {qm_ref.tolist()} at t = {t:.6g} s is not finite")
+        self._hits += 1
+        if self._hits == 1:  # the warm-up interval: the axes stay braked
+            return d
+        if self._hits == 2:
+            self._enable(t)
+            self._wall0 = time.monotonic() - t
         now = time.monotonic()
-        if self._wall0 is None:
-            self._wall0 = now - t
         target = self._wall0 + t
         if target > now:
             time.sleep(target - now)

@@ -24,8 +24,9 @@ def add_arguments(parser):
                         metavar=("QA1", "QA2", "QA3"),
                         help="initial arm angles, rad (default 0 0 0)")
     parser.add_argument("--speed-deg-s", type=float, default=60.0,
-                        help="speed limit of each axis' motion profile, deg/s of the motor "
-                             "angle (default 60)")
+                        help="speed limit of each axis' motion profile, deg/s of the joint "
+                             "(the motor turns 1/n = 2 times faster; default 60, as in the "
+                             "seed's 6.3.1)")
     parser.add_argument("--servo-hz", type=float, default=10000.0,
                         help="rate of the axes' position loops (default 10000)")
     parser.add_argument("--motor-form", choices=["consistent", "seed"], default="consistent",

@@ -26,10 +26,12 @@ JOINT_RANGE_DEG = np.array([[-180.0, 180.0], [-30.0, 210.0], [-135.0, 135.0]])
 
 # Position-loop gains per axis, motor side (kp N.m/rad, ki N.m/(rad.s), kd and kv
 # N.m.s/rad), tuned for the 10 kHz servo loop on both motor forms: a 100, 40, 80 deg
-# motor move settles within 0.1 deg in 2.5 s with under 2 deg overshoot. Lower
-# servo rates need lower kv (the motor alone has only Imzz = 6.4e-5 kg.m2).
-DEFAULT_GAINS = {"kp": [3.0, 4.0, 3.5], "ki": [10.0, 20.0, 30.0], "kd": [0.0, 0.0, 0.0],
-                 "kv": [0.2, 0.3, 0.05], "kvff": [0.2, 0.3, 0.05], "tau_max": [5.0, 5.0, 5.0]}
+# motor move at the default speed limit settles within 0.1 deg in 1.5 s with about
+# 3 deg overshoot (the profile has no acceleration limit). Lower servo rates need
+# lower kv (the motor alone has only Imzz = 6.4e-5 kg.m2).
+DEFAULT_GAINS = {"kp": [3.0, 4.0, 3.5], "ki": [5.0, 10.0, 30.0], "kd": [0.0, 0.0, 0.0],
+                 "kv": [0.25, 0.35, 0.05], "kvff": [0.25, 0.35, 0.05],
+                 "tau_max": [5.0, 5.0, 5.0]}
 
 EXC_ADDRESS = 0x02   # ILLEGAL DATA ADDRESS
 EXC_VALUE = 0x03     # ILLEGAL DATA VALUE
@@ -240,6 +242,9 @@ def robot_axes(qa0=(0.0, 0.0, 0.0), backlash_deg=0.0, speed_deg_s=60.0, servo_hz
                motor_form="consistent", friction="viscous", gains=None):
     """ServoAxes on the project's flexible robot plant, at rest at arm angles qa0 (rad).
 
+    speed_deg_s: speed limit of the axes' profiles, deg/s of the joints (as the
+    seed's 60 deg/s, section 6.3.1); the motors turn 1/n times faster.
+
     motor_form: "consistent" (physical) or "seed" (Appendix C's literal form);
     friction: "viscous" (6.2), "coulomb" (6.1) or "seed" (Appendix C's Ffric).
     The plant is integrated with RK4 substeps of at most 0.1 ms."""
@@ -255,7 +260,7 @@ def robot_axes(qa0=(0.0, 0.0, 0.0), backlash_deg=0.0, speed_deg_s=60.0, servo_hz
     x0 = np.zeros(12)
     dyn.equilibrium(np.asarray(qa0, dtype=np.float64), p, x0)
     g = dict(DEFAULT_GAINS, **(gains or {}))
-    g["vmax"] = math.radians(speed_deg_s)
+    g["vmax"] = math.radians(speed_deg_s) / gear   # joint speed limit -> motor side
     return ServoAxes(p, (forms[motor_form], frictions[friction]), gear,
                      x0, g, backlash=math.radians(backlash_deg), dt=1.0 / servo_hz,
                      n_sub=max(1, math.ceil(1e4 / servo_hz - 1e-9)))

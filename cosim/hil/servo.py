@@ -23,7 +23,7 @@ qm(3), qmd(3)] (rad, rad/s), whose joint coupling is K(qa - n qm) + D(qad - n qm
 import numba
 import numpy as np
 
-from blocks.robot.dynamics import plant_derivatives, stick_torque
+from blocks.robot.dynamics import plant_derivatives
 
 # Rows of the gains array (one column per axis).
 KP, KI, KD, KV, KVFF, VMAX, TAU_MAX = range(7)
@@ -183,10 +183,15 @@ class ServoAxes:
             self.enabled[:] = True
 
     def holding_torque(self):
-        """Motor torques (N.m) that keep the motors still in the present state."""
-        link = np.empty(3)
-        stick_torque(self.x, np.zeros(3), self.p, int(self.opts[1]), link)
-        return -self.gear * link
+        """Motor torques (N.m) that keep the motors still in the present state (backlash
+        included): the motor accelerations are affine in the torques, one axis each."""
+        acc = []
+        for tau in (np.zeros(3), np.ones(3)):
+            dx = np.empty(12)
+            _rhs(self.x, tau, self.p, self.opts, self.stick, self.gear, self.half_gap,
+                 np.zeros(3, dtype=np.bool_), dx, np.empty((2, 12)), np.empty(12))
+            acc.append(dx[9:12])
+        return -acc[0] / (acc[1] - acc[0])
 
     def disable(self):
         """Engage the brakes (zero torque, motor angles held)."""

@@ -54,7 +54,7 @@ def test_move_reaches_setpoints_at_the_speed_limit():
     ctrl.write(CMD, [R.CMD_ENABLE])
     start = ax.qm
     target = start + np.radians([30.0, 20.0, -25.0])
-    vmax = math.radians(60.0)
+    vmax = math.radians(60.0) / 0.5   # 60 deg/s of the joint, n = 1/2
     prof_speed = 0.0
     for _ in range(250):  # 2.5 s emulated in 10 ms host cycles
         before = ax.c[0:3].copy()
@@ -69,33 +69,37 @@ def test_move_reaches_setpoints_at_the_speed_limit():
     assert 0 <= ax.ticks * ax.dt * 1000 - table["TIME_MS"] <= 10.0
 
 
-def test_a_30_deg_move_takes_its_profile_time():
-    # 30 deg at 60 deg/s: the profile takes 0.5 s; the arm follows it
+def test_a_60_deg_motor_move_takes_its_profile_time():
+    # 60 deg of the motor = 30 deg of the joint at 60 deg/s: the profile takes 0.5 s
     ctrl = controller()
     ax = ctrl.axes
     ctrl.write(CMD, [R.CMD_ENABLE])
     start = ax.qm[0]
-    target = ax.qm + np.radians([30.0, 0.0, 0.0])
+    target = ax.qm + np.radians([60.0, 0.0, 0.0])
     run_host(ctrl, 0.25, qm_ref=target)
-    assert math.degrees(ax.c[0] - start) == pytest.approx(15.0, abs=0.01)
-    assert math.degrees(ax.qm[0] - start) == pytest.approx(15.0, abs=1.0)
+    assert math.degrees(ax.c[0] - start) == pytest.approx(30.0, abs=0.01)
+    assert math.degrees(ax.qm[0] - start) == pytest.approx(30.0, abs=2.0)
     assert ax.moving[0] and not ax.in_position[0]
     run_host(ctrl, 0.3, qm_ref=target)
     assert ax.c[0] == ax.target[0] == pytest.approx(target[0], rel=1e-7)
     assert not ax.moving[0]
 
 
-def test_enable_holds_the_present_angles_and_stop_ends_the_move():
-    ctrl = controller(qa0=(0.3, 0.5, -0.2))
+@pytest.mark.parametrize("backlash_deg", [0.0, 5.0])
+def test_enable_holds_the_present_angles_and_stop_ends_the_move(backlash_deg):
+    ctrl = controller(qa0=(0.3, 0.5, -0.2), backlash_deg=backlash_deg)
     ax = ctrl.axes
-    rest = ax.qm
+    ctrl.run_until(round(2.0 / ax.dt))   # braked: with backlash the arms rattle, then rest on a flank
+    rest, arm = ax.qm, ax.qa
     ctrl.write(CMD, [R.CMD_ENABLE])
     assert ax.target == pytest.approx(rest)
     sag = 0.0
     for _ in range(100):  # the brakes open bumplessly: the arm does not sag
         run_host(ctrl, 0.01)
-        sag = max(sag, np.degrees(np.abs(ax.qm - rest)).max())
-    assert sag < 0.05
+        sag = max(sag, np.degrees(np.abs(ax.qm - rest)).max(),
+                  np.degrees(np.abs(ax.qa - arm)).max())
+    # with backlash the arm still trembles on its flank when the brakes open
+    assert sag < (0.5 if backlash_deg else 0.05)
     target = rest + np.radians([40.0, 40.0, 40.0])
     run_host(ctrl, 0.2, qm_ref=target)
     ctrl.write(CMD, [R.CMD_STOP])

@@ -46,9 +46,9 @@ def test_a_sequence_of_setpoints_drives_the_measured_angles(emulator):
     at = np.searchsorted(t, 0.58)
     assert np.degrees(np.abs(qm[at] - step1)).max() < 1.0
     assert np.degrees(np.abs(qm[-1] - step2)).max() < 1.0
-    # the measured speed never exceeds the axes' 60 deg/s profile by much
+    # the measured motor speed never exceeds the profile's 120 deg/s (60 of the joint) by much
     qmd = np.column_stack([result[f"hil.qmd[{i}]"] for i in (1, 2, 3)])
-    assert np.degrees(np.abs(qmd)).max() < 90.0
+    assert np.degrees(np.abs(qmd)).max() < 180.0
     period = result["hil.period"][2:]
     assert np.median(period) == pytest.approx(0.02, rel=0.2)
     assert result["hil.late"][-1] >= 0
@@ -108,7 +108,7 @@ def test_a_non_finite_setpoint_never_leaves_the_host(emulator):
 def test_no_emulator_gives_a_clear_start_error():
     port = free_port()
     source = Constant("ref", value=[0.0, 0.0, 0.0], unit="rad")
-    with pytest.raises(CosimError, match=f"{port}.*cannot start the axes: cannot connect"):
+    with pytest.raises(CosimError, match=f"{port}.*cannot reach the axes: cannot connect"):
         diagram(port, source, timeout=0.3).simulate(t_end=1.0)
 
 
@@ -145,7 +145,8 @@ def test_a_slow_host_records_late_hits_and_long_periods(emulator):
     assert result["hil.late"][-1] >= 1
     assert result["hil.period"].max() >= 0.1
     timing = d.blocks["hil"].timing()
-    assert timing["count"] == 40 and timing["max"] >= 0.1 and timing["late"] >= 1
+    # 41 hits in 0.8 s; the first is the warm-up, so 40 exchanges and 39 periods
+    assert timing["count"] == 39 and timing["max"] >= 0.1 and timing["late"] >= 1
 
 
 def test_a_frozen_emulator_gives_a_timeout_error(start_emulator):
