@@ -7,9 +7,9 @@ second hit, t = 1/rate, and from then on each hit's update paces simulation
 time to the wall clock (soft real time: it sleeps until the hit's wall time),
 then in one Modbus transaction writes the set-points qm_ref, advances the
 heartbeat and reads the axes back. At each hit the outputs are the angles
-measured at the previous exchange. Outputs `period` (s, the measured time between exchanges)
-and `late` (missed deadlines so far: exchanges that ended after the next hit's
-wall time) record the loop's timing in the result.
+measured at the previous exchange. Outputs `period` (s, the measured time
+between exchanges) and `late` (missed deadlines so far: exchanges that ended
+after the next hit's wall time) record the loop's timing in the result.
 
 A lost connection, a timeout, a refused set-point or a tripped watchdog stops
 the axes where it can and ends the run with one clear CosimError line (the

@@ -2,9 +2,9 @@
 
 A separate server process: the axes' position loops run on the flexible robot
 plant in servo ticks (10 kHz by default) paced to the wall clock
-(cosim/hil/servo.py); the
-host-visible measurements are refreshed at --update-hz with --jitter; a
-watchdog stops the axes when the host's heartbeat stalls. The register map is
+(cosim/hil/servo.py); the host-visible measurements are refreshed at
+--update-hz with --jitter; a watchdog stops the axes when the host's heartbeat
+stalls. The register map is
 cosim/hil/registers.py (docs/hil.md). Run: python -m cosim.hil.emulator --help
 """
 
@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from cosim.errors import CosimError
 from cosim.hil import registers as R
 
 log = logging.getLogger("cosim.hil.emulator")
@@ -57,11 +58,11 @@ class Controller:
 
     def __init__(self, axes, qm_range, watchdog_s=0.5, update_hz=100.0, jitter=0.0, rng=None):
         if not update_hz > 0:
-            raise ValueError(f"hil-emulator: --update-hz must be > 0, got {update_hz}")
+            raise CosimError(f"hil-emulator: --update-hz must be > 0, got {update_hz}")
         if not 0 <= jitter < 1:
-            raise ValueError(f"hil-emulator: --jitter must be in [0, 1), got {jitter}")
+            raise CosimError(f"hil-emulator: --jitter must be in [0, 1), got {jitter}")
         if not 0 < watchdog_s <= 65.0:
-            raise ValueError(f"hil-emulator: --watchdog-s must be in (0, 65], got {watchdog_s}")
+            raise CosimError(f"hil-emulator: --watchdog-s must be in (0, 65], got {watchdog_s}")
         self.axes = axes
         self.qm_range = np.asarray(qm_range, dtype=float)
         self.watchdog_ticks = max(1, round(watchdog_s / axes.dt))
@@ -299,8 +300,6 @@ async def serve(controller, host, port, duration_s=0.0, chunk_s=0.002, max_lag_s
     try:
         await server.serve_forever(background=True)
     except RuntimeError:
-        from cosim.errors import CosimError
-
         raise CosimError(f"hil-emulator: cannot listen on {host}:{port} (in use, or not an "
                          f"address of this machine)") from None
     log.info("serving Modbus/TCP on %s:%d (servo %.0f Hz, refresh %.1f Hz, jitter %.2f, "
@@ -338,6 +337,9 @@ def run(args):
     log.setLevel(getattr(logging, args.log_level.upper()))
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         log.warning("binding to %s: reachable from other machines", args.host)
+    if args.servo_hz < 5000:
+        log.warning("the default gains are tuned for a 10 kHz servo loop; at %g Hz the "
+                    "position loops may be unstable", args.servo_hz)
     log.info("preparing the robot plant (numba compile on first run)")
     axes = robot_axes(qa0=args.qa0, backlash_deg=args.backlash_deg,
                       speed_deg_s=args.speed_deg_s, servo_hz=args.servo_hz,
@@ -356,8 +358,6 @@ def main(argv=None):
     import argparse
 
     from cosim.hil.cli import add_arguments
-
-    from cosim.errors import CosimError
 
     parser = argparse.ArgumentParser(prog="hil-emulator", description=__doc__.splitlines()[0])
     add_arguments(parser)

@@ -172,8 +172,8 @@ class ServoAxes:
     def enable(self):
         """Release the brakes bumplessly and hold the present motor angles.
 
-        The integrators start at the torque the brakes were holding (tau = -n times
-        the link-side joint torque), so the arm does not sag when they open."""
+        The integrators start at the torque the brakes were holding, so the arms do
+        not sag when they open."""
         if not self.enabled.all():
             ki = self.gains[KI]
             self.c[INTEG] = np.divide(self.holding_torque(), ki, out=np.zeros(3), where=ki > 0)

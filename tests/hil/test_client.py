@@ -130,23 +130,14 @@ def test_setpoints_drive_the_measured_angles(emulator):
         c.reset()
 
 
-def test_killing_the_emulator_gives_a_clear_connection_error(start_emulator):
+def test_a_killed_emulator_gives_a_clear_error_and_a_restarted_one_is_reached(start_emulator):
     emu = start_emulator()
     c = AxesClient(port=emu.port, timeout=0.5, reconnect=2, reconnect_delay=0.05)
     c.connect()
-    c.read()
+    c.beat()
     emu.kill()
     with pytest.raises(ConnectionError, match=f"127.0.0.1:{emu.port}"):
         c.read()
-    c.close()
-
-
-def test_reconnect_reaches_a_restarted_emulator(start_emulator):
-    emu = start_emulator()
-    c = AxesClient(port=emu.port, timeout=1.0, reconnect=3, reconnect_delay=0.05)
-    c.connect()
-    c.beat()
-    emu.kill()
     start_emulator(port=emu.port)
     m = c.read()  # the old connection is dead: the client reconnects and repeats
     assert m.heartbeat == 0

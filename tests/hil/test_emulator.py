@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from cosim.errors import CosimError
 from cosim.hil import registers as R
 from cosim.hil.client import AxesClient
 from cosim.hil.emulator import (EXC_ADDRESS, EXC_STATE, EXC_VALUE, Controller, Refused,
@@ -244,9 +245,9 @@ def test_backlash_lets_gravity_pull_the_arm_through_the_gap():
 
 def test_controller_rejects_bad_options():
     axes = robot_axes()
-    with pytest.raises(ValueError, match="--jitter"):
+    with pytest.raises(CosimError, match="--jitter"):
         Controller(axes, motor_range(axes.gear), jitter=1.5)
-    with pytest.raises(ValueError, match="--update-hz"):
+    with pytest.raises(CosimError, match="--update-hz"):
         Controller(axes, motor_range(axes.gear), update_hz=0.0)
 
 
