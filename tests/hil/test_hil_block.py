@@ -55,34 +55,49 @@ def test_a_sequence_of_setpoints_drives_the_measured_angles(emulator):
     assert "enable" in emu.log() and "reset" in emu.log()
 
 
+def before_exchange(block, at_call, action):
+    """Run `action()` just before the block's `at_call`-th update."""
+    original = block.update
+    calls = {"n": 0}
+
+    def update(t, x, d, u):
+        calls["n"] += 1
+        if calls["n"] == at_call:
+            action()
+        return original(t, x, d, u)
+
+    block.update = update
+
+
+def stalling(block, at_call, seconds):
+    """Make the host hang for `seconds` before its `at_call`-th exchange."""
+    before_exchange(block, at_call, lambda: threading.Event().wait(seconds))
+
+
 def test_killing_the_emulator_mid_run_keeps_the_data_and_ends_clearly(start_emulator):
     emu = start_emulator()
     source = Constant("ref", value=rest_qm().tolist(), unit="rad")
     d = diagram(emu.port, source, timeout=0.3)
-    killer = threading.Timer(0.6, emu.kill)
-    killer.start()
-    try:
-        with pytest.raises(SimulationError) as err:
-            d.simulate(t_end=5.0)
-    finally:
-        killer.cancel()
+    before_exchange(d.blocks["hil"], 26, emu.kill)   # at t = 0.5 s
+    with pytest.raises(SimulationError) as err:
+        d.simulate(t_end=5.0)
     message = str(err.value)
     assert "block 'hil'" in message and f"127.0.0.1:{emu.port}" in message
-    assert "lost the axes" in message and "\n" not in message
+    assert "lost the axes at t = 0.5 s" in message and "\n" not in message
     partial = err.value.partial
-    assert partial is not None and partial.time.size > 10
-    assert 0.3 < partial.time[-1] < 2.0
+    assert partial is not None and partial.time[-1] == pytest.approx(0.48)
+    assert partial.time.size == 25 and np.all(np.isfinite(partial["hil.qm[2]"]))
 
 
 def test_the_watchdog_trips_when_the_host_stalls(start_emulator):
-    emu = start_emulator("--watchdog-s", "0.15")
+    emu = start_emulator("--watchdog-s", "0.3")
     source = Constant("ref", value=rest_qm().tolist(), unit="rad")
     block = HIL("hil", port=emu.port, rate=50.0)
     d = Diagram("stall")
     d.add(source)
     d.add(block)
     d.connect("ref.y", "hil.qm_ref")
-    stalling(block, 10, 0.4)  # the host hangs for longer than the watchdog allows
+    stalling(block, 10, 0.8)  # the host hangs for longer than the watchdog allows
     with pytest.raises(SimulationError, match="watchdog has tripped") as err:
         d.simulate(t_end=3.0)
     assert "t = 0.18 s" in str(err.value)  # the 10th hit at 50 Hz
@@ -123,20 +138,6 @@ def test_bad_parameters_are_named(values, match):
         HIL("hil", **values)
 
 
-def stalling(block, at_call, seconds):
-    """Make the host hang for `seconds` before its `at_call`-th exchange."""
-    original = block.update
-    calls = {"n": 0}
-
-    def update(t, x, d, u):
-        calls["n"] += 1
-        if calls["n"] == at_call:
-            threading.Event().wait(seconds)
-        return original(t, x, d, u)
-
-    block.update = update
-
-
 def test_a_slow_host_records_late_hits_and_long_periods(emulator):
     source = Constant("ref", value=rest_qm().tolist(), unit="rad")
     d = diagram(emulator.port, source, rate=50.0)
@@ -156,11 +157,10 @@ def test_a_frozen_emulator_gives_a_timeout_error(start_emulator):
     emu = start_emulator()
     source = Constant("ref", value=rest_qm().tolist(), unit="rad")
     d = diagram(emu.port, source, timeout=0.3)
-    freezer = threading.Timer(0.5, os.kill, (emu.process.pid, signal.SIGSTOP))
-    freezer.start()
+    before_exchange(d.blocks["hil"], 26, lambda: os.kill(emu.process.pid, signal.SIGSTOP))
     try:
-        with pytest.raises(SimulationError, match=r"no answer to a set-point write within 0.3 s"):
+        with pytest.raises(SimulationError, match=r"t = 0.5 s: no answer to a set-point write "
+                                                  r"within 0.3 s"):
             d.simulate(t_end=5.0)
     finally:
-        freezer.cancel()
         os.kill(emu.process.pid, signal.SIGCONT)
