@@ -22,8 +22,25 @@ from cosim.errors import CosimError, ParameterError
 # Seed 6.1 (Coulomb a in N.m, viscous b in N.m.s/rad) and 6.2 (viscous c), axes 1..3.
 SEED_COULOMB_VISCOUS = {1: (0.29196, 0.015743), 2: (0.1905, 0.19194), 3: (0.18099, 0.014088)}
 SEED_VISCOUS = {1: 0.08356, 2: 0.33343, 3: 0.053467}
-# Speed ranges of Figures 26-28 (rad/s): axis 2 only reaches about 1.8 rad/s with 4 points.
-SEED_SPEEDS = {1: np.linspace(0.5, 5.0, 10), 2: np.linspace(0.45, 1.8, 4), 3: np.linspace(1.0, 8.0, 8)}
+
+
+def consistent_speeds(n, a, b, c):
+    """n evenly spaced speeds W/n, 2W/n, ..., W (rad/s) on which the viscous fit of a*sign(w) + b*w is c.
+
+    A least-squares line through the origin fitted to a + b w has slope
+    c = b + a * sum(w) / sum(w^2); for w_i = i W / n that ratio is
+    n sum(i) / (sum(i^2) W), which fixes W.
+    """
+    i = np.arange(1, n + 1)
+    W = n * i.sum() / ((i ** 2).sum() * (c - b) / a)
+    return i * W / n
+
+
+# Speeds of the constant-speed runs (rad/s). The seed's two fits (6.1 and 6.2) are of the
+# same data, which fixes each axis' speed range: with 10, 4 and 8 runs (Figure 27: axis 2
+# has 4 points up to about 1.8 rad/s) the ranges come out as 6.15, 1.79 and 6.49 rad/s.
+SEED_SPEEDS = {axis: consistent_speeds(n, *SEED_COULOMB_VISCOUS[axis], SEED_VISCOUS[axis])
+               for axis, n in ((1, 10), (2, 4), (3, 8))}
 
 
 @dataclass(frozen=True)
@@ -125,8 +142,8 @@ def generate(model="coulomb_viscous", noise=0.005, speeds=None, rng=None):
 
     ``model`` 'coulomb_viscous' uses 6.1, 'viscous' uses 6.2; ``noise`` is the
     standard deviation (N.m) of Gaussian noise added to each mean torque;
-    ``speeds`` maps axis to motor speeds (rad/s), default the ranges of
-    Figures 26-28; ``rng`` a numpy Generator or seed.
+    ``speeds`` maps axis to motor speeds (rad/s), default SEED_SPEEDS (on
+    which a viscous fit to 6.1 gives 6.2); ``rng`` a numpy Generator or seed.
     """
     rng = np.random.default_rng(rng)
     speeds = SEED_SPEEDS if speeds is None else speeds

@@ -78,3 +78,14 @@ def test_cli_prints_both_models_per_axis_and_writes_the_plot(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "a = 0.29196" in out and "b = 0.015743" in out and "4.53 c*w" in out
     assert (tmp_path / "f.png").exists()
+
+
+def test_the_seeds_two_fits_are_of_the_same_data():
+    # on the default speeds the viscous fit 4.53 of the Coulomb + viscous curve 6.1 is 6.2
+    data = friction.generate("coulomb_viscous", noise=0.0)
+    for axis, (speed, torque) in data.items():
+        fit = friction.fit_friction(speed, torque, "viscous")
+        assert fit["c"] == pytest.approx(friction.SEED_VISCOUS[axis], rel=1e-9)
+    # and that puts axis 2's four runs up to about 1.8 rad/s, as Figure 27's caption says
+    assert len(friction.SEED_SPEEDS[2]) == 4
+    assert friction.SEED_SPEEDS[2].max() == pytest.approx(1.8, abs=0.02)
