@@ -17,10 +17,11 @@ so with x = [r qm - qa, qm', qa'] (4.46), u = motor torque (N.m), y = qm' (rad/s
 Rows 1 and 2 agree with the seed's 4.47. Its third row reads
 [d/J_a, d r/J_a, -(d + J_a)/J_a], which cannot be right: column 1 must be the
 spring term k/J_a (N.m/rad over kg.m^2 = 1/s^2; d/J_a is 1/s), and
--(d + J_a)/J_a adds an inertia to a damping. The row is [k/J_a, d r/J_a,
--(d + f_a)/J_a] with f_a an arm-side viscous friction (the likely original
-symbol, lost as "J_a"); this model, like 4.41, lumps all friction on the motor,
-so f_a = 0. B = [0, 1/J_m, 0]^T (4.48) and C = [0, 1, 0] (4.49) are right.
+-(d + J_a)/J_a adds an inertia to a damping. The arm's torque balance gives
+[k/J_a, d r/J_a, -d/J_a]; an arm-side viscous friction f_a would make the last
+entry -(d + f_a)/J_a, perhaps the symbol that became "J_a". This model, like
+4.41, lumps all friction on the motor (f_a = 0). B = [0, 1/J_m, 0]^T (4.48)
+and C = [0, 1, 0] (4.49) are right.
 
 The grey-box fit estimates (J_m, J_a, k, d, f_m) with r known, from a logged
 torque input and motor-speed output, by least squares on the simulated output
