@@ -111,6 +111,8 @@ class Run:
         plan.d[:] = plan.d0
         started = []
         self.bar = None
+        if plan.fused is not None:      # load or compile the fused plan before the blocks start
+            plan.fused.rhs(0.0, plan.x0, plan.d, plan.S)
         try:
             for e in plan.entries:
                 e.block.initialize(0.0)
