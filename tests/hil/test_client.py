@@ -11,7 +11,7 @@ from hypothesis import given, strategies as st
 from cosim.hil import registers as R
 from cosim.hil.client import AxesClient, Measurement
 
-from .conftest import HOST, free_port
+from cosim.hil.process import HOST, free_port
 
 
 # -- registers -------------------------------------------------------------------------

@@ -11,7 +11,7 @@ from cosim.diagram import Diagram
 from cosim.errors import CosimError, ParameterError, SimulationError
 from cosim.hil.block import HIL
 
-from .conftest import free_port
+from cosim.hil.process import free_port
 
 
 def diagram(port, source, rate=50.0, **hil):
