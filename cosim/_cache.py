@@ -1,9 +1,11 @@
 """Numba's on-disk cache, keyed by the project's sources.
 
 numba's `cache=True` notices when a function's own file changes, not when a
-jitted function it calls (in another module) does. Pointing NUMBA_CACHE_DIR at
-a folder named by a hash of every source file of cosim/ and blocks/ makes any
-change start a fresh cache. Must run before numba is imported.
+jitted function it calls (in another module) or a constant it reads does.
+Pointing NUMBA_CACHE_DIR at a folder named by a hash of the sources that can
+reach compiled code (every file of blocks/, and the files of cosim/ that use
+numba) makes such a change start a fresh cache. Must run before numba is
+imported.
 """
 import hashlib
 import os
@@ -18,7 +20,7 @@ def cache_root():
 
 
 def sources_digest():
-    """Hash of the project's Python sources (names and contents)."""
+    """Hash of the Python sources that can reach numba-compiled code (names and contents)."""
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     digest = hashlib.sha1()
     for package in _PACKAGES:
@@ -27,9 +29,11 @@ def sources_digest():
             for name in sorted(files):
                 if name.endswith(".py"):
                     path = os.path.join(folder, name)
-                    digest.update(os.path.relpath(path, root).encode())
                     with open(path, "rb") as fh:
-                        digest.update(fh.read())
+                        text = fh.read()
+                    if package == "blocks" or b"numba" in text:
+                        digest.update(os.path.relpath(path, root).encode())
+                        digest.update(text)
     return digest.hexdigest()[:16]
 
 
