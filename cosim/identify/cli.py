@@ -140,6 +140,8 @@ def _sampling_study(args):
 
 def _linearize(args):
     import numpy as np
+    import warnings
+
     import control
     from cosim.cli import parse_sets
     from cosim.errors import CosimError
@@ -162,7 +164,9 @@ def _linearize(args):
                 raise CosimError(f"linearize --margins: pair {i + 1} goes from {sys.input_labels[i]} to "
                                  f"{sys.output_labels[i]}; a loop needs the same signal as input and output")
             loop = -sys[i, i]
-            gm, pm, _, wpc, wgc, _ = control.stability_margins(loop)
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)     # no crossing: inf / nan
+                gm, pm, _, wpc, wgc, _ = control.stability_margins(loop)
             print(f"loop at {sys.input_labels[i]}: gain margin {20 * np.log10(gm):.4g} dB at {wpc:.4g} rad/s, "
                   f"phase margin {pm:.4g} deg at {wgc:.4g} rad/s")
     if args.bode:
