@@ -203,12 +203,23 @@ def _flatten_into(diagram, prefix, flat):
                                        f"'{_name(flat, old)}' and '{conn.src}'")
                 flat.wires[key] = (src_block, src_port, s)
     for ref in diagram.logged:
-        src_block, src_port, elems = _resolve_source(diagram, prefix, ref, diagram._where())
+        src_block, src_port, elems = _resolve_logged(diagram, prefix, ref, diagram._where())
         if ref.index is None and len(elems) == flat.blocks[src_block].output_port(src_port).size \
                 and elems == list(range(len(elems))):
             flat.logged.append((src_block, src_port))
         else:
             flat.logged.extend((src_block, src_port, e) for e in elems)
+
+
+def _resolve_logged(diagram, prefix, ref, where):
+    """Like _resolve_source, also for an inner signal by path ('sub/inner.y', as in the result)."""
+    head, sep, rest = ref.block.partition("/")
+    if not sep:
+        return _resolve_source(diagram, prefix, ref, where)
+    block = diagram.blocks.get(head)
+    if not isinstance(block, Subsystem):
+        raise DiagramError(where + f"'{ref}': '{head}' is not a subsystem" + _known(diagram))
+    return _resolve_logged(block.diagram, prefix + head + "/", Ref(rest, ref.port, ref.index), where)
 
 
 def _resolve_source(diagram, prefix, ref, where):
