@@ -1,0 +1,166 @@
+"""The simulation loop: solvers, time events, results, and where a failing run stopped."""
+import numpy as np
+import pytest
+
+import cosim
+from blocks.continuous import Integrator, StateSpace
+from blocks.math import Function, Gain
+from blocks.sources import Constant, FromTable, Sine, Step
+from cosim.errors import CosimError, SimulationError
+
+from ..blocks import functions
+
+
+def oscillator():
+    d = cosim.Diagram("oscillator")
+    d.add(StateSpace("osc", A=[[0.0, 1.0], [-4.0, 0.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]],
+                     x0=[1.0, 0.0]))
+    d.add(Constant("zero", value=0.0))
+    d.connect("zero.y", "osc.u")
+    d.log("osc.y")
+    return d
+
+
+@pytest.mark.parametrize("solver", ["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"])
+def test_every_solver_is_accurate(solver):
+    r = oscillator().simulate(2.0, solver=solver, rtol=1e-8, atol=1e-10, output_interval=0.1,
+                              fast=False)
+    assert r.info["solver"] == solver
+    np.testing.assert_allclose(r["osc.y"], np.cos(2 * r.time), atol=2e-6)
+
+
+def test_auto_picks_a_stiff_solver_for_a_stiff_diagram():
+    d = cosim.Diagram("stiff")
+    d.add(StateSpace("fast", A=[[-1e5, 0.0], [0.0, -1.0]], B=[[1.0], [1.0]], C=[[1.0, 1.0]]))
+    d.add(Constant("one", value=1.0))
+    d.connect("one.y", "fast.u")
+    r = d.simulate(1.0, fast=False)
+    assert r.info["solver"] == "LSODA" and r.info["fastest_mode"] == pytest.approx(1e5, rel=1e-3)
+    assert oscillator().simulate(1.0, fast=False).info["solver"] == "RK45"
+
+
+def test_max_step_bounds_the_steps():
+    r = oscillator().simulate(1.0, max_step=0.01, fast=False)
+    assert np.max(np.diff(r.time)) <= 0.01 + 1e-12
+
+
+def test_time_events_make_a_held_table_integrate_exactly():
+    # the integral of a piecewise constant table is exact only if the solver stops at its times
+    d = cosim.Diagram()
+    d.add(FromTable("u", time=[0.0, 0.3, 0.7], values=[1.0, -2.0, 0.5], interpolation="hold"))
+    d.add(Integrator("i"))
+    d.connect("u.y", "i.u")
+    r = d.simulate(1.0, fast=False)          # default tolerances: rtol 1e-3
+    assert r.at("i.y", 0.3) == pytest.approx(0.3, abs=1e-12)
+    assert r.at("i.y", 0.7) == pytest.approx(0.3 - 0.8, abs=1e-12)
+    assert r["i.y"][-1] == pytest.approx(-0.5 + 0.15, abs=1e-12)
+
+
+@pytest.mark.parametrize("fast", [False, True], ids=["generic", "fused"])
+def test_a_step_is_integrated_exactly(fast):
+    # the interval ending at the step time must see the value before the step
+    d = cosim.Diagram()
+    d.add(Step("u", step_time=0.3, initial=1.0, final=-2.0))
+    d.add(Integrator("i"))
+    d.connect("u.y", "i.u")
+    r = d.simulate(1.0, fast=fast)
+    assert r.at("i.y", 0.3) == pytest.approx(0.3, abs=1e-12)
+    assert r["i.y"][-1] == pytest.approx(0.3 - 1.4, abs=1e-12)
+
+
+def nan_diagram(log):
+    d = cosim.Diagram("nan")
+    d.add(Constant("one", value=1.0))
+    d.add(Function("f", function=functions.not_finite_after_half_second))
+    d.add(Integrator("i"))
+    d.connect("one.y", "f.u")
+    d.connect("f.y", "i.u")
+    d.log(*log)
+    return d
+
+
+def test_a_not_finite_signal_names_the_block_and_time():
+    d = cosim.Diagram("nan")
+    d.add(Constant("one", value=1.0))
+    d.add(Function("f", function=functions.not_finite_after_half_second))
+    d.connect("one.y", "f.u")
+    with pytest.raises(SimulationError) as info:
+        d.simulate(1.0, output_interval=0.1, fast=False)
+    assert "signal 'f.y' is not finite at t = 0.6 s (block 'f')" in str(info.value)
+    partial = info.value.partial
+    assert partial.time[-2] == pytest.approx(0.5) and partial["f.y"][-2] == 1.0
+
+
+@pytest.mark.parametrize("log", [["f.y", "i.y"], ["i.y"]])
+def test_a_solver_failure_names_the_time_and_the_block_with_a_not_finite_signal(log):
+    with pytest.raises(SimulationError) as info:
+        nan_diagram(log).simulate(1.0, output_interval=0.1, fast=False)
+    message = str(info.value)
+    assert "failed at t = 0.5 s" in message
+    assert "signal 'f.y' is not finite there: block 'f'" in message
+    assert info.value.partial["i.y"][-1] == pytest.approx(0.5)
+
+
+def test_bad_simulation_options():
+    with pytest.raises(CosimError, match="unknown simulation option 'tol'"):
+        oscillator().simulate(1.0, tol=1e-3)
+    with pytest.raises(CosimError, match="unknown solver 'Euler'"):
+        oscillator().simulate(1.0, solver="Euler")
+    with pytest.raises(CosimError, match="t_end must be > 0"):
+        oscillator().simulate(0.0)
+
+
+def test_result_access_and_csv_round_trip(tmp_path):
+    d = cosim.Diagram()
+    d.add(Sine("s", amplitude=[1.0, 2.0], frequency=[1.0, 2.0]))
+    d.add(Gain("g", k=[[1.0, 1.0]]))
+    d.connect("s.y", "g.u")
+    r = d.simulate(0.5, output_interval=0.05, fast=False)
+    assert r.columns == ["s.y[1]", "s.y[2]", "g.y"]
+    assert r["s.y"].shape == (11, 2) and r["g.y"].shape == (11,)
+    np.testing.assert_allclose(r["s.y[2]"], 2.0 * np.sin(4 * np.pi * r.time), atol=1e-12)
+    np.testing.assert_allclose(r["g.y"], r["s.y[1]"] + r["s.y[2]"])
+    with pytest.raises(KeyError, match="no signal 'x.y'"):
+        r["x.y"]
+    r.to_csv(tmp_path / "r.csv")
+    back = cosim.Result.from_csv(tmp_path / "r.csv")
+    assert back.columns == r.columns
+    np.testing.assert_array_equal(back.time, r.time)
+    np.testing.assert_array_equal(back.data, r.data)
+
+
+def test_subsystem_ports_on_single_elements():
+    inner = cosim.Diagram("pick")
+    inner.add(Gain("g", k=[10.0, 100.0]))
+    inner.add(Constant("c", value=1.0))
+    inner.connect("c.y", "g.u[1]")
+    inner.inport("u", "g.u[2]")
+    inner.outport("y", "g.y[2]")
+    d = cosim.Diagram()
+    d.add(Constant("src", value=[3.0, 4.0]))
+    d.add(cosim.Subsystem("sub", inner))
+    d.add(Gain("after"))
+    d.connect("src.y[2]", "sub.u")
+    d.connect("sub.y", "after.u")
+    d.log("after.y", "sub/g.y")
+    r = d.simulate(0.1, fast=False)
+    assert r["after.y"][-1] == 400.0
+    np.testing.assert_array_equal(r["sub/g.y"][-1], [10.0, 400.0])
+
+
+def test_logging_an_inner_signal_that_is_not_there():
+    inner = cosim.Diagram("inner")
+    inner.add(Gain("g"))
+    inner.inport("u", "g.u")
+    inner.outport("y", "g.y")
+    d = cosim.Diagram()
+    d.add(Constant("src", value=1.0))
+    d.add(cosim.Subsystem("sub", inner))
+    d.connect("src.y", "sub.u")
+    d.log("src/g.y")
+    with pytest.raises(cosim.DiagramError, match="'src/g.y': 'src' is not a subsystem"):
+        d.compile(fast=False)
+    d.logged.clear()
+    d.log("sub/h.y")
+    with pytest.raises(cosim.DiagramError, match="unknown block 'h' in 'h.y'"):
+        d.compile(fast=False)
