@@ -102,6 +102,7 @@ class Run:
     def run(self):
         plan = self.plan
         plan.d[:] = plan.d0
+        plan.S[:] = 0.0          # a plan run again must not start from the last run's held outputs
         started = []
         bar = _progress(self.t_end) if self.progress else None
         try:
