@@ -164,3 +164,24 @@ def test_logging_an_inner_signal_that_is_not_there():
     d.log("sub/h.y")
     with pytest.raises(cosim.DiagramError, match="unknown block 'h' in 'h.y'"):
         d.compile(fast=False)
+
+
+def test_a_plan_run_twice_gives_the_same_result():
+    from blocks.discrete import ZeroOrderHold
+    from cosim.simulate import simulate
+    d = cosim.Diagram()
+    d.add(Constant("c", value=2.0))
+    d.add(Integrator("i"))
+    d.add(ZeroOrderHold("z", period=0.1, offset=0.05))
+    d.connect("c.y", "i.u")
+    d.connect("i.y", "z.u")
+    plan = d.compile(fast=False)
+    first = simulate(d, 0.3, plan=plan, output_interval=0.01)
+    second = simulate(d, 0.3, plan=plan, output_interval=0.01)
+    np.testing.assert_array_equal(first.data, second.data)
+    assert np.all(first["z.y"][first.time < 0.05 - 1e-9] == 0.0)
+
+
+def test_an_output_grid_that_does_not_divide_t_end_ends_at_t_end():
+    r = oscillator().simulate(0.25, output_interval=0.1, fast=False)
+    np.testing.assert_allclose(r.time, [0.0, 0.1, 0.2, 0.25])
