@@ -11,6 +11,7 @@ import sys
 import numpy as np
 from scipy import integrate, optimize
 
+from .block import Block
 from .diagram import SOLVERS
 from .errors import CosimError, SimulationError
 from .result import Result
@@ -19,6 +20,7 @@ log = logging.getLogger("cosim")
 
 _CLASSES = {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.DOP853,
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
+IMPLICIT = ("Radau", "BDF", "LSODA")
 STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff
 
 
@@ -59,6 +61,10 @@ class Run:
         self.columns, self.log_index, self.units = _log_layout(plan)
         self.times, self.rows = [], []
         self.info = {}
+        self.step_hooks = [e for e in plan.entries
+                           if type(e.block).step_completed is not Block.step_completed]
+        self.time_events = [e for e in plan.entries
+                            if type(e.block).next_time_event is not Block.next_time_event]
 
     # -- recording ----------------------------------------------------------------------
     def record(self, t):
@@ -104,19 +110,19 @@ class Run:
         plan.d[:] = plan.d0
         plan.S[:] = 0.0          # a plan run again must not start from the last run's held outputs
         started = []
-        bar = _progress(self.t_end) if self.progress else None
+        self.bar = None
         try:
             for e in plan.entries:
                 e.block.initialize(0.0)
                 started.append(e)
-            self._loop(bar)
+            self._loop()
         except SimulationError:
             raise
         except CosimError as exc:
             raise SimulationError(str(exc), self.result()) from exc
         finally:
-            if bar is not None:
-                bar.close()
+            if self.bar is not None:
+                self.bar.close()
             errors = []
             for e in reversed(started):
                 try:
@@ -127,7 +133,7 @@ class Run:
                 log.warning("finalize failed: %s", "; ".join(errors))
         return self.result()
 
-    def _loop(self, bar):
+    def _loop(self):
         plan, t_end = self.plan, self.t_end
         t, x = 0.0, plan.x0.copy()
         hit_count = {e: 0 for e in plan.discrete}
@@ -144,18 +150,23 @@ class Run:
             hit_count[e] += 1
         self.record_point(t)
         method = self._choose_method(x)
+        if self.progress:          # after the first evaluations, which load or compile the plan
+            self.bar = bar = _progress(t_end)
+        else:
+            bar = None
         z_prev = plan.zero_crossings(t, x) if plan.n_zero_crossings else None
         h_last = None
         while t < t_end - 1e-12 * max(1.0, t_end):
             t_stop = t_end
             for e in plan.discrete:
                 t_stop = min(t_stop, next_hit(e))
-            for e in plan.entries:
+            for e in self.time_events:
                 t_stop = min(t_stop, e.block.next_time_event(t))
             if plan.n_states == 0:
                 t, event = t_stop, False
             else:
-                t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last, bar)
+                t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last,
+                                                              bar)
             if not event:
                 self.record_grid(t, lambda s: x, inclusive=False)   # before the hits at t
                 hits = due(t)
@@ -182,6 +193,8 @@ class Run:
         def rhs(t, x):
             return plan.rhs(t if t < t_left else t_left, x)
 
+        if method in IMPLICIT and plan.fused is not None:
+            kwargs["jac"] = lambda t, x: plan.jacobian(t if t < t_left else t_left, x)
         solver = _CLASSES[method](rhs, t0, x0, t_stop, **kwargs)
         while True:
             t_old = solver.t
@@ -219,8 +232,9 @@ class Run:
             elif not last:
                 plan.continuous_outputs(t_new, x_new)
                 self.record(t_new)
-            if any(e.block.step_completed(t_new, x_new[e.xs], plan.d[e.ds], e.inputs(plan.S))
-                   for e in plan.entries):
+            if self.step_hooks and any(
+                    e.block.step_completed(t_new, x_new[e.xs], plan.d[e.ds], e.inputs(plan.S))
+                    for e in self.step_hooks):
                 x_ev = plan.events(t_new, x_new.copy(), np.ones(plan.n_zero_crossings, bool))
                 plan.major_step(t_new, x_ev, [])
                 self.record_point(t_new)
