@@ -52,3 +52,31 @@ def test_fused_equals_generic(make):
     assert fused.columns == generic.columns
     np.testing.assert_allclose(fused.time, generic.time)
     np.testing.assert_allclose(fused.data, generic.data, rtol=1e-9, atol=1e-11)
+
+
+def test_fused_jacobian_of_a_linear_diagram_is_its_matrix():
+    # the msd example in closed loop is linear where the PID does not saturate
+    diagram = cosim.load(EXAMPLE)
+    fused, generic = diagram.compile(fast=True), cosim.load(EXAMPLE).compile(fast=False)
+    assert fused.n_states == 4             # PID integral and filter, plant position and speed
+    x = np.array([1e-3, -2e-3, 1e-4, 5e-4])
+    J = fused.jacobian(1.0, x)
+    n = generic.n_states
+    numeric = np.empty((n, n))
+    for j in range(n):
+        h = 1e-6
+        xp, xm = x.copy(), x.copy()
+        xp[j] += h
+        xm[j] -= h
+        numeric[:, j] = (generic.rhs(1.0, xp) - generic.rhs(1.0, xm)) / (2 * h)
+    np.testing.assert_allclose(J, numeric, rtol=1e-5, atol=1e-4 * np.abs(numeric).max())
+    # and the plan's signals are left as at (t, x)
+    np.testing.assert_allclose(fused.rhs(1.0, x), generic.rhs(1.0, x), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("solver", ["Radau", "BDF"])
+def test_implicit_solvers_with_the_fused_jacobian_agree_with_generic(solver):
+    options = dict(solver=solver, rtol=1e-8, atol=1e-11, output_interval=0.05)
+    fused = cosim.load(EXAMPLE).simulate(3.0, fast=True, **options)
+    generic = cosim.load(EXAMPLE).simulate(3.0, fast=False, **options)
+    np.testing.assert_allclose(fused.data, generic.data, rtol=1e-5, atol=1e-8)

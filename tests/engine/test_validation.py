@@ -185,3 +185,17 @@ def test_a_state_breaks_the_loop():
     d.connect("i.y", "s.u2")
     result = d.simulate(2.0, rtol=1e-9, atol=1e-12, output_interval=0.5, fast=False)
     np.testing.assert_allclose(result["i.y"], 1.0 - np.exp(-result.time), atol=1e-8)
+
+
+def test_outputs_marked_unused_give_no_warning():
+    d = cosim.Diagram()
+    d.add(Constant("c", value=1.0))
+    d.add(Gain("used"))
+    d.add(Gain("spare"))
+    d.connect("c.y", "used.u")
+    d.connect("c.y", "spare.u")
+    d.log("used.y")
+    d.mark_unused("spare.y")
+    assert d.compile(fast=False).warnings == []
+    d.mark_unused("nothing.y")
+    check_fails(d, "unknown block 'nothing'")
