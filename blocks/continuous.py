@@ -138,6 +138,7 @@ class TransferFunction(StateSpace):
         num, den = np.atleast_1d(self.num).astype(float), np.atleast_1d(self.den).astype(float)
         if den.size == 0 or den[0] == 0 or np.trim_zeros(num, "f").size > den.size:
             raise ParameterError(f"{where}: needs a proper transfer function with den[0] != 0")
+        num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)   # scipy warns on 0 leads
         A, B, C, D = signal.tf2ss(num, den)
         self.A, self.B, self.C, self.D, self.x0 = A, B, C, D, []
         super().setup()
