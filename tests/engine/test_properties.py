@@ -40,11 +40,11 @@ def test_sample_hits_for_any_period_and_offset(period, offset_fraction):
     d.connect("clock.y", "zoh.u")
     result = d.simulate(0.5, fast=False)
     t = result.time
-    hits = offset + period * np.arange(int(np.floor((0.5 - offset) / period + 1e-9)) + 1)
+    hits = offset + period * np.arange(int(np.floor((0.5 - offset) / period + 1e-12)) + 1)
     for hit in hits:                        # every hit is a major time of the run
         assert np.min(np.abs(t - hit)) <= 1e-12 * max(1.0, hit)
     # after each row, the held value is the time of the last hit at or before it
-    k = np.floor((t - offset) / period + 1e-9)
+    k = np.floor((t - offset + 1e-12 * np.maximum(1.0, t)) / period)
     expected = np.where(k >= 0, offset + period * k, 0.0)
     np.testing.assert_allclose(result["zoh.y"], expected, rtol=0, atol=1e-12)
 
