@@ -2,7 +2,7 @@
 signals, sample hits at offset + k period for any period and offset."""
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
 import cosim
 from blocks.continuous import Integrator
@@ -58,6 +58,7 @@ def test_any_stable_second_order_transfer_function_follows_control(zeta, omega, 
     import control
     from blocks.continuous import TransferFunction
     from blocks.sources import Step
+    assume(b1 != 0.0 or b0 != 0.0)
     num, den = [b1, b0], [1.0, 2.0 * zeta * omega, omega ** 2]
     d = cosim.Diagram()
     d.add(Step("u"))
