@@ -243,13 +243,10 @@ def convert_param(raw, spec, where):
 
 
 def _real(value, where):
-    if isinstance(value, str):
-        try:
-            value = expr.evaluate(value)
-        except ValueError as exc:
-            raise ParameterError(f"{where}: {exc}") from None
-    if isinstance(value, list):
-        value = [expr.evaluate(v) if isinstance(v, str) else v for v in value]
+    try:
+        value = _arithmetic(value)
+    except ValueError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -257,6 +254,15 @@ def _real(value, where):
     if isinstance(value, bool) or arr.dtype == object:
         raise ParameterError(f"{where}: must be a number or a list of numbers, got {value!r}")
     return arr
+
+
+def _arithmetic(value):
+    """Arithmetic strings evaluated, also inside (nested) lists such as matrix rows."""
+    if isinstance(value, str):
+        return expr.evaluate(value)
+    if isinstance(value, list):
+        return [_arithmetic(v) for v in value]
+    return value
 
 
 def _size(shape):
