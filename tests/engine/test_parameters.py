@@ -59,6 +59,11 @@ def test_arithmetic_strings(tmp_path):
     np.testing.assert_allclose(d.blocks["g"].k, [math.sqrt(2), -0.25, math.pi / 2])
 
 
+def test_arithmetic_strings_in_matrix_rows(tmp_path):
+    d = load(tmp_path, gain='k = [["pi/2", 1.0], ["2**3", "-sqrt(4)"]]')
+    np.testing.assert_allclose(d.blocks["g"].k, [[math.pi / 2, 1.0], [8.0, -2.0]])
+
+
 def test_arithmetic_strings_never_run_code(tmp_path):
     with pytest.raises(DiagramError, match="is not plain arithmetic") as info:
         load(tmp_path, gain='k = "__import__(\'os\').getcwd()"')
