@@ -35,3 +35,16 @@ class Angle(Block):
 
     def output(self, t, x, d, u):
         return (u[0].copy(),)
+
+
+class FileConstant(Block):
+    """y = the numbers in a text file (a path relative to the diagram file)."""
+    params = {"path": Param("", kind="path"), "scale": Param(1.0, min=0.0),
+              "enabled": Param(True, kind="bool"), "offsets": Param([0.0, 0.0], size=2)}
+
+    def setup(self):
+        self.y = np.loadtxt(self.path, ndmin=1) * self.scale + self.offsets
+        self.add_output("y", self.y.size)
+
+    def output(self, t, x, d, u):
+        return (self.y if self.enabled else np.zeros_like(self.y),)

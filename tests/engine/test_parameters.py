@@ -104,3 +104,41 @@ def test_simulation_settings_are_read(tmp_path):
     assert (d.settings.t_end, d.settings.solver, d.settings.rtol) == (2.5, "DOP853", 1e-7)
     result = d.simulate(fast=False)
     np.testing.assert_allclose(result.time, [0.0, 0.5, 1.0, 1.5, 2.0, 2.5])
+
+
+FILE_BLOCK = """
+[blocks.f]
+type = "tests.engine.custom_blocks:FileConstant"
+path = "data/values.txt"
+{extra}
+"""
+
+
+def load_file_block(tmp_path, extra=""):
+    (tmp_path / "data").mkdir(exist_ok=True)
+    (tmp_path / "data" / "values.txt").write_text("1.5\n-2.0\n")
+    path = tmp_path / "f.toml"
+    path.write_text(FILE_BLOCK.format(extra=extra))
+    return cosim.load(path)
+
+
+def test_path_parameters_are_relative_to_the_diagram_file(tmp_path, monkeypatch):
+    monkeypatch.chdir("/")
+    d = load_file_block(tmp_path, "scale = 2.0")
+    assert d.blocks["f"].path == str(tmp_path / "data" / "values.txt")
+    np.testing.assert_array_equal(d.simulate(0.1, fast=False)["f.y"][-1], [3.0, -4.0])
+
+
+@pytest.mark.parametrize("extra, words", [
+    ("scale = -1.0", ["parameter 'scale'", "must be >= 0.0, got -1.0"]),
+    ("enabled = 1", ["parameter 'enabled'", "must be true or false"]),
+    ("offsets = [1.0, 2.0, 3.0]", ["parameter 'offsets'", "needs 2 values, got 3"]),
+    ("scale = true", ["parameter 'scale'", "must be a number"]),
+])
+def test_parameter_checks_name_the_file_line_block_and_key(tmp_path, extra, words):
+    with pytest.raises(DiagramError) as info:
+        load_file_block(tmp_path, extra)
+    message = str(info.value)
+    assert message.startswith(f"{tmp_path / 'f.toml'}:5: block 'f'")
+    for word in words:
+        assert word in message
