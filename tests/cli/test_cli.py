@@ -131,3 +131,43 @@ def test_blocks_lists_types_with_ports_and_parameters():
     assert "output y[1]" in text
     proc = cosim("blocks", "Integrator")
     assert proc.stdout.startswith("Integrator: ") and "param  x0" in proc.stdout
+
+
+def test_run_with_solver_options_and_metrics(tmp_path):
+    # PI control of x' = u: x = 1 + e^-t - 2 e^-2t (overshoot 12.5 % at t = ln 4)
+    diagram = tmp_path / "pi.toml"
+    diagram.write_text(textwrap.dedent("""
+        connections = ["r.y -> e.u1", "plant.y -> e.u2", "e.y -> pid.e", "pid.y -> plant.u"]
+        log = ["r.y", "plant.y"]
+        unused = ["e.y", "pid.y"]
+        [metrics]
+        kind = "step"
+        signal = "plant.y"
+        reference = "r.y"
+        [blocks.r]
+        type = "Step"
+        [blocks.e]
+        type = "Sum"
+        signs = "+-"
+        [blocks.pid]
+        type = "PID"
+        kp = 3.0
+        ki = 2.0
+        [blocks.plant]
+        type = "Integrator"
+        """))
+    out = tmp_path / "pi.csv"
+    proc = cosim("run", str(diagram), "--metrics", "--out", str(out), "--solver", "DOP853",
+                 "--rtol", "1e-10", "--atol", "1e-12", "--output-interval", "0.25",
+                 "--t-end", "12", "--generic", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    import json
+    metrics = json.loads(proc.stdout)["joints"][0]
+    header, data = read_csv(out)
+    t = data[:, 0]
+    np.testing.assert_allclose(t, np.arange(0.0, 12.0 + 1e-9, 0.25))
+    exact = 1 + np.exp(-t) - 2 * np.exp(-2 * t)
+    np.testing.assert_allclose(data[:, 2], exact, atol=1e-8)
+    # the metrics of the recorded samples: the peak on the grid, the final error
+    assert metrics["overshoot_pct"] == pytest.approx((exact.max() - 1.0) * 100, abs=1e-5)
+    assert metrics["stationary_error_pct"] == pytest.approx(abs(1.0 - exact[-1]) * 100, abs=1e-5)
