@@ -27,16 +27,22 @@ def test_integrator_holds_at_its_limits():
     assert run.events and run.events[0] == pytest.approx(0.5, abs=1e-6)
 
 
-def test_integrator_limits_in_a_diagram():
+@pytest.mark.parametrize("fast", [False, True], ids=["generic", "fused"])
+def test_integrator_limits_in_a_diagram(fast):
     d = cosim.Diagram()
     d.add(Step("u", step_time=1.0, initial=1.0, final=-1.0))
     d.add(Integrator("i", lower=-0.25, upper=0.5))
     d.connect("u.y", "i.u")
     d.log("i.y")
-    r = d.simulate(3.0, output_interval=0.05, rtol=1e-9, atol=1e-12, fast=False)
+    r = d.simulate(3.0, output_interval=0.05, rtol=1e-9, atol=1e-12, fast=fast)
     t = r.time
     expected = np.where(t < 0.5, t, np.where(t < 1.0, 0.5, np.maximum(0.5 - (t - 1.0), -0.25)))
     np.testing.assert_allclose(r["i.y"], expected, atol=1e-7)
+
+
+def test_integrator_starting_at_its_limit():
+    run = run_block(Integrator("i", x0=1.0, upper=1.0), T, lambda t: 1.0 if t < 1.0 else -1.0)
+    np.testing.assert_allclose(run["y"], np.where(T < 1.0, 1.0, 2.0 - T), atol=1e-7)
 
 
 def test_integrator_rejects_x0_outside_its_limits():

@@ -93,8 +93,9 @@ def _saturated_sine_diagram():
     return d
 
 
-def test_saturation_events_are_located_and_the_integral_is_exact():
-    result = _saturated_sine_diagram().simulate(0.5, rtol=1e-9, atol=1e-12, fast=False)
+@pytest.mark.parametrize("fast", [False, True], ids=["generic", "fused"])
+def test_saturation_events_are_located_and_the_integral_is_exact(fast):
+    result = _saturated_sine_diagram().simulate(0.5, rtol=1e-9, atol=1e-12, fast=fast)
     # the corners of sat(sin(2 pi t)) at t = 1/12 and 5/12 s are major times of the run
     for corner in (1.0 / 12.0, 5.0 / 12.0):
         assert np.min(np.abs(result.time - corner)) < 1e-9
@@ -146,3 +147,16 @@ def test_function_errors_name_the_block():
 def test_declarations_agree(block):
     report = check_declarations(block)
     assert report.ok and not report.warnings, str(report)
+
+
+def test_a_diagram_with_a_python_only_block_falls_back_to_the_generic_path():
+    d = cosim.Diagram()
+    d.add(Sine("s"))
+    d.add(Function("f", function=functions.scaled_time))
+    d.add(Integrator("i"))
+    d.connect("s.y", "f.u")
+    d.connect("f.y", "i.u")
+    assert d.compile(fast=True).fused is None
+    fast = d.simulate(1.0, fast=True, output_interval=0.1)
+    generic = d.simulate(1.0, fast=False, output_interval=0.1)
+    np.testing.assert_array_equal(fast.data, generic.data)
