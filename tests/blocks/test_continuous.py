@@ -5,6 +5,7 @@ import pytest
 
 import cosim
 from blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
+from blocks.math import Sum
 from blocks.sources import Step
 from cosim.errors import ParameterError
 from cosim.testing import check_declarations, run_block
@@ -139,7 +140,6 @@ def test_pi_controller_with_an_integrator_plant_analytic():
     # x' = u, u = 3 e + 2 int(e), e = 1 - x: X/R = (3s + 2)/((s + 1)(s + 2)), x = 1 + e^-t - 2 e^-2t
     d = cosim.Diagram("pi loop")
     d.add(Step("r"))
-    from blocks.math import Sum
     d.add(Sum("e", signs="+-"))
     d.add(PID("pid", kp=3.0, ki=2.0))
     d.add(Integrator("plant"))

@@ -56,8 +56,9 @@ def test_run_vector_columns_with_set_and_t_end(tmp_path):
         """))
     out = tmp_path / "vec.csv"
     proc = cosim("run", str(diagram), "--out", str(out), "--set", "g.k=3.5", "--set",
-                 "c.value=[1.0, -1.0]", "--t-end", "0.5", "--quiet")
+                 "c.value=[1.0, -1.0]", "--t-end", "0.5")
     assert proc.returncode == 0, proc.stderr
+    assert f"wrote {out} (" in proc.stderr and "error" not in proc.stderr
     header, data = read_csv(out)
     assert header == ["time", "c.y[1]", "c.y[2]", "g.y[1]", "g.y[2]"]
     assert data[-1, 0] == 0.5
