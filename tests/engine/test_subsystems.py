@@ -177,3 +177,41 @@ file = "self.toml"
 """)
     with pytest.raises(DiagramError, match="subsystem 'again' includes itself"):
         cosim.load(tmp_path / "self.toml")
+
+
+TWO_INSTANCES = """
+connections = ["src.y -> a.u", "src.y -> b.u"]
+log = ["a.y", "b.y"]
+
+[blocks.src]
+type = "Constant"
+value = 2.0
+
+[blocks.a]
+type = "Subsystem"
+diagram = "scale"
+set = {"k.k" = 3.0}
+
+[blocks.b]
+type = "Subsystem"
+diagram = "scale"
+
+[subsystems.scale]
+inputs = {u = "k.u"}
+outputs = {y = "k.y"}
+
+[subsystems.scale.blocks.k]
+type = "Gain"
+k = 5.0
+"""
+
+
+def test_two_instances_of_one_subsystem_are_independent(tmp_path):
+    result = cosim.load(write(tmp_path / "two.toml", TWO_INSTANCES)).simulate(0.1, fast=False)
+    assert result["a/k.y"][-1] == 6.0 and result["b/k.y"][-1] == 10.0
+
+
+def test_a_command_line_override_beats_the_subsystems_set(tmp_path):
+    diagram = cosim.load(write(tmp_path / "two.toml", TWO_INSTANCES), {"a/k.k": 0.5, "b/k.k": 1.0})
+    result = diagram.simulate(0.1, fast=False)
+    assert result["a/k.y"][-1] == 1.0 and result["b/k.y"][-1] == 2.0
