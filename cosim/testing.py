@@ -3,7 +3,8 @@
 `run_block(block, t, inputs)` drives one block with given input signals and
 returns its outputs and states on the times t, independently of the diagram
 engine: continuous states are integrated with scipy (DOP853, tight tolerances,
-zero crossings located on the dense output and handed to `on_event`), sampled
+stops at the block's time events and at given input breaks, zero crossings
+located on the dense output and handed to `on_event`), sampled
 blocks are stepped at their hits with Simulink's semantics (outputs from
 (d, u), then `update`; outputs held in between, zero before the first hit).
 
@@ -17,7 +18,7 @@ import numpy as np
 from scipy import integrate, optimize
 
 from .block import Constant, Continuous, Discrete
-from .errors import DiagramError
+from .errors import DiagramError, SimulationError
 
 _EPS = 1e-12
 
@@ -37,13 +38,15 @@ class BlockRun:
         return values[:, 0] if values.shape[1] == 1 else values
 
 
-def run_block(block, t, inputs=(), x0=None, rtol=1e-9, atol=1e-12, max_step=np.inf):
+def run_block(block, t, inputs=(), x0=None, breaks=(), rtol=1e-9, atol=1e-12, max_step=np.inf):
     """Run `block` alone on the increasing times `t` (s) against the given input signals.
 
     inputs: a dict port name -> signal, a sequence of signals in declared input order, or
     one signal for a single-input block. A signal is a callable of t (s) returning the
     port's values, or an array sampled on `t` ((len(t),) or (len(t), size)), linearly
-    interpolated in between. x0 overrides the block's initial continuous states.
+    interpolated in between. x0 overrides the block's initial continuous states. breaks:
+    times (s) where a callable signal jumps; integration stops there, as at the block's
+    own time events, and sees the values from the left up to them.
     """
     t = np.asarray(t, dtype=float).ravel()
     if t.size == 0 or np.any(np.diff(t) <= 0):
@@ -57,7 +60,8 @@ def run_block(block, t, inputs=(), x0=None, rtol=1e-9, atol=1e-12, max_step=np.i
     if x.size != block.n_states:
         raise DiagramError(f"run_block({block.name}): x0 has {x.size} values, the block "
                            f"has {block.n_states} states")
-    state = _State(block, x, block.d0.astype(float).copy(), u_at, t, (rtol, atol, max_step))
+    state = _State(block, x, block.d0.astype(float).copy(), u_at, t, (rtol, atol, max_step),
+                   np.sort(np.asarray(breaks, dtype=float).ravel()))
     block.initialize(float(t[0]))
     try:
         state.go()
@@ -73,8 +77,9 @@ def run_block(block, t, inputs=(), x0=None, rtol=1e-9, atol=1e-12, max_step=np.i
 class _State:
     """The time loop of run_block."""
 
-    def __init__(self, block, x, d, u_at, t, tolerances):
+    def __init__(self, block, x, d, u_at, t, tolerances, breaks):
         self.block, self.x, self.d, self.u_at, self.t = block, x, d, u_at, t
+        self.breaks = breaks
         self.rtol, self.atol, self.max_step = tolerances
         st = block.sample_time
         self.sampled = isinstance(st, Discrete)
@@ -127,7 +132,9 @@ class _State:
         self.major(s)
         self.record_until(s, lambda _: self.x, inclusive=True)
         while s < t_end - _EPS * max(1.0, t_end):
-            t_stop = min(t_end, self.next_hit(), block.next_time_event(s))
+            later = self.breaks[self.breaks > s + _EPS * max(1.0, abs(s))]
+            t_stop = min(t_end, self.next_hit(), block.next_time_event(s),
+                         later[0] if later.size else np.inf)
             if block.n_states:
                 s, event = self.integrate(s, t_stop)
             else:
@@ -140,11 +147,14 @@ class _State:
     def integrate(self, s0, t_stop):
         """Integrate the states from s0 to t_stop, or to the first zero crossing before."""
         block = self.block
+        t_left = float(np.nextafter(t_stop, -np.inf))     # values from the left of t_stop
 
         def f(s, x):
+            s = min(s, t_left)
             return np.asarray(block.derivative(s, x, self.d, self.u_at(s)), dtype=float)
 
         def z(s, x):
+            s = min(s, t_left)
             return np.asarray(block.zero_crossings(s, x, self.d, self.u_at(s)), dtype=float)
 
         crossing = block.n_zero_crossings > 0
@@ -155,8 +165,8 @@ class _State:
             s_old = solver.t
             message = solver.step()
             if solver.status == "failed":
-                raise RuntimeError(f"run_block({block.name}): solver failed at t = {solver.t}: "
-                                   f"{message}")
+                raise SimulationError(f"run_block({block.name}): solver failed at "
+                                      f"t = {solver.t:.6g} s: {message}")
             dense = solver.dense_output()
             if crossing:
                 z_new = z(solver.t, solver.y)

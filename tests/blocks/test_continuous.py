@@ -22,7 +22,8 @@ def test_integrator_integrates_from_x0():
 def test_integrator_holds_at_its_limits():
     # u = +1 until t = 1 s, then -1: x rises to the upper limit 0.5 (t = 0.5 s), stays there,
     # leaves it at t = 1 s and stops at the lower limit -0.25 (t = 1.75 s)
-    run = run_block(Integrator("i", lower=-0.25, upper=0.5), T, lambda t: 1.0 if t < 1.0 else -1.0)
+    run = run_block(Integrator("i", lower=-0.25, upper=0.5), T, lambda t: 1.0 if t < 1.0 else -1.0,
+                    breaks=[1.0])
     expected = np.where(T < 0.5, T, np.where(T < 1.0, 0.5, np.maximum(0.5 - (T - 1.0), -0.25)))
     np.testing.assert_allclose(run["y"], expected, atol=1e-7)
     assert run.events and run.events[0] == pytest.approx(0.5, abs=1e-6)
@@ -42,7 +43,8 @@ def test_integrator_limits_in_a_diagram(fast):
 
 
 def test_integrator_starting_at_its_limit():
-    run = run_block(Integrator("i", x0=1.0, upper=1.0), T, lambda t: 1.0 if t < 1.0 else -1.0)
+    run = run_block(Integrator("i", x0=1.0, upper=1.0), T, lambda t: 1.0 if t < 1.0 else -1.0,
+                    breaks=[1.0])
     np.testing.assert_allclose(run["y"], np.where(T < 1.0, 1.0, 2.0 - T), atol=1e-7)
 
 

@@ -45,6 +45,37 @@ def test_states_and_x0_override():
     assert run.discrete.shape == (T.size, 0)
 
 
+def test_breaks_make_a_jumping_input_integrate_exactly():
+    def u(t):
+        return 1.0 if t < 0.35 else -2.0
+
+    exact = np.where(T < 0.35, T, 0.35 - 2.0 * (T - 0.35))
+    with_break = run_block(Integrator("i"), T, u, breaks=[0.35])
+    np.testing.assert_allclose(with_break["y"], exact, atol=1e-12)
+    stepped_over = run_block(Integrator("i"), T, u, rtol=1e-3, atol=1e-6)
+    assert np.max(np.abs(stepped_over["y"] - exact)) > 1e-9
+
+
+def test_time_events_of_the_block_are_left_limits():
+    class StepIntegrator(Integrator):
+        """x' = u + a unit step at 0.35 s, told as a time event."""
+
+        def derivative(self, t, x, d, u):
+            return u[0] + (1.0 if t >= 0.35 else 0.0)
+
+        def next_time_event(self, t):
+            return 0.35 if t < 0.35 else np.inf
+
+        def kernel(self):
+            return None
+
+        def output(self, t, x, d, u):
+            return (x.copy(),)
+
+    run = run_block(StepIntegrator("si"), T, lambda t: 0.0)
+    np.testing.assert_allclose(run["y"], np.maximum(T - 0.35, 0.0), atol=1e-12)
+
+
 def test_run_block_agrees_with_the_engine():
     tf = dict(num=[1.0, 3.0], den=[1.0, 2.0, 5.0])
     run = run_block(TransferFunction("tf", **tf), T, lambda t: np.sin(2 * np.pi * 1.5 * t))
