@@ -1,4 +1,4 @@
-"""A hybrid diagram: a continuous plant, a ZOH and a discrete PI at 10 ms, samplers at 25 ms.
+"""A hybrid diagram: a continuous plant, a ZOH and a discrete PID at 10 ms, samplers at 25 ms.
 
 Between the 10 ms hits the plant input is held, so the exact solution is the plant's
 zero-order-hold discretization: x[k+1] = Phi x[k] + Gamma u[k].
@@ -13,7 +13,7 @@ from blocks.math import Sum
 from blocks.sources import Constant
 
 A_POLE, B_GAIN, REF = 2.0, 3.0, 1.0       # plant x' = -a x + b u (1/s, 1/s), reference
-PERIOD, KP, KI = 0.01, 1.5, 4.0
+PERIOD, KP, KI, KD, N = 0.01, 1.5, 4.0, 0.05, 50.0
 T_END, GRID = 0.5, 0.005
 
 
@@ -23,7 +23,7 @@ def hybrid():
     d.add(StateSpace("plant", A=[[-A_POLE]], B=[[B_GAIN]], C=[[1.0]], D=[[0.0]]))
     d.add(ZeroOrderHold("sample", period=PERIOD))
     d.add(Sum("err", signs="+-"))
-    d.add(DiscretePID("ctrl", kp=KP, ki=KI, period=PERIOD))
+    d.add(DiscretePID("ctrl", kp=KP, ki=KI, kd=KD, N=N, period=PERIOD))
     d.add(ZeroOrderHold("monitor", period=0.025))
     d.add(ZeroOrderHold("late", period=0.025, offset=0.005))
     for src, dst in [("ref.y", "err.u1"), ("sample.y", "err.u2"), ("err.y", "ctrl.e"),
@@ -39,13 +39,16 @@ def exact(t):
     phi = np.exp(-A_POLE * PERIOD)
     gamma = B_GAIN / A_POLE * (1.0 - phi)
     n = int(round(T_END / PERIOD)) + 1
-    xs, us, integral, x = [], [], 0.0, 0.0
-    for _ in range(n):
+    xs, us, integral, x, e_prev, deriv = [], [], 0.0, 0.0, 0.0, 0.0
+    for k in range(n):
         e = REF - x
-        u = KP * e + KI * integral
+        # DiscretePID: filtered backward difference, none at the first sample
+        deriv = 0.0 if k == 0 else (deriv / N + e - e_prev) / (1.0 / N + PERIOD)
+        u = KP * e + KI * integral + KD * deriv
         xs.append(x)
         us.append(u)
         integral += PERIOD * e
+        e_prev = e
         x = phi * x + gamma * u
     xs, us = np.array(xs), np.array(us)
     k = np.floor(t / PERIOD + 1e-9).astype(int)
