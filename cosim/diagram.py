@@ -162,7 +162,8 @@ class FlatDiagram:
     """A diagram with subsystems flattened: leaf blocks by path name and element wires."""
     blocks: dict = field(default_factory=dict)          # "sub/inner" -> Block
     wires: dict = field(default_factory=dict)           # (block, input, element) -> (block, output, element)
-    logged: list = field(default_factory=list)          # (block, output) or (block, output, element)
+    logged: list = field(default_factory=list)          # (block, output), (block, output, element)
+    #   or (block, output, element, column name) for a subsystem's output, named as logged
     warnings: list = field(default_factory=list)
     unused: set = field(default_factory=set)            # (block, output) without warning
 
@@ -214,7 +215,13 @@ def _flatten_into(diagram, prefix, flat):
         flat.unused.add((src_block, src_port))
     for ref in diagram.logged:
         src_block, src_port, elems = _resolve_logged(diagram, prefix, ref, diagram._where())
-        if ref.index is None and len(elems) == flat.blocks[src_block].output_port(src_port).size \
+        outer = diagram.blocks.get(ref.block)
+        if isinstance(outer, Subsystem):     # a subsystem's output keeps the name it was logged by
+            size = outer.output_port(ref.port).size
+            for j, e in zip([ref.index] if ref.index is not None else range(size), elems):
+                column = f"{prefix}{ref.block}.{ref.port}" + (f"[{j + 1}]" if size > 1 else "")
+                flat.logged.append((src_block, src_port, e, column))
+        elif ref.index is None and len(elems) == flat.blocks[src_block].output_port(src_port).size \
                 and elems == list(range(len(elems))):
             flat.logged.append((src_block, src_port))
         else:

@@ -333,9 +333,13 @@ def _log_layout(plan):
         base = f"{name}.{port_name}"
         if port.unit:
             units[base] = port.unit
-        elements = [entry[2]] if len(entry) == 3 else range(port.size)
+        elements = [entry[2]] if len(entry) >= 3 else range(port.size)
         for i in elements:
             col = f"{base}[{i + 1}]" if port.size > 1 else base
+            if len(entry) == 4:              # a subsystem's output, named as it was logged
+                col = entry[3]
+                if port.unit:
+                    units[col.rpartition("[")[0] if col.endswith("]") else col] = port.unit
             if col not in columns:
                 columns.append(col)
                 index.append(plan.signal_index(name, port_name, i))
