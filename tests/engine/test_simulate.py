@@ -142,9 +142,9 @@ def test_subsystem_ports_on_single_elements():
     d.add(Gain("after"))
     d.connect("src.y[2]", "sub.u")
     d.connect("sub.y", "after.u")
-    d.log("after.y", "sub/g.y")
+    d.log("after.y", "sub/g.y", "sub.y")
     r = d.simulate(0.1, fast=False)
-    assert r["after.y"][-1] == 400.0
+    assert r["after.y"][-1] == 400.0 and r["sub.y"][-1] == 400.0
     np.testing.assert_array_equal(r["sub/g.y"][-1], [10.0, 400.0])
 
 

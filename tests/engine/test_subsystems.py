@@ -77,8 +77,8 @@ def flat_result(tmp_path):
 def compare(result, flat_result):
     np.testing.assert_allclose(result.time, flat_result.time)
     np.testing.assert_allclose(result["plant.y"], flat_result["plant.y"], rtol=1e-12, atol=1e-14)
-    u = result[[c for c in result.columns if c != "plant.y"][0]]
-    np.testing.assert_allclose(u, flat_result["pid_gain.y"], rtol=1e-12, atol=1e-14)
+    assert result.columns == ["plant.y", "ctrl.u"]        # a subsystem output keeps its name
+    np.testing.assert_allclose(result["ctrl.u"], flat_result["pid_gain.y"], rtol=1e-12, atol=1e-14)
 
 
 def test_inline_subsystem_equals_the_flat_diagram(tmp_path, flat_result):
@@ -159,10 +159,12 @@ def test_python_subsystem_equals_its_inlined_blocks():
     add_inner(flat, "in_")
     flat.connect("src.y", "in_s.u1")
     flat.log("in_i.y")
+    top.log("outer/lag/i.y")
     a = top.simulate(2.0, output_interval=0.1, fast=False)
     b = flat.simulate(2.0, output_interval=0.1, fast=False)
-    assert a.columns == ["outer/lag/i.y"]
-    np.testing.assert_allclose(a["outer/lag/i.y"], b["in_i.y"], rtol=1e-12, atol=1e-14)
+    assert a.columns == ["outer.y", "outer/lag/i.y"]
+    np.testing.assert_allclose(a["outer.y"], b["in_i.y"], rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(a["outer/lag/i.y"], a["outer.y"])
 
 
 def test_a_subsystem_including_itself_is_an_error(tmp_path):
@@ -208,10 +210,30 @@ k = 5.0
 
 def test_two_instances_of_one_subsystem_are_independent(tmp_path):
     result = cosim.load(write(tmp_path / "two.toml", TWO_INSTANCES)).simulate(0.1, fast=False)
-    assert result["a/k.y"][-1] == 6.0 and result["b/k.y"][-1] == 10.0
+    assert result["a.y"][-1] == 6.0 and result["b.y"][-1] == 10.0
 
 
 def test_a_command_line_override_beats_the_subsystems_set(tmp_path):
     diagram = cosim.load(write(tmp_path / "two.toml", TWO_INSTANCES), {"a/k.k": 0.5, "b/k.k": 1.0})
     result = diagram.simulate(0.1, fast=False)
-    assert result["a/k.y"][-1] == 1.0 and result["b/k.y"][-1] == 2.0
+    assert result["a.y"][-1] == 1.0 and result["b.y"][-1] == 2.0
+
+
+def test_subsystem_outputs_are_logged_under_their_own_names():
+    from blocks.math import Gain
+    from blocks.sources import Constant
+    inner = cosim.Diagram("inner")
+    inner.add(Gain("g", k=[1.0, 2.0, 3.0], output_unit="m"))
+    inner.inport("u", "g.u")
+    inner.outport("y", "g.y")
+    inner.outport("second", "g.y[2]")
+    d = cosim.Diagram()
+    d.add(Constant("c", value=[1.0, 1.0, 1.0]))
+    d.add(cosim.Subsystem("sub", inner))
+    d.connect("c.y", "sub.u")
+    d.log("sub.y", "sub.second", "sub.y[3]", "sub/g.y[1]")
+    r = d.simulate(0.1, fast=False)
+    assert r.columns == ["sub.y[1]", "sub.y[2]", "sub.y[3]", "sub.second", "sub/g.y[1]"]
+    np.testing.assert_array_equal(r["sub.y"][-1], [1.0, 2.0, 3.0])
+    assert r["sub.second"][-1] == 2.0 and r["sub/g.y[1]"][-1] == 1.0
+    assert r.units["sub.y"] == "m" and r.units["sub.second"] == "m"
