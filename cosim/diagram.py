@@ -138,7 +138,12 @@ class Subsystem(Block):
             ports = [_port_of(inner, t, "input") for t in targets]
             if not ports:
                 raise DiagramError(inner._where() + f"subsystem input '{port_name}' drives nothing")
-            size = 1 if targets[0].index is not None else ports[0].size
+            sizes = [1 if t.index is not None else p.size for t, p in zip(targets, ports)]
+            if len(set(sizes)) > 1:
+                raise DiagramError(inner._where() + f"subsystem input '{port_name}' drives inputs "
+                                   f"of different sizes: " + ", ".join(
+                                       f"'{t}' ({n})" for t, n in zip(targets, sizes)))
+            size = sizes[0]
             unit = next((p.unit for p in ports if p.unit), None)
             self.add_input(port_name, size, unit)
         for port_name, source in inner.outports.items():
