@@ -191,8 +191,9 @@ def _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc)
                            f"no such inner block parameter")
     try:
         return Subsystem(name, inner)
-    except CosimError as exc:
-        raise DiagramError(where + str(exc)) from None
+    except CosimError as exc:       # an inline subsystem's messages already name this file
+        message = str(exc).removeprefix(f"{path}: ")
+        raise DiagramError(where + message) from None
 
 
 def _expect(value, kind, loc, table, key):
