@@ -51,6 +51,8 @@ EXPECTED = {
                                          "defined: pi"]),
     "subsystem_includes_itself.toml": (8, ["subsystem 'again' includes itself"]),
     "subsystem_bad_set.toml": (7, ["subsystem 'ctrl'", "gain.k", "no such inner block parameter"]),
+    "subsystem_input_sizes.toml": (8, ["subsystem input 'u' drives inputs of different sizes",
+                                       "'a.u' (2)", "'b.u[2]' (1)"]),
     "log_unknown_signal.toml": (None, ["unknown block 'plant'", "'plant.y'"]),
 }
 

@@ -237,3 +237,21 @@ def test_subsystem_outputs_are_logged_under_their_own_names():
     np.testing.assert_array_equal(r["sub.y"][-1], [1.0, 2.0, 3.0])
     assert r["sub.second"][-1] == 2.0 and r["sub/g.y[1]"][-1] == 1.0
     assert r.units["sub.y"] == "m" and r.units["sub.second"] == "m"
+
+
+def test_an_error_inside_a_subsystem_file_names_both_files(tmp_path):
+    write(tmp_path / "inner.toml", """
+inputs = {e = "kx.u"}
+outputs = {u = "k.y"}
+[blocks.k]
+type = "Gain"
+""")
+    write(tmp_path / "outer.toml", """
+[blocks.ctrl]
+type = "Subsystem"
+file = "inner.toml"
+""")
+    with pytest.raises(DiagramError) as info:
+        cosim.load(tmp_path / "outer.toml")
+    assert str(info.value) == (f"{tmp_path / 'outer.toml'}:2: {tmp_path / 'inner.toml'}: "
+                               f"unknown block 'kx' in 'kx.u'")
