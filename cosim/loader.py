@@ -87,6 +87,7 @@ def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=
             raise DiagramError(loc.at("simulation", key) + f"'{key}' must be > 0, got {value}")
         setattr(diagram.settings, key, float(value) if kind is float else value)
     subsystems = dict(subsystems or {})
+    _expect(data.get("subsystems", {}), dict, loc, None, "subsystems")
     subsystems.update(data.get("subsystems", {}))
     blocks = data.get("blocks", {})
     _expect(blocks, dict, loc, None, "blocks")
@@ -96,7 +97,8 @@ def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=
     conns = data.get("connections", [])
     _expect(conns, list, loc, None, "connections")
     for item in conns:
-        where = loc.line_of_text(item if isinstance(item, str) else item[0] if item else "")
+        first = item[0] if isinstance(item, list) and item else item
+        where = loc.line_of_text(first if isinstance(first, str) else "")
         if isinstance(item, str) and "->" in item:
             src, dst = (s.strip() for s in item.split("->", 1))
         elif isinstance(item, list) and len(item) == 2 and all(isinstance(s, str) for s in item):
@@ -111,8 +113,13 @@ def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=
     unused = data.get("unused", [])
     _expect(unused, list, loc, None, "unused")
     diagram.mark_unused(*unused)
+    for key in ("inputs", "outputs"):
+        _expect(data.get(key, {}), dict, loc, None, key)
     for name, targets in data.get("inputs", {}).items():
         targets = [targets] if isinstance(targets, str) else targets
+        if not isinstance(targets, list):
+            raise DiagramError(loc.at(None, "inputs") + f"input '{name}' must name inner inputs "
+                               f"(\"block.port\" or a list of them), got {targets!r}")
         diagram.inport(name, *targets)
     for name, source in data.get("outputs", {}).items():
         diagram.outport(name, source)
@@ -156,6 +163,10 @@ def _block(name, spec, path, lines, overrides, stack, prefix, subsystems, loc):
 def _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc):
     where = loc.at(f"blocks.{name}", None)
     settings = spec.pop("set", {})
+    _expect(settings, dict, loc, f"blocks.{name}", "set")
+    if "file" in spec and not isinstance(spec["file"], str):
+        raise DiagramError(loc.at(f"blocks.{name}", "file") + f"subsystem '{name}': 'file' must be "
+                           f"a path string, got {spec['file']!r}")
     if "file" in spec:
         sub_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), spec.pop("file")))
         if sub_path in stack:
