@@ -53,6 +53,11 @@ EXPECTED = {
     "subsystem_bad_set.toml": (7, ["subsystem 'ctrl'", "gain.k", "no such inner block parameter"]),
     "subsystem_input_sizes.toml": (8, ["subsystem input 'u' drives inputs of different sizes",
                                        "'a.u' (2)", "'b.u[2]' (1)"]),
+    "subsystem_input_not_a_reference.toml": (2, ["input 'e' must name inner inputs", "got 5"]),
+    "inputs_not_a_table.toml": (2, ["'inputs' must be a table"]),
+    "connection_not_text.toml": (None, ["connection 5 must be"]),
+    "subsystem_file_not_text.toml": (4, ["subsystem 'ctrl'", "'file' must be a path string"]),
+    "subsystem_set_not_a_table.toml": (5, ["'set' must be a table"]),
     "log_unknown_signal.toml": (None, ["unknown block 'plant'", "'plant.y'"]),
 }
 
