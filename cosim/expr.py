@@ -20,13 +20,17 @@ def evaluate(text):
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         raise ValueError(f"'{text}' is not an arithmetic expression") from exc
-    return _eval(tree.body, text)
+    try:
+        return _eval(tree.body, text)
+    except ArithmeticError as exc:       # 1/0, 10.0**400
+        reason = "division by zero" if isinstance(exc, ZeroDivisionError) else "result too large"
+        raise ValueError(f"'{text}': {reason}") from None
 
 
 def _eval(node, text):
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
             and not isinstance(node.value, bool):
-        return node.value
+        return float(node.value)       # floats: 9**9**9 overflows at once instead of running on
     if isinstance(node, ast.Name) and node.id in _NAMES:
         return _NAMES[node.id]
     if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
