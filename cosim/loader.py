@@ -164,9 +164,10 @@ def _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc)
     where = loc.at(f"blocks.{name}", None)
     settings = spec.pop("set", {})
     _expect(settings, dict, loc, f"blocks.{name}", "set")
-    if "file" in spec and not isinstance(spec["file"], str):
-        raise DiagramError(loc.at(f"blocks.{name}", "file") + f"subsystem '{name}': 'file' must be "
-                           f"a path string, got {spec['file']!r}")
+    for key in ("file", "diagram"):
+        if key in spec and not isinstance(spec[key], str):
+            raise DiagramError(loc.at(f"blocks.{name}", key) + f"subsystem '{name}': '{key}' must "
+                               f"be a string, got {spec[key]!r}")
     if "file" in spec:
         sub_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), spec.pop("file")))
         if sub_path in stack:
