@@ -56,8 +56,10 @@ EXPECTED = {
     "subsystem_input_not_a_reference.toml": (2, ["input 'e' must name inner inputs", "got 5"]),
     "inputs_not_a_table.toml": (2, ["'inputs' must be a table"]),
     "connection_not_text.toml": (None, ["connection 5 must be"]),
-    "subsystem_file_not_text.toml": (4, ["subsystem 'ctrl'", "'file' must be a path string"]),
+    "subsystem_file_not_text.toml": (4, ["subsystem 'ctrl'", "'file' must be a string, got 5"]),
     "subsystem_set_not_a_table.toml": (5, ["'set' must be a table"]),
+    "subsystem_diagram_not_text.toml": (4, ["subsystem 'ctrl'", "'diagram' must be a string"]),
+    "division_by_zero.toml": (4, ["block 'g'", "parameter 'k'", "'1/0': division by zero"]),
     "log_unknown_signal.toml": (None, ["unknown block 'plant'", "'plant.y'"]),
 }
 

@@ -68,3 +68,10 @@ def test_arithmetic_matches_python(x, y, z):
 def test_arithmetic_rejects_anything_else(text):
     with pytest.raises((ValueError, TypeError)):
         expr.evaluate(text)
+
+
+@pytest.mark.parametrize("text, reason", [("1/0", "division by zero"), ("10**400", "too large"),
+                                          ("9**9**9", "too large")])
+def test_arithmetic_errors_are_value_errors_and_quick(text, reason):
+    with pytest.raises(ValueError, match=reason):
+        expr.evaluate(text)
