@@ -2,7 +2,7 @@
 import numpy as np
 from numba import njit
 
-from cosim.block import Block, Kernel, Param
+from cosim.block import Block, Kernel, Param, per_element
 from cosim.errors import ParameterError
 
 UNIT = Param("", kind="str", doc="unit of the input ('' = any)")
@@ -43,7 +43,7 @@ class Integrator(Block):
     def setup(self):
         x0 = np.atleast_1d(self.x0).astype(float)
         n = x0.size
-        lo, hi = (np.broadcast_to(np.atleast_1d(v), (n,)).astype(float) for v in (self.lower, self.upper))
+        lo, hi = per_element(self, n, "lower", "upper")
         if np.any(lo > hi) or np.any(x0 < lo) or np.any(x0 > hi):
             raise ParameterError(f"block '{self.name}' (Integrator): need lower <= x0 <= upper")
         self.add_input("u", n)
@@ -170,7 +170,7 @@ class Derivative(Block):
     def setup(self):
         self.add_input("u", self.n)
         self.add_output("y", self.n)
-        self.add_states(self.n, np.broadcast_to(np.atleast_1d(self.x0), (self.n,)))
+        self.add_states(self.n, per_element(self, self.n, "x0")[0])
         self.p = np.array([self.a])
 
     def kernel(self):
@@ -229,13 +229,12 @@ class PID(Block):
 
     def setup(self):
         n = self.n
-        vec = [np.broadcast_to(np.atleast_1d(v), (n,)).astype(float) for v in
-               (self.kp, self.ki, self.kd, self.N, self.lower, self.upper, self.kb)]
+        vec = per_element(self, n, "kp", "ki", "kd", "N", "lower", "upper", "kb")
         if np.any(vec[4] > vec[5]):
             raise ParameterError(f"block '{self.name}' (PID): lower > upper")
         self.add_input("e", n, self.input_unit or None)
         self.add_output("y", n, self.output_unit or None)
-        e0 = np.broadcast_to(np.atleast_1d(self.e0), (n,))
+        e0, = per_element(self, n, "e0")
         self.add_states(2 * n, np.concatenate([np.zeros(n), e0]),
                         [f"integral[{i + 1}]" for i in range(n)] + [f"filter[{i + 1}]" for i in range(n)])
         self.p = np.concatenate([[n, ANTI_WINDUP[self.anti_windup]], *vec])

@@ -1,7 +1,7 @@
 """Sampled blocks: ZeroOrderHold, UnitDelay, DiscretePID (Simulink semantics: output, then update)."""
 import numpy as np
 
-from cosim.block import Block, Discrete, Param
+from cosim.block import Block, Discrete, Param, per_element
 from cosim.errors import ParameterError
 
 PERIOD = Param(0.01, "s", "sample period", min=1e-12)
@@ -54,8 +54,7 @@ class DiscretePID(Block):
 
     def setup(self):
         n = self.n
-        self.g = [np.broadcast_to(np.atleast_1d(v), (n,)).astype(float) for v in
-                  (self.kp, self.ki, self.kd, self.N, self.lower, self.upper)]
+        self.g = per_element(self, n, "kp", "ki", "kd", "N", "lower", "upper")
         if np.any(self.g[4] > self.g[5]):
             raise ParameterError(f"block '{self.name}' (DiscretePID): lower > upper")
         self.add_input("e", n)

@@ -4,7 +4,7 @@ import importlib
 import numpy as np
 from numba import njit
 
-from cosim.block import Block, Kernel, Param
+from cosim.block import Block, Kernel, Param, per_element
 from cosim.errors import ParameterError
 
 UNIT = Param("", kind="str", doc="unit of the ports ('' = any)")
@@ -131,8 +131,7 @@ class Saturation(Block):
               "n": Param(1, kind="int", min=1), "unit": UNIT}
 
     def setup(self):
-        lo, hi = (np.broadcast_to(np.atleast_1d(v), (self.n,)).astype(float)
-                  for v in (self.lower, self.upper))
+        lo, hi = per_element(self, self.n, "lower", "upper")
         if np.any(lo > hi):
             raise ParameterError(f"block '{self.name}' (Saturation): lower > upper")
         self.add_input("u", self.n, self.unit or None)

@@ -104,7 +104,11 @@ class Block:
             value = convert_param(raw, spec, f"block '{name}' ({self.type_name()}), parameter '{key}'")
             self.param_values[key] = value
             setattr(self, key, value)
-        self.setup()
+        try:
+            self.setup()
+        except (ValueError, TypeError, IndexError) as exc:     # numpy refusing the values
+            raise ParameterError(f"block '{name}' ({self.type_name()}): its parameters do not fit "
+                                 f"together ({exc})") from exc
         if self.n_states == 0:      # a parameter named x0 (UnitDelay's) is not a continuous state
             self.x0 = EMPTY
         self._kernel = self.kernel()
@@ -201,6 +205,19 @@ class Block:
 
     def __repr__(self):
         return f"<{self.type_name()} '{self.name}'>"
+
+
+def per_element(block, n, *keys):
+    """Parameters `keys` of a block as float arrays of n values (one value is repeated)."""
+    out = []
+    for key in keys:
+        value = np.atleast_1d(np.asarray(getattr(block, key), dtype=float))
+        if value.ndim != 1 or value.size not in (1, n):
+            want = "1 value" if n == 1 else f"1 or {n} values"
+            raise ParameterError(f"block '{block.name}' ({block.type_name()}), parameter '{key}': "
+                                 f"needs {want} (one per element), got shape {value.shape}")
+        out.append(np.broadcast_to(value, (n,)).astype(float))
+    return out
 
 
 def convert_param(raw, spec, where):
