@@ -162,3 +162,15 @@ def test_pi_controller_with_an_integrator_plant_analytic():
 def test_declarations_agree(block):
     report = check_declarations(block)
     assert report.ok and not report.warnings, str(report)
+
+
+def test_per_element_parameters_repeat_one_value_or_need_one_per_element():
+    pid = PID("pid", kp=[1.0, 2.0], ki=0.5, n=2)
+    run = run_block(pid, T[:3], lambda t: [1.0, 1.0])
+    np.testing.assert_allclose(run["y"][0], [1.0, 2.0])
+    with pytest.raises(ParameterError, match=r"parameter 'upper': needs 1 or 2 values"):
+        PID("pid", upper=[1.0, 2.0, 3.0], n=2)
+    with pytest.raises(ParameterError, match=r"parameter 'x0': needs 1 or 3 values"):
+        Derivative("d", n=3, x0=[0.0, 1.0])
+    with pytest.raises(ParameterError, match=r"parameter 'lower'"):
+        Integrator("i", x0=[0.0, 0.0], lower=[[-1.0, -1.0]])

@@ -60,6 +60,9 @@ EXPECTED = {
     "subsystem_set_not_a_table.toml": (5, ["'set' must be a table"]),
     "subsystem_diagram_not_text.toml": (4, ["subsystem 'ctrl'", "'diagram' must be a string"]),
     "division_by_zero.toml": (4, ["block 'g'", "parameter 'k'", "'1/0': division by zero"]),
+    "too_many_values.toml": (5, ["block 'pid' (PID)", "parameter 'upper'", "needs 1 value",
+                                 "got shape (3,)"]),
+    "shapes_do_not_fit.toml": (2, ["block 'step' (Step)", "parameters do not fit together"]),
     "log_unknown_signal.toml": (None, ["unknown block 'plant'", "'plant.y'"]),
 }
 
