@@ -82,7 +82,7 @@ class Sum(Block):
         return Kernel(output=_sum_out, params=self.p)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")      # u / 0 gives inf (reported as not finite), no raise
 def _product_out(t, x, d, u, p, y):
     n = y.size
     for i in range(n):
