@@ -160,3 +160,13 @@ def test_a_diagram_with_a_python_only_block_falls_back_to_the_generic_path():
     fast = d.simulate(1.0, fast=True, output_interval=0.1)
     generic = d.simulate(1.0, fast=False, output_interval=0.1)
     np.testing.assert_array_equal(fast.data, generic.data)
+
+
+@pytest.mark.parametrize("fast", [False, True], ids=["generic", "fused"])
+def test_division_by_zero_is_a_not_finite_signal_not_a_crash(fast):
+    d = cosim.Diagram()
+    d.add(Sine("s"))
+    d.add(Product("p", ops="/"))
+    d.connect("s.y", "p.u1")
+    with pytest.raises(cosim.SimulationError, match=r"signal 'p.y' is not finite at t = 0 s \(block 'p'\)"):
+        d.simulate(1.0, fast=fast)
