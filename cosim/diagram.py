@@ -138,7 +138,12 @@ class Subsystem(Block):
             ports = [_port_of(inner, t, "input") for t in targets]
             if not ports:
                 raise DiagramError(inner._where() + f"subsystem input '{port_name}' drives nothing")
-            size = 1 if targets[0].index is not None else ports[0].size
+            sizes = [1 if t.index is not None else p.size for t, p in zip(targets, ports)]
+            if len(set(sizes)) > 1:
+                raise DiagramError(inner._where() + f"subsystem input '{port_name}' drives inputs "
+                                   f"of different sizes: " + ", ".join(
+                                       f"'{t}' ({n})" for t, n in zip(targets, sizes)))
+            size = sizes[0]
             unit = next((p.unit for p in ports if p.unit), None)
             self.add_input(port_name, size, unit)
         for port_name, source in inner.outports.items():
@@ -162,7 +167,8 @@ class FlatDiagram:
     """A diagram with subsystems flattened: leaf blocks by path name and element wires."""
     blocks: dict = field(default_factory=dict)          # "sub/inner" -> Block
     wires: dict = field(default_factory=dict)           # (block, input, element) -> (block, output, element)
-    logged: list = field(default_factory=list)          # (block, output) or (block, output, element)
+    logged: list = field(default_factory=list)          # (block, output), (block, output, element)
+    #   or (block, output, element, column name) for a subsystem's output, named as logged
     warnings: list = field(default_factory=list)
     unused: set = field(default_factory=set)            # (block, output) without warning
 
@@ -213,12 +219,29 @@ def _flatten_into(diagram, prefix, flat):
         src_block, src_port, _ = _resolve_source(diagram, prefix, ref, diagram._where())
         flat.unused.add((src_block, src_port))
     for ref in diagram.logged:
-        src_block, src_port, elems = _resolve_source(diagram, prefix, ref, diagram._where())
-        if ref.index is None and len(elems) == flat.blocks[src_block].output_port(src_port).size \
+        src_block, src_port, elems = _resolve_logged(diagram, prefix, ref, diagram._where())
+        outer = diagram.blocks.get(ref.block)
+        if isinstance(outer, Subsystem):     # a subsystem's output keeps the name it was logged by
+            size = outer.output_port(ref.port).size
+            for j, e in zip([ref.index] if ref.index is not None else range(size), elems):
+                column = f"{prefix}{ref.block}.{ref.port}" + (f"[{j + 1}]" if size > 1 else "")
+                flat.logged.append((src_block, src_port, e, column))
+        elif ref.index is None and len(elems) == flat.blocks[src_block].output_port(src_port).size \
                 and elems == list(range(len(elems))):
             flat.logged.append((src_block, src_port))
         else:
             flat.logged.extend((src_block, src_port, e) for e in elems)
+
+
+def _resolve_logged(diagram, prefix, ref, where):
+    """Like _resolve_source, also for an inner signal by path ('sub/inner.y', as in the result)."""
+    head, sep, rest = ref.block.partition("/")
+    if not sep:
+        return _resolve_source(diagram, prefix, ref, where)
+    block = diagram.blocks.get(head)
+    if not isinstance(block, Subsystem):
+        raise DiagramError(where + f"'{ref}': '{head}' is not a subsystem" + _known(diagram))
+    return _resolve_logged(block.diagram, prefix + head + "/", Ref(rest, ref.port, ref.index), where)
 
 
 def _resolve_source(diagram, prefix, ref, where):

@@ -109,6 +109,7 @@ class Run:
     def run(self):
         plan = self.plan
         plan.d[:] = plan.d0
+        plan.S[:] = 0.0          # a plan run again must not start from the last run's held outputs
         started = []
         self.bar = None
         if plan.fused is not None:      # load or compile the fused plan before the blocks start
@@ -397,9 +398,13 @@ def _log_layout(plan):
         base = f"{name}.{port_name}"
         if port.unit:
             units[base] = port.unit
-        elements = [entry[2]] if len(entry) == 3 else range(port.size)
+        elements = [entry[2]] if len(entry) >= 3 else range(port.size)
         for i in elements:
             col = f"{base}[{i + 1}]" if port.size > 1 else base
+            if len(entry) == 4:              # a subsystem's output, named as it was logged
+                col = entry[3]
+                if port.unit:
+                    units[col.rpartition("[")[0] if col.endswith("]") else col] = port.unit
             if col not in columns:
                 columns.append(col)
                 index.append(plan.signal_index(name, port_name, i))

@@ -5,6 +5,7 @@ import pytest
 
 import cosim
 from blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
+from blocks.math import Sum
 from blocks.sources import Step
 from cosim.errors import ParameterError
 from cosim.testing import check_declarations, run_block
@@ -21,22 +22,30 @@ def test_integrator_integrates_from_x0():
 def test_integrator_holds_at_its_limits():
     # u = +1 until t = 1 s, then -1: x rises to the upper limit 0.5 (t = 0.5 s), stays there,
     # leaves it at t = 1 s and stops at the lower limit -0.25 (t = 1.75 s)
-    run = run_block(Integrator("i", lower=-0.25, upper=0.5), T, lambda t: 1.0 if t < 1.0 else -1.0)
+    run = run_block(Integrator("i", lower=-0.25, upper=0.5), T, lambda t: 1.0 if t < 1.0 else -1.0,
+                    breaks=[1.0])
     expected = np.where(T < 0.5, T, np.where(T < 1.0, 0.5, np.maximum(0.5 - (T - 1.0), -0.25)))
     np.testing.assert_allclose(run["y"], expected, atol=1e-7)
     assert run.events and run.events[0] == pytest.approx(0.5, abs=1e-6)
 
 
-def test_integrator_limits_in_a_diagram():
+@pytest.mark.parametrize("fast", [False, True], ids=["generic", "fused"])
+def test_integrator_limits_in_a_diagram(fast):
     d = cosim.Diagram()
     d.add(Step("u", step_time=1.0, initial=1.0, final=-1.0))
     d.add(Integrator("i", lower=-0.25, upper=0.5))
     d.connect("u.y", "i.u")
     d.log("i.y")
-    r = d.simulate(3.0, output_interval=0.05, rtol=1e-9, atol=1e-12, fast=False)
+    r = d.simulate(3.0, output_interval=0.05, rtol=1e-9, atol=1e-12, fast=fast)
     t = r.time
     expected = np.where(t < 0.5, t, np.where(t < 1.0, 0.5, np.maximum(0.5 - (t - 1.0), -0.25)))
     np.testing.assert_allclose(r["i.y"], expected, atol=1e-7)
+
+
+def test_integrator_starting_at_its_limit():
+    run = run_block(Integrator("i", x0=1.0, upper=1.0), T, lambda t: 1.0 if t < 1.0 else -1.0,
+                    breaks=[1.0])
+    np.testing.assert_allclose(run["y"], np.where(T < 1.0, 1.0, 2.0 - T), atol=1e-7)
 
 
 def test_integrator_rejects_x0_outside_its_limits():
@@ -133,7 +142,6 @@ def test_pi_controller_with_an_integrator_plant_analytic():
     # x' = u, u = 3 e + 2 int(e), e = 1 - x: X/R = (3s + 2)/((s + 1)(s + 2)), x = 1 + e^-t - 2 e^-2t
     d = cosim.Diagram("pi loop")
     d.add(Step("r"))
-    from blocks.math import Sum
     d.add(Sum("e", signs="+-"))
     d.add(PID("pid", kp=3.0, ki=2.0))
     d.add(Integrator("plant"))
@@ -154,3 +162,15 @@ def test_pi_controller_with_an_integrator_plant_analytic():
 def test_declarations_agree(block):
     report = check_declarations(block)
     assert report.ok and not report.warnings, str(report)
+
+
+def test_per_element_parameters_repeat_one_value_or_need_one_per_element():
+    pid = PID("pid", kp=[1.0, 2.0], ki=0.5, n=2)
+    run = run_block(pid, T[:3], lambda t: [1.0, 1.0])
+    np.testing.assert_allclose(run["y"][0], [1.0, 2.0])
+    with pytest.raises(ParameterError, match=r"parameter 'upper': needs 1 or 2 values"):
+        PID("pid", upper=[1.0, 2.0, 3.0], n=2)
+    with pytest.raises(ParameterError, match=r"parameter 'x0': needs 1 or 3 values"):
+        Derivative("d", n=3, x0=[0.0, 1.0])
+    with pytest.raises(ParameterError, match=r"parameter 'lower'"):
+        Integrator("i", x0=[0.0, 0.0], lower=[[-1.0, -1.0]])
