@@ -98,8 +98,9 @@ class Sine(Block):
 
 
 @njit(cache=True)
-def _table_out(t, x, d, u, p, y):
-    # p = [m, hold, t_1..t_m, v_11..v_1n, ..., v_m1..v_mn]
+def table_output(t, x, d, u, p, y):
+    """y(t) from a time table p = [m, hold, t_1..t_m, v_11..v_1n, ..., v_m1..v_mn]: linear
+    (hold = 0) or zero-order hold (hold = 1) between the m sample times, ends held."""
     m = int(p[0])
     n = y.size
     times = p[2:2 + m]
@@ -144,4 +145,4 @@ class FromTable(Block):
         return later[0] if later.size else np.inf
 
     def kernel(self):
-        return Kernel(output=_table_out, params=self.p)
+        return Kernel(output=table_output, params=self.p)

@@ -115,7 +115,7 @@ class Block:
         if self.n_states == 0:      # a parameter named x0 (UnitDelay's) is not a continuous state
             self.x0 = EMPTY
         self._kernel = self.kernel()
-        self._output_slices = _slices([p.size for p in self.outputs])
+        self._output_slices = port_slices([p.size for p in self.outputs])
 
     @classmethod
     def type_name(cls):
@@ -291,7 +291,8 @@ def _size(shape):
     return int(shape)
 
 
-def _slices(sizes):
+def port_slices(sizes):
+    """Consecutive slices of the given sizes: where each port sits in a flat vector."""
     out, start = [], 0
     for n in sizes:
         out.append(slice(start, start + n))

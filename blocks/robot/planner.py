@@ -1,37 +1,12 @@
 """The trajectory planner block (seed 5.2, Figure 16): joint and tool references against time."""
 
 import numpy as np
-from numba import njit
 
 from blocks.robot.kinematics import LINK_LENGTHS
 from blocks.robot.trajectory import DEFAULT_JOINT_ACCEL, NI_JOINT_SPEED, joint_move, line_move
+from blocks.sources import table_output
 from cosim.block import Block, Kernel, Param
 from cosim.errors import CosimError, ParameterError
-
-
-@njit(cache=True)
-def _planner_out(t, x, d, u, p, y):
-    # p = [m, t_1..t_m, q_11 q_12 q_13 .. q_m3, p_11 p_12 p_13 .. p_m3]; y = [q_ref, p_ref]
-    m = int(p[0])
-    times = p[1 : 1 + m]
-    if t <= times[0]:
-        k, w = 0, 0.0
-    elif t >= times[m - 1]:
-        k, w = m - 1, 0.0
-    else:
-        k = np.searchsorted(times, t, side="right") - 1
-        w = (t - times[k]) / (times[k + 1] - times[k])
-    q_base = 1 + m
-    p_base = 1 + 4 * m
-    for i in range(3):
-        q0 = p[q_base + 3 * k + i]
-        p0 = p[p_base + 3 * k + i]
-        if w == 0.0:
-            y[i] = q0
-            y[3 + i] = p0
-        else:
-            y[i] = q0 + w * (p[q_base + 3 * (k + 1) + i] - q0)
-            y[3 + i] = p0 + w * (p[p_base + 3 * (k + 1) + i] - p0)
 
 
 class TrajectoryPlanner(Block):
@@ -75,7 +50,9 @@ class TrajectoryPlanner(Block):
         self.time = plan.time + self.t_start
         self.q = plan.q
         self.p = plan.p
-        self._params = np.concatenate([[len(self.time)], self.time, self.q.ravel(), self.p.ravel()])
+        # one time table of rows [q_ref, p_ref], interpolated linearly like FromTable's
+        self._params = np.concatenate([[len(self.time), 0.0], self.time,
+                                       np.hstack([self.q, self.p]).ravel()])
 
     def next_time_event(self, t):
         """The start and the end of the move, where the references have a corner."""
@@ -83,4 +60,4 @@ class TrajectoryPlanner(Block):
         return later[0] if later.size else np.inf
 
     def kernel(self):
-        return Kernel(output=_planner_out, params=self._params)
+        return Kernel(output=table_output, params=self._params)

@@ -29,7 +29,7 @@ from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.model_description import ValidationError
 
-from cosim.block import Block, Continuous, Discrete, Param
+from cosim.block import Block, Continuous, Discrete, Param, port_slices
 
 from . import variables as fmivars
 from .errors import FMUError
@@ -76,7 +76,7 @@ class FMU(Block):
         self.start_values = fmivars.start_values(self.md, self.start, self.where)
         self._inputs = _Values([v for s in self.input_specs for v in s.variables], self.fmi)
         self._outputs = _Values([v for s in self.output_specs for v in s.variables], self.fmi)
-        self._out_slices = _slices([s.size for s in self.output_specs])
+        self._out_slices = port_slices([s.size for s in self.output_specs])
         self._unzipdir = None
         self._instance = None
         if self.kind == "me":
@@ -476,10 +476,3 @@ def _check_binary(path, fmi, model_identifier, where):
         raise FMUError(f"{where}: no binary for this platform ({wanted} is missing; the FMU has "
                        f"binaries for: {', '.join(found) or 'none'})")
 
-
-def _slices(sizes):
-    out, start = [], 0
-    for n in sizes:
-        out.append(slice(start, start + n))
-        start += n
-    return out

@@ -6,7 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from blocks.robot.kinematics import ForwardKinematics, _forward_kinematics_out, forward_kinematics, nearest_branch
-from blocks.robot.planner import TrajectoryPlanner, _planner_out
+from blocks.robot.planner import TrajectoryPlanner
+from blocks.sources import table_output
 from blocks.robot.trajectory import line_move
 from cosim import loader, registry
 from cosim.diagram import Diagram
@@ -95,7 +96,7 @@ def test_planner_interpolates_its_samples_linearly(t):
         assert np.isclose(q_ref[j], np.interp(t, planner.time, planner.q[:, j]), atol=1e-14)
         assert np.isclose(p_ref[j], np.interp(t, planner.time, planner.p[:, j]), atol=1e-14)
     y = np.empty(6)
-    _planner_out(t, np.zeros(0), np.zeros(0), np.zeros(0), planner.kernel().params, y)
+    table_output(t, np.zeros(0), np.zeros(0), np.zeros(0), planner.kernel().params, y)
     assert np.array_equal(y, np.concatenate([q_ref, p_ref]))
 
 
