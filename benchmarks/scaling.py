@@ -1,0 +1,241 @@
+"""The scaling report: simulated duration, robots per diagram, and the generic path's
+cost per block per call against bdsim and python-control."""
+import contextlib
+import importlib.util
+import io
+import time
+
+import numpy as np
+from scipy import stats
+
+from . import impl_engine
+from .impl_engine import Missing
+from .timing import measure
+
+CHAIN_T_END = 10.0        # s of x' = -x through the gain chain
+CHAIN_RTOL = 1e-6
+
+
+# -- duration -----------------------------------------------------------------------------
+def duration_rows(exp, factors, solvers, log):
+    """(label, factor, t_end, wall, n_rhs) of the engine at each duration factor."""
+    diagram = impl_engine.load(exp)
+    rows = []
+    for label, options in solvers:
+        for factor in factors:
+            longer = exp.scaled(factor)
+            _, wall, _, _ = measure(impl_engine.runner(longer, diagram, **options), 1)
+            n_rhs, solver = impl_engine.count_rhs(longer, diagram, **options)
+            rows.append((f"{label} ({solver})", factor, longer.t_end, wall, n_rhs))
+            log(f"  duration x{factor:g}, {label}: {wall:.4g} s, {n_rhs} rhs")
+    return rows
+
+
+# -- robots per diagram -------------------------------------------------------------------
+def robots_diagram(exp, count):
+    """`count` independent copies of the experiment's diagram, as subsystems of one diagram."""
+    from cosim.diagram import Diagram, Subsystem
+    one = impl_engine.load(exp)
+    top = Diagram(f"{count} x {one.name}")
+    top.settings = one.settings
+    top.add(Subsystem("r1", one))
+    for i in range(2, count + 1):
+        top.add(Subsystem(f"r{i}", impl_engine.load(exp)))
+    return top
+
+
+def robots_rows(exp, counts, solvers, reference, log):
+    """(label, robots, states, wall, n_rhs, worst disagreement (deg)) per robot count."""
+    rows = []
+    for count in counts:
+        diagram = robots_diagram(exp, count)
+        n_states = diagram.compile(fast=False).n_states
+        for label, options in solvers:
+            options = dict(options, rtol=exp.rtol, atol=exp.atol)
+
+            def run(options=options):
+                return diagram.simulate(t_end=exp.t_end, **options)
+            _, wall, _, result = measure(run, 1)
+            worst = max(float(np.max(np.abs(np.rad2deg(result[f"r{i}/robot.qa"][-1] - reference))))
+                        for i in range(1, count + 1))
+            n_rhs, solver = impl_engine.count_rhs(exp, diagram, **options)
+            rows.append((f"{label} ({solver})", count, n_states, wall, n_rhs, worst))
+            log(f"  {count} robots, {label}: {wall:.4g} s, {n_rhs} rhs, worst {worst:.2g} deg")
+    return rows
+
+
+# -- gain chain: cost per block per call ----------------------------------------------------
+def _engine_chain(n, fast):
+    from blocks.continuous import Integrator
+    from blocks.math import Gain
+    from cosim.diagram import Diagram
+    d = Diagram(f"chain of {n} gains")
+    d.add(Integrator("x", x0=1.0))
+    src = "x.y"
+    for i in range(1, n + 1):
+        d.add(Gain(f"g{i}", k=-1.0 if i == n else 1.0))
+        d.connect(src, f"g{i}.u")
+        src = f"g{i}.y"
+    d.connect(src, "x.u")
+    d.log("x.y")
+    plan = d.compile(fast=fast)
+    calls = [0]
+    inner = plan.rhs
+
+    def counting(t, x):
+        calls[0] += 1
+        return inner(t, x)
+
+    def run():
+        from cosim.simulate import simulate
+        return simulate(d, t_end=CHAIN_T_END, plan=plan, solver="RK45", rtol=CHAIN_RTOL, atol=1e-9)
+
+    def count():
+        plan.rhs, calls[0] = counting, 0
+        try:
+            run()
+        finally:
+            plan.rhs = inner
+        return calls[0]
+    return run, count
+
+
+def _control_chain(n):
+    import control
+    calls = [0]
+
+    def integ(t, x, u, params):
+        calls[0] += 1
+        return u
+
+    systems = [control.nlsys(integ, lambda t, x, u, params: x, name="x", inputs=[f"s{n}"],
+                             outputs=["s0"], states=1)]
+    for i in range(1, n + 1):
+        k = -1.0 if i == n else 1.0
+        systems.append(control.nlsys(None, lambda t, x, u, params, k=k: k * u, name=f"g{i}",
+                                     inputs=[f"s{i - 1}"], outputs=[f"s{i}"]))
+    loop = control.interconnect(systems, inplist=[], outlist=["s0"])
+
+    def run():
+        return control.input_output_response(loop, [0.0, CHAIN_T_END], 0.0, [1.0],
+                                             solve_ivp_method="RK45",
+                                             solve_ivp_kwargs={"rtol": CHAIN_RTOL, "atol": 1e-9})
+
+    def count():
+        calls[0] = 0
+        run()
+        return calls[0]
+    return run, count
+
+
+def _bdsim_chain(n):
+    from .impl_bdsim import _quiet_import
+    bdsim, ContinuousBlock, _, _ = _quiet_import()
+
+    class CountingIntegrator(ContinuousBlock):
+        nin, nout = 1, 1
+
+        def __init__(self, **kw):
+            super().__init__(nstates=1, x0=np.array([1.0]), **kw)
+            self.calls = 0
+
+        def output(self, t, u, x):
+            return [x[0]]
+
+        def deriv(self, t, u, x):
+            self.calls += 1
+            return np.array([u[0]])
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        sim = bdsim.BDSim(animation=False, graphics=False, progress=False, verbose=False)
+    bd = sim.blockdiagram()
+    x = CountingIntegrator()
+    bd.add_block(x)
+    src = x
+    for i in range(1, n + 1):
+        g = bd.GAIN(-1.0 if i == n else 1.0)
+        bd.connect(src, g)
+        src = g
+    bd.connect(src, x)
+    with contextlib.redirect_stdout(io.StringIO()):
+        bd.compile()
+
+    def run():
+        with contextlib.redirect_stdout(io.StringIO()):
+            return sim.run(bd, T=CHAIN_T_END, max_step=CHAIN_T_END, solver="RK45",
+                           solver_args={"rtol": CHAIN_RTOL, "atol": 1e-9})
+
+    def count():
+        x.calls = 0
+        run()
+        return x.calls
+    return run, count
+
+
+def chain_tools():
+    tools = [("engine generic (fast=False)", lambda n: _engine_chain(n, False)),
+             ("engine fused (fast=True)", lambda n: _engine_chain(n, True)),
+             ("python-control", _control_chain)]
+    if importlib.util.find_spec("bdsim") is not None:
+        tools.append(("bdsim", _bdsim_chain))
+    return tools
+
+
+def chain_rows(sizes, repeats, log):
+    """(tool, {n: us per call}, us per block per call) from a fit of call cost against n."""
+    rows = []
+    for name, make in chain_tools():
+        per_call = {}
+        for n in sizes:
+            run, count = make(n)
+            _, wall, _, _ = measure(run, repeats)
+            calls = count()
+            per_call[n] = 1e6 * wall / calls
+        fit = stats.linregress(list(per_call), list(per_call.values()))
+        rows.append((name, per_call, fit.slope))
+        log(f"  chain, {name}: " + ", ".join(f"N={n}: {c:.3g} us/call" for n, c in per_call.items())
+            + f"; {fit.slope:.3g} us per block per call")
+    return rows
+
+
+def scaling_report(table_rows, experiments_, quick, log):
+    """The three scaling sections as (title, header, rows, notes) tuples."""
+    sections = []
+    joint = next((e for e in experiments_ if e.name == "joint step"), None)
+    best = next((r for r in table_rows if r.impl == "(a) engine, best settings"
+                 and r.experiment == "joint step" and r.wall is not None), None)
+    solvers = [("default", {})]
+    if best is not None:
+        solvers.append(("best", {"solver": best.solver}))
+    factors = (1, 2, 4) if quick else (1, 10, 100)
+    counts = (1, 2) if quick else (1, 4, 16)
+    t0 = time.perf_counter()
+    try:
+        rows = duration_rows(joint, factors, solvers, log)
+        sections.append(("Time against simulated duration (engine, joint step)",
+                         ["settings", "duration", "simulated (s)", "wall (s)", "rhs calls",
+                          "wall per simulated s"],
+                         [[lab, f"{f:g}x", f"{t:g}", f"{w:.4g}", str(n), f"{w / t:.3g}"]
+                          for lab, f, t, w, n in rows], []))
+    except Missing as exc:
+        sections.append(("Time against simulated duration", [], [], [f"skipped: {exc}"]))
+    try:
+        from .baseline_numpy import reference_solution
+        reference = reference_solution(joint)
+        rows = robots_rows(joint, counts, solvers, reference, log)
+        sections.append(("Time against independent robots in one diagram (engine, joint step)",
+                         ["settings", "robots", "states", "wall (s)", "rhs calls",
+                          "wall per robot (s)", "worst agreement (deg)"],
+                         [[lab, str(c), str(s), f"{w:.4g}", str(n), f"{w / c:.4g}", f"{a:.2g}"]
+                          for lab, c, s, w, n, a in rows], []))
+    except Missing as exc:
+        sections.append(("Time against independent robots in one diagram", [], [], [f"skipped: {exc}"]))
+    sizes = (1, 10, 40) if quick else (1, 10, 100, 300)
+    rows = chain_rows(sizes, 1 if quick else 3, log)
+    sections.append((f"Cost per block per call: x' = -x through a chain of N Gain blocks "
+                     f"(RK45, rtol {CHAIN_RTOL:g}, {CHAIN_T_END:g} s)",
+                     ["tool"] + [f"N={n} (us/call)" for n in sizes] + ["us per block per call"],
+                     [[name] + [f"{per[n]:.3g}" for n in sizes] + [f"{slope:.3g}"]
+                      for name, per, slope in rows], []))
+    log(f"scaling report: {time.perf_counter() - t0:.1f} s")
+    return sections

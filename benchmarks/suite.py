@@ -1,0 +1,193 @@
+"""The side-by-side table: every implementation on every experiment, against a tight reference."""
+import dataclasses
+import importlib.util
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+
+import numpy as np
+
+from . import baseline_numpy, experiments, impl_engine
+from .impl_engine import Missing
+from .timing import Row, measure
+
+BASELINE = "(b) numpy + scipy RK45"
+AGREEMENT_DEG = 0.01          # issue 6: agree with the tight solution to 0.01 deg
+QUICK_T_END = 0.2             # s simulated per experiment in the smoke mode
+
+
+def _need(module, extra):
+    if importlib.util.find_spec(module) is None:
+        raise Missing(f"{module} not installed ({extra})")
+
+
+def _baseline(exp):
+    return lambda: baseline_numpy.simulate(exp)
+
+
+def _control(exp):
+    _need("control", "pip install control")
+    from . import impl_control
+    return impl_control.runner(exp)
+
+
+def _bdsim(exp):
+    _need("bdsim", "optional extra: pip install bdsim")
+    from . import impl_bdsim
+    return impl_bdsim.runner(exp)
+
+
+def _pathsim(exp):
+    _need("pathsim", "optional extra: pip install pathsim")
+    from . import impl_pathsim
+    return impl_pathsim.runner(exp)
+
+
+def _fmu(exp):
+    if importlib.util.find_spec("cosim.fmi.export") is None:
+        raise Missing("cosim.fmi.export not on this branch yet (FMU export, issue 4)")
+    from . import impl_fmu
+    return impl_fmu.runner(exp)
+
+
+PEERS = [(BASELINE, _baseline), ("(c) python-control", _control), ("(d) bdsim", _bdsim),
+         ("(d) pathsim", _pathsim), ("(e) plant FMU in fmpy", _fmu)]
+
+
+def experiment_list(quick):
+    """The experiments to run (shortened in quick mode) and notes on missing ones."""
+    exps, notes = [experiments.joint_step()], []
+    line = experiments.line_move()
+    if line is None:
+        notes.append("line move: the trajectory planner (blocks/robot/trajectory.py) is not on "
+                     "this branch yet")
+    else:
+        exps.append(line)
+    if quick:
+        exps = [dataclasses.replace(e, t_end=min(e.t_end, QUICK_T_END)) for e in exps]
+    return exps, notes
+
+
+def _deg(a, b):
+    return float(np.max(np.abs(np.rad2deg(np.asarray(a) - np.asarray(b)))))
+
+
+def _row(name, exp, factory, reference, repeats, log):
+    row = Row(name, exp.name, exp.t_end)
+    try:
+        run = factory(exp)
+        row.first, row.wall, row.runs, (qa, n_rhs) = measure(run, repeats)
+        row.n_rhs = n_rhs
+        row.agreement = _deg(qa, reference)
+        row.ok = row.agreement <= AGREEMENT_DEG
+        if not row.ok:
+            row.note = f"disagrees with the reference by {row.agreement:.3g} deg"
+    except Missing as exc:
+        row.note = f"skipped: {exc}"
+    except Exception as exc:             # a peer that fails is reported, the suite goes on
+        row.ok = False
+        row.note = f"failed: {type(exc).__name__}: {exc}"
+        log(traceback.format_exc())
+    log(f"  {name}: {_brief(row)}")
+    return row
+
+
+def _brief(row):
+    if row.wall is None:
+        return row.note
+    return f"{row.wall:.4g} s median, {row.agreement:.2g} deg from the reference {row.note}"
+
+
+def _engine_rows(exp, reference, repeats, quick, log):
+    """(a) with the diagram's own settings and with the fastest agreeing solver."""
+    rows = []
+    try:
+        diagram = impl_engine.load(exp)
+    except Missing as exc:
+        for label in ("(a) engine, default settings", "(a) engine, best settings"):
+            rows.append(Row(label, exp.name, exp.t_end, note=f"skipped: {exc}"))
+            log(f"  {label}: skipped: {exc}")
+        return rows
+    default = _row("(a) engine, default settings", exp,
+                   lambda e: impl_engine.runner(e, diagram), reference, repeats, log)
+    if default.wall is not None:
+        default.n_rhs, default.solver = impl_engine.count_rhs(exp, diagram)
+    rows.append(default)
+    best = None
+    candidates = impl_engine.SOLVER_CANDIDATES[:2] if quick else impl_engine.SOLVER_CANDIDATES
+    for solver in candidates:
+        trial = _row(f"(a) engine, {solver}", exp,
+                     lambda e, s=solver: impl_engine.runner(e, diagram, solver=s),
+                     reference, 1, log)
+        if trial.wall is not None and trial.ok and (best is None or trial.wall < best[1]):
+            best = (solver, trial.wall)
+    if best is None:
+        rows.append(Row("(a) engine, best settings", exp.name, exp.t_end, ok=False,
+                        note="no solver candidate ran and agreed"))
+        return rows
+    row = _row("(a) engine, best settings", exp,
+               lambda e: impl_engine.runner(e, diagram, solver=best[0]), reference, repeats, log)
+    if row.wall is not None:
+        row.n_rhs, row.solver = impl_engine.count_rhs(exp, diagram, solver=best[0])
+    rows.append(row)
+    return rows
+
+
+def compile_times(exp, log):
+    """(cold, warm) compile seconds of the engine in fresh processes with private caches."""
+    path = impl_engine.diagram_path(exp)
+    with tempfile.TemporaryDirectory(prefix="cosim-bench-") as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "numba"),
+                   COSIM_CACHE=os.path.join(tmp, "cosim"))
+        out = []
+        for label in ("cold", "warm"):
+            proc = subprocess.run([sys.executable, "-m", "benchmarks.compile_probe", str(path),
+                                   repr(exp.t_end)], capture_output=True, text=True, env=env,
+                                  cwd=impl_engine.ROOT)
+            if proc.returncode != 0:
+                raise RuntimeError(f"compile probe ({label}) failed: {proc.stderr.strip()[-300:]}")
+            data = json.loads(proc.stdout.strip().splitlines()[-1])
+            log(f"  engine {label} start: {data}")
+            out.append(data["import"] + data["load"] + data["compile"])
+        return tuple(out)
+
+
+def cli_wall(path, repeats=3):
+    """Median wall time (s) of the whole process `python -m cosim run PATH --quiet` (warm caches)."""
+    times = []
+    cmd = [sys.executable, "-m", "cosim", "run", str(path), "--quiet"]
+    subprocess.run(cmd, capture_output=True, cwd=impl_engine.ROOT)      # warm the caches
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=impl_engine.ROOT)
+        times.append(time.perf_counter() - t0)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-300:]}")
+    return statistics.median(times)
+
+
+def run_table(quick, repeats, log):
+    """All rows of the main table, the notes, and the references used."""
+    exps, notes = experiment_list(quick)
+    rows = []
+    for exp in exps:
+        log(f"{exp.name}, {exp.t_end:g} s: reference solution (Radau, rtol 1e-8)")
+        reference = baseline_numpy.reference_solution(exp)
+        engine = _engine_rows(exp, reference, repeats, quick, log)
+        if not quick:
+            for row in engine:
+                if row.wall is not None:
+                    try:
+                        row.compile_cold, row.compile_warm = compile_times(exp, log)
+                    except Exception as exc:
+                        row.note += f" compile probe failed: {exc}"
+                    break
+        rows += engine
+        for name, factory in PEERS:
+            rows.append(_row(name, exp, factory, reference, repeats, log))
+    return rows, notes

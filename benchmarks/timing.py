@@ -1,0 +1,43 @@
+"""Wall-clock timing of repeated runs and the rows of the results table."""
+import statistics
+import time
+from dataclasses import dataclass, field
+
+
+@dataclass
+class Row:
+    """One implementation on one experiment (times in s, agreement in deg)."""
+    impl: str
+    experiment: str
+    t_end: float
+    wall: float | None = None          # median wall time of the warm runs
+    first: float | None = None         # the first run in this process
+    n_rhs: int | None = None
+    compile_cold: float | None = None
+    compile_warm: float | None = None
+    agreement: float | None = None     # max |qa - qa_reference| at t_end (deg)
+    ok: bool = True                    # ran (False: failed or disagreed)
+    solver: str = ""                   # the engine's solver, when it is the engine
+    note: str = ""
+    runs: list = field(default_factory=list)
+
+    @property
+    def skipped(self):
+        return self.wall is None and self.ok
+
+    @property
+    def realtime_factor(self):
+        return self.t_end / self.wall if self.wall else None
+
+
+def measure(run, repeats):
+    """Call run() once to warm up, then `repeats` times; returns (first, median, times, output)."""
+    t0 = time.perf_counter()
+    output = run()
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        output = run()
+        times.append(time.perf_counter() - t0)
+    return first, statistics.median(times), times, output

@@ -1,0 +1,45 @@
+"""The benchmark suite's smoke mode runs, every installed implementation agrees (no timing)."""
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BUDGET_S = 240           # generous: the quick mode takes ~40 s on 2 busy cores
+AGREEMENT_DEG = 0.01
+
+
+def _table_rows(text):
+    """Rows of the main table: {column: cell} per implementation."""
+    lines = [ln for ln in text.splitlines() if ln.startswith("| ")]
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    rows = []
+    for line in lines[1:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if cells[0] == header[0]:           # the next table starts
+            break
+        rows.append(dict(zip(header, cells)))
+    return rows
+
+
+def test_quick_mode_runs_and_agrees(tmp_path):
+    out = tmp_path / "results.md"
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--quick", "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=BUDGET_S,
+                          env=dict(os.environ))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    text = out.read_text()
+    assert text == proc.stdout
+    rows = _table_rows(text)
+    ran = [r for r in rows if r["median wall (s)"] != "-"]
+    names = {r["implementation"] for r in ran}
+    assert "(b) numpy + scipy RK45" in names and "(c) python-control" in names
+    for r in ran:
+        assert float(r["final qa vs reference (deg)"]) <= AGREEMENT_DEG, r
+        assert int(r["rhs calls"]) > 0, r
+    for r in rows:
+        if r["median wall (s)"] == "-":
+            assert r["note"].startswith("skipped:"), r
+    assert re.search(r"^- machine: \d+ cores", text, re.M)
+    assert "## Cost per block per call" in text
