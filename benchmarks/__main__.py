@@ -19,12 +19,12 @@ def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smoke mode: short runs, exit 1 on failure")
     parser.add_argument("--repeats", type=int, help="timed runs per implementation after a warm-up "
-                        "(default 3, quick 1)")
+                        "(default 3; quick 0: the first run is the one timed)")
     parser.add_argument("--out", help="Markdown file to write (default benchmarks/results.md; "
                         "quick mode writes none unless given)")
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling report")
     args = parser.parse_args(argv)
-    repeats = args.repeats or (1 if args.quick else 3)
+    repeats = args.repeats if args.repeats is not None else (0 if args.quick else 3)
     started = time.perf_counter()
 
     def log(message):

@@ -19,7 +19,6 @@ LINE_A = np.array([0.15, -0.10, 0.25])      # m
 LINE_B = np.array([0.25, 0.15, 0.40])       # m
 LINE_SPEED = 0.10                           # m/s
 LINE_SETTLE = 1.0                           # s simulated after the line move ends
-LINE_SAMPLES = 100                          # planner samples along the line
 
 
 @dataclass(frozen=True)
@@ -99,13 +98,10 @@ def joint_step():
 
 
 def line_move():
-    """Figures 32-35: A -> B at 10 cm/s with feed-forward; None while the planner is missing."""
-    try:
-        from blocks.robot.kinematics import nearest_branch
-        from blocks.robot.trajectory import line_move as plan_line
-    except ImportError:
-        return None
+    """Figures 32-35: A -> B at 10 cm/s with feed-forward, references from the planner block."""
+    from blocks.robot.kinematics import nearest_branch
+    from blocks.robot.planner import TrajectoryPlanner
     q0 = nearest_branch(LINE_A, np.zeros(3))
-    plan = plan_line(q0, LINE_B, LINE_SPEED, n=LINE_SAMPLES)
-    return Experiment("line move", float(plan.time[-1]) + LINE_SETTLE, q0,
-                      SampledReference(plan.time, plan.q), feedforward=True)
+    planner = TrajectoryPlanner("planner", mode="line", q0=q0, B=LINE_B, speed=LINE_SPEED)
+    return Experiment("line move", float(planner.time[-1]) + LINE_SETTLE, q0,
+                      SampledReference(planner.time, planner.q), feedforward=True)

@@ -61,13 +61,7 @@ PEERS = [(BASELINE, _baseline), ("(c) python-control", _control), ("(d) bdsim", 
 
 def experiment_list(quick):
     """The experiments to run (shortened in quick mode) and notes on missing ones."""
-    exps, notes = [experiments.joint_step()], []
-    line = experiments.line_move()
-    if line is None:
-        notes.append("line move: the trajectory planner (blocks/robot/trajectory.py) is not on "
-                     "this branch yet")
-    else:
-        exps.append(line)
+    exps, notes = [experiments.joint_step(), experiments.line_move()], []
     if quick:
         exps = [dataclasses.replace(e, t_end=min(e.t_end, QUICK_T_END)) for e in exps]
     return exps, notes

@@ -31,10 +31,14 @@ class Row:
 
 
 def measure(run, repeats):
-    """Call run() once to warm up, then `repeats` times; returns (first, median, times, output)."""
+    """Call run() once to warm up, then `repeats` times; returns (first, median, times, output).
+
+    With repeats = 0 the first run is the only one timed."""
     t0 = time.perf_counter()
     output = run()
     first = time.perf_counter() - t0
+    if repeats == 0:
+        return first, first, [first], output
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
