@@ -49,7 +49,7 @@ def main(argv=None):
                  f"{time.perf_counter() - started:.0f} s")
     title = "cosim benchmarks" + (" (quick smoke mode)" if args.quick else "")
     text = report.document(title, rows, suite.BASELINE, notes, sections, extra)
-    print(text)
+    sys.stdout.write(text)
     out = args.out or (None if args.quick else os.path.join(HERE, "results.md"))
     if out:
         with open(out, "w") as fh:

@@ -12,14 +12,14 @@ AGREEMENT_DEG = 0.01
 
 def _table_rows(text):
     """Rows of the main table: {column: cell} per implementation."""
-    lines = [ln for ln in text.splitlines() if ln.startswith("| ")]
-    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    lines = text.splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith("| implementation |"))
+    header = [c.strip() for c in lines[start].strip("|").split("|")]
     rows = []
-    for line in lines[1:]:
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        if cells[0] == header[0]:           # the next table starts
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):         # the table ends at the first other line
             break
-        rows.append(dict(zip(header, cells)))
+        rows.append(dict(zip(header, (c.strip() for c in line.strip("|").split("|")))))
     return rows
 
 
