@@ -1,6 +1,6 @@
 """(b) The baseline: the closed loop as one hand-written numpy right-hand side, scipy RK45.
 
-State X = [plant x (12): qa, qad, qm, qmd | reference generator w (9) | PID integral (3),
+State X = [plant x (12): qa, qad, qm, qmd | reference generator w (9) | PID integral of I e (3),
 derivative filter (3)], 27 values (rad, rad/s). The block equations are those of
 `loop_numpy` (plain Python and numpy, nothing compiled): what a careful user writes with
 numpy and scipy alone.

@@ -2,7 +2,7 @@
 
 Blocks (states; inputs -> outputs), angles in rad, torques in N.m:
   reference generator 5.1-5.4 (w, 9; qa_ref -> qm_ref, qad_ref, qadd_ref),
-  joint controller (c = PID integral (3), derivative filter (3); qm_ref, qm, qa_ref -> tau),
+  joint controller (c = integral of I e (3, N.m), derivative filter (3); qm_ref, qm, qa_ref -> tau),
   flexible plant 4.44/4.45 (x = qa, qad, qm, qmd, 12; tau -> qa, qm).
 M, C and G are the project's generated dynamics called as plain Python (`.py_func` of
 the numba functions): nothing here is compiled.
@@ -55,7 +55,7 @@ class LoopBlocks:
     # -- joint controller -----------------------------------------------------------------
     def _demand(self, c, qm_ref, qm, qa_ref):
         e = qm_ref - qm
-        raw = self.kp * e + self.ki * c[0:3] + self.kd * self.N * (e - c[3:6])
+        raw = self.kp * e + c[0:3] + self.kd * self.N * (e - c[3:6])
         if self.exp.feedforward:
             _gravity(qa_ref, self.p, self.G)
             raw = raw + self.n * self.G
@@ -68,8 +68,9 @@ class LoopBlocks:
 
     def controller_der(self, c, qm_ref, qm, qa_ref):
         e, raw = self._demand(c, qm_ref, qm, qa_ref)
-        winding = ((raw > self.limit) & (e > 0)) | ((raw < -self.limit) & (e < 0))
-        return np.concatenate([np.where(winding, 0.0, e), self.N * (e - c[3:6])])
+        push = self.ki * e           # clamping anti-windup: hold while saturated and pushing out
+        winding = ((raw > self.limit) & (push > 0)) | ((raw < -self.limit) & (push < 0))
+        return np.concatenate([np.where(winding, 0.0, push), self.N * (e - c[3:6])])
 
     # -- plant --------------------------------------------------------------------------------
     def plant_der(self, x, tau):
