@@ -231,7 +231,7 @@ def scaling_report(table_rows, experiments_, quick, log):
     except Missing as exc:
         sections.append(("Time against independent robots in one diagram", [], [], [f"skipped: {exc}"]))
     sizes = (1, 5, 20) if quick else (1, 10, 100, 300)
-    rows = chain_rows(sizes, 0 if quick else 3, log)
+    rows = chain_rows(sizes, 1 if quick else 3, log)
     sections.append((f"Cost per block per call: x' = -x through a chain of N Gain blocks "
                      f"(RK45, rtol {CHAIN_RTOL:g}, {CHAIN_T_END:g} s)",
                      ["tool"] + [f"N={n} (us/call)" for n in sizes] + ["us per block per call"],

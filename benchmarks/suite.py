@@ -98,8 +98,10 @@ def _brief(row):
 
 
 def _engine_rows(exp, reference, repeats, quick, log):
-    """(a) with the diagram's own settings and with the fastest agreeing solver."""
-    rows = []
+    """(a) with the diagram's own settings and with the fastest agreeing solver.
+
+    At least one warm run is timed even in quick mode: the first one loads the caches."""
+    rows, repeats = [], max(repeats, 1)
     try:
         diagram = impl_engine.load(exp)
     except Missing as exc:
