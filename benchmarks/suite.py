@@ -21,8 +21,15 @@ AGREEMENT_DEG = 0.01          # issue 6: agree with the tight solution to 0.01 d
 QUICK_T_END = 0.2             # s simulated per experiment in the smoke mode
 
 
+def _has(module):
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:          # its parent package is missing
+        return False
+
+
 def _need(module, extra):
-    if importlib.util.find_spec(module) is None:
+    if not _has(module):
         raise Missing(f"{module} not installed ({extra})")
 
 
@@ -49,10 +56,14 @@ def _pathsim(exp):
 
 
 def _fmu(exp):
-    if importlib.util.find_spec("cosim.fmi.export") is None:
-        raise Missing("cosim.fmi.export not on this branch yet (FMU export, issue 4)")
+    for module in ("cosim.fmi.export", "fmus.robot.robot_cmodel"):
+        if not _has(module):
+            raise Missing(f"{module} not on this branch yet (FMU export, issue 4)")
     from . import impl_fmu
-    return impl_fmu.runner(exp)
+    run = impl_fmu.runner(exp)
+    run.compile_time = impl_fmu.build_fmu(exp)[1]
+    run.compile_note = "compile cold = FMU build with gcc"
+    return run
 
 
 PEERS = [(BASELINE, _baseline), ("(c) python-control", _control), ("(d) bdsim", _bdsim),
@@ -77,10 +88,12 @@ def _row(name, exp, factory, reference, repeats, log):
         run = factory(exp)
         row.first, row.wall, row.runs, (qa, n_rhs) = measure(run, repeats)
         row.n_rhs = n_rhs
+        row.compile_cold = getattr(run, "compile_time", None)
+        row.note = getattr(run, "compile_note", "")
         row.agreement = _deg(qa, reference)
         row.ok = row.agreement <= AGREEMENT_DEG
         if not row.ok:
-            row.note = f"disagrees with the reference by {row.agreement:.3g} deg"
+            row.note += f" disagrees with the reference by {row.agreement:.3g} deg"
     except Missing as exc:
         row.note = f"skipped: {exc}"
     except Exception as exc:             # a peer that fails is reported, the suite goes on
