@@ -24,8 +24,8 @@ def duration_rows(exp, factors, solvers, log):
     for label, options in solvers:
         for factor in factors:
             longer = exp.scaled(factor)
-            _, wall, _, _ = measure(impl_engine.runner(longer, diagram, **options), 1)
-            n_rhs, solver = impl_engine.count_rhs(longer, diagram, **options)
+            n_rhs, solver = impl_engine.count_rhs(longer, diagram, **options)   # also warms up
+            _, wall, _, _ = measure(impl_engine.runner(longer, diagram, **options), 0)
             rows.append((f"{label} ({solver})", factor, longer.t_end, wall, n_rhs))
             log(f"  duration x{factor:g}, {label}: {wall:.4g} s, {n_rhs} rhs")
     return rows
@@ -55,10 +55,10 @@ def robots_rows(exp, counts, solvers, reference, log):
 
             def run(options=options):
                 return diagram.simulate(t_end=exp.t_end, **options)
-            _, wall, _, result = measure(run, 1)
+            n_rhs, solver = impl_engine.count_rhs(exp, diagram, **options)      # also warms up
+            _, wall, _, result = measure(run, 0)
             worst = max(float(np.max(np.abs(np.rad2deg(result[f"r{i}/robot.qa"][-1] - reference))))
                         for i in range(1, count + 1))
-            n_rhs, solver = impl_engine.count_rhs(exp, diagram, **options)
             rows.append((f"{label} ({solver})", count, n_states, wall, n_rhs, worst))
             log(f"  {count} robots, {label}: {wall:.4g} s, {n_rhs} rhs, worst {worst:.2g} deg")
     return rows
@@ -188,7 +188,7 @@ def chain_rows(sizes, repeats, log):
         per_call = {}
         for n in sizes:
             run, count = make(n)
-            _, wall, _, _ = measure(run, repeats)
+            _, wall, _, _ = measure(run, repeats, True)
             calls = count()
             per_call[n] = 1e6 * wall / calls
         fit = stats.linregress(list(per_call), list(per_call.values()))

@@ -82,11 +82,11 @@ def _deg(a, b):
     return float(np.max(np.abs(np.rad2deg(np.asarray(a) - np.asarray(b)))))
 
 
-def _row(name, exp, factory, reference, repeats, log):
+def _row(name, exp, factory, reference, repeats, log, compiles=False):
     row = Row(name, exp.name, exp.t_end)
     try:
         run = factory(exp)
-        row.first, row.wall, row.runs, (qa, n_rhs) = measure(run, repeats)
+        row.first, row.wall, row.runs, (qa, n_rhs) = measure(run, repeats, compiles)
         row.n_rhs = n_rhs
         row.compile_cold = getattr(run, "compile_time", None)
         row.note = getattr(run, "compile_note", "")
@@ -123,7 +123,7 @@ def _engine_rows(exp, reference, repeats, quick, log):
             log(f"  {label}: skipped: {exc}")
         return rows
     default = _row("(a) engine, default settings", exp,
-                   lambda e: impl_engine.runner(e, diagram), reference, repeats, log)
+                   lambda e: impl_engine.runner(e, diagram), reference, repeats, log, True)
     if default.wall is not None:
         default.n_rhs, default.solver = impl_engine.count_rhs(exp, diagram)
     rows.append(default)
@@ -132,7 +132,7 @@ def _engine_rows(exp, reference, repeats, quick, log):
     for solver in candidates:
         trial = _row(f"(a) engine, {solver}", exp,
                      lambda e, s=solver: impl_engine.runner(e, diagram, solver=s),
-                     reference, 1, log)
+                     reference, 1, log, True)
         if trial.wall is not None and trial.ok and (best is None or trial.wall < best[1]):
             best = (solver, trial.wall)
     if best is None:
@@ -140,7 +140,8 @@ def _engine_rows(exp, reference, repeats, quick, log):
                         note="no solver candidate ran and agreed"))
         return rows
     row = _row("(a) engine, best settings", exp,
-               lambda e: impl_engine.runner(e, diagram, solver=best[0]), reference, repeats, log)
+               lambda e: impl_engine.runner(e, diagram, solver=best[0]), reference, repeats, log,
+               True)
     if row.wall is not None:
         row.n_rhs, row.solver = impl_engine.count_rhs(exp, diagram, solver=best[0])
     rows.append(row)

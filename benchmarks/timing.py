@@ -30,17 +30,22 @@ class Row:
         return self.t_end / self.wall if self.wall else None
 
 
-def measure(run, repeats):
+SLOW_FIRST_S = 2.0     # a first run this long has nothing left to warm up: it counts as timed
+
+
+def measure(run, repeats, compiles=False):
     """Call run() once to warm up, then `repeats` times; returns (first, median, times, output).
 
-    With repeats = 0 the first run is the only one timed."""
+    With repeats = 0 the first run is the only one timed; a first run longer than
+    SLOW_FIRST_S counts as one of the `repeats` unless the implementation `compiles` (its first
+    run may load or build code)."""
     t0 = time.perf_counter()
     output = run()
     first = time.perf_counter() - t0
     if repeats == 0:
         return first, first, [first], output
-    times = []
-    for _ in range(repeats):
+    times = [first] if first > SLOW_FIRST_S and not compiles else []
+    while len(times) < repeats:
         t0 = time.perf_counter()
         output = run()
         times.append(time.perf_counter() - t0)
