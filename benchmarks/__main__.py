@@ -30,9 +30,8 @@ def main(argv=None):
     def log(message):
         print(message, file=sys.stderr, flush=True)
 
-    rows, notes = suite.run_table(args.quick, repeats, log)
+    rows, notes, exps = suite.run_table(args.quick, repeats, log)
     extra = []
-    exps, _ = suite.experiment_list(args.quick)
     if not args.quick:
         path = os.path.join(suite.impl_engine.ROOT, "diagrams", "joint_step_noff.toml")
         if os.path.exists(path):

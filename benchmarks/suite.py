@@ -70,11 +70,20 @@ PEERS = [(BASELINE, _baseline), ("(c) python-control", _control), ("(d) bdsim", 
          ("(d) pathsim", _pathsim), ("(e) plant FMU in fmpy", _fmu)]
 
 
-def experiment_list(quick):
-    """The experiments to run (shortened in quick mode) and notes on missing ones."""
-    exps, notes = [experiments.joint_step(), experiments.line_move()], []
-    if quick:
-        exps = [dataclasses.replace(e, t_end=min(e.t_end, QUICK_T_END)) for e in exps]
+def experiment_list(quick, log=lambda message: None):
+    """The experiments as the diagram files define them (the defaults of `experiments` where a
+    file is missing), shortened in quick mode, and notes on what was not synchronised."""
+    exps, notes = [], []
+    for exp in (experiments.joint_step(), experiments.line_move()):
+        try:
+            exp = impl_engine.experiment_of(impl_engine.load(exp), exp)
+            log(f"{exp.name}: the peers simulate the experiment of "
+                f"{os.path.relpath(impl_engine.diagram_path(exp), impl_engine.ROOT)}")
+        except Missing as exc:
+            notes.append(f"{exp.name}: peers use the suite's own experiment definition ({exc})")
+        if quick:
+            exp = dataclasses.replace(exp, t_end=min(exp.t_end, QUICK_T_END))
+        exps.append(exp)
     return exps, notes
 
 
@@ -182,8 +191,8 @@ def cli_wall(path, repeats=3):
 
 
 def run_table(quick, repeats, log):
-    """All rows of the main table, the notes, and the references used."""
-    exps, notes = experiment_list(quick)
+    """All rows of the main table, the notes, and the experiments run."""
+    exps, notes = experiment_list(quick, log)
     rows = []
     for exp in exps:
         log(f"{exp.name}, {exp.t_end:g} s: reference solution (Radau, rtol 1e-8)")
@@ -200,4 +209,4 @@ def run_table(quick, repeats, log):
         rows += engine
         for name, factory in PEERS:
             rows.append(_row(name, exp, factory, reference, repeats, log))
-    return rows, notes
+    return rows, notes, exps
