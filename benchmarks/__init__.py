@@ -2,3 +2,4 @@
 
 Run `python -m benchmarks` (full) or `python -m benchmarks --quick` (CI smoke mode).
 """
+import cosim  # noqa: F401  (configures numba's cache before anything here imports numba)

@@ -18,7 +18,9 @@ from blocks.robot.parameters import default_vector
 LINE_A = np.array([0.15, -0.10, 0.25])      # m
 LINE_B = np.array([0.25, 0.15, 0.40])       # m
 LINE_SPEED = 0.10                           # m/s
-LINE_SETTLE = 1.0                           # s simulated after the line move ends
+LINE_Q0 = np.array([-0.5880026035475676, 1.0451619938204273, -2.259608873487382])  # rad, IK(A) branch 1
+LINE_START = 0.5                            # s: the move starts here
+LINE_SETTLE = 0.92                          # s simulated after the move ends (t_end 4.5 s)
 
 
 @dataclass(frozen=True)
@@ -99,9 +101,9 @@ def joint_step():
 
 def line_move():
     """Figures 32-35: A -> B at 10 cm/s with feed-forward, references from the planner block."""
-    from blocks.robot.kinematics import nearest_branch
     from blocks.robot.planner import TrajectoryPlanner
-    q0 = nearest_branch(LINE_A, np.zeros(3))
-    planner = TrajectoryPlanner("planner", mode="line", q0=q0, B=LINE_B, speed=LINE_SPEED)
-    return Experiment("line move", float(planner.time[-1]) + LINE_SETTLE, q0,
+    q0 = LINE_Q0
+    planner = TrajectoryPlanner("planner", mode="line", q0=q0, B=LINE_B, speed=LINE_SPEED,
+                                t_start=LINE_START)
+    return Experiment("line move", round(float(planner.time[-1]) + LINE_SETTLE, 2), q0,
                       SampledReference(planner.time, planner.q), feedforward=True)

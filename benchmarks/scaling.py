@@ -172,19 +172,21 @@ def _bdsim_chain(n):
     return run, count
 
 
-def chain_tools():
-    tools = [("engine generic (fast=False)", lambda n: _engine_chain(n, False)),
-             ("engine fused (fast=True)", lambda n: _engine_chain(n, True)),
-             ("python-control", _control_chain)]
+def chain_tools(quick=False):
+    """The tools of the chain comparison (the fused engine only in full mode: it compiles)."""
+    tools = [("engine generic (fast=False)", lambda n: _engine_chain(n, False))]
+    if not quick:
+        tools.append(("engine fused (fast=True)", lambda n: _engine_chain(n, True)))
+    tools.append(("python-control", _control_chain))
     if importlib.util.find_spec("bdsim") is not None:
         tools.append(("bdsim", _bdsim_chain))
     return tools
 
 
-def chain_rows(sizes, repeats, log):
+def chain_rows(sizes, repeats, log, quick=False):
     """(tool, {n: us per call}, us per block per call) from a fit of call cost against n."""
     rows = []
-    for name, make in chain_tools():
+    for name, make in chain_tools(quick):
         per_call = {}
         for n in sizes:
             run, count = make(n)
@@ -207,7 +209,7 @@ def scaling_report(table_rows, experiments_, quick, log):
     solvers = [("default", {})]
     if best is not None:
         solvers.append(("best", {"solver": best.solver}))
-    factors = (1, 2, 4) if quick else (1, 10, 100)
+    factors = (1, 2) if quick else (1, 10, 100)
     counts = (1, 2) if quick else (1, 4, 16)
     t0 = time.perf_counter()
     try:
@@ -230,8 +232,8 @@ def scaling_report(table_rows, experiments_, quick, log):
                           for lab, c, s, w, n, a in rows], []))
     except Missing as exc:
         sections.append(("Time against independent robots in one diagram", [], [], [f"skipped: {exc}"]))
-    sizes = (1, 5, 20) if quick else (1, 10, 100, 300)
-    rows = chain_rows(sizes, 1 if quick else 3, log)
+    sizes = (1, 10) if quick else (1, 10, 100, 300)
+    rows = chain_rows(sizes, 1 if quick else 3, log, quick)
     sections.append((f"Cost per block per call: x' = -x through a chain of N Gain blocks "
                      f"(RK45, rtol {CHAIN_RTOL:g}, {CHAIN_T_END:g} s)",
                      ["tool"] + [f"N={n} (us/call)" for n in sizes] + ["us per block per call"],

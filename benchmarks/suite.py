@@ -137,7 +137,7 @@ def _engine_rows(exp, reference, repeats, quick, log):
         default.n_rhs, default.solver = impl_engine.count_rhs(exp, diagram)
     rows.append(default)
     best = None
-    candidates = impl_engine.SOLVER_CANDIDATES[:2] if quick else impl_engine.SOLVER_CANDIDATES
+    candidates = impl_engine.SOLVER_CANDIDATES[:1] if quick else impl_engine.SOLVER_CANDIDATES
     for solver in candidates:
         trial = _row(f"(a) engine, {solver}", exp,
                      lambda e, s=solver: impl_engine.runner(e, diagram, solver=s),
