@@ -1,6 +1,8 @@
 """Run in a fresh process: how long loading, compiling and a first and second run take.
 
-    python -m benchmarks.compile_probe DIAGRAM T_END   -> one JSON line (seconds)
+    python benchmarks/compile_probe.py DIAGRAM T_END   -> one JSON line (seconds)
+
+(run as a script, with the project root on PYTHONPATH, so that importing cosim is timed)
 
 With empty NUMBA_CACHE_DIR and COSIM_CACHE this is the cold start; run again with the
 same directories for the warm start.

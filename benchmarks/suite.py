@@ -16,6 +16,7 @@ from . import baseline_numpy, experiments, impl_engine
 from .impl_engine import Missing
 from .timing import Row, measure
 
+HERE = os.path.dirname(os.path.abspath(__file__))
 BASELINE = "(b) numpy + scipy RK45"
 AGREEMENT_DEG = 0.01          # issue 6: agree with the tight solution to 0.01 deg
 QUICK_T_END = 0.2             # s simulated per experiment in the smoke mode
@@ -139,21 +140,19 @@ def _engine_rows(exp, reference, repeats, quick, log):
     best = None
     candidates = impl_engine.SOLVER_CANDIDATES[:1] if quick else impl_engine.SOLVER_CANDIDATES
     for solver in candidates:
-        trial = _row(f"(a) engine, {solver}", exp,
+        trial = _row("(a) engine, best settings", exp,
                      lambda e, s=solver: impl_engine.runner(e, diagram, solver=s),
-                     reference, 1, log, True)
-        if trial.wall is not None and trial.ok and (best is None or trial.wall < best[1]):
-            best = (solver, trial.wall)
+                     reference, repeats, log, True)
+        trial.solver = solver
+        if trial.wall is not None and trial.ok and (best is None or trial.wall < best.wall):
+            best = trial
     if best is None:
         rows.append(Row("(a) engine, best settings", exp.name, exp.t_end, ok=False,
                         note="no solver candidate ran and agreed"))
         return rows
-    row = _row("(a) engine, best settings", exp,
-               lambda e: impl_engine.runner(e, diagram, solver=best[0]), reference, repeats, log,
-               True)
-    if row.wall is not None:
-        row.n_rhs, row.solver = impl_engine.count_rhs(exp, diagram, solver=best[0])
-    rows.append(row)
+    best.n_rhs, best.solver = impl_engine.count_rhs(exp, diagram, solver=best.solver)
+    best.note = (best.note + f" fastest of {', '.join(candidates)}").strip()
+    rows.append(best)
     return rows
 
 
@@ -162,10 +161,12 @@ def compile_times(exp, log):
     path = impl_engine.diagram_path(exp)
     with tempfile.TemporaryDirectory(prefix="cosim-bench-") as tmp:
         env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "numba"),
-                   COSIM_CACHE=os.path.join(tmp, "cosim"))
+                   COSIM_CACHE=os.path.join(tmp, "cosim"),
+                   PYTHONPATH=os.pathsep.join([str(impl_engine.ROOT)] + (
+                       [os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
         out = []
         for label in ("cold", "warm"):
-            proc = subprocess.run([sys.executable, "-m", "benchmarks.compile_probe", str(path),
+            proc = subprocess.run([sys.executable, os.path.join(HERE, "compile_probe.py"), str(path),
                                    repr(exp.t_end)], capture_output=True, text=True, env=env,
                                   cwd=impl_engine.ROOT)
             if proc.returncode != 0:
