@@ -58,21 +58,27 @@ def runner(exp, diagram=None, **options):
 
 
 def count_rhs(exp, diagram=None, **options):
-    """Right-hand-side evaluations of one run with these options (not timed)."""
+    """(right-hand-side calls, Jacobian calls, solver) of one run with these options (not timed).
+
+    A Jacobian of the fused plan is n + 1 right-hand sides evaluated inside numba."""
     from cosim.simulate import simulate
     diagram = diagram if diagram is not None else load(exp)
     plan = diagram.compile(fast=options.pop("fast", None))
-    calls = [0]
-    inner = plan.rhs
+    calls = {"rhs": 0, "jacobian": 0}
 
-    def counting(t, x):
-        calls[0] += 1
-        return inner(t, x)
-    plan.rhs = counting
+    def counting(name):
+        inner = getattr(plan, name)
+
+        def call(t, x):
+            calls[name] += 1
+            return inner(t, x)
+        return call
+    plan.rhs = counting("rhs")
+    plan.jacobian = counting("jacobian")
     options.setdefault("rtol", exp.rtol)
     options.setdefault("atol", exp.atol)
     result = simulate(diagram, t_end=exp.t_end, plan=plan, **options)
-    return calls[0], result.info.get("solver")
+    return calls["rhs"], calls["jacobian"], result.info.get("solver")
 
 
 def _driver(diagram, block, port):

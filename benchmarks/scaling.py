@@ -16,6 +16,10 @@ CHAIN_T_END = 10.0        # s of x' = -x through the gain chain
 CHAIN_RTOL = 1e-6
 
 
+def _calls(n_rhs, n_jac):
+    return f"{n_rhs} + {n_jac} Jacobians" if n_jac else str(n_rhs)
+
+
 # -- duration -----------------------------------------------------------------------------
 def duration_rows(exp, factors, solvers, log):
     """(label, factor, t_end, wall, n_rhs) of the engine at each duration factor."""
@@ -24,10 +28,10 @@ def duration_rows(exp, factors, solvers, log):
     for label, options in solvers:
         for factor in factors:
             longer = exp.scaled(factor)
-            n_rhs, solver = impl_engine.count_rhs(longer, diagram, **options)   # also warms up
+            n_rhs, n_jac, solver = impl_engine.count_rhs(longer, diagram, **options)  # warms up too
             _, wall, _, _ = measure(impl_engine.runner(longer, diagram, **options), 0)
-            rows.append((f"{label} ({solver})", factor, longer.t_end, wall, n_rhs))
-            log(f"  duration x{factor:g}, {label}: {wall:.4g} s, {n_rhs} rhs")
+            rows.append((f"{label} ({solver})", factor, longer.t_end, wall, _calls(n_rhs, n_jac)))
+            log(f"  duration x{factor:g}, {label}: {wall:.4g} s, {_calls(n_rhs, n_jac)} rhs")
     return rows
 
 
@@ -55,12 +59,13 @@ def robots_rows(exp, counts, solvers, reference, log):
 
             def run(options=options):
                 return diagram.simulate(t_end=exp.t_end, **options)
-            n_rhs, solver = impl_engine.count_rhs(exp, diagram, **options)      # also warms up
+            n_rhs, n_jac, solver = impl_engine.count_rhs(exp, diagram, **options)  # warms up too
             _, wall, _, result = measure(run, 0)
             worst = max(float(np.max(np.abs(np.rad2deg(result[f"r{i}/robot.qa"][-1] - reference))))
                         for i in range(1, count + 1))
-            rows.append((f"{label} ({solver})", count, n_states, wall, n_rhs, worst))
-            log(f"  {count} robots, {label}: {wall:.4g} s, {n_rhs} rhs, worst {worst:.2g} deg")
+            rows.append((f"{label} ({solver})", count, n_states, wall, _calls(n_rhs, n_jac), worst))
+            log(f"  {count} robots, {label}: {wall:.4g} s, {_calls(n_rhs, n_jac)} rhs, "
+                f"worst {worst:.2g} deg")
     return rows
 
 
@@ -217,7 +222,7 @@ def scaling_report(table_rows, experiments_, quick, log):
         sections.append(("Time against simulated duration (engine, joint step)",
                          ["settings", "duration", "simulated (s)", "wall (s)", "rhs calls",
                           "wall per simulated s"],
-                         [[lab, f"{f:g}x", f"{t:g}", f"{w:.4g}", str(n), f"{w / t:.3g}"]
+                         [[lab, f"{f:g}x", f"{t:g}", f"{w:.4g}", n, f"{w / t:.3g}"]
                           for lab, f, t, w, n in rows], []))
     except Missing as exc:
         sections.append(("Time against simulated duration", [], [], [f"skipped: {exc}"]))
@@ -228,7 +233,7 @@ def scaling_report(table_rows, experiments_, quick, log):
         sections.append(("Time against independent robots in one diagram (engine, joint step)",
                          ["settings", "robots", "states", "wall (s)", "rhs calls",
                           "wall per robot (s)", "worst agreement (deg)"],
-                         [[lab, str(c), str(s), f"{w:.4g}", str(n), f"{w / c:.4g}", f"{a:.2g}"]
+                         [[lab, str(c), str(s), f"{w:.4g}", n, f"{w / c:.4g}", f"{a:.2g}"]
                           for lab, c, s, w, n, a in rows], []))
     except Missing as exc:
         sections.append(("Time against independent robots in one diagram", [], [], [f"skipped: {exc}"]))

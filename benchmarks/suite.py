@@ -120,6 +120,13 @@ def _brief(row):
     return f"{row.wall:.4g} s median, {row.agreement:.2g} deg from the reference {row.note}"
 
 
+def _count(row, exp, diagram, **options):
+    """Fill the engine row's rhs count and solver; Jacobians go to the note."""
+    row.n_rhs, n_jac, row.solver = impl_engine.count_rhs(exp, diagram, **options)
+    if n_jac:
+        row.note = (row.note + f" +{n_jac} Jacobians (n+1 rhs each, in numba)").strip()
+
+
 def _engine_rows(exp, reference, repeats, quick, log):
     """(a) with the diagram's own settings and with the fastest agreeing solver.
 
@@ -135,7 +142,7 @@ def _engine_rows(exp, reference, repeats, quick, log):
     default = _row("(a) engine, default settings", exp,
                    lambda e: impl_engine.runner(e, diagram), reference, repeats, log, True)
     if default.wall is not None:
-        default.n_rhs, default.solver = impl_engine.count_rhs(exp, diagram)
+        _count(default, exp, diagram)
     rows.append(default)
     best = None
     candidates = impl_engine.SOLVER_CANDIDATES[:1] if quick else impl_engine.SOLVER_CANDIDATES
@@ -150,7 +157,7 @@ def _engine_rows(exp, reference, repeats, quick, log):
         rows.append(Row("(a) engine, best settings", exp.name, exp.t_end, ok=False,
                         note="no solver candidate ran and agreed"))
         return rows
-    best.n_rhs, best.solver = impl_engine.count_rhs(exp, diagram, solver=best.solver)
+    _count(best, exp, diagram, solver=best.solver)
     best.note = (best.note + f" fastest of {', '.join(candidates)}").strip()
     rows.append(best)
     return rows
