@@ -147,10 +147,10 @@ def _engine_rows(exp, reference, repeats, quick, log):
     best = None
     candidates = impl_engine.SOLVER_CANDIDATES[:1] if quick else impl_engine.SOLVER_CANDIDATES
     for solver in candidates:
-        trial = _row("(a) engine, best settings", exp,
+        trial = _row(f"(a) engine, {solver}", exp,
                      lambda e, s=solver: impl_engine.runner(e, diagram, solver=s),
                      reference, repeats, log, True)
-        trial.solver = solver
+        trial.impl, trial.solver = "(a) engine, best settings", solver
         if trial.wall is not None and trial.ok and (best is None or trial.wall < best.wall):
             best = trial
     if best is None:
