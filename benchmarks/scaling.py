@@ -13,7 +13,7 @@ from .impl_engine import Missing
 from .timing import measure
 
 CHAIN_T_END = 10.0        # s of x' = -x through the gain chain
-CHAIN_RTOL = 1e-6
+CHAIN_RTOL = 1e-3
 
 
 def _calls(n_rhs, n_jac):
@@ -188,20 +188,28 @@ def chain_tools(quick=False):
     return tools
 
 
+CHAIN_BUDGET_S = 10.0     # a tool whose run takes longer stops growing its chain there
+
+
 def chain_rows(sizes, repeats, log, quick=False):
-    """(tool, {n: us per call}, us per block per call) from a fit of call cost against n."""
+    """(tool, {n: us per call}, us per block per call) from a fit of call cost against n.
+
+    A tool whose run at some n takes longer than CHAIN_BUDGET_S skips the larger chains."""
     rows = []
     for name, make in chain_tools(quick):
         per_call = {}
         for n in sizes:
             run, count = make(n)
-            _, wall, _, _ = measure(run, repeats, True)
+            _, wall, _, _ = measure(run, repeats, compiles=name.startswith("engine"))
             calls = count()
             per_call[n] = 1e6 * wall / calls
-        fit = stats.linregress(list(per_call), list(per_call.values()))
-        rows.append((name, per_call, fit.slope))
+            if wall > CHAIN_BUDGET_S:
+                break
+        fit = stats.linregress(list(per_call), list(per_call.values())) if len(per_call) > 1 else None
+        slope = fit.slope if fit is not None else float("nan")
+        rows.append((name, per_call, slope))
         log(f"  chain, {name}: " + ", ".join(f"N={n}: {c:.3g} us/call" for n, c in per_call.items())
-            + f"; {fit.slope:.3g} us per block per call")
+            + f"; {slope:.3g} us per block per call")
     return rows
 
 
@@ -242,7 +250,9 @@ def scaling_report(table_rows, experiments_, quick, log):
     sections.append((f"Cost per block per call: x' = -x through a chain of N Gain blocks "
                      f"(RK45, rtol {CHAIN_RTOL:g}, {CHAIN_T_END:g} s)",
                      ["tool"] + [f"N={n} (us/call)" for n in sizes] + ["us per block per call"],
-                     [[name] + [f"{per[n]:.3g}" for n in sizes] + [f"{slope:.3g}"]
-                      for name, per, slope in rows], []))
+                     [[name] + [f"{per[n]:.3g}" if n in per else "-" for n in sizes]
+                      + [f"{slope:.3g}"] for name, per, slope in rows],
+                     [f"slope of a least-squares line through the measured points; '-': skipped "
+                      f"after a run longer than {CHAIN_BUDGET_S:g} s"]))
     log(f"scaling report: {time.perf_counter() - t0:.1f} s")
     return sections
