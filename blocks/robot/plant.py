@@ -92,12 +92,18 @@ class FlexibleRobot(Block):
         coulomb = self.friction_model == dy.FRICTION_COULOMB
         self.add_discrete_states([1.0, 1.0, 1.0] if coulomb else [0.0, 0.0, 0.0])
         self.n_zero_crossings = 3 if coulomb else 0
+        self.wants_step_completed = coulomb
         self.p = np.concatenate([self.p_robot, [MOTOR_FORMS[self.motor_form], self.friction_model]])
 
     def kernel(self):
         coulomb = self.friction_model == dy.FRICTION_COULOMB
         return Kernel(output=_plant_output, derivative=_plant_derivative, params=self.p,
                       zero_crossings=_plant_zero_crossings if coulomb else None)
+
+    def c_model(self):
+        """This plant as C code for FMU export (fmus/robot/robot_cmodel.py)."""
+        from fmus.robot.robot_cmodel import robot_c_model
+        return robot_c_model(self)
 
     def _held(self, x, u):
         held = np.empty(3)

@@ -1,0 +1,164 @@
+import numpy as np
+import control
+import pytest
+
+from cosim.identify import tune
+from cosim.identify import two_mass as tm
+
+
+def three_two_mass_joints():
+    """Three decoupled two-mass joints, torque (N.m) to motor angle (rad)."""
+    joints = [tm.TwoMassParams(), tm.TwoMassParams(J_a=2e-3, k=4.0, d=2e-3),
+              tm.TwoMassParams(J_m=1e-4, J_a=5e-4, k=3.0, d=5e-4)]
+    integrator = control.tf([1.0], [1.0, 0.0])
+    return control.append(*[control.tf2ss(control.ss2tf(tm.state_space(p)) * integrator) for p in joints])
+
+
+def test_step_figures_of_a_known_response():
+    t = np.linspace(0.0, 2.0, 2001)
+    y = 1.0 + 0.5 * (t >= 0.5)
+    figures = tune.step_figures(t, y, 1.0, 1.5)        # jumps from 1.0 to 1.5 at t = 0.5 s
+    assert figures["overshoot"] == 0.0
+    assert figures["stationary_error"] == pytest.approx(0.0)
+    assert figures["iae"] == pytest.approx(0.5, abs=2e-3)
+    over = tune.step_figures(t, np.where(t > 1, 1.05, 1.2), 0.0, 1.0)
+    assert over["overshoot"] == pytest.approx(20.0) and over["stationary_error"] == pytest.approx(5.0)
+
+
+def test_search_meets_the_requirements_where_the_start_does_not():
+    plant = three_two_mass_joints()
+    evaluate = tune.linear_evaluator(plant, [1.0, 0.5, 0.8], duration=4.0, filter_time=2e-3)
+    start = np.array([[0.01, 0.0, 0.0005], [0.01, 0.0, 0.0005], [0.01, 0.0, 0.0]])
+    requirements = tune.Requirements()
+    before = evaluate(start)
+    assert not tune.meets(before, requirements)
+    result = tune.search(evaluate, start, requirements, max_evaluations=80)
+    assert result.meets, result.figures
+    assert all(row["overshoot"] <= 10.0 and row["stationary_error"] <= 10.0 for row in result.figures)
+    # the figures returned are those of the returned gains
+    again = evaluate(result.gains)
+    for mine, theirs in zip(result.figures, again):
+        assert mine["overshoot"] == pytest.approx(theirs["overshoot"])
+
+
+def test_search_keeps_fixed_gains():
+    plant = three_two_mass_joints()
+    evaluate = tune.linear_evaluator(plant, [1.0, 0.5, 0.8], duration=2.0)
+    start = np.array([[0.01, 0.0, 0.0005]] * 3)
+    free = np.array([[True, False, True]] * 3)
+    result = tune.search(evaluate, start, max_evaluations=30, free=free)
+    assert np.all(result.gains[:, 1] == 0.0)
+
+
+def test_linear_evaluator_reports_the_torque_and_the_search_respects_its_limit():
+    plant = three_two_mass_joints()
+    evaluate = tune.linear_evaluator(plant, [1.0, 0.5, 0.8], duration=3.0, filter_time=2e-3, samples=400)
+    start = np.array([[0.01, 0.0, 0.0005], [0.01, 0.0, 0.0005], [0.01, 0.0, 0.0]])
+    figures = evaluate(start)
+    # with a filtered derivative the first torque is (P + D/Tf) * step
+    assert figures[0]["torque_peak"] == pytest.approx((0.01 + 0.0005 / 2e-3) * 1.0, rel=1e-3)
+    free = tune.search(evaluate, start, max_evaluations=80)
+    limited = tune.search(evaluate, start, tune.Requirements(torque_limit=1.0), max_evaluations=150)
+    assert max(row["torque_peak"] for row in free.figures) > 3.0        # unlimited, the gains grow
+    assert all(row["torque_peak"] <= 1.0 for row in limited.figures), limited.figures
+    assert limited.meets
+
+
+def test_linear_evaluator_agrees_with_controls_closed_loop_step_response():
+    from cosim.identify.linearize import pid_state_space
+    plant = three_two_mass_joints()
+    gains = np.array([[0.02, 0.01, 0.001], [0.03, 0.0, 0.002], [0.01, 0.02, 0.0005]])
+    references = np.array([1.0, 0.5, 0.8])
+    t = np.linspace(0.0, 2.0, 500)
+    figures = tune.linear_evaluator(plant, references, duration=2.0, filter_time=2e-3, samples=500)(gains)
+    controller = control.append(*[pid_state_space(*g, 2e-3) for g in gains])
+    closed = control.feedback(plant * controller, np.eye(3))
+    y = control.forced_response(closed, t, references[:, None] * np.ones((3, t.size))).outputs
+    for j in range(3):
+        expected = tune.step_figures(t, y[j], 0.0, references[j])
+        assert figures[j]["overshoot"] == pytest.approx(expected["overshoot"], rel=1e-6, abs=1e-9)
+        assert figures[j]["iae"] == pytest.approx(expected["iae"], rel=1e-6)
+
+
+# -- the robot diagrams --------------------------------------------------------------------
+
+import tomllib
+
+TUNED = {"diagrams/joint_step_tuned.toml": "diagrams/joint_step_noff.toml",
+         "diagrams/trajectory_ab_tuned.toml": "diagrams/trajectory_ab.toml"}
+
+
+def _step_rows(path):
+    import cosim
+    from cosim import metrics
+    diagram = cosim.load(path)
+    result = diagram.simulate()
+    out = metrics.compute(result, diagram.metrics)
+    return [row for rows in out.values() if isinstance(rows, list) for row in rows]
+
+
+def test_the_seed_gains_fail_the_joint_step_without_feed_forward():
+    rows = _step_rows("diagrams/joint_step_noff.toml")
+    assert rows[1]["stationary_error_pct"] > 100.0          # joint 2 sags under gravity (Figure 29)
+
+
+@pytest.mark.parametrize("tuned", sorted(TUNED))
+def test_tuned_diagrams_meet_the_seed_requirements_on_every_joint(tuned):
+    rows = _step_rows(tuned)
+    assert len(rows) == 3
+    for row in rows:
+        assert row["overshoot_pct"] <= 10.0, rows
+        assert row["stationary_error_pct"] <= 10.0, rows
+
+
+@pytest.mark.parametrize("tuned", sorted(TUNED))
+def test_tuned_diagrams_differ_from_their_sources_only_in_the_gains(tuned):
+    with open(tuned, "rb") as fh:
+        mine = tomllib.load(fh)
+    with open(TUNED[tuned], "rb") as fh:
+        source = tomllib.load(fh)
+    for name in ("P", "I", "D"):
+        mine["blocks"]["controller"].pop(name)
+        source["blocks"]["controller"].pop(name)
+    assert mine.pop("name") == source.pop("name") + ", tuned gains"
+    assert mine == source
+
+
+def test_tuned_gains_are_the_same_in_both_diagrams_and_robust_on_the_linearization():
+    import cosim
+    from cosim.identify.linearize import closed_loop_poles, joint_margins, linearize_robot_block
+    gains = [tune.diagram_gains(cosim.load(path), "controller") for path in sorted(TUNED)]
+    np.testing.assert_array_equal(gains[0], gains[1])
+    for path in sorted(TUNED):
+        diagram = cosim.load(path)
+        plant = linearize_robot_block(diagram.blocks["robot"])
+        assert np.all(closed_loop_poles(plant, gains[0], 0.01).real < 0)
+        for row in joint_margins(plant, gains[0], 0.01):
+            assert row["phase_margin"] >= 40.0 and row["stability_margin"] >= 0.4, row
+
+
+def test_write_tuned_round_trip(tmp_path):
+    import cosim
+    gains = np.array([[2.0, 0.1, 0.2], [3.0, 0.2, 0.3], [4.0, 0.3, 0.01]])
+    target = tmp_path / "tuned.toml"
+    tune.write_tuned("diagrams/joint_step_noff.toml", target, "controller", gains, note="a note")
+    assert target.read_text().startswith("# Tuned by `cosim tune`")
+    np.testing.assert_allclose(tune.diagram_gains(cosim.load(target), "controller"), gains)
+
+
+def test_unknown_block_is_a_clear_error():
+    import cosim
+    from cosim.errors import DiagramError
+    with pytest.raises(DiagramError, match="no such block"):
+        tune.diagram_gains(cosim.load("diagrams/joint_step_noff.toml"), "pid")
+
+
+def test_tune_command_runs_a_short_search_and_writes_the_diagram(tmp_path, capsys):
+    from cosim.cli import main
+    out = tmp_path / "short.toml"
+    code = main(["tune", "diagrams/joint_step_noff.toml", "--block", "controller", "--overshoot", "10",
+                 "--stationary-error", "10", "--evaluations", "4", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code in (0, 1)
+    assert "joint_step_noff joints joint 2: overshoot" in text and "phase margin" in text
+    assert out.exists()
