@@ -20,12 +20,13 @@ _BUILT = {}
 
 def build_fmu(exp):
     """Path of the plant FMU for the experiment's model switches and start angles, and the build time."""
-    from blocks.robot.parameters import load_parameters
+    from blocks.robot.parameters import PARAM_NAMES, RobotParameters, load_parameters
     from cosim.fmi.export import export_fmu
     from fmus.robot.robot_cmodel import robot_c_model_from
-    key = (tuple(np.round(exp.qa0, 12)), exp.motor_form, exp.friction_model)
+    key = (tuple(exp.qa0), exp.motor_form, exp.friction_model, tuple(exp.p))
     if key not in _BUILT:
-        model = robot_c_model_from(load_parameters(), qa0=exp.qa0, motor_form=exp.motor_form,
+        parameters = RobotParameters(dict(zip(PARAM_NAMES, map(float, exp.p))), load_parameters().units)
+        model = robot_c_model_from(parameters, qa0=exp.qa0, motor_form=exp.motor_form,
                                    friction_model=exp.friction_model, name="robot")
         digest = hashlib.sha1(repr(key).encode()).hexdigest()[:12]
         path = os.path.join(tempfile.gettempdir(), f"cosim-bench-robot-{digest}.fmu")
