@@ -63,6 +63,6 @@ def document(title, rows, baseline_name, notes, sections, extra):
     for name, header, body, sec_notes in sections:
         lines += ["", f"## {name}", ""]
         if body:
-            lines += table(header, body)
+            lines += table(header, body) + [""]
         lines += [f"- {n}" for n in sec_notes]
     return "\n".join(lines) + "\n"
