@@ -117,11 +117,44 @@ def table_output(t, x, d, u, p, y):
         y[i] = v0 if w == 0.0 else v0 + w * (p[base + (k + 1) * n + i] - v0)
 
 
+@njit(cache=True)
+def spline_output(t, x, d, u, p, y):
+    """y(t) from a cubic spline p = [m, t_1..t_m, c (m-1 segments x 4 powers x n), y_m (n)]:
+    segment k gives sum_j c[k, j] (t - t_k)^(3-j); the ends are held."""
+    m = int(p[0])
+    n = y.size
+    times = p[1:1 + m]
+    base = 1 + m
+    if t >= times[m - 1]:
+        last = base + (m - 1) * 4 * n
+        for i in range(n):
+            y[i] = p[last + i]
+        return
+    k = 0
+    if t > times[0]:
+        k = np.searchsorted(times, t, side="right") - 1
+    dt = max(t - times[k], 0.0)
+    c = base + k * 4 * n
+    for i in range(n):
+        y[i] = ((p[c + i] * dt + p[c + n + i]) * dt + p[c + 2 * n + i]) * dt + p[c + 3 * n + i]
+
+
+def spline_params(times, values, clamped=False):
+    """Kernel parameters of `spline_output`: a C2 cubic spline through (times, values rows);
+    clamped: zero slope at both ends (a move that starts and ends at rest)."""
+    from scipy.interpolate import CubicSpline
+    values = np.asarray(values, dtype=float).reshape(len(times), -1)
+    spline = CubicSpline(times, values, bc_type="clamped" if clamped else "not-a-knot")
+    coefficients = np.transpose(spline.c, (1, 0, 2))          # (segments, powers, columns)
+    return np.concatenate([[len(times)], times, coefficients.ravel(), values[-1]])
+
+
 class FromTable(Block):
-    """y(t) from a time table: linear interpolation or hold (zero order), ends held."""
+    """y(t) from a time table: linear, hold (zero order) or cubic-spline interpolation, ends held."""
     params = {"time": Param([0.0, 1.0], "s", "increasing sample times"),
               "values": Param([0.0, 0.0], doc="one row (or value) per sample time"),
-              "interpolation": Param("linear", kind="choice", choices=("linear", "hold")),
+              "interpolation": Param("linear", kind="choice", choices=("linear", "hold", "cubic"),
+                                     doc="linear, hold (zero order) or cubic spline (not-a-knot)"),
               "unit": UNIT}
 
     def setup(self):
@@ -134,8 +167,11 @@ class FromTable(Block):
         if times.size < 1 or np.any(np.diff(times) <= 0):
             raise ParameterError(f"{where}: parameter 'time' must be strictly increasing")
         self.add_output("y", values.shape[1], _unit(self))
-        self.p = np.concatenate([[times.size, 1.0 if self.interpolation == "hold" else 0.0],
-                                 times, values.ravel()])
+        if self.interpolation == "cubic" and times.size >= 2:
+            self.p = spline_params(times, values)
+        else:
+            self.p = np.concatenate([[times.size, 1.0 if self.interpolation == "hold" else 0.0],
+                                     times, values.ravel()])
         self._times = times
 
     def next_time_event(self, t):
@@ -145,4 +181,5 @@ class FromTable(Block):
         return later[0] if later.size else np.inf
 
     def kernel(self):
-        return Kernel(output=table_output, params=self.p)
+        cubic = self.interpolation == "cubic" and self._times.size >= 2
+        return Kernel(output=spline_output if cubic else table_output, params=self.p)

@@ -43,6 +43,10 @@ class Fused:
     def rhs(self, t, x, d, S):
         return self._rhs(t, x, d, S, self.P, self.W)
 
+    def bound(self, d, S):
+        """(rhs, jacobian, extra args): call as rhs(t, x, *args), for the solvers' inner loop."""
+        return self._rhs, self._jac, (d, S, self.P, self.W)
+
     def jacobian(self, t, x, d, S):
         return self._jac(t, x, d, S, self.P, self.W)
 

@@ -196,13 +196,18 @@ class Run:
         plan = self.plan
         t_left = float(np.nextafter(t_stop, -np.inf))
 
-        def rhs(t, x):
-            return plan.rhs(t if t < t_left else t_left, x)
-
         jac = None
-        if plan.fused is not None:
+        if plan.fused is not None:      # straight to the numba functions: no Python layers
+            f_rhs, f_jac, args = plan.fused.bound(plan.d, plan.S)
+
+            def rhs(t, x):
+                return f_rhs(t if t < t_left else t_left, x, *args)
+
             def jac(t, x):
-                return plan.jacobian(t if t < t_left else t_left, x)
+                return f_jac(t if t < t_left else t_left, x, *args)
+        else:
+            def rhs(t, x):
+                return plan.rhs(t if t < t_left else t_left, x)
         g = self.grid
         lo = self.grid_pos
         while lo < len(g) and g[lo] <= t0 + 1e-12:
@@ -329,14 +334,17 @@ def _fastest_mode(plan, x0):
     n = plan.n_states
     if n > 400:
         return 0.0
-    f0 = plan.rhs(0.0, x0).copy()
-    J = np.empty((n, n))
-    for j in range(n):
-        step = 1e-7 * max(1.0, abs(x0[j]))
-        xp = x0.copy()
-        xp[j] += step
-        J[:, j] = (plan.rhs(0.0, xp) - f0) / step
-    plan.rhs(0.0, x0)
+    if plan.fused is not None:
+        J = plan.jacobian(0.0, x0)
+    else:
+        f0 = plan.rhs(0.0, x0).copy()
+        J = np.empty((n, n))
+        for j in range(n):
+            step = 1e-7 * max(1.0, abs(x0[j]))
+            xp = x0.copy()
+            xp[j] += step
+            J[:, j] = (plan.rhs(0.0, xp) - f0) / step
+        plan.rhs(0.0, x0)
     if not np.all(np.isfinite(J)):
         return 0.0
     return float(np.max(np.abs(np.linalg.eigvals(J))))

@@ -4,7 +4,7 @@ import numpy as np
 
 from blocks.robot.kinematics import LINK_LENGTHS
 from blocks.robot.trajectory import DEFAULT_JOINT_ACCEL, NI_JOINT_SPEED, joint_move, line_move
-from blocks.sources import table_output
+from blocks.sources import spline_output, spline_params, table_output
 from cosim.block import Block, Kernel, Param
 from cosim.errors import CosimError, ParameterError
 
@@ -16,8 +16,8 @@ class TrajectoryPlanner(Block):
     quintic profile and the nearest inverse-kinematics branch (Appendix D); mode "joint": a
     joint-space move from q0 to q_target, every joint within `joint_speed` and `joint_accel`,
     synchronised to the slowest. Planned at setup on N + 1 samples (a point that cannot be
-    reached is an error then); the outputs interpolate the samples linearly, hold q0 before
-    t_start and the end of the move after it.
+    reached is an error then); the outputs interpolate the samples (a cubic spline at rest at
+    both ends, or linearly), hold q0 before t_start and the end of the move after it.
     """
 
     params = {
@@ -33,6 +33,9 @@ class TrajectoryPlanner(Block):
         "profile": Param("quintic", kind="choice", choices=("quintic", "trapezoid"), doc="joint move: profile"),
         "t_start": Param(0.0, "s", "the move starts here; q0 is held before"),
         "N": Param(500, kind="int", min=1, doc="number of sample intervals of the plan"),
+        "interpolation": Param("cubic", kind="choice", choices=("cubic", "linear"),
+                               doc="between the samples: a C2 cubic spline at rest at both ends "
+                                   "(smooth for the reference generator's derivatives), or linear"),
         "lengths": Param(LINK_LENGTHS.tolist(), "m", "link lengths L1, L2, L3 (Appendix C)", size=3, min=0.0),
     }
 
@@ -50,9 +53,11 @@ class TrajectoryPlanner(Block):
         self.time = plan.time + self.t_start
         self.q = plan.q
         self.p = plan.p
-        # one time table of rows [q_ref, p_ref], interpolated linearly like FromTable's
-        self._params = np.concatenate([[len(self.time), 0.0], self.time,
-                                       np.hstack([self.q, self.p]).ravel()])
+        # one time table of rows [q_ref, p_ref], interpolated like FromTable's
+        rows = np.hstack([self.q, self.p])
+        self.cubic = self.interpolation == "cubic" and len(self.time) >= 2
+        self._params = (spline_params(self.time, rows, clamped=True) if self.cubic else
+                        np.concatenate([[len(self.time), 0.0], self.time, rows.ravel()]))
 
     def next_time_event(self, t):
         """The start and the end of the move, where the references have a corner."""
@@ -60,4 +65,4 @@ class TrajectoryPlanner(Block):
         return later[0] if later.size else np.inf
 
     def kernel(self):
-        return Kernel(output=table_output, params=self._params)
+        return Kernel(output=spline_output if self.cubic else table_output, params=self._params)

@@ -1,4 +1,4 @@
-"""Source blocks: Constant, Step, Ramp, Sine, FromTable (linear and hold)."""
+"""Source blocks: Constant, Step, Ramp, Sine, FromTable (linear, hold and cubic)."""
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -58,13 +58,24 @@ def test_from_table_hold_keeps_the_last_sample():
     assert block.next_time_event(1.5) == np.inf
 
 
+def test_from_table_cubic_is_scipys_spline_and_holds_the_ends():
+    from scipy.interpolate import CubicSpline
+    times, values = [0.2, 0.6, 1.0, 1.7], [[0.0, 1.0], [1.0, -1.0], [0.5, 2.0], [2.0, 0.0]]
+    run = run_block(FromTable("f", time=times, values=values, interpolation="cubic"), T)
+    spline = CubicSpline(times, values)
+    inside = (T >= 0.2) & (T <= 1.7)
+    np.testing.assert_allclose(run["y"][inside], spline(T[inside]), atol=1e-12)
+    assert np.all(run["y"][T < 0.2] == values[0])
+    assert np.all(run["y"][T > 1.7] == values[-1])
+
+
 def test_from_table_rejects_bad_tables():
     with pytest.raises(ParameterError, match="strictly increasing"):
         FromTable("f", time=[0.0, 1.0, 1.0], values=[0.0, 1.0, 2.0])
     with pytest.raises(ParameterError, match="3 times but 2 rows"):
         FromTable("f", time=[0.0, 1.0, 2.0], values=[0.0, 1.0])
     with pytest.raises(ParameterError, match="interpolation"):
-        FromTable("f", interpolation="cubic")
+        FromTable("f", interpolation="quadratic")
 
 
 @settings(max_examples=60, deadline=None)

@@ -90,7 +90,7 @@ def test_planner_line_move_holds_before_and_after_and_follows_the_plan():
 @settings(max_examples=50, deadline=None)
 @given(st.floats(-1.0, 5.0))
 def test_planner_interpolates_its_samples_linearly(t):
-    planner = seed_planner(N=40)
+    planner = seed_planner(N=40, interpolation="linear")
     q_ref, p_ref = outputs_at(planner, t)
     for j in range(3):
         assert np.isclose(q_ref[j], np.interp(t, planner.time, planner.q[:, j]), atol=1e-14)
@@ -98,6 +98,26 @@ def test_planner_interpolates_its_samples_linearly(t):
     y = np.empty(6)
     table_output(t, np.zeros(0), np.zeros(0), np.zeros(0), planner.kernel().params, y)
     assert np.array_equal(y, np.concatenate([q_ref, p_ref]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.0, 5.0))
+def test_planner_spline_passes_through_its_samples_and_is_smooth(t):
+    """The default cubic spline: exact at the samples, close to the linear table in between,
+    at rest at both ends of the move, so the reference generator sees no corners."""
+    planner = seed_planner(N=40)
+    linear = seed_planner(N=40, interpolation="linear")
+    k = int(np.clip(np.searchsorted(planner.time, t), 0, len(planner.time) - 1))
+    q_k, _ = outputs_at(planner, planner.time[k])
+    np.testing.assert_allclose(q_k, planner.q[k], atol=1e-12)
+    q_t, p_t = outputs_at(planner, t)
+    q_lin, p_lin = outputs_at(linear, t)
+    np.testing.assert_allclose(q_t, q_lin, atol=2e-3)
+    np.testing.assert_allclose(p_t, p_lin, atol=2e-4)
+    h = 1e-6
+    for edge in planner.time[[0, -1]]:
+        slope = (np.array(outputs_at(planner, edge + h)[0]) - outputs_at(planner, edge - h)[0]) / (2 * h)
+        np.testing.assert_allclose(slope, 0.0, atol=1e-4)
 
 
 def test_planner_reports_the_corners_of_the_move_as_time_events():
