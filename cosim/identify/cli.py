@@ -1,6 +1,6 @@
 """Command-line front end of the identification and control-design tools.
 
-``register(subparsers)`` adds ``identify friction``, ``identify two-mass``,
+``register(subparsers)`` adds ``identify friction``, ``identify friction-runs``, ``identify two-mass``,
 ``linearize`` and ``tune`` to the ``cosim`` command. Heavy imports happen in
 the handlers so that ``cosim --help`` stays fast.
 """
@@ -20,6 +20,16 @@ def register(subparsers):
     friction.add_argument("data", help="CSV file with columns axis, speed, torque")
     friction.add_argument("--plot", metavar="F.png", help="write a plot like the seed's Figures 26-28")
     friction.set_defaults(handler=_friction)
+
+    runs = kinds.add_parser("friction-runs", help="simulate the constant-speed runs of 4.5.2 as friction data",
+                            description="Drive each motor of the FlexibleRobot block (gravity off, as the "
+                                        "seed's tilted robot) at the seed's constant speeds under a PI speed "
+                                        "loop and write the mean torques as a CSV for `identify friction`.")
+    runs.add_argument("--out", required=True, metavar="RUNS.csv", help="CSV to write (axis, speed, torque)")
+    runs.add_argument("--friction", choices=("coulomb", "viscous", "seed"), default="coulomb",
+                      help="the block's friction model (default coulomb, 6.1)")
+    runs.add_argument("--motor-form", choices=("consistent", "seed"), default="consistent")
+    runs.set_defaults(handler=_friction_runs)
 
     two_mass = kinds.add_parser("two-mass", help="grey-box fit of the two-mass model 4.46-4.49",
                                 description="Fit (J_m, J_a, k, d, f_m) of the two-mass model to a run "
@@ -95,6 +105,16 @@ def _friction(args):
     if args.plot:
         friction.plot(data, fits, args.plot)
         print(f"plot written to {args.plot}")
+    return 0
+
+
+def _friction_runs(args):
+    from cosim.identify import friction, friction_runs
+
+    data = friction_runs.simulated_runs(friction=args.friction, motor_form=args.motor_form)
+    friction.write_csv(args.out, data)
+    print(f"wrote {args.out}: {sum(len(s) for s, _ in data.values())} runs on axes "
+          f"{', '.join(map(str, data))}")
     return 0
 
 

@@ -1,0 +1,38 @@
+"""Friction identified from simulated constant-speed runs of the FlexibleRobot block."""
+import numpy as np
+import pytest
+
+from blocks.robot.parameters import load_parameters
+from cosim.identify import friction, friction_runs
+
+P = load_parameters()
+N = 0.5                      # gear ratio of every axis
+
+
+@pytest.fixture(scope="module")
+def coulomb_runs():
+    speeds = {1: [1.0, 2.5, 4.0, 6.0], 2: [0.5, 1.0, 1.8], 3: [1.0, 3.0, 6.0]}
+    return friction_runs.simulated_runs(speeds, friction="coulomb")
+
+
+def test_runs_reach_their_speeds(coulomb_runs):
+    for axis, (speed, _) in coulomb_runs.items():
+        assert speed.min() > 0.4
+    np.testing.assert_allclose(coulomb_runs[1][0], [1.0, 2.5, 4.0, 6.0], rtol=2e-2)
+
+
+def test_fit_of_simulated_runs_returns_the_blocks_friction(coulomb_runs):
+    """tau = n F(n w) at constant speed: 4.52 gives back (n a, n^2 b) of 6.1 on every axis."""
+    fits = friction.fit_axes(coulomb_runs)
+    for axis in (1, 2, 3):
+        a, b = P[f"a{axis}"], P[f"b{axis}"]
+        fit = fits[axis]["coulomb_viscous"]
+        assert fit["a"] == pytest.approx(N * a, rel=1e-3)
+        assert fit["b"] == pytest.approx(N**2 * b, rel=1e-2, abs=1e-5)
+        assert fit.r_squared > 0.999
+
+
+def test_viscous_runs_fit_the_viscous_model():
+    data = friction_runs.simulated_runs({2: [0.5, 1.2, 1.8]}, friction="viscous")
+    fit = friction.fit_axes(data)[2]["viscous"]
+    assert fit["c"] == pytest.approx(N**2 * P["c2"], rel=1e-3)
