@@ -78,7 +78,9 @@ def count_rhs(exp, diagram=None, **options):
     options.setdefault("rtol", exp.rtol)
     options.setdefault("atol", exp.atol)
     result = simulate(diagram, t_end=exp.t_end, plan=plan, **options)
-    return calls["rhs"], calls["jacobian"], result.info.get("solver")
+    # segments run in ODEPACK's loop call numba directly; odeint counts those calls itself
+    return (calls["rhs"] + result.info.get("rhs_evaluations", 0),
+            calls["jacobian"] + result.info.get("jacobian_evaluations", 0), result.info.get("solver"))
 
 
 def _driver(diagram, block, port):

@@ -222,6 +222,8 @@ class Run:
                                     tcrit=[t_stop])
         self.info["rhs_evaluations"] = self.info.get("rhs_evaluations", 0) + int(info["nfe"][-1])
         self.info["steps"] = self.info.get("steps", 0) + int(info["nst"][-1])
+        self.info["jacobian_evaluations"] = (self.info.get("jacobian_evaluations", 0)
+                                             + int(info["nje"][-1]))
         if info["message"] != "Integration successful.":
             done = np.flatnonzero(info["tcur"] > 0)
             t_fail = float(info["tcur"][done[-1]]) if done.size else t0
@@ -332,7 +334,7 @@ class Run:
 def _fastest_mode(plan, x0):
     """Largest |eigenvalue| (1/s) of the finite-difference Jacobian at t = 0."""
     n = plan.n_states
-    if n > 400:
+    if n > (1000 if plan.fused is not None else 400):       # eigenvalues cost O(n^3)
         return 0.0
     if plan.fused is not None:
         J = plan.jacobian(0.0, x0)
