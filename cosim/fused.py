@@ -43,6 +43,13 @@ class Fused:
     def rhs(self, t, x, d, S):
         return self._rhs(t, x, d, S, self.P, self.W)
 
+    def warm_up(self, x, d, S, index):
+        """Load (or compile) every function of the plan now, not in the middle of a run."""
+        self.rhs(0.0, x, d, S)
+        self.jacobian(0.0, x, d, S)
+        self.output_rows(np.zeros(1), x.reshape(1, -1).copy(), d, S, index)
+        self.outputs(0.0, x, d, S)
+
     def bound(self, d, S):
         """(rhs, jacobian, extra args): call as rhs(t, x, *args), for the solvers' inner loop."""
         return self._rhs, self._jac, (d, S, self.P, self.W)

@@ -113,7 +113,7 @@ class Run:
         started = []
         self.bar = None
         if plan.fused is not None:      # load or compile the fused plan before the blocks start
-            plan.fused.rhs(0.0, plan.x0, plan.d, plan.S)
+            plan.fused.warm_up(plan.x0, plan.d, plan.S, self.log_index)
         try:
             for e in plan.entries:
                 e.block.initialize(0.0)

@@ -19,7 +19,7 @@ EXPECTED = {
                                       "cannot convert 'm' to 's'"]),
     "unknown_unit.toml": (4, ["block 'step'", "parameter 'final'", "unknown unit 'furlong'"]),
     "bad_choice.toml": (6, ["block 'table'", "parameter 'interpolation'", "'linear', 'hold'",
-                            "got 'cubic'"]),
+                            "got 'quadratic'"]),
     "not_an_integer.toml": (4, ["block 'g'", "parameter 'n'", "must be an integer", "1.5"]),
     "table_not_increasing.toml": (4, ["block 'table'", "parameter 'time'", "strictly increasing"]),
     "function_not_found.toml": (4, ["block 'f'", "parameter 'function'", "cannot import",
