@@ -70,7 +70,7 @@ def build_fused(plan):
         if k is None or (e.block.outputs and k.output is None) or \
                 (e.block.n_states and k.derivative is None):
             return None
-    if any(e not in cont for e in plan.stateful):
+    if any(e not in cont for e in plan.stateful) or any(e.only is not None for e in plan.order):
         return None
     lines, imports, sources = [], {}, set()
     p_parts, p_off, w_off = [], 0, 0

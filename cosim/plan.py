@@ -3,6 +3,7 @@
 The solver's right-hand side calls only this plan: no dict lookups, no
 validation, no allocation beyond the derivative vector per call.
 """
+import dataclasses
 import graphlib
 from dataclasses import dataclass
 
@@ -28,9 +29,21 @@ class Entry:
     in_views: list            # per input: slice of S (contiguous) or an index array
     period: float = 0.0
     offset: float = 0.0
+    only: tuple | None = None  # an early pass writing only these outputs (no feedthrough)
+    base: object = None        # the block's full entry, for such an early pass
+
+    @property
+    def root(self):
+        return self.base or self
 
     def inputs(self, S):
         return tuple(S[v] for v in self.in_views)
+
+    def write(self, S, y):
+        """Store the block's outputs y in S (only the early ones on an early pass)."""
+        for k, (sl, val) in enumerate(zip(self.out_slices, y)):
+            if self.only is None or k in self.only:
+                S[sl] = val
 
 
 class Plan:
@@ -70,12 +83,17 @@ class Plan:
             nx += block.n_states
             nd += block.d0.size
             nz += block.n_zero_crossings
-        self.entries = [entries[n] for n in order]
+        # evaluation order: a block whose outputs without feedthrough must come first in a
+        # loop through it is evaluated twice, early for those outputs, later for all
+        self.order = [entries[n] if only is None else
+                      dataclasses.replace(entries[n], only=only, base=entries[n])
+                      for n, only in order]
+        self.entries = list({id(e.root): e.root for e in self.order}.values())
         self.n_states, self.n_discrete, self.n_zero_crossings = nx, nd, nz
         self.x0 = np.concatenate([entries[n].block.x0 for n in names]) if nx else np.zeros(0)
         self.d0 = np.concatenate([entries[n].block.d0 for n in names]) if nd else np.zeros(0)
         self.d = self.d0.copy()
-        self.cont = [e for e in self.entries if e.kind == CONT]
+        self.cont = [e for e in self.order if e.kind == CONT]
         self.stateful = [e for e in self.entries if e.block.n_states > 0]
         self.discrete = [e for e in self.entries if e.kind == DISC]
         self.crossing = [e for e in self.entries if e.block.n_zero_crossings > 0]
@@ -103,9 +121,7 @@ class Plan:
             return
         S, d = self.S, self.d
         for e in self.cont:
-            y = e.block.output(t, x[e.xs], d[e.ds], e.inputs(S))
-            for sl, val in zip(e.out_slices, y):
-                S[sl] = val
+            e.write(S, e.block.output(t, x[e.xs], d[e.ds], e.inputs(S)))
 
     def rhs(self, t, x):
         """dx/dt of the whole diagram at (t, x), discrete outputs held."""
@@ -134,11 +150,9 @@ class Plan:
     def major_step(self, t, x, hits, first=False):
         """Outputs of every block at a major time t (discrete ones if hit), then their updates."""
         S, d = self.S, self.d
-        for e in self.entries:
-            if e.kind == CONT or (e.kind == DISC and e in hits) or (e.kind == CONST and first):
-                y = e.block.output(t, x[e.xs], d[e.ds], e.inputs(S))
-                for sl, val in zip(e.out_slices, y):
-                    S[sl] = val
+        for e in self.order:
+            if e.kind == CONT or (e.kind == DISC and e.root in hits) or (e.kind == CONST and first):
+                e.write(S, e.block.output(t, x[e.xs], d[e.ds], e.inputs(S)))
         for e in hits:
             d[e.ds] = e.block.update(t, x[e.xs], d[e.ds].copy(), e.inputs(S))
 
@@ -175,23 +189,64 @@ def _kind(block):
 
 
 def _sort(flat, names, where=""):
-    """Blocks in an order where every direct-feedthrough input is computed before it is read."""
+    """(block, only) in an order where every direct-feedthrough input is computed before it
+    is read; only = None evaluates all of a block's outputs, a tuple of output indices is an
+    early pass for outputs without feedthrough (needed when a loop runs through a block that
+    has outputs of both kinds, e.g. an FMU's state output and its feedthrough output)."""
+    rank = {n: i for i, n in enumerate(names)}
+    try:
+        order, graph = _topological(_block_graph(flat, names))
+        nodes = [(n, None) for n in order]
+    except graphlib.CycleError:
+        try:
+            order, graph = _topological(_port_graph(flat, names))
+        except graphlib.CycleError as exc:
+            cycle = []
+            for node in exc.args[1]:
+                if node[0] not in cycle:
+                    cycle.append(node[0])
+            raise DiagramError(where + "algebraic loop (no state in the loop) through blocks: "
+                               + " -> ".join(cycle + cycle[:1]) + "; break it with a state, "
+                               "e.g. a UnitDelay or an Integrator") from None
+        nodes = [(n, _early_outputs(flat.blocks[n]) if part == 0 else None) for n, part in order]
+    depth = {}
+    for node in order:           # keep declaration order where the graph allows it
+        depth[node] = 1 + max((depth[s] for s in graph[node]), default=-1)
+    ranked = sorted(range(len(order)), key=lambda i: (depth[order[i]], rank[nodes[i][0]],
+                                                     nodes[i][1] is None))
+    return [nodes[i] for i in ranked]
+
+
+def _topological(graph):
+    return list(graphlib.TopologicalSorter(graph).static_order()), graph
+
+
+def _block_graph(flat, names):
     graph = {n: set() for n in names}
     for (dst, port, _), (src, _, _) in flat.wires.items():
-        block = flat.blocks[dst]
-        if any(port in out.feedthrough for out in block.outputs):
+        if any(port in out.feedthrough for out in flat.blocks[dst].outputs):
             graph[dst].add(src)
-    sorter = graphlib.TopologicalSorter(graph)
-    try:
-        order = list(sorter.static_order())
-    except graphlib.CycleError as exc:
-        cycle = exc.args[1]
-        raise DiagramError(where + "algebraic loop (no state in the loop) through blocks: "
-                           + " -> ".join(cycle) + "; break it with a state, e.g. a UnitDelay "
-                           "or an Integrator") from None
-    rank = {n: i for i, n in enumerate(names)}
-    # keep declaration order where the graph allows it: stable sort by depth
-    depth = {}
-    for n in order:
-        depth[n] = 1 + max((depth[s] for s in graph[n]), default=-1)
-    return sorted(order, key=lambda n: (depth[n], rank[n]))
+    return graph
+
+
+def _early_outputs(block):
+    return tuple(k for k, out in enumerate(block.outputs) if not out.feedthrough)
+
+
+def _port_graph(flat, names):
+    """Nodes (block, 0): its outputs without feedthrough, (block, 1): all its outputs."""
+    split = {n for n in names if 0 < len(_early_outputs(flat.blocks[n])) < len(flat.blocks[n].outputs)}
+    graph = {(n, 1): set() for n in names}
+    graph.update({(n, 0): set() for n in split})
+
+    def producer(block, port):
+        if block in split:
+            k = [o.name for o in flat.blocks[block].outputs].index(port)
+            if not flat.blocks[block].outputs[k].feedthrough:
+                return (block, 0)
+        return (block, 1)
+
+    for (dst, port, _), (src, src_port, _) in flat.wires.items():
+        if any(port in out.feedthrough for out in flat.blocks[dst].outputs):
+            graph[(dst, 1)].add(producer(src, src_port))
+    return graph
