@@ -58,29 +58,16 @@ def runner(exp, diagram=None, **options):
 
 
 def count_rhs(exp, diagram=None, **options):
-    """(right-hand-side calls, Jacobian calls, solver) of one run with these options (not timed).
+    """(right-hand-side calls, Jacobian calls, solver) of one run with these options (not timed),
+    as the solvers report them in the result's info.
 
     A Jacobian of the fused plan is n + 1 right-hand sides evaluated inside numba."""
-    from cosim.simulate import simulate
     diagram = diagram if diagram is not None else load(exp)
-    plan = diagram.compile(fast=options.pop("fast", None))
-    calls = {"rhs": 0, "jacobian": 0}
-
-    def counting(name):
-        inner = getattr(plan, name)
-
-        def call(t, x):
-            calls[name] += 1
-            return inner(t, x)
-        return call
-    plan.rhs = counting("rhs")
-    plan.jacobian = counting("jacobian")
     options.setdefault("rtol", exp.rtol)
     options.setdefault("atol", exp.atol)
-    result = simulate(diagram, t_end=exp.t_end, plan=plan, **options)
-    # segments run in ODEPACK's loop call numba directly; odeint counts those calls itself
-    return (calls["rhs"] + result.info.get("rhs_evaluations", 0),
-            calls["jacobian"] + result.info.get("jacobian_evaluations", 0), result.info.get("solver"))
+    result = diagram.simulate(t_end=exp.t_end, **options)
+    return (result.info.get("rhs_evaluations", 0), result.info.get("jacobian_evaluations", 0),
+            result.info.get("solver"))
 
 
 def _driver(diagram, block, port):

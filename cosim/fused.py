@@ -100,7 +100,7 @@ def build_fused(plan):
             out_lines += gather
             out_lines.append(f"{ref(k.output)}(t, {xs}, {ds}, {u_expr}, {p_slice}, S[{y0}:{y1}])")
         if e.block.n_states:
-            der_lines += gather
+            der_lines += gather         # again: inputs computed after this block's outputs
             der_lines.append(f"{ref(k.derivative)}(t, {xs}, {ds}, {u_expr}, {p_slice}, "
                              f"dx[{e.xs.start}:{e.xs.stop}])")
     text = _module_text(imports, out_lines, der_lines, plan.n_states)

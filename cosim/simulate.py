@@ -191,23 +191,39 @@ class Run:
         return (method == "LSODA" and self.grid is not None and not self.plan.n_zero_crossings
                 and not self.step_hooks)
 
+    def _left_limited(self, t_stop):
+        """(t_left, rhs, jac) for an interval ending at t_stop; jac is None on the generic path.
+
+        Inside the interval, signals that jump at t_stop (a Step, a held table) keep their
+        value from the left: the solver's last stage at t_stop must not see the new value.
+        On the fused path both call the numba functions directly, with no Python layers."""
+        plan = self.plan
+        t_left = float(np.nextafter(t_stop, -np.inf))
+        if plan.fused is None:
+            def rhs(t, x):
+                return plan.rhs(t if t < t_left else t_left, x)
+            return t_left, rhs, None
+        f_rhs, f_jac, args = plan.fused.bound(plan.d, plan.S)
+
+        def rhs(t, x):
+            return f_rhs(t if t < t_left else t_left, x, *args)
+
+        def jac(t, x):
+            return f_jac(t if t < t_left else t_left, x, *args)
+        return t_left, rhs, jac
+
+    def _tally(self, rhs_calls, jacobians, steps=None):
+        """Add a segment's solver work to the result's info (steps: where the solver counts them)."""
+        counts = {"rhs_evaluations": rhs_calls, "jacobian_evaluations": jacobians}
+        if steps is not None:
+            counts["steps"] = steps
+        for key, n in counts.items():
+            self.info[key] = self.info.get(key, 0) + int(n)
+
     def _integrate_segment(self, t0, x0, t_stop):
         """Integrate t0 -> t_stop with odeint (LSODA, stepping in Fortran); record the grid."""
         plan = self.plan
-        t_left = float(np.nextafter(t_stop, -np.inf))
-
-        jac = None
-        if plan.fused is not None:      # straight to the numba functions: no Python layers
-            f_rhs, f_jac, args = plan.fused.bound(plan.d, plan.S)
-
-            def rhs(t, x):
-                return f_rhs(t if t < t_left else t_left, x, *args)
-
-            def jac(t, x):
-                return f_jac(t if t < t_left else t_left, x, *args)
-        else:
-            def rhs(t, x):
-                return plan.rhs(t if t < t_left else t_left, x)
+        _, rhs, jac = self._left_limited(t_stop)
         g = self.grid
         lo = self.grid_pos
         while lo < len(g) and g[lo] <= t0 + 1e-12:
@@ -220,10 +236,7 @@ class Run:
         ys, info = integrate.odeint(rhs, x0, times, Dfun=jac, tfirst=True, rtol=self.rtol,
                                     atol=self.atol, hmax=hmax, mxstep=10**7, full_output=True,
                                     tcrit=[t_stop])
-        self.info["rhs_evaluations"] = self.info.get("rhs_evaluations", 0) + int(info["nfe"][-1])
-        self.info["steps"] = self.info.get("steps", 0) + int(info["nst"][-1])
-        self.info["jacobian_evaluations"] = (self.info.get("jacobian_evaluations", 0)
-                                             + int(info["nje"][-1]))
+        self._tally(info["nfe"][-1], info["nje"][-1], info["nst"][-1])
         if info["message"] != "Integration successful.":
             done = np.flatnonzero(info["tcur"] > 0)
             t_fail = float(info["tcur"][done[-1]]) if done.size else t0
@@ -258,63 +271,63 @@ class Run:
         kwargs = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
         if h_last and t_stop > t0:
             kwargs["first_step"] = min(h_last, t_stop - t0)
-        # inside the interval, signals that jump at t_stop (a Step, a held table) keep their
-        # value from the left: the solver's last stage at t_stop must not see the new value
-        t_left = float(np.nextafter(t_stop, -np.inf))
-
-        def rhs(t, x):
-            return plan.rhs(t if t < t_left else t_left, x)
-
-        if method in IMPLICIT and plan.fused is not None:
-            kwargs["jac"] = lambda t, x: plan.jacobian(t if t < t_left else t_left, x)
+        t_left, rhs, jac = self._left_limited(t_stop)
+        if method in IMPLICIT and jac is not None:
+            kwargs["jac"] = jac
         solver = _CLASSES[method](rhs, t0, x0, t_stop, **kwargs)
-        while True:
-            t_old = solver.t
-            message = solver.step()
-            if solver.status == "failed":
-                raise SimulationError(f"solver {method} failed at t = {solver.t:.6g} s: {message}"
-                                      f"{_culprit(plan, solver.t, solver.y)}", self.result())
-            t_new, x_new = solver.t, solver.y
-            if not np.all(np.isfinite(x_new)):
-                i = int(np.flatnonzero(~np.isfinite(x_new))[0])
-                raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite at "
-                                      f"t = {t_new:.6g} s", self.result())
-            h = t_new - t_old
-            # a step ending within rounding of t_stop ends the interval (no sliver step, and a
-            # grid point at a sample hit is recorded after the hit, not just before it)
-            last = solver.status == "finished" or t_new >= t_stop - 1e-12 * max(1.0, abs(t_stop))
-            dense = None
-            if z_prev is not None:
-                z_new = plan.zero_crossings(min(t_new, t_left), x_new)
-                crossed = np.flatnonzero(_crossed(z_prev, z_new))
-                if crossed.size:
-                    dense = solver.dense_output()
-                    t_ev, fired = _locate(plan, dense, t_old, min(t_new, t_left), z_prev, crossed)
-                    self.record_grid(t_ev, dense, inclusive=False)
-                    x_ev = plan.events(t_ev, dense(t_ev), fired)
-                    plan.major_step(t_ev, x_ev, [])
-                    self.record_point(t_ev)
-                    return t_ev, x_ev, plan.zero_crossings(t_ev, x_ev), h, True
-                z_prev = np.where(z_new == 0.0, z_prev, z_new)    # remember the last sign
-            if self.grid is not None:
-                if dense is None and (self.grid_pos < len(self.grid)
-                                      and self.grid[self.grid_pos] <= t_new):
-                    dense = solver.dense_output()
-                self.record_grid(t_new, dense or (lambda s: x_new), inclusive=not last)
-            elif not last:
-                plan.continuous_outputs(t_new, x_new)
-                self.record(t_new)
-            if self.step_hooks and any(
-                    e.block.step_completed(t_new, x_new[e.xs], plan.d[e.ds], e.inputs(plan.S))
-                    for e in self.step_hooks):
-                x_ev = plan.events(t_new, x_new.copy(), np.ones(plan.n_zero_crossings, bool))
-                plan.major_step(t_new, x_ev, [])
-                self.record_point(t_new)
-                return t_new, x_ev, z_prev, h, True
-            if bar is not None:
-                bar.update(t_new - bar.n)
-            if last:
-                return t_stop, x_new.copy(), z_prev, h, False
+        try:
+            while True:
+                t_old = solver.t
+                message = solver.step()
+                if solver.status == "failed":
+                    raise SimulationError(f"solver {method} failed at t = {solver.t:.6g} s: "
+                                          f"{message}{_culprit(plan, solver.t, solver.y)}",
+                                          self.result())
+                t_new, x_new = solver.t, solver.y
+                if not np.all(np.isfinite(x_new)):
+                    i = int(np.flatnonzero(~np.isfinite(x_new))[0])
+                    raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite "
+                                          f"at t = {t_new:.6g} s", self.result())
+                h = t_new - t_old
+                # a step ending within rounding of t_stop ends the interval (no sliver step, and
+                # a grid point at a sample hit is recorded after the hit, not just before it)
+                last = (solver.status == "finished"
+                        or t_new >= t_stop - 1e-12 * max(1.0, abs(t_stop)))
+                dense = None
+                if z_prev is not None:
+                    z_new = plan.zero_crossings(min(t_new, t_left), x_new)
+                    crossed = np.flatnonzero(_crossed(z_prev, z_new))
+                    if crossed.size:
+                        dense = solver.dense_output()
+                        t_ev, fired = _locate(plan, dense, t_old, min(t_new, t_left), z_prev,
+                                              crossed)
+                        self.record_grid(t_ev, dense, inclusive=False)
+                        x_ev = plan.events(t_ev, dense(t_ev), fired)
+                        plan.major_step(t_ev, x_ev, [])
+                        self.record_point(t_ev)
+                        return t_ev, x_ev, plan.zero_crossings(t_ev, x_ev), h, True
+                    z_prev = np.where(z_new == 0.0, z_prev, z_new)    # remember the last sign
+                if self.grid is not None:
+                    if dense is None and (self.grid_pos < len(self.grid)
+                                          and self.grid[self.grid_pos] <= t_new):
+                        dense = solver.dense_output()
+                    self.record_grid(t_new, dense or (lambda s: x_new), inclusive=not last)
+                elif not last:
+                    plan.continuous_outputs(t_new, x_new)
+                    self.record(t_new)
+                if self.step_hooks and any(
+                        e.block.step_completed(t_new, x_new[e.xs], plan.d[e.ds], e.inputs(plan.S))
+                        for e in self.step_hooks):
+                    x_ev = plan.events(t_new, x_new.copy(), np.ones(plan.n_zero_crossings, bool))
+                    plan.major_step(t_new, x_ev, [])
+                    self.record_point(t_new)
+                    return t_new, x_ev, z_prev, h, True
+                if bar is not None:
+                    bar.update(t_new - bar.n)
+                if last:
+                    return t_stop, x_new.copy(), z_prev, h, False
+        finally:
+            self._tally(solver.nfev, solver.njev)
 
     def _choose_method(self, x0):
         method = self.method
