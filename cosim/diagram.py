@@ -135,7 +135,7 @@ class Subsystem(Block):
     def setup(self):
         inner = self.diagram
         for port_name, targets in inner.inports.items():
-            ports = [_port_of(inner, t, "input") for t in targets]
+            ports = [_port_of(inner, t, "input")[1] for t in targets]
             if not ports:
                 raise DiagramError(inner._where() + f"subsystem input '{port_name}' drives nothing")
             sizes = [1 if t.index is not None else p.size for t, p in zip(targets, ports)]
@@ -147,19 +147,24 @@ class Subsystem(Block):
             unit = next((p.unit for p in ports if p.unit), None)
             self.add_input(port_name, size, unit)
         for port_name, source in inner.outports.items():
-            port = _port_of(inner, source, "output")
+            port = _port_of(inner, source, "output")[1]
             size = 1 if source.index is not None else port.size
             self.add_output(port_name, size, port.unit, feedthrough=True)
 
 
-def _port_of(diagram, ref, kind):
+def _port_of(diagram, ref, kind, where=None):
+    """(block, port) that `ref` names in `diagram`, kind "input" or "output"; DiagramError
+    prefixed with `where` if there is none (given for a wire, whose error also lists the
+    blocks; else the diagram's file, for a subsystem's interface)."""
+    known = _known(diagram) if where is not None else ""
+    where = diagram._where() if where is None else where
     block = diagram.blocks.get(ref.block)
     if block is None:
-        raise DiagramError(diagram._where() + f"unknown block '{ref.block}' in '{ref}'")
+        raise DiagramError(where + f"unknown block '{ref.block}' in '{ref}'" + known)
     try:
-        return block.input(ref.port) if kind == "input" else block.output_port(ref.port)
+        return block, (block.input(ref.port) if kind == "input" else block.output_port(ref.port))
     except KeyError as exc:
-        raise DiagramError(diagram._where() + exc.args[0]) from None
+        raise DiagramError(where + exc.args[0]) from None
 
 
 @dataclass
@@ -246,13 +251,7 @@ def _resolve_logged(diagram, prefix, ref, where):
 
 def _resolve_source(diagram, prefix, ref, where):
     """Leaf (block path, output port, element list) behind an output reference."""
-    block = diagram.blocks.get(ref.block)
-    if block is None:
-        raise DiagramError(where + f"unknown block '{ref.block}' in '{ref}'" + _known(diagram))
-    try:
-        port = block.output_port(ref.port)
-    except KeyError as exc:
-        raise DiagramError(where + exc.args[0]) from None
+    block, port = _port_of(diagram, ref, "output", where)
     elems = _elements(ref, port, where)
     if isinstance(block, Subsystem):
         inner_ref = block.diagram.outports[ref.port]
@@ -263,13 +262,7 @@ def _resolve_source(diagram, prefix, ref, where):
 
 def _resolve_targets(diagram, prefix, ref, where):
     """Leaf (block path, input port, element list) triples behind an input reference."""
-    block = diagram.blocks.get(ref.block)
-    if block is None:
-        raise DiagramError(where + f"unknown block '{ref.block}' in '{ref}'" + _known(diagram))
-    try:
-        port = block.input(ref.port)
-    except KeyError as exc:
-        raise DiagramError(where + exc.args[0]) from None
+    block, port = _port_of(diagram, ref, "input", where)
     elems = _elements(ref, port, where)
     if not isinstance(block, Subsystem):
         return [(prefix + ref.block, ref.port, elems)]

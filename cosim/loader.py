@@ -130,9 +130,9 @@ def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=
 
 def _block(name, spec, path, lines, overrides, stack, prefix, subsystems, loc):
     type_name = spec.pop("type", None)
-    where = loc.at(f"blocks.{name}", None)
     if not isinstance(type_name, str):
-        raise DiagramError(where + f"block '{name}' needs a 'type' (see `cosim blocks`)")
+        raise DiagramError(loc.at(f"blocks.{name}", None) + f"block '{name}' needs a 'type' "
+                           f"(see `cosim blocks`)")
     full = prefix + name
     if type_name == "Subsystem":
         return _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc)
