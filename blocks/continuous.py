@@ -2,6 +2,7 @@
 import numpy as np
 from numba import njit
 
+from blocks.math import clip_into, limit_crossings
 from cosim.block import Block, Kernel, Param, per_element
 from cosim.errors import ParameterError
 
@@ -21,17 +22,12 @@ def _int_der(t, x, d, u, p, dx):
 
 @njit(cache=True)
 def _int_out(t, x, d, u, p, y):
-    n = x.size
-    for i in range(n):
-        y[i] = min(max(x[i], p[i]), p[n + i])
+    clip_into(x, p, y)
 
 
 @njit(cache=True)
 def _int_zc(t, x, d, u, p, z):
-    n = x.size
-    for i in range(n):
-        z[i] = x[i] - p[i]
-        z[n + i] = x[i] - p[n + i]
+    limit_crossings(x, p, z)
 
 
 class Integrator(Block):

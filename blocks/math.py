@@ -111,18 +111,30 @@ class Product(Block):
 
 
 @njit(cache=True)
-def _sat_out(t, x, d, u, p, y):
-    n = y.size
+def clip_into(v, limits, y):
+    """y = min(max(v, lower), upper) per element; limits = [lower (n), upper (n)]."""
+    n = v.size
     for i in range(n):
-        y[i] = min(max(u[i], p[i]), p[n + i])
+        y[i] = min(max(v[i], limits[i]), limits[n + i])
+
+
+@njit(cache=True)
+def limit_crossings(v, limits, z):
+    """z = [v - lower, v - upper]: zero where v reaches a limit; limits as clip_into."""
+    n = v.size
+    for i in range(n):
+        z[i] = v[i] - limits[i]
+        z[n + i] = v[i] - limits[n + i]
+
+
+@njit(cache=True)
+def _sat_out(t, x, d, u, p, y):
+    clip_into(u, p, y)
 
 
 @njit(cache=True)
 def _sat_zc(t, x, d, u, p, z):
-    n = u.size
-    for i in range(n):
-        z[i] = u[i] - p[i]
-        z[n + i] = u[i] - p[n + i]
+    limit_crossings(u, p, z)
 
 
 class Saturation(Block):
