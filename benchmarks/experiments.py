@@ -12,8 +12,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from blocks.robot import dynamics
-from blocks.robot.parameters import default_vector
+from cosim_blocks.robot import dynamics
+from cosim_blocks.robot.parameters import default_vector
 
 LINE_A = np.array([0.15, -0.10, 0.25])      # m
 LINE_B = np.array([0.25, 0.15, 0.40])       # m
@@ -101,7 +101,7 @@ def joint_step():
 
 def line_move():
     """Figures 32-35: A -> B at 10 cm/s with feed-forward, references from the planner block."""
-    from blocks.robot.planner import TrajectoryPlanner
+    from cosim_blocks.robot.planner import TrajectoryPlanner
     q0 = LINE_Q0
     planner = TrajectoryPlanner("planner", mode="line", q0=q0, B=LINE_B, speed=LINE_SPEED,
                                 t_start=LINE_START)

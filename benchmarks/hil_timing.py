@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 import cosim
-from blocks.sources import Constant
+from cosim_blocks.sources import Constant
 from cosim.hil.block import HIL
 from cosim.hil.process import Emulator
 

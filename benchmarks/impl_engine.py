@@ -82,10 +82,10 @@ def experiment_of(diagram, exp):
     """The experiment as the diagram file defines it (gains, references, plant form, duration),
     so that every other implementation simulates what the engine simulates; the tolerances
     stay the experiment's."""
-    from blocks.robot.dynamics import MOTOR_CONSISTENT, MOTOR_SEED
-    from blocks.robot.plant import FRICTIONS
-    from blocks.robot.planner import TrajectoryPlanner
-    from blocks.sources import Step
+    from cosim_blocks.robot.dynamics import MOTOR_CONSISTENT, MOTOR_SEED
+    from cosim_blocks.robot.plant import FRICTIONS
+    from cosim_blocks.robot.planner import TrajectoryPlanner
+    from cosim_blocks.sources import Step
 
     from .experiments import SampledReference, StepReference
     try:

@@ -20,9 +20,9 @@ _BUILT = {}
 
 def build_fmu(exp):
     """Path of the plant FMU for the experiment's model switches and start angles, and the build time."""
-    from blocks.robot.parameters import PARAM_NAMES, RobotParameters, load_parameters
+    from cosim_blocks.robot.parameters import PARAM_NAMES, RobotParameters, load_parameters
     from cosim.fmi.export import export_fmu
-    from fmus.robot.robot_cmodel import robot_c_model_from
+    from cosim_fmus.robot.robot_cmodel import robot_c_model_from
     key = (tuple(exp.qa0), exp.motor_form, exp.friction_model, tuple(exp.p))
     if key not in _BUILT:
         parameters = RobotParameters(dict(zip(PARAM_NAMES, map(float, exp.p))), load_parameters().units)

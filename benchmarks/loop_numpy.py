@@ -9,9 +9,9 @@ the numba functions): nothing here is compiled.
 """
 import numpy as np
 
-from blocks.robot import dynamics_generated as gen
-from blocks.robot.dynamics import FRICTION_COULOMB, FRICTION_SEED, FRICTION_VISCOUS, MOTOR_SEED
-from blocks.robot.parameters import PARAM_INDEX
+from cosim_blocks.robot import dynamics_generated as gen
+from cosim_blocks.robot.dynamics import FRICTION_COULOMB, FRICTION_SEED, FRICTION_VISCOUS, MOTOR_SEED
+from cosim_blocks.robot.parameters import PARAM_INDEX
 
 _rigid_terms = gen.rigid_terms.py_func
 _gravity = gen.gravity.py_func

@@ -71,8 +71,8 @@ def robots_rows(exp, counts, solvers, reference, log):
 
 # -- gain chain: cost per block per call ----------------------------------------------------
 def _engine_chain(n, fast):
-    from blocks.continuous import Integrator
-    from blocks.math import Gain
+    from cosim_blocks.continuous import Integrator
+    from cosim_blocks.math import Gain
     from cosim.diagram import Diagram
     d = Diagram(f"chain of {n} gains")
     d.add(Integrator("x", x0=1.0))

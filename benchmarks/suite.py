@@ -57,7 +57,7 @@ def _pathsim(exp):
 
 
 def _fmu(exp):
-    for module in ("cosim.fmi.export", "fmus.robot.robot_cmodel"):
+    for module in ("cosim.fmi.export", "cosim_fmus.robot.robot_cmodel"):
         if not _has(module):
             raise Missing(f"{module} not on this branch yet (FMU export, issue 4)")
     from . import impl_fmu

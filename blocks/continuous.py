@@ -2,7 +2,7 @@
 import numpy as np
 from numba import njit
 
-from blocks.math import clip_into, limit_crossings
+from cosim_blocks.math import clip_into, limit_crossings
 from cosim.block import Block, Kernel, Param, per_element
 from cosim.errors import ParameterError
 

@@ -4,8 +4,8 @@ import importlib
 
 from .errors import CosimError
 
-KINDS = {"joint_step": "blocks.robot.figures:joint_step",
-         "line_move": "blocks.robot.figures:line_move"}
+KINDS = {"joint_step": "cosim_blocks.robot.figures:joint_step",
+         "line_move": "cosim_blocks.robot.figures:line_move"}
 
 
 def draw(diagram, result, path):

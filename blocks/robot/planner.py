@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from blocks.robot.kinematics import LINK_LENGTHS
-from blocks.robot.trajectory import DEFAULT_JOINT_ACCEL, NI_JOINT_SPEED, joint_move, line_move
-from blocks.sources import spline_output, spline_params, table_output
+from cosim_blocks.robot.kinematics import LINK_LENGTHS
+from cosim_blocks.robot.trajectory import DEFAULT_JOINT_ACCEL, NI_JOINT_SPEED, joint_move, line_move
+from cosim_blocks.sources import spline_output, spline_params, table_output
 from cosim.block import Block, Kernel, Param
 from cosim.errors import CosimError, ParameterError
 

@@ -102,7 +102,7 @@ class FlexibleRobot(Block):
 
     def c_model(self):
         """This plant as C code for FMU export (fmus/robot/robot_cmodel.py)."""
-        from fmus.robot.robot_cmodel import robot_c_model
+        from cosim_fmus.robot.robot_cmodel import robot_c_model
         return robot_c_model(self)
 
     def _held(self, x, u):

@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from blocks.robot.kinematics import (
+from cosim_blocks.robot.kinematics import (
     LINK_LENGTHS,
     UnreachableError,
     describe_point,

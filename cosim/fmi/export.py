@@ -24,11 +24,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+import cosim_fmus
 from cosim import units
 from cosim.errors import CosimError, UnitError
 from cosim.fmi.cmodel import C_FUNCTIONS, CModel, scalar_names
 
-TEMPLATES = Path(__file__).resolve().parents[2] / "fmus" / "templates"
+TEMPLATES = Path(cosim_fmus.__file__).resolve().parent / "templates"
 TEMPLATE_SOURCES = ("instance.c", "solver.c")
 TEMPLATE_HEADERS = ("instance.h", "solver.h")
 INTERFACES = ("me", "cs", "both")

@@ -249,8 +249,8 @@ def robot_axes(qa0=(0.0, 0.0, 0.0), backlash_deg=0.0, speed_deg_s=60.0, servo_hz
     motor_form: "consistent" (physical) or "seed" (Appendix C's literal form);
     friction: "viscous" (6.2), "coulomb" (6.1) or "seed" (Appendix C's Ffric).
     The plant is integrated with RK4 substeps of at most 0.1 ms."""
-    from blocks.robot import dynamics as dyn
-    from blocks.robot.parameters import PARAM_INDEX, load_parameters
+    from cosim_blocks.robot import dynamics as dyn
+    from cosim_blocks.robot.parameters import PARAM_INDEX, load_parameters
     from cosim.hil.servo import ServoAxes
 
     forms = {"seed": dyn.MOTOR_SEED, "consistent": dyn.MOTOR_CONSISTENT}

@@ -10,10 +10,10 @@ fit of 4.52 to this data returns (n a, n^2 b) and for "viscous" (6.2) c n^2.
 """
 import numpy as np
 
-from blocks.continuous import PID
-from blocks.math import Sum
-from blocks.robot.plant import FlexibleRobot
-from blocks.sources import Constant
+from cosim_blocks.continuous import PID
+from cosim_blocks.math import Sum
+from cosim_blocks.robot.plant import FlexibleRobot
+from cosim_blocks.sources import Constant
 from cosim.diagram import Diagram
 
 from .friction import SEED_SPEEDS

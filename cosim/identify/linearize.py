@@ -56,7 +56,7 @@ def linearize(f, x0, u0, g=None, jacobian=None, states=None, inputs=None, output
 
 def robot_operating_point(qa0, p):
     """Rest state x0 (12) of the robot plant at arm angles qa0 (rad) and the motor torques tau0 (N.m) holding it."""
-    from blocks.robot import dynamics
+    from cosim_blocks.robot import dynamics
 
     x0, tau0 = np.empty(dynamics.N_STATES), np.empty(3)
     dynamics.equilibrium(np.asarray(qa0, float), p, x0)
@@ -74,7 +74,7 @@ def linearize_robot(qa0, p, motor_form, friction_model, analytic=True):
     otherwise finite differences. B is always by differences: the
     derivatives are linear in the torque, so they are exact there.
     """
-    from blocks.robot import dynamics
+    from cosim_blocks.robot import dynamics
 
     stick = np.zeros(3)
     x0, tau0 = robot_operating_point(qa0, p)
@@ -368,7 +368,7 @@ def _state_labels(plan):
 
 def linearize_robot_block(block, analytic=True):
     """linearize_robot for a FlexibleRobot block of a diagram: at its qa0, with its parameters, motor form, friction."""
-    from blocks.robot.plant import MOTOR_FORMS
+    from cosim_blocks.robot.plant import MOTOR_FORMS
 
     return linearize_robot(block.qa0, block.p_robot, MOTOR_FORMS[block.motor_form], block.friction_model,
                            analytic=analytic)

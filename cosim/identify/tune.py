@@ -264,7 +264,7 @@ def write_tuned(source, target, block, gains, names=GAIN_NAMES, note=""):
 def _robot_block(diagram):
     """The diagram's FlexibleRobot block (top level), or None."""
     try:
-        from blocks.robot.plant import FlexibleRobot
+        from cosim_blocks.robot.plant import FlexibleRobot
     except ImportError:
         return None
     return next((b for b in diagram.blocks.values() if isinstance(b, FlexibleRobot)), None)
@@ -281,7 +281,7 @@ def _linear_start(diagram, controller, robot, requirements, evaluations, margin_
     every operating point being tuned. None when the diagram has no step
     metric on the robot's arm angles qa.
     """
-    from blocks.robot.parameters import PARAM_INDEX
+    from cosim_blocks.robot.parameters import PARAM_INDEX
     from cosim.identify.linearize import linearize_robot_block
 
     specs = diagram.metrics if isinstance(diagram.metrics, list) else [diagram.metrics]

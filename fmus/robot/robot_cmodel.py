@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from blocks.robot.dynamics import (FRICTION_COULOMB, FRICTION_SEED, FRICTION_VISCOUS, MOTOR_CONSISTENT,
+from cosim_blocks.robot.dynamics import (FRICTION_COULOMB, FRICTION_SEED, FRICTION_VISCOUS, MOTOR_CONSISTENT,
                                    MOTOR_SEED)
-from blocks.robot.parameters import NP, PARAM_NAMES, RobotParameters, load_parameters
+from cosim_blocks.robot.parameters import NP, PARAM_NAMES, RobotParameters, load_parameters
 from cosim.errors import ParameterError
 from cosim.fmi.cmodel import CModel, DefaultExperiment, IntegerParameter, RealParameter, Signal
 
@@ -61,7 +61,7 @@ def _code(value, names: dict, what: str) -> int:
 def robot_c_model_from(parameters: RobotParameters, qa0=(0.0, 0.0, 0.0), motor_form=MOTOR_SEED,
                        friction_model=FRICTION_VISCOUS, name: str = "robot") -> CModel:
     """The CModel of the plant with these parameters (SI), start angles qa0 (rad) and model switches
-    (codes of blocks.robot.dynamics or names: "seed"/"consistent", "viscous"/"coulomb"/"seed")."""
+    (codes of cosim_blocks.robot.dynamics or names: "seed"/"consistent", "viscous"/"coulomb"/"seed")."""
     motor_form = _code(motor_form, MOTOR_FORM_NAMES, "motor_form")
     friction_model = _code(friction_model, FRICTION_NAMES, "friction_model")
     if motor_form not in MOTOR_FORMS or friction_model not in FRICTION_MODELS:

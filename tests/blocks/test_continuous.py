@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import cosim
-from blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
-from blocks.math import Sum
-from blocks.sources import Step
+from cosim_blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
+from cosim_blocks.math import Sum
+from cosim_blocks.sources import Step
 from cosim.errors import ParameterError
 from cosim.testing import check_declarations, run_block
 

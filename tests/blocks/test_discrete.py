@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from blocks.discrete import DiscretePID, UnitDelay, ZeroOrderHold
+from cosim_blocks.discrete import DiscretePID, UnitDelay, ZeroOrderHold
 from cosim.block import Discrete
 from cosim.errors import ParameterError
 from cosim.testing import check_declarations, run_block

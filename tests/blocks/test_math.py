@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import cosim
-from blocks.continuous import Integrator
-from blocks.math import Demux, Function, Gain, Mux, Product, Saturation, Sum
-from blocks.sources import Sine
+from cosim_blocks.continuous import Integrator
+from cosim_blocks.math import Demux, Function, Gain, Mux, Product, Saturation, Sum
+from cosim_blocks.sources import Sine
 from cosim.errors import ParameterError
 from cosim.testing import check_declarations, run_block
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from blocks.sources import Constant, FromTable, Ramp, Sine, Step
+from cosim_blocks.sources import Constant, FromTable, Ramp, Sine, Step
 from cosim.errors import ParameterError
 from cosim.testing import run_block
 

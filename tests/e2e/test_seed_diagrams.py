@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import cosim
-from blocks.robot.kinematics import forward_kinematics
+from cosim_blocks.robot.kinematics import forward_kinematics
 from cosim.metrics import compute
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 import cosim
-from blocks.continuous import Integrator, TransferFunction
-from blocks.discrete import ZeroOrderHold
-from blocks.math import Gain, Sum
-from blocks.sources import Constant, Sine
+from cosim_blocks.continuous import Integrator, TransferFunction
+from cosim_blocks.discrete import ZeroOrderHold
+from cosim_blocks.math import Gain, Sum
+from cosim_blocks.sources import Constant, Sine
 from cosim.block import Block, Discrete
 from cosim.errors import DiagramError
 from cosim.testing import check_declarations, run_block

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import cosim
-from blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
-from blocks.math import Demux, Gain, Mux, Product, Saturation, Sum
-from blocks.sources import FromTable, Ramp, Sine, Step
+from cosim_blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
+from cosim_blocks.math import Demux, Gain, Mux, Product, Saturation, Sum
+from cosim_blocks.sources import FromTable, Ramp, Sine, Step
 
 EXAMPLE = os.path.join(os.path.dirname(__file__), "..", "..", "diagrams", "examples", "msd_pid.toml")
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import cosim
-from blocks.continuous import StateSpace
-from blocks.discrete import DiscretePID, ZeroOrderHold
-from blocks.math import Sum
-from blocks.sources import Constant
+from cosim_blocks.continuous import StateSpace
+from cosim_blocks.discrete import DiscretePID, ZeroOrderHold
+from cosim_blocks.math import Sum
+from cosim_blocks.sources import Constant
 
 A_POLE, B_GAIN, REF = 2.0, 3.0, 1.0       # plant x' = -a x + b u (1/s, 1/s), reference
 PERIOD, KP, KI, KD, N = 0.01, 1.5, 4.0, 0.05, 50.0
@@ -82,7 +82,7 @@ def test_hybrid_without_grid_stops_at_every_hit():
 def test_stateless_sampled_diagram_on_a_grid_holds_between_hits():
     # no continuous states: the run jumps from hit to hit; grid points in between must show
     # the held sample of the last hit and the source at their own time
-    from blocks.sources import Sine
+    from cosim_blocks.sources import Sine
     d = cosim.Diagram("sampled sine")
     d.add(Sine("src", frequency=1.0))
     d.add(ZeroOrderHold("zoh", period=0.1))

@@ -2,10 +2,10 @@
 import numpy as np
 
 import cosim
-from blocks.continuous import Integrator
-from blocks.discrete import UnitDelay
-from blocks.math import Gain, Sum
-from blocks.sources import Constant
+from cosim_blocks.continuous import Integrator
+from cosim_blocks.discrete import UnitDelay
+from cosim_blocks.math import Gain, Sum
+from cosim_blocks.sources import Constant
 
 
 def order(diagram):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import cosim
-from blocks.math import Gain
+from cosim_blocks.math import Gain
 from cosim.block import Block
 from cosim.errors import DiagramError
 

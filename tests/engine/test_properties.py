@@ -5,9 +5,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
 import cosim
-from blocks.continuous import Integrator
-from blocks.discrete import ZeroOrderHold
-from blocks.sources import FromTable, Ramp
+from cosim_blocks.continuous import Integrator
+from cosim_blocks.discrete import ZeroOrderHold
+from cosim_blocks.sources import FromTable, Ramp
 
 SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -56,8 +56,8 @@ COEFFICIENT = st.one_of(st.just(0.0), st.floats(0.05, 5.0), st.floats(-5.0, -0.0
 @given(zeta=st.floats(0.1, 2.0), omega=st.floats(0.5, 10.0), b1=COEFFICIENT, b0=COEFFICIENT)
 def test_any_stable_second_order_transfer_function_follows_control(zeta, omega, b1, b0):
     import control
-    from blocks.continuous import TransferFunction
-    from blocks.sources import Step
+    from cosim_blocks.continuous import TransferFunction
+    from cosim_blocks.sources import Step
     assume(b1 != 0.0 or b0 != 0.0)
     num, den = [b1, b0], [1.0, 2.0 * zeta * omega, omega ** 2]
     d = cosim.Diagram()

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 import cosim
-from blocks.continuous import Integrator, StateSpace
-from blocks.math import Function, Gain
-from blocks.sources import Constant, FromTable, Sine, Step
+from cosim_blocks.continuous import Integrator, StateSpace
+from cosim_blocks.math import Function, Gain
+from cosim_blocks.sources import Constant, FromTable, Sine, Step
 from cosim.errors import CosimError, SimulationError
 
 from ..blocks import functions
@@ -167,7 +167,7 @@ def test_logging_an_inner_signal_that_is_not_there():
 
 
 def test_a_plan_run_twice_gives_the_same_result():
-    from blocks.discrete import ZeroOrderHold
+    from cosim_blocks.discrete import ZeroOrderHold
     from cosim.simulate import simulate
     d = cosim.Diagram()
     d.add(Constant("c", value=2.0))

@@ -129,9 +129,9 @@ file = "pi.toml"
 
 
 def test_python_subsystem_equals_its_inlined_blocks():
-    from blocks.continuous import Integrator
-    from blocks.math import Gain, Sum
-    from blocks.sources import Sine
+    from cosim_blocks.continuous import Integrator
+    from cosim_blocks.math import Gain, Sum
+    from cosim_blocks.sources import Sine
 
     def add_inner(d, prefix=""):
         d.add(Sum(prefix + "s", signs="+-"))
@@ -220,8 +220,8 @@ def test_a_command_line_override_beats_the_subsystems_set(tmp_path):
 
 
 def test_subsystem_outputs_are_logged_under_their_own_names():
-    from blocks.math import Gain
-    from blocks.sources import Constant
+    from cosim_blocks.math import Gain
+    from cosim_blocks.sources import Constant
     inner = cosim.Diagram("inner")
     inner.add(Gain("g", k=[1.0, 2.0, 3.0], output_unit="m"))
     inner.inport("u", "g.u")

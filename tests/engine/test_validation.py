@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 import cosim
-from blocks.continuous import Integrator
-from blocks.math import Gain, Sum
-from blocks.sources import Constant
+from cosim_blocks.continuous import Integrator
+from cosim_blocks.math import Gain, Sum
+from cosim_blocks.sources import Constant
 from cosim.errors import DiagramError
 
 from .custom_blocks import Angle, CountSource, Speed

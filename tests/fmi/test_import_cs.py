@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from blocks.math import Gain
+from cosim_blocks.math import Gain
 from cosim import loader
 from cosim.block import Discrete
 from cosim.diagram import Diagram

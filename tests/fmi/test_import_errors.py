@@ -4,7 +4,7 @@ import zipfile
 
 import pytest
 
-from blocks.sources import Constant
+from cosim_blocks.sources import Constant
 from cosim import loader
 from cosim.diagram import Diagram
 from cosim.errors import CosimError, DiagramError, SimulationError

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from blocks.continuous import Integrator
-from blocks.math import Gain
-from blocks.sources import Constant, Sine
+from cosim_blocks.continuous import Integrator
+from cosim_blocks.math import Gain
+from cosim_blocks.sources import Constant, Sine
 from cosim.block import Continuous, Discrete
 from cosim.diagram import Diagram
 from cosim.errors import DiagramError

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from fmpy.fmi3 import FMU3Model
 
-from blocks.discrete import ZeroOrderHold
+from cosim_blocks.discrete import ZeroOrderHold
 from cosim.diagram import Diagram
 from cosim.fmi.block import FMU
 from cosim.fmi.errors import FMUError

@@ -93,9 +93,9 @@ def robot_fmus(tmp_path_factory):
     """The robot FMU (FMI 2 and 3, ME and CS) that the project exports, at qa0."""
     if shutil.which("gcc") is None:
         pytest.skip("needs gcc")
-    pytest.importorskip("blocks.robot.plant")
-    robot_cmodel = pytest.importorskip("fmus.robot.robot_cmodel")
-    from blocks.robot.parameters import load_parameters
+    pytest.importorskip("cosim_blocks.robot.plant")
+    robot_cmodel = pytest.importorskip("cosim_fmus.robot.robot_cmodel")
+    from cosim_blocks.robot.parameters import load_parameters
     from cosim.fmi.export import export_fmu
     out = tmp_path_factory.mktemp("robot")
     qa0 = (0.3, -0.4, 0.5)
@@ -108,7 +108,7 @@ def robot_fmus(tmp_path_factory):
 @pytest.mark.parametrize("interface", ("me", "cs"))
 def test_the_imported_robot_fmu_offers_the_ports_of_the_flexible_robot_block(robot_fmus, fmi,
                                                                               interface):
-    from blocks.robot import plant
+    from cosim_blocks.robot import plant
     qa0, fmus = robot_fmus
     block = plant.FlexibleRobot("robot", qa0=list(qa0))
     fmu = FMU("robot", path=fmus[fmi], interface=interface)

@@ -12,14 +12,14 @@ import pytest
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from blocks.robot import dynamics as dy
-from blocks.robot.parameters import PARAM_INDEX, PARAM_NAMES, load_parameters
+from cosim_blocks.robot import dynamics as dy
+from cosim_blocks.robot.parameters import PARAM_INDEX, PARAM_NAMES, load_parameters
 from cosim.errors import ParameterError
 from cosim.fmi.export import export_fmu
-from blocks.robot.plant import FlexibleRobot
-from blocks.sources import Constant
+from cosim_blocks.robot.plant import FlexibleRobot
+from cosim_blocks.sources import Constant
 from cosim.diagram import Diagram
-from fmus.robot.robot_cmodel import robot_c_model, robot_c_model_from
+from cosim_fmus.robot.robot_cmodel import robot_c_model, robot_c_model_from
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 PARAMETERS = load_parameters()

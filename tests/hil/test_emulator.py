@@ -332,7 +332,7 @@ def test_servo_integration_matches_a_tight_reference():
     # RK4 at 0.1 ms against scipy's DOP853 at rtol 1e-11 over 0.2 s (Radau agrees)
     from scipy.integrate import solve_ivp
 
-    from blocks.robot.dynamics import plant_derivatives
+    from cosim_blocks.robot.dynamics import plant_derivatives
 
     zero = {k: 0.0 for k in ("kp", "ki", "kd", "kv", "kvff")}
     axes = robot_axes(gains=zero)
@@ -355,8 +355,8 @@ def test_servo_integration_matches_a_tight_reference():
 
 
 def test_inside_the_gap_no_joint_torque_passes():
-    from blocks.robot.dynamics import plant_derivatives
-    from blocks.robot.parameters import PARAM_INDEX
+    from cosim_blocks.robot.dynamics import plant_derivatives
+    from cosim_blocks.robot.parameters import PARAM_INDEX
     from cosim.hil.servo import _rhs
 
     axes = robot_axes(backlash_deg=5.0)

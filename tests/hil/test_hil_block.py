@@ -6,7 +6,7 @@ import threading
 import numpy as np
 import pytest
 
-from blocks.sources import Constant, Step
+from cosim_blocks.sources import Constant, Step
 from cosim.diagram import Diagram
 from cosim.errors import CosimError, ParameterError, SimulationError
 from cosim.hil.block import HIL
@@ -25,8 +25,8 @@ def diagram(port, source, rate=50.0, **hil):
 
 def rest_qm():
     """Motor angles of the robot at rest at qa = 0 (the emulator's start)."""
-    from blocks.robot.dynamics import equilibrium
-    from blocks.robot.parameters import load_parameters
+    from cosim_blocks.robot.dynamics import equilibrium
+    from cosim_blocks.robot.parameters import load_parameters
 
     x0 = np.zeros(12)
     equilibrium(np.zeros(3), load_parameters().vector, x0)

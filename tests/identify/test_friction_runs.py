@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from blocks.robot.parameters import load_parameters
+from cosim_blocks.robot.parameters import load_parameters
 from cosim.identify import friction, friction_runs
 
 P = load_parameters()

@@ -55,8 +55,8 @@ def test_step_scales_with_the_variable():
 
 
 def _robot():
-    pytest.importorskip("blocks.robot.dynamics")
-    from blocks.robot.parameters import load_parameters
+    pytest.importorskip("cosim_blocks.robot.dynamics")
+    from cosim_blocks.robot.parameters import load_parameters
     return load_parameters().vector
 
 
@@ -76,7 +76,7 @@ def test_robot_torque_to_motor_angle_tends_to_the_motor_inertia_at_high_frequenc
     # far above every resonance the motor is a free inertia: |qm/tau| -> 1/(J w^2), with
     # J = Imzz for the consistent form and Imzz / n (n = 0.5) for the seed's literal form
     p = _robot()
-    from blocks.robot.parameters import PARAM_INDEX
+    from cosim_blocks.robot.parameters import PARAM_INDEX
     from cosim.identify.linearize import linearize_robot
     sys = linearize_robot((0.0, 0.0, 0.0), p, motor_form=motor_form, friction_model=0)
     w = 2 * np.pi * 1e5

@@ -12,7 +12,7 @@ import numpy as np
 
 
 def _unpack(p):
-    from blocks.robot.parameters import PARAM_INDEX
+    from cosim_blocks.robot.parameters import PARAM_INDEX
     return {name: p[i] for name, i in PARAM_INDEX.items()}
 
 

@@ -2,12 +2,12 @@
 import numpy as np
 import pytest
 
-from blocks.robot import dynamics as dy
-from blocks.robot.controller import JointController
-from blocks.robot.parameters import PARAM_INDEX, default_vector
-from blocks.robot.plant import FlexibleRobot
-from blocks.robot.refgen import ReferenceGenerator
-from blocks.sources import Step
+from cosim_blocks.robot import dynamics as dy
+from cosim_blocks.robot.controller import JointController
+from cosim_blocks.robot.parameters import PARAM_INDEX, default_vector
+from cosim_blocks.robot.plant import FlexibleRobot
+from cosim_blocks.robot.refgen import ReferenceGenerator
+from cosim_blocks.sources import Step
 from cosim.diagram import Diagram
 from cosim.errors import ParameterError
 from cosim.registry import resolve

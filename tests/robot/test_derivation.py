@@ -7,10 +7,10 @@ import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from blocks.robot import codegen
-from blocks.robot import dynamics_generated as gen
-from blocks.robot.derivation import QD, Q, derive
-from blocks.robot.parameters import NP, PARAM_NAMES, default_vector
+from cosim_blocks.robot import codegen
+from cosim_blocks.robot import dynamics_generated as gen
+from cosim_blocks.robot.derivation import QD, Q, derive
+from cosim_blocks.robot.parameters import NP, PARAM_NAMES, default_vector
 
 from .seed_closed_forms import seed_C, seed_G, seed_M
 

@@ -5,8 +5,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from blocks.robot import dynamics as dy
-from blocks.robot.parameters import PARAM_INDEX, default_vector, load_parameters
+from cosim_blocks.robot import dynamics as dy
+from cosim_blocks.robot.parameters import PARAM_INDEX, default_vector, load_parameters
 
 from .seed_closed_forms import seed_G
 
@@ -200,7 +200,7 @@ def test_reference_generator_solves_5_4_and_settles_after_a_step():
     w = w0 + np.array([0.1, 0.2, 0.3, 1.0, -2.0, 0.5, 0.01, 0.02, 0.03])
     dw, y = _refgen_step(w, qa1)
     M, C, G = np.empty(9), np.empty(3), np.empty(3)
-    from blocks.robot import dynamics_generated as gen
+    from cosim_blocks.robot import dynamics_generated as gen
     gen.rigid_terms(qa1, y[3:6], P, M, C, G)
     K, D = P[PARAM_INDEX["K1"]:PARAM_INDEX["K1"] + 3], P[PARAM_INDEX["D1"]:PARAM_INDEX["D1"] + 3]
     rhs = M.reshape(3, 3) @ y[6:9] + C + G + K * qa1 + D * y[3:6]

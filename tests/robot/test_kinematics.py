@@ -5,7 +5,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from blocks.robot.kinematics import (
+from cosim_blocks.robot.kinematics import (
     JOINT_LIMITS,
     LINK_LENGTHS,
     forward_kinematics,

@@ -4,7 +4,7 @@ import pytest
 
 from cosim.errors import ParameterError
 
-from blocks.robot.parameters import (NP, PARAM_INDEX, PARAM_NAMES, RobotParameters,
+from cosim_blocks.robot.parameters import (NP, PARAM_INDEX, PARAM_NAMES, RobotParameters,
                                      default_vector, load_parameters)
 
 

@@ -5,10 +5,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from blocks.robot.kinematics import ForwardKinematics, _forward_kinematics_out, forward_kinematics, nearest_branch
-from blocks.robot.planner import TrajectoryPlanner
-from blocks.sources import table_output
-from blocks.robot.trajectory import line_move
+from cosim_blocks.robot.kinematics import ForwardKinematics, _forward_kinematics_out, forward_kinematics, nearest_branch
+from cosim_blocks.robot.planner import TrajectoryPlanner
+from cosim_blocks.sources import table_output
+from cosim_blocks.robot.trajectory import line_move
 from cosim import loader, registry
 from cosim.diagram import Diagram
 from cosim.errors import ParameterError

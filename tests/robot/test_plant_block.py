@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from blocks.robot import dynamics as dy
-from blocks.robot.parameters import PARAM_INDEX, default_vector
-from blocks.robot.plant import FlexibleRobot
-from blocks.sources import Constant, Step
+from cosim_blocks.robot import dynamics as dy
+from cosim_blocks.robot.parameters import PARAM_INDEX, default_vector
+from cosim_blocks.robot.plant import FlexibleRobot
+from cosim_blocks.sources import Constant, Step
 from cosim.diagram import Diagram
 from cosim.errors import ParameterError
 from cosim.registry import resolve

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from blocks.robot import dynamics as dy
-from blocks.robot.parameters import PARAM_INDEX, default_vector
-from blocks.robot.refgen import ReferenceGenerator
-from blocks.sources import Ramp, Step
+from cosim_blocks.robot import dynamics as dy
+from cosim_blocks.robot.parameters import PARAM_INDEX, default_vector
+from cosim_blocks.robot.refgen import ReferenceGenerator
+from cosim_blocks.sources import Ramp, Step
 from cosim.diagram import Diagram
 from cosim.registry import resolve
 

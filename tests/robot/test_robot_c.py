@@ -7,10 +7,10 @@ import subprocess
 import numpy as np
 import pytest
 
-from blocks.robot import codegen
-from blocks.robot import dynamics as dy
-from blocks.robot import dynamics_generated as gen
-from blocks.robot.parameters import NP, PARAM_NAMES, default_vector
+from cosim_blocks.robot import codegen
+from cosim_blocks.robot import dynamics as dy
+from cosim_blocks.robot import dynamics_generated as gen
+from cosim_blocks.robot.parameters import NP, PARAM_NAMES, default_vector
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 P = default_vector()

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from blocks.robot.kinematics import JOINT_LIMITS, UnreachableError, forward_kinematics, nearest_branch
-from blocks.robot.trajectory import NI_JOINT_SPEED, joint_move, line_move, quintic
+from cosim_blocks.robot.kinematics import JOINT_LIMITS, UnreachableError, forward_kinematics, nearest_branch
+from cosim_blocks.robot.trajectory import NI_JOINT_SPEED, joint_move, line_move, quintic
 from cosim.errors import ParameterError
 
 DEG = np.pi / 180
