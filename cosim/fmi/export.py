@@ -25,7 +25,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import cosim_fmus
-from cosim import units
+from cosim import __version__, units
 from cosim.errors import CosimError, UnitError
 from cosim.fmi.cmodel import C_FUNCTIONS, CModel, scalar_names
 
@@ -33,7 +33,7 @@ TEMPLATES = Path(cosim_fmus.__file__).resolve().parent / "templates"
 TEMPLATE_SOURCES = ("instance.c", "solver.c")
 TEMPLATE_HEADERS = ("instance.h", "solver.h")
 INTERFACES = ("me", "cs", "both")
-GENERATION_TOOL = "cosim export-fmu"
+GENERATION_TOOL = f"cosim {__version__} export-fmu"
 
 
 class ExportError(CosimError):
@@ -451,7 +451,7 @@ def _compile(model: CModel, source_dir: Path, sources: list[str], library: Path)
     gcc = shutil.which("gcc")
     if gcc is None:
         raise ExportError(f"cannot build FMU {model.name}: gcc not found on PATH")
-    command = [gcc, "-shared", "-fPIC", "-O2", "-std=c99", "-I", str(source_dir),
+    command = [gcc, "-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", "-I", str(source_dir),
                *[str(source_dir / s) for s in sources], "-o", str(library), "-lm", "-Wl,--no-undefined"]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:

@@ -13,13 +13,11 @@ PYTHONFMU_MODELS = Path(__file__).resolve().parent / "pythonfmu_models"
 @pytest.fixture(scope="session")
 def python_fmus(tmp_path_factory):
     """{model class name: path} of the PythonFMU models, built with `pythonfmu build`."""
-    if shutil.which("pythonfmu") is None:
-        pytest.skip("needs PythonFMU's `pythonfmu` command")
     out = tmp_path_factory.mktemp("pythonfmu")
     built = {}
     for source, name in (("dahlquist.py", "Dahlquist"), ("vanderpol.py", "VanDerPol"),
                          ("bouncing_ball.py", "BouncingBall")):
-        subprocess.run(["pythonfmu", "build", "-f", str(PYTHONFMU_MODELS / source), "-d", str(out)],
+        subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(PYTHONFMU_MODELS / source), "-d", str(out)],
                        check=True, capture_output=True)
         built[name] = str(out / f"{name}.fmu")
     return built

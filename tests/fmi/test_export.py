@@ -370,3 +370,55 @@ def test_cli_errors_are_one_line(diagram_file, tmp_path, capsys, block, message)
     err = capsys.readouterr().err
     assert err == f"error: {diagram_file}: {message}\n"
     assert not (tmp_path / "x.fmu").exists()
+
+
+def _dynamic_symbols(fmu_path, fmi, tmp_path):
+    """Names of the functions that the FMU's shared library exports."""
+    import subprocess
+    with zipfile.ZipFile(fmu_path) as z:
+        name = next(n for n in z.namelist() if n.startswith(f"binaries/{PLATFORM[fmi]}/"))
+        library = tmp_path / name.rsplit("/", 1)[1]
+        library.write_bytes(z.read(name))
+    out = subprocess.run(["nm", "-D", "--defined-only", str(library)], check=True, capture_output=True,
+                         text=True).stdout
+    return {line.split()[-1] for line in out.splitlines() if line.split()[-2:-1] == ["T"]}
+
+
+@pytest.mark.skipif(shutil.which("nm") is None, reason="needs nm")
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_only_the_fmi_functions_are_exported(fmus, fmi, tmp_path):
+    symbols = _dynamic_symbols(fmus[(fmi, "both")], fmi, tmp_path)
+    assert symbols and all(s.startswith(f"fmi{fmi}") for s in symbols), sorted(symbols)
+    assert f"fmi{fmi}DoStep" in symbols
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_two_exported_fmus_loaded_globally_in_one_process(fmi, tmp_path):
+    """Loading one exported FMU's library with RTLD_GLOBAL must not bind the next one's
+    internal functions (model_derivatives, instance_*, solver_*) to the first's."""
+    import subprocess
+    import sys
+    first = export_fmu(oscillator_model("first"), tmp_path / "first.fmu", fmi, "cs")
+    second = export_fmu(dataclasses.replace(oscillator_model("second"), c_sources=[(
+        "oscillator.c", OSCILLATOR_C.replace("dx[1] = acceleration(x, u, rp, ip);",
+                                             "dx[1] = 2.0 * acceleration(x, u, rp, ip);"))]),
+        tmp_path / "second.fmu", fmi, "cs")
+    script = f"""
+import ctypes, glob, sys, tempfile, fmpy
+directory = fmpy.extract({str(first)!r}, tempfile.mkdtemp())
+ctypes.CDLL(glob.glob(str(directory) + "/binaries/*/first.so")[0], mode=ctypes.RTLD_GLOBAL)
+for path in ({str(first)!r}, {str(second)!r}):
+    print(repr(float(fmpy.simulate_fmu(path, stop_time=0.5, output_interval=0.1)["pos"][-1])))
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    first_pos, second_pos = map(float, out.stdout.split())
+    alone = fmpy.simulate_fmu(str(second), stop_time=0.5, output_interval=0.1)["pos"][-1]
+    np.testing.assert_allclose(second_pos, alone, rtol=1e-9)
+    assert abs(second_pos - first_pos) > 1e-3
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_generation_tool_names_the_version(fmus, fmi):
+    md = fmpy.read_model_description(fmus[(fmi, "both")])
+    assert md.generationTool == f"cosim {cosim.__version__} export-fmu"
