@@ -36,3 +36,14 @@ def located(message, file=None, line=None, block=None, key=None):
     elif key:
         where += f"key '{key}': "
     return where + message
+
+
+class Terminate(Exception):
+    """A block ends the run normally (an FMU asking to terminate): not an error.
+
+    The outputs already computed are those at time `at` (s); the block's own outputs
+    are then those at `t` >= at, where the run ends."""
+
+    def __init__(self, message, block, at, t):
+        super().__init__(message)
+        self.block, self.at, self.t = block, at, t

@@ -147,13 +147,14 @@ class Plan:
             z[e.zs] = e.block.zero_crossings(t, x[e.xs], d[e.ds], e.inputs(S))
         return z
 
-    def major_step(self, t, x, hits, first=False):
-        """Outputs of every block at a major time t (discrete ones if hit), then their updates."""
+    def major_step(self, t, x, hits, first=False, update=True):
+        """Outputs of every block at a major time t (discrete ones if hit), then their updates
+        (update=False: the outputs only)."""
         S, d = self.S, self.d
         for e in self.order:
             if e.kind == CONT or (e.kind == DISC and e.root in hits) or (e.kind == CONST and first):
                 e.write(S, e.block.output(t, x[e.xs], d[e.ds], e.inputs(S)))
-        for e in hits:
+        for e in hits if update else ():
             d[e.ds] = e.block.update(t, x[e.xs], d[e.ds].copy(), e.inputs(S))
 
     def events(self, t, x, fired):

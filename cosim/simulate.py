@@ -13,7 +13,7 @@ from scipy import integrate, optimize
 
 from .block import Block
 from .diagram import SOLVERS
-from .errors import CosimError, SimulationError
+from .errors import CosimError, SimulationError, Terminate
 from .result import Result
 
 log = logging.getLogger("cosim")
@@ -119,6 +119,8 @@ class Run:
                 e.block.initialize(0.0)
                 started.append(e)
             self._loop()
+        except Terminate as stop:
+            self._terminated(stop)
         except SimulationError:
             raise
         except CosimError as exc:
@@ -136,6 +138,18 @@ class Run:
                 log.warning("finalize failed: %s", "; ".join(errors))
         return self.result()
 
+    def _terminated(self, stop):
+        """End at a block's request: a notice, and the rows up to its end time."""
+        log.warning("notice: %s", stop)
+        if not self.times or self.times[-1] < stop.at - 1e-12:
+            self.record(stop.at)
+        if stop.t > stop.at + 1e-12:
+            e = next(e for e in self.plan.entries if e.block is stop.block)
+            e.write(self.plan.S, e.block.output(stop.t, e.block.x0, self.plan.d[e.ds],
+                                                e.inputs(self.plan.S)))
+            self.record(stop.t)
+        self.info["terminated"] = {"block": stop.block.name, "t": stop.t}
+
     def _loop(self):
         plan, t_end = self.plan, self.t_end
         t, x = 0.0, plan.initial_state()
@@ -148,6 +162,11 @@ class Run:
             return [e for e in plan.discrete if next_hit(e) <= t_now + 1e-12 * max(1.0, t_now)]
 
         hits = due(t)
+        plan.major_step(t, x, hits, first=True, update=False)   # every input at t0 known:
+        for e in plan.entries:                                  # FMUs leave initialization
+            if hasattr(e.block, "leave_initialization"):
+                e.block.leave_initialization(t, e.inputs(plan.S))
+        x = plan.initial_state()
         plan.major_step(t, x, hits, first=True)
         for e in hits:
             hit_count[e] += 1
@@ -165,7 +184,7 @@ class Run:
                 t_stop = min(t_stop, next_hit(e))
             for e in self.time_events:
                 t_stop = min(t_stop, e.block.next_time_event(t))
-            if plan.n_states == 0:
+            if plan.n_states == 0 and not (plan.n_zero_crossings or self.step_hooks):
                 t, event = t_stop, False
             elif self.whole_segments(method):
                 (t, x), event = self._integrate_segment(t, x, t_stop), False
@@ -178,12 +197,24 @@ class Run:
                 plan.major_step(t, x, hits)
                 for e in hits:
                     hit_count[e] += 1
-                self.record_point(t)
                 if plan.n_zero_crossings:
-                    z_prev = plan.zero_crossings(t, x)
+                    x, z_prev = self._events_at(t, x, z_prev)
+                self.record_point(t)      # the right limit: after the events at t
             if bar is not None:
                 bar.update(t - bar.n)
         self.record_grid(t_end, lambda s: x, inclusive=True)
+
+    def _events_at(self, t, x, z_left):
+        """Zero crossings that change sign at t itself (a time event, a discrete input
+        changed by the hits at t) are events at t: handled before t is recorded."""
+        plan = self.plan
+        z = plan.zero_crossings(t, x)
+        fired = _crossed(z_left, z) if z_left is not None else np.zeros(z.size, dtype=bool)
+        if fired.any():
+            x = plan.events(t, x, fired)
+            plan.major_step(t, x, [])
+            z = plan.zero_crossings(t, x)
+        return x, z
 
     def whole_segments(self, method):
         """True when a segment can run in ODEPACK's own loop: LSODA, an output grid, and no
@@ -274,7 +305,8 @@ class Run:
         t_left, rhs, jac = self._left_limited(t_stop)
         if method in IMPLICIT and jac is not None:
             kwargs["jac"] = jac
-        solver = _CLASSES[method](rhs, t0, x0, t_stop, **kwargs)
+        solver = (_CLASSES[method](rhs, t0, x0, t_stop, **kwargs) if plan.n_states
+                  else _NoStates(t0, t_stop, self.max_step))
         try:
             while True:
                 t_old = solver.t
@@ -342,6 +374,24 @@ class Run:
             self.info["fastest_mode"] = lam
         self.info["solver"] = method
         return method
+
+
+class _NoStates:
+    """The solver of a diagram without continuous states: steps of max_step (or one step)
+    to t_stop, so that zero crossings and step hooks are checked as with states."""
+
+    def __init__(self, t0, t_stop, max_step):
+        self.t, self.t_bound, self.max_step = t0, t_stop, max_step
+        self.y = np.zeros(0)
+        self.status, self.nfev, self.njev = "running", 0, 0
+
+    def step(self):
+        self.t = min(self.t + self.max_step, self.t_bound)
+        if self.t >= self.t_bound:
+            self.status = "finished"
+
+    def dense_output(self):
+        return lambda s: self.y
 
 
 def _fastest_mode(plan, x0):

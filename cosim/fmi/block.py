@@ -8,6 +8,14 @@ event iteration and may reset the states.
 Co-Simulation: the block is sampled every `step` seconds; at each hit its outputs are
 the FMU's current outputs, then the inputs are set and `doStep(t, step)` advances it.
 
+Inputs and parameters are set during the initialization: the FMU leaves it at its
+first evaluation after the diagram computed its inputs at t0 (outputs read before that
+come from initialization mode).  Model Exchange sets discrete inputs (Integer, Boolean,
+discrete Real) only in event mode: a change of one is an event at that time (the time
+indicator turns positive).  An FMU asking to terminate (doStep Discard + fmi2Terminated,
+FMI 3 terminateSimulation, terminateSimulation in the event info or from
+completedIntegratorStep) ends the run normally at that time (cosim.errors.Terminate).
+
 The FMU is instantiated with debug logging on, so that it reports the cause of a
 failing call (some FMUs, PythonFMU's among them, report nothing otherwise); its
 warnings and errors go to the `cosim` logger, its other messages too when `logging`
@@ -30,6 +38,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.model_description import ValidationError
 
 from cosim.block import Block, Continuous, Discrete, Param, port_slices
+from cosim.errors import Terminate
 
 from . import variables as fmivars
 from .errors import FMUError
@@ -74,11 +83,16 @@ class FMU(Block):
             self.add_output(spec.name, spec.size, spec.unit, feedthrough=feed, dtype=spec.dtype,
                             doc=spec.description)
         self.start_values = fmivars.start_values(self.md, self.start, self.where)
-        self._inputs = _Values([v for s in self.input_specs for v in s.variables], self.fmi)
+        in_vars = [v for s in self.input_specs for v in s.variables]
+        self._inputs = _Values(in_vars, self.fmi)
+        if self.kind == "me":     # set in continuous-time mode / only in event mode
+            self._cont_in = _Values(in_vars, self.fmi, lambda v: not fmivars.is_discrete(v))
+            self._disc_in = _Values(in_vars, self.fmi, fmivars.is_discrete)
         self._outputs = _Values([v for s in self.output_specs for v in s.variables], self.fmi)
         self._out_slices = port_slices([s.size for s in self.output_specs])
         self._unzipdir = None
         self._instance = None
+        self._initializing = False
         if self.kind == "me":
             self.nx = self.md.numberOfContinuousStates
             self.nz = self.md.numberOfEventIndicators
@@ -128,18 +142,30 @@ class FMU(Block):
             self._unzipdir = directory
         return self._unzipdir
 
-    def _start_instance(self, t0):
-        """Instantiate, set the start values, run the initialization (and its event iteration)."""
+    def _start_instance(self, t0, leave=True):
+        """Instantiate, set the start values, enter the initialization (leave it too)."""
         inst = _Instance(self, self._unzipped())
         try:
             inst.initialize(t0, self.start_values)
-            if self.kind == "me":
-                self.next_event = inst.event_iteration()
-                inst.call("enterContinuousTimeMode", inst.fmu.enterContinuousTimeMode)
+            if leave:
+                self._leave_initialization(inst)
         except BaseException:
             inst.close(after_error=True)
             raise
         return inst
+
+    def _leave_initialization(self, inst, flat=None):
+        """Set the inputs (if given), exit initialization mode; ME: event iteration, states."""
+        if flat is not None:
+            self._inputs.set(inst, flat)
+        inst.call("exitInitializationMode", inst.fmu.exitInitializationMode)
+        inst.initialized = True
+        self._initializing = False
+        if self.kind == "me":
+            self.next_event = inst.event_iteration()
+            inst.call("enterContinuousTimeMode", inst.fmu.enterContinuousTimeMode)
+            self._disc_set = None if flat is None else self._disc_in.pick(flat)
+            self.x0 = inst.get_states(self.nx)
 
     def _probe_initial_states(self):
         """The FMU's initial continuous states: one initialization with the start values."""
@@ -151,9 +177,20 @@ class FMU(Block):
 
     def initialize(self, t0):
         self._last = None
-        self._instance = self._start_instance(t0)
+        self._pending = False
+        self._instance = self._start_instance(t0, leave=False)
+        self._initializing = True
+        self.next_event = None
         if self.kind == "cs":
             self._y = self._outputs.get(self._instance)
+
+    def leave_initialization(self, t0, u):
+        """The diagram computed the inputs at t0: set them and leave initialization mode
+        (the engine calls this before its first major step; x0 may change)."""
+        if self._initializing:
+            self._leave_initialization(self._running(), _flat(u))
+            if self.kind == "cs":
+                self._y = self._outputs.get(self._instance)
 
     def finalize(self):
         inst, self._instance = self._instance, None
@@ -162,11 +199,13 @@ class FMU(Block):
 
     # -- Model Exchange ---------------------------------------------------------------------
     def _set(self, t, x, u):
-        """Give the FMU time, states and inputs (skipped when they did not change)."""
+        """Give the FMU time, states and continuous inputs (skipped when they did not
+        change); a changed discrete input is left pending for the event at t."""
         inst = self._running()
+        flat = _flat(u)
+        if self._initializing:
+            self._leave_initialization(inst, flat)
         x = np.ascontiguousarray(x, dtype=float)
-        flat = np.concatenate(u) if len(u) > 1 else (np.asarray(u[0], dtype=float) if u
-                                                     else np.zeros(0))
         last = self._last
         if last is not None and last[0] == t and np.array_equal(last[1], x) \
                 and np.array_equal(last[2], flat):
@@ -175,15 +214,25 @@ class FMU(Block):
         if self.nx:
             inst.call("setContinuousStates", inst.fmu.setContinuousStates,
                       x.ctypes.data_as(_DOUBLES), self.nx)
-        self._inputs.set(inst, flat)
+        self._cont_in.set(inst, flat)
+        self._pending = self._disc_set is None or not np.array_equal(self._disc_in.pick(flat),
+                                                                     self._disc_set)
+        self._pending &= self._disc_in.size > 0
         self._last = (t, x.copy(), flat.copy())
         return inst
 
     def output(self, t, x, d, u):
-        if self.kind == "cs":
-            return tuple(self._y[s].copy() for s in self._out_slices)
-        y = self._outputs.get(self._set(t, x, u))
-        return tuple(y[s] for s in self._out_slices)
+        if self._initializing:          # inputs set, outputs of initialization mode
+            inst = self._running()
+            self._inputs.set(inst, _flat(u))
+            y = self._outputs.get(inst)
+            if self.kind == "cs":
+                self._y = y
+        elif self.kind == "cs":
+            y = self._y
+        else:
+            y = self._outputs.get(self._set(t, x, u))
+        return tuple(y[s].copy() for s in self._out_slices)
 
     def derivative(self, t, x, d, u):
         inst = self._set(t, x, u)
@@ -198,7 +247,7 @@ class FMU(Block):
         if self.nz:
             inst.call("getEventIndicators", inst.fmu.getEventIndicators,
                       z.ctypes.data_as(_DOUBLES), self.nz)
-        z[self.nz] = self._time_indicator(t)
+        z[self.nz] = 1.0 if self._pending else self._time_indicator(t)
         return z
 
     def _time_indicator(self, t):
@@ -217,6 +266,9 @@ class FMU(Block):
     def on_event(self, t, x, d, u):
         inst = self._set(t, x, u)
         inst.call("enterEventMode", inst.fmu.enterEventMode)
+        flat = _flat(u)
+        self._disc_in.set(inst, flat)
+        self._disc_set, self._pending = self._disc_in.pick(flat), False
         self.next_event = inst.event_iteration(t)
         inst.call("enterContinuousTimeMode", inst.fmu.enterContinuousTimeMode)
         if inst.states_changed:
@@ -235,18 +287,22 @@ class FMU(Block):
         inst = self._set(t, x, u)
         enter, terminate = inst.call("completedIntegratorStep", inst.fmu.completedIntegratorStep)
         if terminate:
-            raise FMUError(f"{self.where}: the FMU asked to end the simulation at t = {t:.6g} s")
+            raise Terminate(f"{self.where}: the FMU ended the simulation at t = {t:.6g} s "
+                            f"(completedIntegratorStep)", self, t, t)
         return bool(enter)
 
     # -- Co-Simulation ----------------------------------------------------------------------
     def update(self, t, x, d, u):
         inst = self._running()
-        self._inputs.set(inst, np.concatenate(u) if u else np.zeros(0))
-        status = inst.call(f"doStep(t = {t:.6g} s, h = {self.h:.6g} s)", inst.fmu.doStep, t, self.h)
-        if self.fmi == 3 and status[1]:
-            raise FMUError(f"{self.where}: the FMU asked to end the simulation at "
-                           f"t = {t + self.h:.6g} s")
+        flat = _flat(u)
+        if self._initializing:
+            self._leave_initialization(inst, flat)
+        self._inputs.set(inst, flat)
+        end = inst.do_step(t, self.h)
         self._y = self._outputs.get(inst)
+        if end is not None:
+            raise Terminate(f"{self.where}: the FMU ended the simulation at t = {end:.6g} s "
+                            f"(doStep from t = {t:.6g} s)", self, t, end)
         return d
 
     def _running(self):
@@ -326,13 +382,30 @@ class _Instance:
         for variable, value in start_values:
             setter = getattr(fmu, "set" + _accessor(variable.type, self.fmi))
             self.call(f"setting the start value of '{variable.name}'", setter,
-                      [variable.valueReference], [value])
+                      [variable.valueReference], value if isinstance(value, list) else [value])
         if self.fmi == 2:
             self.call("enterInitializationMode", fmu.enterInitializationMode)
         else:
             self.call("enterInitializationMode", fmu.enterInitializationMode, None, t0)
-        self.call("exitInitializationMode", fmu.exitInitializationMode)
-        self.initialized = True
+
+    def do_step(self, t, h):
+        """doStep(t, h); None, or the time at which the FMU asks to end the simulation."""
+        what = f"doStep(t = {t:.6g} s, h = {h:.6g} s)"
+        if self.fmi == 3:
+            _, terminate, early, last = self.call(what, self.fmu.doStep, t, h)
+            return (last if early else t + h) if terminate else None
+        from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
+        try:
+            self.fmu.doStep(t, h)
+            return None
+        except Exception as exc:
+            if getattr(exc, "status", None) != 2:                 # fmi2Discard
+                self.call(what, _raise, exc)
+        if self.call("getBooleanStatus", self.fmu.getBooleanStatus, fmi2Terminated):
+            return self.call("getRealStatus", self.fmu.getRealStatus, fmi2LastSuccessfulTime)
+        self.failed = "error"
+        raise FMUError(f"{self.where}: {what} was discarded and the FMU did not ask to "
+                       f"terminate (cosim does not repeat a step){self._last_message()}")
 
     def event_iteration(self, t=None):
         """Update the discrete states until they settle; returns the next time event or None."""
@@ -342,9 +415,12 @@ class _Instance:
             needed, terminate, _, changed, defined, next_time = self.call(
                 "newDiscreteStates" if self.fmi == 2 else "updateDiscreteStates", update)
             self.states_changed |= bool(changed)
+            if terminate and t is None:
+                raise FMUError(f"{self.where}: the FMU asked to end the simulation in its "
+                               f"initialization")
             if terminate:
-                when = f" at t = {t:.6g} s" if t is not None else " at the start"
-                raise FMUError(f"{self.where}: the FMU asked to end the simulation{when}")
+                raise Terminate(f"{self.where}: the FMU ended the simulation at t = {t:.6g} s "
+                                f"(event iteration)", self.block, t, t)
             if not needed:
                 return float(next_time) if defined else None
         raise FMUError(f"{self.where}: the FMU's event iteration did not settle in 1000 rounds")
@@ -375,20 +451,33 @@ class _Instance:
 
 
 class _Values:
-    """Get and set a fixed list of FMU variables as one float64 vector."""
+    """Get and set FMU variables (scalars and FMI 3 arrays, flat in order) as one float64
+    vector; `chosen(variable)` limits them to a subset, keeping the positions."""
 
-    def __init__(self, variables, fmi):
-        groups = {}
-        for i, v in enumerate(variables):
-            groups.setdefault(_accessor(v.type, fmi), []).append((i, v.valueReference))
-        self.size = len(variables)
-        self.groups = [(name, np.array([i for i, _ in items], dtype=np.intp),
-                        [vr for _, vr in items]) for name, items in groups.items()]
+    def __init__(self, variables, fmi, chosen=None):
+        groups, pos = {}, 0
+        for v in variables:
+            n = fmivars.size_of(v)
+            if chosen is None or chosen(v):
+                index, vrs = groups.setdefault(_accessor(v.type, fmi), ([], []))
+                index.extend(range(pos, pos + n))
+                vrs.append(v.valueReference)
+            pos += n
+        self.fmi = fmi
+        self.index = np.array(sorted(i for index, _ in groups.values() for i in index), dtype=np.intp)
+        self.size = len(self.index)
+        self.groups = [(name, np.array(index, dtype=np.intp), vrs)
+                       for name, (index, vrs) in groups.items()]
+
+    def pick(self, values):
+        """The subset's values out of the full vector."""
+        return values[self.index].copy()
 
     def get(self, inst):
         out = np.empty(self.size)
         for name, index, vrs in self.groups:
-            out[index] = inst.call(f"get{name}", getattr(inst.fmu, "get" + name), vrs)
+            extra = (len(index),) if self.fmi == 3 else ()
+            out[index] = inst.call(f"get{name}", getattr(inst.fmu, "get" + name), vrs, *extra)
         return out
 
     def set(self, inst, values):
@@ -399,6 +488,15 @@ class _Values:
             elif name not in ("Real", "Float64", "Float32"):
                 chosen = [int(round(v)) for v in chosen]
             inst.call(f"set{name}", getattr(inst.fmu, "set" + name), vrs, list(chosen))
+
+
+def _flat(u):
+    return np.concatenate(u) if len(u) > 1 else (np.asarray(u[0], dtype=float) if u
+                                                 else np.zeros(0))
+
+
+def _raise(exc):
+    raise exc
 
 
 def _accessor(fmi_type, fmi):

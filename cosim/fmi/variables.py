@@ -1,14 +1,18 @@
 """From an FMU's model description to block ports and checked start values.
 
-Inputs and outputs (causality input/output) of type Real/Float64 (also Float32),
+Inputs and outputs (causality input/output) of type Real/Float64, Float32,
 Integer/Int*/UInt*/Enumeration and Boolean become ports.  Scalars with structured
 names `tau[1]`..`tau[n]` (1-based) form one vector port `tau` of size n, elements in
-index order; other names become port names with every character that is not a letter,
-digit or `_` replaced by `_` (`body.v` -> `body_v`).  Integer and Boolean values travel
-as float64 numbers but the port declares dtype "int" or "bool".
+index order; an FMI 3 array variable (`<Dimension>`) is one port of all its elements
+(row-major); other names become port names with every character that is not a letter,
+digit or `_` replaced by `_` (`body.v` -> `body_v`).  Every value travels as a float64
+number but the port declares its dtype: "float64", "float32", "int" (Integer, Int32,
+Enumeration), "int8".."uint64" (the other FMI 3 integers) or "bool".
 """
 import math
 import re
+
+import numpy as np
 from dataclasses import dataclass, field
 
 from cosim import expr, units
@@ -17,21 +21,32 @@ from cosim.errors import UnitError
 from .errors import FMUError
 
 _ELEMENT = re.compile(r"^(.+)\[(\d+)\]$")
-_REALS = {"Real", "Float64", "Float32"}
-_INTEGERS = {"Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
-             "Int64", "UInt64"}
-_BOOLEANS = {"Boolean"}
+_DTYPES = {"Real": "float64", "Float64": "float64", "Float32": "float32", "Integer": "int",
+           "Enumeration": "int", "Int32": "int", "Int8": "int8", "UInt8": "uint8",
+           "Int16": "int16", "UInt16": "uint16", "UInt32": "uint32", "Int64": "int64",
+           "UInt64": "uint64", "Boolean": "bool"}
 
 
 def dtype_of(fmi_type):
-    """The port dtype of an FMI variable type ('float64', 'int', 'bool'), None if none fits."""
-    if fmi_type in _REALS:
-        return "float64"
-    if fmi_type in _INTEGERS:
-        return "int"
-    if fmi_type in _BOOLEANS:
-        return "bool"
-    return None
+    """The port dtype of an FMI variable type ('float64', 'int', 'bool', ...), None if none
+    fits (String, Binary, Clock)."""
+    return _DTYPES.get(fmi_type)
+
+
+def _kind(dtype):
+    return None if dtype is None else ("float64" if dtype.startswith("float") else
+                                       "bool" if dtype == "bool" else "int")
+
+
+def size_of(v):
+    """Number of elements of a variable: 1, or the product of an FMI 3 array's dimensions."""
+    return int(math.prod(v.shape)) if v.dimensions else 1
+
+
+def is_discrete(v):
+    """True for a variable of discrete variability (every Integer, Boolean, Enumeration):
+    as an input, it is set only in initialization and event mode."""
+    return v.variability != "continuous" or _kind(dtype_of(v.type)) != "float64"
 
 
 def unit_of(variable):
@@ -53,7 +68,7 @@ class PortSpec:
 
     @property
     def size(self):
-        return len(self.variables)
+        return sum(size_of(v) for v in self.variables)
 
 
 def port_name(text):
@@ -71,10 +86,10 @@ def ports(md, causality, where):
         dtype = dtype_of(v.type)
         if dtype is None:
             continue                         # String, Binary, Clock: not a signal
-        if v.dimensions:
-            raise FMUError(f"{where}: {causality} '{v.name}' is an FMI 3 array, not supported "
-                           f"(scalar variables '{v.name}[1]', '{v.name}[2]', ... are)")
-        match = _ELEMENT.match(v.name)
+        if v.dimensions and any(d.variable is not None for d in v.dimensions):
+            raise FMUError(f"{where}: {causality} '{v.name}' is an FMI 3 array sized by a "
+                           f"structural parameter, not supported (fixed <Dimension start> is)")
+        match = None if v.dimensions else _ELEMENT.match(v.name)
         base, index = (match.group(1), int(match.group(2))) if match else (v.name, None)
         name = port_name(base)
         unit = unit_of(v)
@@ -137,6 +152,15 @@ def start_values(md, table, where):
     by_name = {v.name: v for v in md.modelVariables}
     out = []
     for name, value in table.items():
+        if name in by_name and by_name[name].dimensions:
+            variable = by_name[name]
+            values = np.ravel(np.asarray(value, dtype=object)) if isinstance(value, list) else None
+            if values is None or values.size != size_of(variable):
+                raise FMUError(f"{where}: start value of array '{name}' needs a list of "
+                               f"{size_of(variable)} values (shape {variable.shape}), got {value!r}")
+            _check_settable(variable, where)
+            out.append((variable, [_convert(variable, raw, where) for raw in values.tolist()]))
+            continue
         if name in by_name:
             pairs = [(by_name[name], value)]
         else:
@@ -186,7 +210,7 @@ def _check_settable(v, where):
 
 def _convert(v, raw, where):
     what = f"{where}: start value of '{v.name}' ({v.type})"
-    kind = dtype_of(v.type)
+    kind = _kind(dtype_of(v.type))
     if isinstance(raw, dict):
         if kind != "float64":
             raise FMUError(f"{what}: only real variables take a {{value, unit}} table")
