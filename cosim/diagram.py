@@ -287,7 +287,7 @@ def _check_types(flat, conn, src, dst):
     dst_port = _leaf_port(flat, dst, "input")
     if src_port.dtype != dst_port.dtype:
         raise DiagramError(conn.where + f"'{conn.src}' is {src_port.dtype} but '{conn.dst}' "
-                           f"is {dst_port.dtype}")
+                           f"is {dst_port.dtype} (convert it with a DataTypeConversion block)")
     if src_port.unit and dst_port.unit:
         try:
             ok = units.same(src_port.unit, dst_port.unit)
