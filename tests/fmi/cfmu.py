@@ -48,7 +48,7 @@ static void mlog(M *m, int status, const char *message);
 
 FMI2 = r"""
 #include "fmi2Functions.h"
-""" + COMMON + "%(model)s" + r"""
+""" + COMMON + "@MODEL@" + r"""
 static void mlog(M *m, int status, const char *message) {
     const fmi2CallbackFunctions *cb = m->logger;
     if (cb && cb->logger) cb->logger(cb->componentEnvironment, m->name, (fmi2Status)status, "logAll", message);
@@ -171,7 +171,7 @@ _FMI3_INTS = ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "U
 
 FMI3 = r"""
 #include "fmi3Functions.h"
-""" + COMMON + "%(model)s" + r"""
+""" + COMMON + "@MODEL@" + r"""
 static void mlog(M *m, int status, const char *message) {
     fmi3LogMessageCallback logger = (fmi3LogMessageCallback)m->logger;
     if (logger) logger((fmi3InstanceEnvironment)m->env, (fmi3Status)status, "logAll", message);
@@ -227,7 +227,7 @@ fmi3Status fmi3Set##NAME(fmi3Instance c, const fmi3ValueReference vr[], size_t n
 ACCESS(Float64, fmi3Float64, r)
 ACCESS(Float32, fmi3Float32, f)
 ACCESS(Boolean, fmi3Boolean, b)
-%(ints)s
+@INTS@
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *again, fmi3Boolean *stop, fmi3Boolean *nominals,
                                     fmi3Boolean *changed, fmi3Boolean *next_defined, fmi3Float64 *next) {
     M *m = c;
@@ -362,10 +362,10 @@ def build(out, name, fmi, model_c, variables, nz=0, me=True, cs=True, experiment
     """Compile the model with the FMI `fmi` wrapper into out/name.fmu; returns its path."""
     out = Path(out)
     if fmi == 2:
-        source = FMI2 % {"model": model_c}
+        source = FMI2.replace("@MODEL@", model_c)
     else:
         ints = "\n".join(f"ACCESS({t}, fmi3{t}, i)" for t in _FMI3_INTS)
-        source = FMI3 % {"model": model_c, "ints": ints}
+        source = FMI3.replace("@MODEL@", model_c).replace("@INTS@", ints)
     files = [out / f"{name}.c"]
     files[0].write_text(source)
     if fmi == 3:
