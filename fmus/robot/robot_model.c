@@ -9,8 +9,12 @@
    its clamp at zero speed, is replaced), so the equations are smooth between events. Events: a stuck motor starts to slip, in the direction of the torque,
    when the link-side torque its friction must hold (robot_stick_torque) exceeds a_j; a
    slipping motor whose speed reaches zero sticks if |that torque| <= a_j, and otherwise
-   slips on in the torque's direction. Event indicators: |torque_j| - a_j while stuck, qmd_j
-   while slipping. The viscous friction models have no events (indicators constant 1). */
+   slips on in the torque's direction. Event indicators: |torque_j| - a_j while stuck,
+   slip_j qmd_j + STICK_SPEED while slipping: the offset keeps the indicator of a motor that
+   just started to slip (qmd_j = 0) off zero, so that an importer does not find the root again
+   right after the event (CVODE stops there); a motor whose mode does not change at its
+   speed event is set to rest (qmd_j = 0), which moves its indicator off zero too. The
+   viscous friction models have no events (indicators constant 1). */
 #include <math.h>
 
 #include "model.h"
@@ -71,7 +75,8 @@ void model_event_indicators(double t, const double *x, const double *u, const do
     }
     robot_stick_torque(x, u, rp, ip[FRICTION_MODEL], torque);
     for (int j = 0; j < 3; j++)
-        z[j] = ip[SLIP + j] == 0 ? fabs(torque[j]) - rp[ROBOT_P_a1 + j] : x[9 + j];
+        z[j] = ip[SLIP + j] == 0 ? fabs(torque[j]) - rp[ROBOT_P_a1 + j]
+                                 : ip[SLIP + j] * x[9 + j] + STICK_SPEED;
 }
 
 int model_event(double t, double *x, const double *u, const double *rp, int *ip) {
@@ -89,7 +94,7 @@ int model_event(double t, double *x, const double *u, const double *rp, int *ip)
         } else if (slip != 0 && x[9 + j] * slip <= STICK_SPEED) {
             int next = held ? 0 : (int)sign(torque[j]);
             if (next != slip) { ip[SLIP + j] = next; changed |= 1; }
-            if (held && x[9 + j] != 0.0) { x[9 + j] = 0.0; changed |= 2; }
+            if ((held || next == slip) && x[9 + j] != 0.0) { x[9 + j] = 0.0; changed |= 2; }
         }
     }
     return changed;

@@ -2,6 +2,7 @@
 Exchange with CVode, Co-Simulation at 1 ms) and by libcosim, compared with scipy on the
 numba plant of blocks/robot/dynamics.py; Coulomb friction (6.1) with stick/slip events
 against an event-driven scipy solution of the same rule (fmus/robot/robot_model.c)."""
+import ctypes
 import shutil
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
@@ -304,3 +305,58 @@ def test_the_fmu_of_a_flexible_robot_block_runs_like_the_block(params, tolerance
     for j in (1, 2, 3):
         assert np.max(np.abs(fmu[f"qa[{j}]"] - engine[f"robot.qa[{j}]"])) < tolerance
         assert np.max(np.abs(fmu[f"qm[{j}]"] - engine[f"robot.qm[{j}]"])) < tolerance
+
+
+def test_no_event_indicator_sits_on_zero_after_an_event(robot_fmus, tmp_path):
+    """Item 9: a CVODE-style importer (stop at a root, event iteration, go on) through the FMI
+    2 API: right after every event iteration of a run through stick and slip, every event
+    indicator is off zero, so that the importer does not find the same root again."""
+    from fmpy.fmi2 import FMU2Model
+    path = robot_fmus[2]
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Model(guid=md.guid, unzipDirectory=fmpy.extract(path, str(tmp_path)),
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="robot")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setReal([vr[f"tau[{j}]"] for j in (1, 2, 3)], list(TAU_COULOMB))
+    fmu.setInteger([vr["friction_model"]], [1])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    nx, nz = md.numberOfContinuousStates, md.numberOfEventIndicators
+    x, z, dx = np.zeros(nx), np.zeros(nz), np.zeros(nx)
+
+    def event_iteration():
+        while fmu.newDiscreteStates()[0]:
+            pass
+        fmu.enterContinuousTimeMode()
+        fmu.getContinuousStates(x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), nx)
+        fmu.getEventIndicators(z.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), nz)
+        return x.copy(), z.copy()
+
+    def evaluate(t, state, out, get):
+        fmu.setTime(t)
+        fmu.setContinuousStates(np.ascontiguousarray(state).ctypes.data_as(ctypes.POINTER(ctypes.c_double)), nx)
+        get(out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), out.size)
+        return out.copy()
+
+    state, after = event_iteration()
+    t, modes, smallest = 0.0, set(), []
+    for _ in range(100):
+        events = [lambda s, y, k=k: evaluate(s, y, z, fmu.getEventIndicators)[k] for k in range(nz)]
+        for e in events:
+            e.terminal = True
+        sol = solve_ivp(lambda s, y: evaluate(s, y, dx, fmu.getDerivatives), (t, 1.0), state, method="LSODA",
+                        events=events, rtol=1e-9, atol=1e-11)
+        t, state = sol.t[-1], sol.y[:, -1]
+        if sol.status != 1 or t >= 1.0:
+            break
+        evaluate(t, state, z, fmu.getEventIndicators)
+        fmu.enterEventMode()
+        state, after = event_iteration()
+        smallest.append(np.min(np.abs(after)))
+        modes.add(tuple(int(v) for v in fmu.getInteger([vr[f"slip[{j}]"] for j in (1, 2, 3)])))
+    fmu.terminate()
+    fmu.freeInstance()
+    assert len(smallest) >= 5 and any(0 in m for m in modes) and any(1 in m or -1 in m for m in modes)
+    assert min(smallest) >= 1e-7, smallest
