@@ -8,9 +8,9 @@ event iteration and may reset the states.
 Co-Simulation: the block is sampled every `step` seconds; at each hit its outputs are
 the FMU's current outputs, then the inputs are set and `doStep(t, step)` advances it.
 
-Inputs and parameters are set during the initialization: the FMU leaves it at its
-first evaluation after the diagram computed its inputs at t0 (outputs read before that
-come from initialization mode).  Model Exchange sets discrete inputs (Integer, Boolean,
+Inputs and parameters are set during the initialization: the engine computes the
+inputs at t0, then calls `leave_initialization`, which sets them and exits
+initialization mode (outputs read before that come from initialization mode).  Model Exchange sets discrete inputs (Integer, Boolean,
 discrete Real) only in event mode: a change of one is an event at that time (the time
 indicator turns positive).  An FMU asking to terminate (doStep Discard + fmi2Terminated,
 FMI 3 terminateSimulation, terminateSimulation in the event info or from

@@ -134,8 +134,7 @@ def test_termination_asked_by_the_fmu_ends_the_run_normally(counters, fmi, inter
                             start_values={"period": 0.75, "stop_at": 2},
                             input=np.array([(0.0, 1.5), (5.0, 1.5)], dtype=[("time", float), ("u", float)]))
     assert ref["time"][-1] == pytest.approx(1.5)
-    compare_with_fmpy(r, ref if interface == "cs" else ref[:-1] if ref["time"][-2] == ref["time"][-1] else ref,
-                      ["count", "w"], columns=["c.count", "c.w"])
+    compare_with_fmpy(r, ref, ["count", "w"], columns=["c.count", "c.w"])
 
 
 def test_termination_from_the_command_line_exits_0(counters, tmp_path):
