@@ -179,7 +179,7 @@ static void m_eval(M *m) {
 static void m_der(M *m, double *dx) { m_eval(m); dx[0] = m->r[DX]; }
 static void m_ind(M *m, double *z) {}
 static void m_event(M *m) { m->next_defined = 0; }
-static void m_step(M *m, double t, double h) { m->time = t + h; }
+static void m_step(M *m, double t, double h) { m_eval(m); m->x[0] += h * m->r[DX]; m->time = t + h; }
 static int m_size(unsigned vr) { return 1; }
 static int m_discrete_input(unsigned vr) { return vr == N || vr == ON; }
 """
@@ -193,21 +193,25 @@ SWITCH_VARS = [Var("x", "Float64", 0, "output", "continuous"),
 
 
 @pytest.mark.parametrize("fmi", (2, 3))
-def test_discrete_inputs_are_set_in_event_mode(fmi, tmp_path):
-    """Item 2: Integer and Boolean inputs driven by typed steps; each change is an event."""
-    path = build(tmp_path, f"Switch{fmi}", fmi, SWITCH_C, SWITCH_VARS, cs=False)
+@pytest.mark.parametrize("interface", ("me", "cs"))
+def test_discrete_inputs_are_set_in_event_mode(fmi, interface, tmp_path):
+    """Item 2: Integer and Boolean inputs driven by typed steps; each change is an event
+    (Model Exchange); Co-Simulation sets them before doStep (x advances by Euler steps)."""
+    path = build(tmp_path, f"Switch{fmi}", fmi, SWITCH_C, SWITCH_VARS)
     d = Diagram("switch")
-    d.add(FMU("s", path=path))
+    d.add(FMU("s", path=path, interface=interface, step=0.25))
     d.add(TypedStep("n", step_time=1.0, initial=2, final=5, dtype="int"))
     d.add(TypedStep("on", step_time=2.0, initial=False, final=True, dtype="bool"))
     d.connect("n.y", "s.n")
     d.connect("on.y", "s.on")
     r = d.simulate(t_end=3.0, output_interval=0.25, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(r["s.x"], np.maximum(r.time - 2.0, 0.0) * 5.0, atol=1e-9)
+    if interface == "me":        # a CS output at t is the FMU's after the step to t
+        assert np.array_equal(r["s.m"], np.where(r.time >= 2.0, 5, 0))
     signals = np.array([(0.0, 2, False), (1.0, 2, False), (1.0, 5, False), (2.0, 5, False),
                         (2.0, 5, True), (3.0, 5, True)], dtype=[("time", float), ("n", np.int32), ("on", bool)])
-    ref = fmpy.simulate_fmu(path, fmi_type="ModelExchange", stop_time=3.0, output_interval=0.25,
-                            input=signals, relative_tolerance=1e-10)
+    ref = fmpy.simulate_fmu(path, fmi_type="ModelExchange" if interface == "me" else "CoSimulation",
+                            stop_time=3.0, output_interval=0.25, input=signals, relative_tolerance=1e-10)
     compare_with_fmpy(r, ref, ["x", "m", "off"], atol=1e-7, columns=["s.x", "s.m", "s.off"])
 
 
@@ -286,3 +290,37 @@ def test_an_array_start_value_of_the_wrong_size_is_refused(array_fmu):
     from cosim.fmi.errors import FMUError
     with pytest.raises(FMUError, match="start value of array 'A' needs a list of 4 values"):
         FMU("ss", path=array_fmu, start={"A": [1, 2, 3]})
+
+
+# -- initial states from an input: x(0) = u, x' = -x --------------------------------------
+FOLLOWER_C = r"""
+#define NX 1
+#define NZ 0
+enum { U = 0, X = 1, DX = 2 };
+static void m_start(M *m) { m->r[U] = 0.0; }
+static void m_init(M *m) { m->x[0] = m->r[U]; }
+static void m_eval(M *m) { m->r[X] = m->x[0]; m->r[DX] = -m->x[0]; }
+static void m_der(M *m, double *dx) { dx[0] = -m->x[0]; }
+static void m_ind(M *m, double *z) {}
+static void m_event(M *m) { m->next_defined = 0; }
+static void m_step(M *m, double t, double h) { m->time = t + h; }
+static int m_size(unsigned vr) { return 1; }
+static int m_discrete_input(unsigned vr) { return 0; }
+"""
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_model_exchange_initial_states_come_from_the_inputs(fmi, tmp_path):
+    """Item 3 for Model Exchange: the input is set before exitInitializationMode, so x(0) = u."""
+    path = build(tmp_path, f"Follower{fmi}", fmi, FOLLOWER_C,
+                 [Var("u", "Float64", 0, "input", "continuous", 0.0), Var("x", "Float64", 1, "output"),
+                  Var("der(x)", "Float64", 2, "local", derivative=1)], cs=False)
+    d = Diagram("follower")
+    d.add(Constant("u0", value=2.0))
+    d.add(FMU("f", path=path))
+    d.connect("u0.y", "f.u")
+    r = d.simulate(t_end=1.0, output_interval=0.1, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(r["f.x"], 2.0 * np.exp(-r.time), atol=1e-8)
+    ref = fmpy.simulate_fmu(path, stop_time=1.0, output_interval=0.1, relative_tolerance=1e-10,
+                            input=np.array([(0.0, 2.0), (1.0, 2.0)], dtype=[("time", float), ("u", float)]))
+    compare_with_fmpy(r, ref, ["x"], atol=1e-7, columns=["f.x"])
