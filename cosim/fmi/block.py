@@ -10,9 +10,9 @@ the FMU's current outputs, then the inputs are set and `doStep(t, step)` advance
 
 Inputs and parameters are set during the initialization: the engine computes the
 inputs at t0, then calls `leave_initialization`, which sets them and exits
-initialization mode (outputs read before that come from initialization mode).  Model Exchange sets discrete inputs (Integer, Boolean,
-discrete Real) only in event mode: a change of one is an event at that time (the time
-indicator turns positive).  An FMU asking to terminate (doStep Discard + fmi2Terminated,
+initialization mode (outputs read before that come from initialization mode).
+Model Exchange sets discrete inputs (Integer, Boolean, discrete Real) only in event
+mode: a change of one is an event at that time (the time indicator turns positive).  An FMU asking to terminate (doStep Discard + fmi2Terminated,
 FMI 3 terminateSimulation, terminateSimulation in the event info or from
 completedIntegratorStep) ends the run normally at that time (cosim.errors.Terminate).
 

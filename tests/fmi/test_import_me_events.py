@@ -593,12 +593,13 @@ def test_a_time_event_at_a_sample_hit(ball_fmu):
     np.testing.assert_allclose(r["zoh.y"][on_hits], ball_reference(hits[on_hits])[0], atol=1e-7)
 
 
-def test_a_time_event_on_a_grid_point_logs_the_value_after_it(ball_fmu):
+@pytest.mark.parametrize("solver", ("RK45", "LSODA", "Radau"))
+def test_a_time_event_on_a_grid_point_logs_the_value_after_it(ball_fmu, solver):
     """The kick at t = 0.55 s is a grid point: its row holds the state after the kick (the
-    right limit), as fmpy's last row at that time does."""
+    right limit), as fmpy's last row at that time does, with every solver."""
     d = Diagram("ball")
     d.add(FMU("ball", path=ball_fmu))
-    r = d.simulate(t_end=1.0, rtol=1e-10, atol=1e-12, output_interval=0.05)
+    r = d.simulate(t_end=1.0, rtol=1e-10, atol=1e-12, output_interval=0.05, solver=solver)
     k = int(np.argmin(np.abs(r.time - 0.55)))
     assert abs(r.time[k] - 0.55) < 1e-12 and r["ball.events"][k] == 2     # bounce, kick
     ref = fmpy.simulate_fmu(ball_fmu, stop_time=1.0, output_interval=0.05, relative_tolerance=1e-10)
