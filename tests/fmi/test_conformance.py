@@ -237,7 +237,10 @@ static void m_eval(M *m) {
 static void m_der(M *m, double *dx) { m_eval(m); dx[0] = m->r[DX]; dx[1] = m->r[DX + 1]; }
 static void m_ind(M *m, double *z) {}
 static void m_event(M *m) { m->next_defined = 0; }
-static void m_step(M *m, double t, double h) { m->time = t + h; }
+static void m_step(M *m, double t, double h) {        /* 100 explicit Euler substeps */
+    for (int k = 0; k < 100; k++) { m_eval(m); m->x[0] += h / 100 * m->r[DX]; m->x[1] += h / 100 * m->r[DX + 1]; }
+    m->time = t + h;
+}
 static int m_size(unsigned vr) { return vr == A ? 4 : vr == U || vr == X || vr == DX ? 2 : vr == Y ? 3 : 1; }
 static int m_discrete_input(unsigned vr) { return 0; }
 """
@@ -255,12 +258,12 @@ ARRAY_VARS = [Var("A", "Float64", 0, "parameter", "fixed", [0, 1, -4, -0.4], dim
 
 @pytest.fixture(scope="module")
 def array_fmu(tmp_path_factory):
-    return build(tmp_path_factory.mktemp("arrays"), "StateSpace3", 3, ARRAY_C, ARRAY_VARS, cs=False)
+    return build(tmp_path_factory.mktemp("arrays"), "StateSpace3", 3, ARRAY_C, ARRAY_VARS)
 
 
 def test_array_variables_are_ports_of_their_shape(array_fmu):
     """Item 7: u[2] and y[3] are one port each; Float32 and Int64 keep their dtype."""
-    fmu = FMU("ss", path=array_fmu)
+    fmu = FMU("ss", path=array_fmu, interface="me")
     assert [(p.name, p.size, p.dtype) for p in fmu.inputs] == [("u", 2, "float64")]
     assert [(p.name, p.size, p.dtype) for p in fmu.outputs] == [
         ("y", 3, "float64"), ("y32", 1, "float32"), ("big", 1, "int64")]
@@ -270,11 +273,12 @@ def test_array_variables_are_ports_of_their_shape(array_fmu):
 @pytest.mark.parametrize("start", ({}, {"A": [[0, 1], [-9, -0.6]], "k32": 0.25}))
 def test_a_state_space_fmu_with_arrays_matches_fmpy(array_fmu, start):
     d = Diagram("arrays")
-    d.add(FMU("ss", path=array_fmu, start=start))
+    d.add(FMU("ss", path=array_fmu, start=start, interface="me"))
     d.add(Constant("u", value=[1.0, 2.0]))
     d.connect("u.y", "ss.u")
     r = d.simulate(t_end=2.0, output_interval=0.1, rtol=1e-10, atol=1e-12)
-    ref = fmpy.simulate_fmu(array_fmu, stop_time=2.0, output_interval=0.1, relative_tolerance=1e-10,
+    ref = fmpy.simulate_fmu(array_fmu, fmi_type="ModelExchange", stop_time=2.0, output_interval=0.1,
+                            relative_tolerance=1e-10,
                             start_values={k: np.ravel(v).tolist() if isinstance(v, list) else v
                                           for k, v in start.items()})
     assert ref["y"].shape[1:] == (3,)
@@ -284,6 +288,23 @@ def test_a_state_space_fmu_with_arrays_matches_fmpy(array_fmu, start):
         np.testing.assert_allclose([r[f"ss.y[{i + 1}]"][k] for i in range(3)], y, atol=1e-7)
         np.testing.assert_allclose(r["ss.y32"][k], y32, rtol=1e-6, atol=1e-7)
         assert r["ss.big"][k] == big == 2**40 + 3
+
+
+def test_arrays_in_co_simulation_match_fmpy_exactly(array_fmu):
+    """The same FMU stepped by its own Euler integrator: array inputs set before each doStep."""
+    d = Diagram("arrays")
+    d.add(FMU("ss", path=array_fmu, interface="cs", step=0.1, start={"A": [[0, 1], [-9, -0.6]]}))
+    d.add(Step("u", step_time=0.5, initial=[1.0, 2.0], final=[-1.0, 0.0]))
+    d.connect("u.y", "ss.u")
+    r = d.simulate(t_end=2.0)
+    signals = np.array([(0.0, (1.0, 2.0)), (0.5, (1.0, 2.0)), (0.5, (-1.0, 0.0)), (2.0, (-1.0, 0.0))],
+                       dtype=[("time", float), ("u", float, (2,))])
+    ref = fmpy.simulate_fmu(array_fmu, fmi_type="CoSimulation", stop_time=2.0, output_interval=0.1,
+                            start_values={"A": [0, 1, -9, -0.6]}, input=signals)
+    rows = fmpy_rows(ref, ["y"])
+    for k, t in enumerate(r.time):
+        np.testing.assert_allclose([r[f"ss.y[{i + 1}]"][k] for i in range(3)],
+                                   rows[min(rows, key=lambda s: abs(s - t))][0], atol=1e-12)
 
 
 def test_an_array_start_value_of_the_wrong_size_is_refused(array_fmu):
