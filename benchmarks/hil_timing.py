@@ -12,7 +12,8 @@ import numpy as np
 import cosim
 from cosim_blocks.sources import Constant
 from cosim.hil.block import HIL
-from cosim.hil.process import Emulator
+from cosim_blocks.robot.axes import NI_AXES_MAP
+from cosim_blocks.robot.axes.process import Emulator
 
 RATES = (100.0, 200.0, 500.0, 1000.0, 2000.0)
 
@@ -21,7 +22,7 @@ def timing(port, rate, duration):
     """Run a HIL block holding the axes at rest for `duration` s at `rate` Hz; its timing."""
     diagram = cosim.Diagram(f"hil timing {rate:g} Hz")
     diagram.add(Constant("setpoint", value=[0.0, 0.0, 0.0], unit="rad"))
-    hil = diagram.add(HIL("hil", port=port, rate=rate))
+    hil = diagram.add(HIL("hil", map=NI_AXES_MAP, port=port, rate=rate))
     diagram.connect("setpoint.y", "hil.qm_ref")
     diagram.log("hil.qm", "hil.period", "hil.late")
     diagram.simulate(t_end=duration)

@@ -10,6 +10,21 @@ from .errors import CosimError, DiagramError, ParameterError, SimulationError
 from .loader import load
 from .result import Result
 
+
+def _compile(diagram, **options):
+    from .plan import Plan
+    return Plan(diagram, **options)
+
+
+def _simulate(diagram, t_end=None, progress=False, **options):
+    from .simulate import simulate
+    return simulate(diagram, t_end=t_end, progress=progress, **options)
+
+
+# the facade: the layers read block -> diagram -> plan -> solver -> result, and a Diagram's
+# compile() and simulate() reach the layers above through these (imported when first used)
+Diagram.compiler, Diagram.runner = _compile, _simulate
+
 __version__ = "0.1.0"
 __all__ = ["Block", "Constant", "Continuous", "Discrete", "Kernel", "Param", "Port", "Diagram",
            "Subsystem", "CosimError", "DiagramError", "ParameterError", "SimulationError", "load",

@@ -170,6 +170,12 @@ class Block:
         """Next discrete state at a sample hit."""
         return d
 
+    def jacobian(self, t, x, d, u):
+        """Optional analytic Jacobians of derivative(): (A, B) with A = d(dx)/dx (n x n) and
+        B = d(dx)/du (n x the inputs' elements, in declared order); None lets the engine
+        (cosim.identify.linearize) use central differences."""
+        return None
+
     def zero_crossings(self, t, x, d, u):
         """Values whose sign changes mark events (1-D array of n_zero_crossings)."""
         k = self._kernel

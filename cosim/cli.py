@@ -10,8 +10,10 @@ import logging
 import os
 import sys
 
-# sub-packages that add commands with `register(subparsers)`; each imports only argparse at top
-PLUGINS = ("cosim.fmi.cli", "cosim.hil.cli", "cosim.identify.cli")
+# sub-packages that add commands with `register(subparsers)`; each imports only argparse at top.
+# Applications add theirs through the entry-point group `cosim.commands` (the robot's
+# `identify` and `hil-emulator`: pyproject.toml), found by commands().
+PLUGINS = ("cosim.fmi.cli", "cosim.identify.cli")
 
 
 def main(argv=None):
@@ -62,7 +64,21 @@ def _parser():
         except ImportError:
             continue
         module.register(sub)
+    for register in commands():
+        register(sub)
     return parser
+
+
+def commands():
+    """The `register(subparsers)` functions of the installed entry points in `cosim.commands`."""
+    from importlib.metadata import entry_points
+    found = []
+    for point in sorted(entry_points(group="cosim.commands"), key=lambda p: p.name):
+        try:
+            found.append(point.load())
+        except ImportError:            # an application whose package is missing
+            continue
+    return found
 
 
 def _simulation_options(p):

@@ -106,10 +106,14 @@ class Diagram:
         return f"{self.source}: " if self.source else ""
 
     # -- use --------------------------------------------------------------------------
+    # The layers above give how a diagram compiles (cosim.plan) and runs (cosim.simulate):
+    # the facade, cosim/__init__.py, sets these two, so that this module imports neither.
+    compiler = None
+    runner = None
+
     def compile(self, **options):
         """Validate and compile into a Plan (see cosim.plan)."""
-        from .plan import Plan
-        return Plan(self, **options)
+        return Diagram.compiler(self, **options)
 
     def check(self):
         """Validate; returns the flat diagram (blocks, wires) and the list of warnings."""
@@ -117,8 +121,7 @@ class Diagram:
 
     def simulate(self, t_end=None, progress=False, **options):
         """Run the diagram; options override the [simulation] settings. Returns a Result."""
-        from .simulate import simulate
-        return simulate(self, t_end=t_end, progress=progress, **options)
+        return Diagram.runner(self, t_end=t_end, progress=progress, **options)
 
 
 class Subsystem(Block):

@@ -1,11 +1,14 @@
 """Figures of a run: by default one panel per logged port; a diagram's [figures] table may
-name a kind with its own drawing (the robot's joint-step and line-move figures)."""
-import importlib
+name a kind with its own drawing, registered by an application in the entry-point group
+`cosim.figures` (the robot's joint_step and line_move: pyproject.toml)."""
+from importlib.metadata import entry_points
 
 from .errors import CosimError
 
-KINDS = {"joint_step": "cosim_blocks.robot.figures:joint_step",
-         "line_move": "cosim_blocks.robot.figures:line_move"}
+
+def kinds():
+    """{kind: entry point} of the registered figure kinds."""
+    return {point.name: point for point in entry_points(group="cosim.figures")}
 
 
 def draw(diagram, result, path):
@@ -14,12 +17,12 @@ def draw(diagram, result, path):
     kind = spec.pop("kind", "signals")
     if kind == "signals":
         return result.plot(path, spec.get("signals"), title=diagram.name)
-    if kind not in KINDS:
-        raise CosimError(f"[figures]: unknown kind {kind!r} (one of signals, {', '.join(KINDS)})")
+    registered = kinds()
+    if kind not in registered:
+        raise CosimError(f"[figures]: unknown kind {kind!r} (one of signals, {', '.join(sorted(registered))})")
     if "compare" in spec:          # another diagram to draw beside this run, e.g. the simulation
         spec["compare"] = _run_compare(diagram, spec.pop("compare"), spec.pop("compare_label", None))
-    module, _, name = KINDS[kind].partition(":")
-    getattr(importlib.import_module(module), name)(result, path, title=diagram.name, **spec)
+    registered[kind].load()(result, path, title=diagram.name, **spec)
     return path
 
 

@@ -14,6 +14,7 @@ from scipy import integrate, optimize
 from .block import Block
 from .diagram import SOLVERS
 from .errors import CosimError, SimulationError
+from .plan import Plan
 from .result import Result
 
 log = logging.getLogger("cosim")
@@ -39,7 +40,7 @@ def simulate(diagram, t_end=None, progress=False, plan=None, **options):
     if opts["solver"] not in SOLVERS:
         raise CosimError(f"unknown solver '{opts['solver']}' (one of {', '.join(SOLVERS)})")
     if plan is None:
-        plan = diagram.compile(fast=fast)
+        plan = Plan(diagram, fast=fast)
     return Run(plan, t_end, progress=progress, **opts).run()
 
 

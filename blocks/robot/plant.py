@@ -105,6 +105,26 @@ class FlexibleRobot(Block):
         from cosim_fmus.robot.robot_cmodel import robot_c_model
         return robot_c_model(self)
 
+    def jacobian(self, t, x, d, u):
+        """(A, B): the analytic state Jacobian of dynamics.plant_jacobian (the Coulomb sign term
+        counts as constant) and the torque Jacobian by central differences (exact: the
+        derivatives are linear in the torque)."""
+        from cosim.identify.linearize import jacobian_fd
+
+        x = np.ascontiguousarray(x, dtype=float)
+        tau = np.ascontiguousarray(u[0], dtype=float)
+        form, stick = int(self.p[NP]), np.ascontiguousarray(d, dtype=float)
+        A = np.empty((12, 12))
+        dy.plant_jacobian(x, tau, self.p_robot, form, self.friction_model, stick, A)
+
+        def f(torque):
+            dx = np.empty(12)
+            dy.plant_derivatives(x, np.ascontiguousarray(torque), self.p_robot, form, self.friction_model,
+                                 stick, dx)
+            return dx
+
+        return A, jacobian_fd(f, tau)
+
     def _held(self, x, u):
         held = np.empty(3)
         dy.stick_torque(x, np.asarray(u[0], dtype=float), self.p_robot, self.friction_model, held)

@@ -54,48 +54,58 @@ def linearize(f, x0, u0, g=None, jacobian=None, states=None, inputs=None, output
     return control.ss(A, B.reshape(n, u0.size), C, D, **kwargs)
 
 
-def robot_operating_point(qa0, p):
-    """Rest state x0 (12) of the robot plant at arm angles qa0 (rad) and the motor torques tau0 (N.m) holding it."""
-    from cosim_blocks.robot import dynamics
+def linearize_block(block, outputs=None, t=0.0, x=None, d=None, u=None, analytic=True):
+    """One block alone linearized at (t, x, d, u) into a control.StateSpace.
 
-    x0, tau0 = np.empty(dynamics.N_STATES), np.empty(3)
-    dynamics.equilibrium(np.asarray(qa0, float), p, x0)
-    dynamics.gravity_feedforward(np.asarray(qa0, float), p, tau0)
-    return x0, tau0
-
-
-def linearize_robot(qa0, p, motor_form, friction_model, analytic=True):
-    """The flexible robot plant (blocks/robot/dynamics.py) linearized at rest at arm angles qa0 (rad).
-
-    States [qa, qad, qm, qmd] (12), inputs the motor torques tau[1..3] (N.m),
-    outputs the motor angles qm[1..3] (rad, motor side), as the joint
-    controller measures them. With ``analytic`` the state Jacobian is the
-    model's own plant_jacobian (the Coulomb sign term counts as constant);
-    otherwise finite differences. B is always by differences: the
-    derivatives are linear in the torque, so they are exact there.
+    States are the block's continuous states, inputs its input elements in declared
+    order, outputs the elements of the output ports named in ``outputs`` (default all),
+    labelled as typed: 'tau[1]', 'qm[2]'. x and d default to the block's initial
+    states, u to the input that holds x at rest as nearly as it can (least squares on
+    the derivative: exact for a block affine in its inputs, as a plant driven by
+    torques). A and B come from ``block.jacobian(t, x, d, u)`` where the block gives
+    them (and ``analytic``), otherwise from central differences; C and D always do.
     """
-    from cosim_blocks.robot import dynamics
+    x = np.array(block.x0 if x is None else x, dtype=float)
+    d = np.array(block.d0 if d is None else d, dtype=float)
+    sizes = [p.size for p in block.inputs]
+    ports = [block.output_port(name) for name in outputs] if outputs is not None else list(block.outputs)
+    picks = [i for i, p in enumerate(block.outputs) if p in ports]
+    cuts = np.cumsum([0] + sizes)
 
-    stick = np.zeros(3)
-    x0, tau0 = robot_operating_point(qa0, p)
+    def split(uv):
+        return tuple(uv[cuts[k]:cuts[k + 1]] for k in range(len(sizes)))
 
-    def f(x, tau):
-        dx = np.empty(dynamics.N_STATES)
-        dynamics.plant_derivatives(np.ascontiguousarray(x), np.ascontiguousarray(tau), p, motor_form,
-                                   friction_model, stick, dx)
-        return dx
+    def f(xv, uv):
+        return np.asarray(block.derivative(t, xv, d, split(uv)), dtype=float)
 
-    def jacobian(x, tau):
-        A = np.empty((dynamics.N_STATES, dynamics.N_STATES))
-        dynamics.plant_jacobian(x, tau, p, motor_form, friction_model, stick, A)
-        return A, jacobian_fd(lambda t: f(x, t), tau)
+    def g(xv, uv):
+        y = block.output(t, xv, d, split(uv))
+        return np.concatenate([np.atleast_1d(np.asarray(y[i], dtype=float)) for i in picks])
 
-    names = [f"{s}[{j}]" for s in ("qa", "qad", "qm", "qmd") for j in (1, 2, 3)]
-    C = np.zeros((3, dynamics.N_STATES))
-    C[:, 6:9] = np.eye(3)
-    sys = linearize(f, x0, tau0, jacobian=jacobian if analytic else None)
-    return control.ss(sys.A, sys.B, C, np.zeros((3, 3)), states=names,
-                      inputs=[f"tau[{j}]" for j in (1, 2, 3)], outputs=[f"qm[{j}]" for j in (1, 2, 3)])
+    def state_jacobians(xv, uv):
+        given = block.jacobian(t, xv, d, split(uv)) if analytic else None
+        if given is not None:
+            return given
+        AB = jacobian_fd(lambda z: f(z[:x.size], z[x.size:]), np.concatenate([xv, uv]))
+        return AB[:, :x.size], AB[:, x.size:]
+
+    if u is None:
+        zero = np.zeros(int(cuts[-1]))
+        B = np.atleast_2d(state_jacobians(x, zero)[1]).reshape(x.size, zero.size)
+        u = np.linalg.lstsq(B, -f(x, zero), rcond=None)[0] if zero.size else zero
+    u = np.asarray(u, dtype=float).ravel()
+    sys = linearize(f, x, u, g=g, jacobian=state_jacobians)
+    names = list(block.state_names) or [f"x[{i + 1}]" for i in range(x.size)]
+    return control.ss(sys.A, sys.B, sys.C, sys.D, states=names,
+                      inputs=[f"{p.name}[{i + 1}]" for p in block.inputs for i in range(p.size)],
+                      outputs=[f"{p.name}[{i + 1}]" for p in ports for i in range(p.size)])
+
+
+def linearize_robot_block(block, analytic=True):
+    """Transitional, for cosim/identify/tune.py until it tunes any block (issue 16): the
+    block's motor angles qm against its inputs, friction slipping. The robot's own
+    version is cosim_blocks.robot.linear.linearize_robot_block."""
+    return linearize_block(block, ["qm"], d=np.zeros(block.d0.size), analytic=analytic)
 
 
 def pid_transfer(P, I, D, filter_time=0.0):
@@ -365,10 +375,3 @@ def _state_labels(plan):
             labels[i] = (e.name, name)
     return labels
 
-
-def linearize_robot_block(block, analytic=True):
-    """linearize_robot for a FlexibleRobot block of a diagram: at its qa0, with its parameters, motor form, friction."""
-    from cosim_blocks.robot.plant import MOTOR_FORMS
-
-    return linearize_robot(block.qa0, block.p_robot, MOTOR_FORMS[block.motor_form], block.friction_model,
-                           analytic=analytic)

@@ -2,7 +2,7 @@
 
 import pytest
 
-from cosim.hil.process import HOST, Emulator, free_port  # noqa: F401  (used by the tests)
+from cosim_blocks.robot.axes.process import HOST, Emulator, free_port  # noqa: F401  (used by the tests)
 
 
 @pytest.fixture

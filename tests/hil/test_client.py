@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from cosim.hil import registers as R
-from cosim.hil.client import AxesClient, Measurement
+from cosim_blocks.robot.axes import registers as R
+from cosim_blocks.robot.axes.client import AxesClient, Measurement
 
-from cosim.hil.process import HOST, free_port
+from cosim_blocks.robot.axes.process import HOST, free_port
 
 
 # -- registers -------------------------------------------------------------------------

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from cosim.errors import CosimError
-from cosim.hil import registers as R
-from cosim.hil.client import AxesClient
-from cosim.hil.emulator import (EXC_ADDRESS, EXC_STATE, EXC_VALUE, Controller, Refused,
+from cosim_blocks.robot.axes import registers as R
+from cosim_blocks.robot.axes.client import AxesClient
+from cosim_blocks.robot.axes.emulator import (EXC_ADDRESS, EXC_STATE, EXC_VALUE, Controller, Refused,
                                 motor_range, robot_axes)
 
 HB = R.BY_NAME["HEARTBEAT"].address
@@ -357,7 +357,7 @@ def test_servo_integration_matches_a_tight_reference():
 def test_inside_the_gap_no_joint_torque_passes():
     from cosim_blocks.robot.dynamics import plant_derivatives
     from cosim_blocks.robot.parameters import PARAM_INDEX
-    from cosim.hil.servo import _rhs
+    from cosim_blocks.robot.axes.servo import _rhs
 
     axes = robot_axes(backlash_deg=5.0)
     x = axes.x.copy()

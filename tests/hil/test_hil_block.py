@@ -10,14 +10,15 @@ from cosim_blocks.sources import Constant, Step
 from cosim.diagram import Diagram
 from cosim.errors import CosimError, ParameterError, SimulationError
 from cosim.hil.block import HIL
+from cosim_blocks.robot.axes import NI_AXES_MAP
 
-from cosim.hil.process import free_port
+from cosim_blocks.robot.axes.process import free_port
 
 
 def diagram(port, source, rate=50.0, **hil):
     d = Diagram("hil test")
     d.add(source)
-    d.add(HIL("hil", port=port, rate=rate, **hil))
+    d.add(HIL("hil", map=NI_AXES_MAP, port=port, rate=rate, **hil))
     d.connect(f"{source.name}.y", "hil.qm_ref")
     d.log("hil.qm", "hil.qmd", "hil.period", "hil.late", f"{source.name}.y")
     return d
@@ -92,7 +93,7 @@ def test_killing_the_emulator_mid_run_keeps_the_data_and_ends_clearly(start_emul
 def test_the_watchdog_trips_when_the_host_stalls(start_emulator):
     emu = start_emulator("--watchdog-s", "0.3")
     source = Constant("ref", value=rest_qm().tolist(), unit="rad")
-    block = HIL("hil", port=emu.port, rate=50.0)
+    block = HIL("hil", map=NI_AXES_MAP, port=emu.port, rate=50.0)
     d = Diagram("stall")
     d.add(source)
     d.add(block)
@@ -108,7 +109,8 @@ def test_a_setpoint_out_of_range_is_refused_and_stops_the_run(emulator):
     refused = emulator.log().count("refused write")
     source = Constant("ref", value=[0.0, math.radians(-70.0), 0.0], unit="rad")
     with pytest.raises(SimulationError, match=r"refused set-point .*illegal data value"):
-        diagram(emulator.port, source).simulate(t_end=1.0)
+        # the safe start off (it would refuse this far set-point first): the axes refuse it
+        diagram(emulator.port, source, start_tolerance=math.inf).simulate(t_end=1.0)
     assert emulator.log().count("refused write") == refused + 1
 
 
@@ -135,12 +137,13 @@ def test_no_emulator_gives_a_clear_start_error():
 ])
 def test_bad_parameters_are_named(values, match):
     with pytest.raises(ParameterError, match=match):
-        HIL("hil", **values)
+        HIL("hil", map=NI_AXES_MAP, **values)
 
 
 def test_a_slow_host_records_late_hits_and_long_periods(emulator):
     source = Constant("ref", value=rest_qm().tolist(), unit="rad")
-    d = diagram(emulator.port, source, rate=50.0)
+    # the shared emulator stands where an earlier test left it: no safe-start check here
+    d = diagram(emulator.port, source, rate=50.0, start_tolerance=math.inf)
     stalling(d.blocks["hil"], 10, 0.1)
     result = d.simulate(t_end=0.8)
     assert result["hil.late"][-1] >= 1

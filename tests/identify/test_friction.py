@@ -3,7 +3,7 @@ import pytest
 import scipy.stats
 
 from cosim.errors import CosimError
-from cosim.identify import friction
+from cosim_blocks.robot.identify import friction
 
 
 @pytest.mark.parametrize("model, seed_params", [

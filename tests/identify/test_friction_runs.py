@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from cosim_blocks.robot.parameters import load_parameters
-from cosim.identify import friction, friction_runs
+from cosim_blocks.robot.identify import friction, friction_runs
 
 P = load_parameters()
 N = 0.5                      # gear ratio of every axis

@@ -62,7 +62,7 @@ def _robot():
 
 @pytest.mark.parametrize("qa0", [(0.0, 0.0, 0.0), (0.3, 0.5, -0.4)])
 def test_robot_plant_analytic_jacobian_equals_finite_differences(qa0):
-    from cosim.identify.linearize import linearize_robot
+    from cosim_blocks.robot.linear import linearize_robot
     p = _robot()
     analytic = linearize_robot(qa0, p, motor_form=0, friction_model=0)
     numeric = linearize_robot(qa0, p, motor_form=0, friction_model=0, analytic=False)
@@ -77,7 +77,7 @@ def test_robot_torque_to_motor_angle_tends_to_the_motor_inertia_at_high_frequenc
     # J = Imzz for the consistent form and Imzz / n (n = 0.5) for the seed's literal form
     p = _robot()
     from cosim_blocks.robot.parameters import PARAM_INDEX
-    from cosim.identify.linearize import linearize_robot
+    from cosim_blocks.robot.linear import linearize_robot
     sys = linearize_robot((0.0, 0.0, 0.0), p, motor_form=motor_form, friction_model=0)
     w = 2 * np.pi * 1e5
     for j in range(3):
@@ -87,7 +87,8 @@ def test_robot_torque_to_motor_angle_tends_to_the_motor_inertia_at_high_frequenc
 
 
 def test_closed_loop_poles_equal_controls_feedback_of_the_pid_loops():
-    from cosim.identify.linearize import closed_loop_poles, linearize_robot, pid_transfer
+    from cosim.identify.linearize import closed_loop_poles, pid_transfer
+    from cosim_blocks.robot.linear import linearize_robot
     p = _robot()
     sys = linearize_robot((0.0, 0.3, 0.2), p, motor_form=0, friction_model=0)
     gains = ((1.0, 0.5, 0.1), (2.0, 1.0, 0.1), (1.0, 0.0, 0.02))
@@ -98,8 +99,8 @@ def test_closed_loop_poles_equal_controls_feedback_of_the_pid_loops():
 
 
 def test_seed_pid_loops_are_stable_with_margins_and_bode_plot(tmp_path):
-    from cosim.identify.linearize import bode_pairs, closed_loop_poles, joint_margins, linearize_robot, \
-        resonances_hz
+    from cosim.identify.linearize import bode_pairs, closed_loop_poles, joint_margins, resonances_hz
+    from cosim_blocks.robot.linear import linearize_robot
     p = _robot()
     sys = linearize_robot((0.0, 0.0, 0.0), p, motor_form=0, friction_model=0)
     seed_gains = ((1.0, 0.0, 0.1), (1.0, 0.0, 0.1), (1.0, 0.0, 0.0))      # 6.5-6.8
@@ -186,7 +187,8 @@ def test_cutting_the_robot_diagram_at_the_torque_gives_the_joint_loops_of_the_se
     # the diagram's loop at controller.tau[j] (the other joints closed) against PID_j times the
     # plant linearized on its own (the other joints open): the coupling is weak, the margins agree
     import cosim
-    from cosim.identify.linearize import joint_margins, linearize_robot_block, loop_margins
+    from cosim.identify.linearize import joint_margins, loop_margins
+    from cosim_blocks.robot.linear import linearize_robot_block
     diagram = cosim.load("diagrams/joint_step_noff.toml")
     cut = linearize_diagram(diagram, ["controller.tau"], ["controller.tau"], open_loop=True)
     w = np.geomspace(1e-2, 1e5, 4000)
@@ -195,3 +197,32 @@ def test_cutting_the_robot_diagram_at_the_torque_gives_the_joint_loops_of_the_se
     for j in range(3):
         loop = -np.squeeze(control.frequency_response(cut[j, j], w).complex)
         assert loop_margins(loop, w)["phase_margin"] == pytest.approx(alone[j]["phase_margin"], abs=1.0)
+
+
+def test_a_block_linearized_through_the_block_interface_is_its_own_state_space():
+    # a generic block without a Jacobian: central differences give back its matrices
+    from cosim_blocks.continuous import StateSpace
+    from cosim.identify.linearize import linearize_block
+    A, B, C, D = [[0.0, 1.0], [-4.0, -0.4]], [[0.0], [2.0]], [[1.0, 0.0]], [[0.5]]
+    block = StateSpace("plant", A=A, B=B, C=C, D=D)
+    sys = linearize_block(block, u=[0.0])
+    for got, want in zip((sys.A, sys.B, sys.C, sys.D), (A, B, C, D)):
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    assert sys.input_labels == ["u[1]"] and sys.output_labels == ["y[1]"]
+
+
+def test_the_robot_blocks_analytic_jacobian_agrees_with_differences_and_the_dynamics():
+    from cosim_blocks.robot.linear import linearize_robot, linearize_robot_block
+    from cosim_blocks.robot.plant import FlexibleRobot, MOTOR_FORMS
+    from cosim.identify.linearize import linearize_block
+    block = FlexibleRobot("robot", qa0=[0.2, 0.6, -0.3], motor_form="consistent", friction="viscous")
+    analytic = linearize_robot_block(block)
+    numeric = linearize_robot_block(block, analytic=False)
+    np.testing.assert_allclose(analytic.A, numeric.A, rtol=0, atol=1e-7 * np.abs(analytic.A).max())
+    direct = linearize_robot(block.qa0, block.p_robot, MOTOR_FORMS["consistent"], block.friction_model)
+    for got, want in zip((analytic.A, analytic.B, analytic.C, analytic.D), (direct.A, direct.B, direct.C, direct.D)):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    assert analytic.input_labels == ["tau[1]", "tau[2]", "tau[3]"]
+    # the default operating input is the least-squares torque holding the rest state: gravity's
+    generic = linearize_block(block, ["qm"], d=np.zeros(3))
+    np.testing.assert_allclose(generic.A, direct.A, rtol=1e-9, atol=1e-9)

@@ -3,7 +3,7 @@ import control
 import pytest
 
 from cosim.identify import tune
-from cosim.identify import two_mass as tm
+from cosim_blocks.robot.identify import two_mass as tm
 
 
 def three_two_mass_joints():

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import control
 
-from cosim.identify import two_mass as tm
+from cosim_blocks.robot.identify import two_mass as tm
 
 
 def hand_transfer_function(p):

@@ -25,13 +25,13 @@ def _accepts(port):
 
 
 class Emulator:
-    """A running `python -m cosim.hil.emulator` process, its output in a log file."""
+    """A running `python -m cosim_blocks.robot.axes.emulator` process, its output in a log file."""
 
     def __init__(self, log_dir, port=None, args=()):
         self.port = port or free_port()
         self.log_path = log_dir / f"emulator-{self.port}-{time.monotonic_ns()}.log"
         self._log = open(self.log_path, "w")
-        cmd = [sys.executable, "-m", "cosim.hil.emulator", "--host", HOST,
+        cmd = [sys.executable, "-m", "cosim_blocks.robot.axes.emulator", "--host", HOST,
                "--port", str(self.port), "--duration-s", str(LIFETIME_S), *map(str, args)]
         self.process = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + START_TIMEOUT_S

@@ -1,36 +1,43 @@
 """The Modbus register map of the emulated NI cRIO-9022 with three NI 9514 axes.
 
-All values live in one table of 16-bit holding registers (function codes 3, 6,
-16, 22, 23; function code 4 reads the same table). Reads return the snapshot
-the controller published at its last refresh (read/write values included). Addresses are the 0-based
-addresses of the Modbus PDU. A float32 or uint32 occupies two registers in
-big-endian word order: the HIGH word at the lower address, each word itself
-big-endian on the wire (the "ABCD" order, pymodbus ``word_order="big"``).
-
-The map is data (``REGISTERS``); docs/hil.md shows it as a table.
+The map is data, ni_axes.toml (the HIL block reads the same file; docs/hil.md shows it
+as a table); this module gives it to the emulator and its tests as constants. All values
+live in one table of 16-bit holding registers (function codes 3, 6, 16, 22, 23; function
+code 4 reads the same table). Reads return the snapshot the controller published at its
+last refresh (read/write values included). Addresses are the 0-based addresses of the
+Modbus PDU. A float32 or uint32 occupies two registers in big-endian word order: the HIGH
+word at the lower address, each word itself big-endian on the wire (the "ABCD" order,
+pymodbus ``word_order="big"``).
 """
 
 import struct
 from dataclasses import dataclass
+
+from cosim.hil.regmap import load_map
+
+from . import NI_AXES_MAP
+
+MAP = load_map(NI_AXES_MAP)
 
 N_AXES = 3
 MAP_VERSION = 1
 
 # Commands written to COMMAND.
 CMD_NONE = 0
-CMD_ENABLE = 1
-CMD_STOP = 2
-CMD_RESET = 3
+CMD_ENABLE = MAP.codes["enable"]
+CMD_STOP = MAP.codes["stop"]
+CMD_RESET = MAP.codes["reset"]
 COMMANDS = {CMD_NONE: "none", CMD_ENABLE: "enable", CMD_STOP: "stop", CMD_RESET: "reset"}
 
 # Bits of STATUS (controller) and of each axis' status.
-ST_ENABLED = 1 << 0
-ST_FAULT = 1 << 1
-ST_IN_POSITION = 1 << 2
-ST_WATCHDOG = 1 << 3
-ST_MOVING = 1 << 4
+ST_ENABLED = 1 << MAP.status["enabled"]
+ST_FAULT = 1 << MAP.status["fault"]
+ST_IN_POSITION = 1 << MAP.status["in_position"]
+ST_WATCHDOG = 1 << MAP.status["watchdog"]
+ST_MOVING = 1 << MAP.status["moving"]
 
 WIDTH = {"u16": 1, "u32": 2, "f32": 2}
+_SHORT = {"uint16": "u16", "uint32": "u32", "float32": "f32"}
 
 
 @dataclass(frozen=True)
@@ -55,33 +62,8 @@ class Register:
 
 
 def _build():
-    regs = []
-    at = 0
-
-    def add(name, type_, unit, access, doc):
-        nonlocal at
-        regs.append(Register(name, at, type_, unit, access, doc))
-        at += WIDTH[type_]
-
-    add("MAP_VERSION", "u16", "1", "R", f"version of this register map ({MAP_VERSION})")
-    add("STATUS", "u16", "1", "R", "controller status bits: enabled (all axes), fault "
-        "(any axis), in position (all axes), watchdog tripped, moving (any axis)")
-    add("WATCHDOG_MS", "u16", "ms", "R", "watchdog timeout: the longest the heartbeat may stall")
-    add("UPDATE_COUNT", "u16", "1", "R", "count of host-visible refreshes, modulo 65536")
-    add("TIME_MS", "u32", "ms", "R", "controller time at the last refresh")
-    add("COMMAND", "u16", "1", "RW", "write 1 enable, 2 stop, 3 reset; reads the last "
-        "accepted command")
-    add("HEARTBEAT", "u16", "1", "RW", "the host writes a new value every cycle (previous + 1 "
-        "modulo 65536); reads the last accepted value")
-    for i in range(1, N_AXES + 1):
-        add(f"QM_REF[{i}]", "f32", "rad", "RW", f"motor-angle set-point of axis {i}")
-    for i in range(1, N_AXES + 1):
-        add(f"QM[{i}]", "f32", "rad", "R", f"measured motor angle of axis {i}")
-        add(f"QMD[{i}]", "f32", "rad/s", "R", f"measured motor speed of axis {i}")
-        add(f"FOLLOWING_ERROR[{i}]", "f32", "rad", "R",
-            f"profile position minus measured motor angle of axis {i}")
-        add(f"AXIS_STATUS[{i}]", "u16", "1", "R", f"status bits of axis {i}")
-    return tuple(regs)
+    return tuple(Register(r.name, r.address, _SHORT[r.type], r.unit, r.access.upper(), r.doc)
+                 for r in sorted(MAP.registers.values(), key=lambda r: r.address))
 
 
 REGISTERS = _build()

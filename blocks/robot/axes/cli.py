@@ -41,7 +41,7 @@ def add_arguments(parser):
 
 
 def _run(args):
-    from cosim.hil.emulator import run
+    from cosim_blocks.robot.axes.emulator import run
 
     return run(args)
 

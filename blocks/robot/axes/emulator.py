@@ -5,7 +5,7 @@ plant in servo ticks (10 kHz by default) paced to the wall clock
 (cosim/hil/servo.py); the host-visible measurements are refreshed at
 --update-hz with --jitter; a watchdog stops the axes when the host's heartbeat
 stalls. The register map is
-cosim/hil/registers.py (docs/hil.md). Run: python -m cosim.hil.emulator --help
+blocks/robot/axes/registers.py (docs/hil.md). Run: python -m cosim_blocks.robot.axes.emulator --help
 """
 
 import asyncio
@@ -18,9 +18,9 @@ import time
 import numpy as np
 
 from cosim.errors import CosimError
-from cosim.hil import registers as R
+from cosim_blocks.robot.axes import registers as R
 
-log = logging.getLogger("cosim.hil.emulator")
+log = logging.getLogger(__name__)
 
 # Joint ranges of the seed's (4.25), deg, arm side.
 JOINT_RANGE_DEG = np.array([[-180.0, 180.0], [-30.0, 210.0], [-135.0, 135.0]])
@@ -251,7 +251,7 @@ def robot_axes(qa0=(0.0, 0.0, 0.0), backlash_deg=0.0, speed_deg_s=60.0, servo_hz
     The plant is integrated with RK4 substeps of at most 0.1 ms."""
     from cosim_blocks.robot import dynamics as dyn
     from cosim_blocks.robot.parameters import PARAM_INDEX, load_parameters
-    from cosim.hil.servo import ServoAxes
+    from cosim_blocks.robot.axes.servo import ServoAxes
 
     forms = {"seed": dyn.MOTOR_SEED, "consistent": dyn.MOTOR_CONSISTENT}
     frictions = {"viscous": dyn.FRICTION_VISCOUS, "coulomb": dyn.FRICTION_COULOMB,
@@ -332,7 +332,7 @@ async def serve(controller, host, port, duration_s=0.0, chunk_s=0.002, max_lag_s
 
 
 def run(args):
-    """Entry point of `cosim hil-emulator` (args from cosim.hil.cli.add_arguments)."""
+    """Entry point of `cosim hil-emulator` (args from cosim_blocks.robot.axes.cli.add_arguments)."""
     logging.basicConfig(format="%(asctime)s hil-emulator %(levelname)s %(message)s")
     log.setLevel(getattr(logging, args.log_level.upper()))
     if args.host not in ("127.0.0.1", "localhost", "::1"):
@@ -354,10 +354,10 @@ def run(args):
 
 
 def main(argv=None):
-    """`python -m cosim.hil.emulator [options]`."""
+    """`python -m cosim_blocks.robot.axes.emulator [options]`."""
     import argparse
 
-    from cosim.hil.cli import add_arguments
+    from cosim_blocks.robot.axes.cli import add_arguments
 
     parser = argparse.ArgumentParser(prog="hil-emulator", description=__doc__.splitlines()[0])
     add_arguments(parser)

@@ -23,7 +23,7 @@ qm(3), qmd(3)] (rad, rad/s), whose joint coupling is K(qa - n qm) + D(qad - n qm
 import numba
 import numpy as np
 
-from cosim_blocks.robot.dynamics import plant_derivatives
+from ..dynamics import plant_derivatives
 
 # Rows of the gains array (one column per axis).
 KP, KI, KD, KV, KVFF, VMAX, TAU_MAX = range(7)

@@ -37,7 +37,7 @@ import scipy.signal
 import control
 
 from cosim.errors import CosimError
-from cosim.identify.friction import read_table
+from cosim_blocks.robot.identify.friction import read_table
 
 PARAMETER_NAMES = ("J_m", "J_a", "k", "d", "f_m")
 
