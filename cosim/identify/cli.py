@@ -60,8 +60,9 @@ def _linearize(args):
 
     diagram = load(args.diagram, parse_sets(args.set))
     sys = linearize_diagram(diagram, args.input, args.output, open_loop=args.open)
-    print(f"{sys.nstates} states, {sys.ninputs} inputs ({', '.join(sys.input_labels)}), "
-          f"{sys.noutputs} outputs ({', '.join(sys.output_labels)})")
+    inputs, outputs = [_typed(n) for n in sys.input_labels], [_typed(n) for n in sys.output_labels]
+    print(f"{sys.nstates} states, {sys.ninputs} inputs ({', '.join(inputs)}), "
+          f"{sys.noutputs} outputs ({', '.join(outputs)})")
     poles = np.sort_complex(sys.poles())
     print("poles (rad/s): " + ", ".join(f"{p.real:.5g}{p.imag:+.5g}j" if p.imag else f"{p.real:.5g}"
                                         for p in poles))
@@ -71,13 +72,13 @@ def _linearize(args):
             raise CosimError("linearize --margins needs --open (the loops cut at the inputs)")
         for i in range(pairs):
             if sys.input_labels[i] != sys.output_labels[i]:
-                raise CosimError(f"linearize --margins: pair {i + 1} goes from {sys.input_labels[i]} to "
-                                 f"{sys.output_labels[i]}; a loop needs the same signal as input and output")
+                raise CosimError(f"linearize --margins: pair {i + 1} goes from {inputs[i]} to "
+                                 f"{outputs[i]}; a loop needs the same signal as input and output")
             loop = -sys[i, i]
             with np.errstate(invalid="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)     # no crossing: inf / nan
                 gm, pm, _, wpc, wgc, _ = control.stability_margins(loop)
-            print(f"loop at {sys.input_labels[i]}: gain margin {20 * np.log10(gm):.4g} dB at {wpc:.4g} rad/s, "
+            print(f"loop at {inputs[i]}: {_gain_margin(gm, wpc, _fastest(loop))}, "
                   f"phase margin {pm:.4g} deg at {wgc:.4g} rad/s")
     if args.bode:
         bode_pairs(sys, args.bode, loop=args.open)
@@ -87,6 +88,28 @@ def _linearize(args):
                  inputs=sys.input_labels, outputs=sys.output_labels)
         print(f"matrices written to {args.out}")
     return 0
+
+
+def _typed(label):
+    """A signal label as a person types it: 'controller:tau[1]' -> 'controller.tau[1]'."""
+    return label.replace(":", ".", 1)
+
+
+def _fastest(loop):
+    """The model's frequency range: 10 times its fastest pole or zero (rad/s)."""
+    import numpy as np
+    corners = np.abs(np.concatenate([loop.poles(), loop.zeros()]))
+    corners = corners[np.isfinite(corners)]
+    return 10.0 * corners.max() if corners.size else np.inf
+
+
+def _gain_margin(gm, wpc, limit):
+    """'gain margin G dB at W rad/s', or infinite when the phase never crosses -180 deg within
+    the model's frequency range (a crossing at 4.7e9 rad/s is rounding, not the model)."""
+    import numpy as np
+    if not (np.isfinite(gm) and np.isfinite(wpc)) or wpc > limit:
+        return f"gain margin inf (no phase crossover below {limit:.3g} rad/s)"
+    return f"gain margin {20 * np.log10(gm):.4g} dB at {wpc:.4g} rad/s"
 
 
 def _tune(args):

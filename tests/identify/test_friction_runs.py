@@ -36,3 +36,25 @@ def test_viscous_runs_fit_the_viscous_model():
     data = friction_runs.simulated_runs({2: [0.5, 1.2, 1.8]}, friction="viscous")
     fit = friction.fit_axes(data)[2]["viscous"]
     assert fit["c"] == pytest.approx(N**2 * P["c2"], rel=1e-3)
+
+
+def test_progress_is_reported_per_run_and_drawn_only_on_a_terminal(tmp_path):
+    import io
+    import os
+    calls = []
+    friction_runs.simulated_runs({1: [2.0], 3: [1.0, 3.0]}, duration=0.3, average_over=0.1,
+                                 progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(1, 3), (2, 3), (3, 3)]
+    log = io.StringIO()                      # a log or a pipe: no bar
+    bar = friction_runs.progress_bar(log)
+    bar(1, 3)
+    bar.close()
+    assert log.getvalue() == ""
+    leader, follower = os.openpty()          # a terminal: the bar is drawn
+    with os.fdopen(follower, "w") as terminal:
+        bar = friction_runs.progress_bar(terminal)
+        bar(2, 3)
+        bar.close()
+    text = os.read(leader, 4096).decode()
+    os.close(leader)
+    assert "friction runs" in text and "2/3" in text

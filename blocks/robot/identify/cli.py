@@ -71,7 +71,12 @@ def _friction(args):
 def _friction_runs(args):
     from cosim_blocks.robot.identify import friction, friction_runs
 
-    data = friction_runs.simulated_runs(friction=args.friction, motor_form=args.motor_form)
+    progress = friction_runs.progress_bar()
+    try:
+        data = friction_runs.simulated_runs(friction=args.friction, motor_form=args.motor_form,
+                                            progress=progress)
+    finally:
+        progress.close()
     friction.write_csv(args.out, data)
     print(f"wrote {args.out}: {sum(len(s) for s, _ in data.values())} runs on axes "
           f"{', '.join(map(str, data))}")

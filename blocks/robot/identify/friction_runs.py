@@ -40,9 +40,11 @@ def speed_run_diagram(axis, speed, friction="coulomb", motor_form="consistent", 
 
 
 def simulated_runs(speeds=None, friction="coulomb", motor_form="consistent", duration=3.0,
-                   average_over=1.0):
-    """{axis: (motor speed, mean torque)} from one simulated run per axis and speed (rad/s, N.m)."""
+                   average_over=1.0, progress=None):
+    """{axis: (motor speed, mean torque)} from one simulated run per axis and speed (rad/s, N.m);
+    progress(runs done, runs in all) is called after each run."""
     speeds = SEED_SPEEDS if speeds is None else speeds
+    total = sum(np.atleast_1d(v).size for v in speeds.values())
     data = {}
     for axis, axis_speeds in sorted(speeds.items()):
         measured, torque = [], []
@@ -52,5 +54,25 @@ def simulated_runs(speeds=None, friction="coulomb", motor_form="consistent", dur
             late = result.time >= duration - average_over
             measured.append(result[f"robot.qmd[{axis}]"][late].mean())
             torque.append(result[f"speed_loop.y[{axis}]"][late].mean())
+            if progress is not None:
+                progress(sum(len(m) for m, _ in data.values()) + len(measured), total)
         data[axis] = (np.array(measured), np.array(torque))
     return data
+
+
+def progress_bar(stream=None):
+    """A progress(done, total) callback drawing a bar on `stream` (stderr) when it is a
+    terminal, and nothing into a log or a pipe; call .close() at the end."""
+    import sys
+
+    from tqdm import tqdm
+
+    stream = sys.stderr if stream is None else stream
+    bar = tqdm(total=0, desc="friction runs", unit="run", file=stream, disable=not stream.isatty())
+
+    def progress(done, total):
+        bar.total = total
+        bar.update(done - bar.n)
+
+    progress.close = bar.close
+    return progress
