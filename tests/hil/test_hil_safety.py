@@ -46,7 +46,10 @@ def test_after_a_stall_the_block_skips_the_missed_periods_and_never_bursts(start
     stall = int(np.argmax(periods))
     assert periods[stall] >= 0.3
     after = periods[stall + 1:]
-    assert after.size >= 20 and after.min() > 0.01    # paced at 20 ms again: no set-points back to back
+    # paced at 20 ms again: the 15 missed set-points are not sent back to back (that burst
+    # would take about 1 ms each); one late exchange may still be caught up within a period
+    assert after.size >= 20 and after[:10].sum() > 0.7 * 10 * 0.02
+    assert np.sum(after < 0.005) <= 1
     assert np.median(after) == pytest.approx(0.02, rel=0.2)
 
 

@@ -14,15 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.hil.device import exception_text
 from cosim_blocks.robot.axes import registers as R
-
-EXCEPTION_NAMES = {1: "illegal function", 2: "illegal data address", 3: "illegal data value",
-                   4: "server device failure", 6: "server device busy"}
-
-
-def exception_text(code):
-    """'Modbus exception 3 (illegal data value)'."""
-    return f"Modbus exception {code} ({EXCEPTION_NAMES.get(code, 'unknown')})"
 
 
 @dataclass(frozen=True)
