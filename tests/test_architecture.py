@@ -107,3 +107,13 @@ def test_the_checks_see_a_circle_and_a_robot_import(tmp_path):
                       "from ..diagram import Diagram\n")
     found = imports(source, package="cosim.hil")
     assert (2, "cosim_blocks.robot.plant") in found and (3, "cosim.diagram") in found
+
+
+def test_the_application_registers_its_commands_and_figures_through_entry_points():
+    from cosim.cli import _parser, commands
+    from cosim.figures import kinds
+    assert {"joint_step", "line_move"} <= set(kinds())
+    registers = {f"{r.__module__}" for r in commands()}
+    assert {"cosim_blocks.robot.identify.cli", "cosim_blocks.robot.axes.cli"} <= registers
+    sub = next(a for a in _parser()._actions if a.dest == "command")
+    assert {"identify", "hil-emulator", "linearize", "tune"} <= set(sub.choices)

@@ -2,7 +2,7 @@
 
 A separate server process: the axes' position loops run on the flexible robot
 plant in servo ticks (10 kHz by default) paced to the wall clock
-(cosim/hil/servo.py); the host-visible measurements are refreshed at
+(blocks/robot/axes/servo.py); the host-visible measurements are refreshed at
 --update-hz with --jitter; a watchdog stops the axes when the host's heartbeat
 stalls. The register map is
 blocks/robot/axes/registers.py (docs/hil.md). Run: python -m cosim_blocks.robot.axes.emulator --help
