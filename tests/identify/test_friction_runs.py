@@ -9,10 +9,14 @@ P = load_parameters()
 N = 0.5                      # gear ratio of every axis
 
 
+PROGRESS = []               # (runs done, runs in all) reported by the runs of the fixture
+
+
 @pytest.fixture(scope="module")
 def coulomb_runs():
     speeds = {1: [1.0, 2.5, 4.0, 6.0], 2: [0.5, 1.0, 1.8], 3: [1.0, 3.0, 6.0]}
-    return friction_runs.simulated_runs(speeds, friction="coulomb")
+    return friction_runs.simulated_runs(speeds, friction="coulomb",
+                                        progress=lambda done, total: PROGRESS.append((done, total)))
 
 
 def test_runs_reach_their_speeds(coulomb_runs):
@@ -38,13 +42,10 @@ def test_viscous_runs_fit_the_viscous_model():
     assert fit["c"] == pytest.approx(N**2 * P["c2"], rel=1e-3)
 
 
-def test_progress_is_reported_per_run_and_drawn_only_on_a_terminal(tmp_path):
+def test_progress_is_reported_per_run_and_drawn_only_on_a_terminal(coulomb_runs):
     import io
     import os
-    calls = []
-    friction_runs.simulated_runs({1: [2.0], 3: [1.0, 3.0]}, duration=0.3, average_over=0.1,
-                                 progress=lambda done, total: calls.append((done, total)))
-    assert calls == [(1, 3), (2, 3), (3, 3)]
+    assert PROGRESS == [(k, 10) for k in range(1, 11)]
     log = io.StringIO()                      # a log or a pipe: no bar
     bar = friction_runs.progress_bar(log)
     bar(1, 3)
