@@ -18,7 +18,7 @@ from cosim.errors import DiagramError
 # type -> (16-bit words, struct code of one word or of the whole value, integer range)
 TYPES = {"uint16": (1, "H", (0, 0xFFFF)), "int16": (1, "h", (-0x8000, 0x7FFF)),
          "uint32": (2, "I", (0, 0xFFFFFFFF)), "int32": (2, "i", (-0x80000000, 0x7FFFFFFF)),
-         "float32": (2, "f", None)}
+         "float32": (2, "f", None), "bit": (1, "H", None)}
 WORD_ORDERS = ("big", "little")      # big: high word at the lower address ("ABCD")
 SEQUENCES = ("start", "enable", "stop", "finish")
 STATUS_BITS = ("enabled", "fault", "watchdog")
@@ -38,6 +38,7 @@ class Register:
     offset: float = 0.0
     doc: str = ""
     line: int = 0
+    bit: int | None = None          # type "bit": this bit (0 = least significant) of the word
 
     @property
     def width(self):
@@ -97,6 +98,8 @@ class RegisterMap:
         if self.word_order == "little":
             words = words[::-1]
         raw = struct.unpack(">" + code, struct.pack(f">{width}H", *words))[0]
+        if register.bit is not None:
+            raw = raw >> register.bit & 1
         return raw * register.scale + register.offset
 
     def decode_table(self, words):
@@ -242,7 +245,7 @@ def _registers(table, loc):
         where = f"register '{name}'"
         if not isinstance(spec, dict):
             raise loc.error(f"{where}: write {{address = A, type = \"T\"}}", "registers", name)
-        extra = sorted(set(spec) - {"address", "type", "unit", "access", "scale", "offset", "doc"})
+        extra = sorted(set(spec) - {"address", "type", "unit", "access", "scale", "offset", "doc", "bit"})
         if extra:
             raise loc.error(f"{where}: unknown key '{extra[0]}'", "registers", name)
         kind = spec.get("type")
@@ -258,16 +261,29 @@ def _registers(table, loc):
         scale = spec.get("scale", 1.0)
         if not isinstance(scale, (int, float)) or scale == 0 or not math.isfinite(scale):
             raise loc.error(f"{where}: scale must be a finite number other than 0", "registers", name)
+        bit = spec.get("bit")
+        if (kind == "bit") != (bit is not None) or (bit is not None and not (isinstance(bit, int)
+                                                                             and 0 <= bit < 16)):
+            raise loc.error(f"{where}: a register of type \"bit\" needs bit = 0..15 (and only it)",
+                            "registers", name)
+        if kind == "bit" and access != "r":
+            raise loc.error(f"{where}: a bit is read-only (write its whole word)", "registers", name)
         registers[name] = Register(name, address, kind, str(spec.get("unit", "")), access, float(scale),
                                    float(spec.get("offset", 0.0)), str(spec.get("doc", "")),
-                                   loc.line("registers", name))
-    ordered = sorted(registers.values(), key=lambda r: r.address)
-    for a, b in zip(ordered, ordered[1:]):
+                                   loc.line("registers", name), bit)
+    words = sorted((r for r in registers.values() if r.bit is None), key=lambda r: r.address)
+    pairs = list(zip(words, words[1:]))
+    bits = {}
+    for r in sorted((r for r in registers.values() if r.bit is not None), key=lambda r: r.line):
+        if (r.address, r.bit) in bits:          # a bit may name part of a mapped word, not another bit
+            pairs.append((bits[(r.address, r.bit)], r))
+        bits[(r.address, r.bit)] = r
+    for a, b in pairs:
         if b.address < a.end:
             first, second = sorted((a, b), key=lambda r: r.line)
-            raise loc.error(f"register '{second.name}' (addresses {second.address}..{second.end - 1}) "
-                            f"overlaps '{first.name}' ({first.address}..{first.end - 1})",
-                            "registers", second.name)
+            raise loc.error(f"register '{second.name}' (addresses {second.address}..{second.end - 1}"
+                            f"{'' if second.bit is None else f', bit {second.bit}'}) overlaps "
+                            f"'{first.name}' ({first.address}..{first.end - 1})", "registers", second.name)
     return registers
 
 
