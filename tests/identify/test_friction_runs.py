@@ -3,16 +3,20 @@ import numpy as np
 import pytest
 
 from cosim_blocks.robot.parameters import load_parameters
-from cosim.identify import friction, friction_runs
+from cosim_blocks.robot.identify import friction, friction_runs
 
 P = load_parameters()
 N = 0.5                      # gear ratio of every axis
 
 
+PROGRESS = []               # (runs done, runs in all) reported by the runs of the fixture
+
+
 @pytest.fixture(scope="module")
 def coulomb_runs():
     speeds = {1: [1.0, 2.5, 4.0, 6.0], 2: [0.5, 1.0, 1.8], 3: [1.0, 3.0, 6.0]}
-    return friction_runs.simulated_runs(speeds, friction="coulomb")
+    return friction_runs.simulated_runs(speeds, friction="coulomb",
+                                        progress=lambda done, total: PROGRESS.append((done, total)))
 
 
 def test_runs_reach_their_speeds(coulomb_runs):
@@ -36,3 +40,22 @@ def test_viscous_runs_fit_the_viscous_model():
     data = friction_runs.simulated_runs({2: [0.5, 1.2, 1.8]}, friction="viscous")
     fit = friction.fit_axes(data)[2]["viscous"]
     assert fit["c"] == pytest.approx(N**2 * P["c2"], rel=1e-3)
+
+
+def test_progress_is_reported_per_run_and_drawn_only_on_a_terminal(coulomb_runs):
+    import io
+    import os
+    assert PROGRESS == [(k, 10) for k in range(1, 11)]
+    log = io.StringIO()                      # a log or a pipe: no bar
+    bar = friction_runs.progress_bar(log)
+    bar(1, 3)
+    bar.close()
+    assert log.getvalue() == ""
+    leader, follower = os.openpty()          # a terminal: the bar is drawn
+    with os.fdopen(follower, "w") as terminal:
+        bar = friction_runs.progress_bar(terminal)
+        bar(2, 3)
+        bar.close()
+    text = os.read(leader, 4096).decode()
+    os.close(leader)
+    assert "friction runs" in text and "2/3" in text
