@@ -28,7 +28,9 @@ HOOKS = """the model's C code defines NX, NZ and
                                           next_time, terminate
     static void m_step(M *m, double t, double h)   CS doStep: sets time (<= t + h), terminate
     static int m_size(unsigned vr)        elements of the variable at vr (1 for a scalar)
-    static int m_discrete_input(unsigned vr)       1 for an input of discrete variability"""
+    static int m_discrete_input(unsigned vr)       1 for an input of discrete variability
+and, with #define M_COMPLETED, static int m_completed(M *m): completedIntegratorStep's
+terminateSimulation"""
 
 COMMON = r"""
 #include <stdio.h>
@@ -125,7 +127,11 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
 }
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { ((M *)c)->mode = CONTINUOUS; return fmi2OK; }
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean ns, fmi2Boolean *enter, fmi2Boolean *stop) {
-    *enter = fmi2False; *stop = fmi2False; return fmi2OK;
+    *enter = fmi2False; *stop = fmi2False;
+#ifdef M_COMPLETED
+    *stop = m_completed(c);
+#endif
+    return fmi2OK;
 }
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { ((M *)c)->time = t; return fmi2OK; }
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
@@ -239,7 +245,11 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *again, fmi3Bool
 }
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c) { ((M *)c)->mode = CONTINUOUS; return fmi3OK; }
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean ns, fmi3Boolean *enter, fmi3Boolean *stop) {
-    *enter = fmi3False; *stop = fmi3False; return fmi3OK;
+    *enter = fmi3False; *stop = fmi3False;
+#ifdef M_COMPLETED
+    *stop = m_completed(c);
+#endif
+    return fmi3OK;
 }
 fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 t) { ((M *)c)->time = t; return fmi3OK; }
 fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t nx) {
@@ -330,7 +340,7 @@ def model_description(fmi, name, variables, nz=0, me=True, cs=True, experiment="
                 f'numberOfEventIndicators="{nz}" variableNamingConvention="structured">')
     else:
         if me:
-            kinds += f'<ModelExchange modelIdentifier="{name}"/>'
+            kinds += f'<ModelExchange modelIdentifier="{name}" needsCompletedIntegratorStep="true"/>'
         if cs:
             kinds += f'<CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize="true"/>'
         body = '<Float64 name="time" valueReference="63" causality="independent" variability="continuous"/>\n'

@@ -11,6 +11,7 @@ import pytest
 
 from cosim.diagram import Diagram
 from cosim.fmi.block import FMU
+from cosim.result import Result
 from cosim_blocks.logic import TypedStep
 from cosim_blocks.sources import Constant, Step
 from tests.fmi.cfmu import Var, build, fmpy_rows
@@ -21,7 +22,9 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 COUNTER_C = r"""
 #define NX 0
 #define NZ 0
-enum { PERIOD = 0, NEXT = 1, Y = 2, U = 3, W = 4, COUNT = 10, STOP = 11 };
+#define M_COMPLETED
+enum { PERIOD = 0, NEXT = 1, Y = 2, U = 3, W = 4, STOP_TIME = 5, COUNT = 10, STOP = 11 };
+static int m_completed(M *m) { return m->r[STOP_TIME] > 0 && m->time >= m->r[STOP_TIME]; }
 static void m_start(M *m) { m->r[PERIOD] = 1.0; m->i[STOP] = 0; }
 static void m_init(M *m) { m->i[COUNT] = 0; m->r[NEXT] = m->time + m->r[PERIOD]; }
 static void m_eval(M *m) { m->r[Y] = 0.5 * m->i[COUNT]; m->r[W] = 2.0 * m->r[U]; }
@@ -52,6 +55,7 @@ COUNTER_VARS = [Var("period", "Float64", 0, "parameter", "fixed", 1.0),
                 Var("y", "Float64", 2, "output", "discrete"),
                 Var("u", "Float64", 3, "input", "continuous", 0.0),
                 Var("w", "Float64", 4, "output", "continuous"),
+                Var("stop_time", "Float64", 5, "parameter", "fixed", 0.0),
                 Var("count", "Int32", 10, "output", "discrete"),
                 Var("stop_at", "Int32", 11, "parameter", "fixed", 0)]
 
@@ -135,6 +139,22 @@ def test_termination_asked_by_the_fmu_ends_the_run_normally(counters, fmi, inter
                             input=np.array([(0.0, 1.5), (5.0, 1.5)], dtype=[("time", float), ("u", float)]))
     assert ref["time"][-1] == pytest.approx(1.5)
     compare_with_fmpy(r, ref, ["count", "w"], columns=["c.count", "c.w"])
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_termination_from_completed_integrator_step(counters, fmi):
+    """ME: completedIntegratorStep's terminateSimulation after the step to t = 1.5 s (fmpy
+    stops without a row there; the engine writes that last row too)."""
+    d = _counter_diagram(counters[fmi], "me", start={"stop_time": 1.3})
+    r = d.simulate(t_end=5.0, max_step=0.25)
+    assert r.info["terminated"] == {"block": "c", "t": 1.5} and r.time[-1] == 1.5
+    ref = fmpy.simulate_fmu(counters[fmi], fmi_type="ModelExchange", stop_time=5.0, output_interval=0.25,
+                            start_values={"stop_time": 1.3},
+                            input=np.array([(0.0, 1.5), (5.0, 1.5)], dtype=[("time", float), ("u", float)]))
+    assert ref["time"][-1] == 1.25
+    keep = r.time <= 1.25
+    compare_with_fmpy(Result(r.time[keep], r.columns, r.data[keep]), ref, ["count", "w"],
+                      columns=["c.count", "c.w"])
 
 
 def test_termination_from_the_command_line_exits_0(counters, tmp_path):
