@@ -3,10 +3,12 @@ import numpy as np
 from numba import njit
 
 from cosim_blocks.math import clip_into, limit_crossings
+from cosim import units
 from cosim.block import Block, Kernel, Param, per_element
 from cosim.errors import ParameterError
 
 UNIT = Param("", kind="str", doc="unit of the input ('' = any)")
+OUTPUT_UNIT = Param("", kind="str", doc="unit of the output ('' = any)")
 
 
 @njit(cache=True)
@@ -34,15 +36,19 @@ class Integrator(Block):
     """y = x, dx/dt = u, with optional limits lower <= x <= upper (held at a limit)."""
     params = {"x0": Param(0.0, doc="initial state(s)"),
               "lower": Param(-np.inf), "upper": Param(np.inf),
-              "unit": Param("", kind="str", doc="unit of the output ('' = any)")}
+              "unit": OUTPUT_UNIT, "input_unit": UNIT}
 
     def setup(self):
         x0 = np.atleast_1d(self.x0).astype(float)
         n = x0.size
+        if self.unit and self.input_unit and units.parse(self.unit)[1] != tuple(
+                a + b for a, b in zip(units.parse(self.input_unit)[1], units.parse("s")[1])):
+            raise ParameterError(f"block '{self.name}' (Integrator): the output unit "
+                                 f"'{self.unit}' is not the input unit '{self.input_unit}' times s")
         lo, hi = per_element(self, n, "lower", "upper")
         if np.any(lo > hi) or np.any(x0 < lo) or np.any(x0 > hi):
             raise ParameterError(f"block '{self.name}' (Integrator): need lower <= x0 <= upper")
-        self.add_input("u", n)
+        self.add_input("u", n, self.input_unit or None)
         self.add_output("y", n, self.unit or None, feedthrough=False)
         self.add_states(n, x0)
         self.limited = bool(np.any(np.isfinite(lo)) or np.any(np.isfinite(hi)))
@@ -99,7 +105,8 @@ def _matrix(value, rows, cols, name, where):
 class StateSpace(Block):
     """dx/dt = A x + B u, y = C x + D u (D = 0: no direct feedthrough)."""
     params = {"A": Param([[0.0]]), "B": Param([[1.0]]), "C": Param([[1.0]]), "D": Param([[0.0]]),
-              "x0": Param([], doc="initial state (default zeros)")}
+              "x0": Param([], doc="initial state (default zeros)"),
+              "input_unit": UNIT, "output_unit": OUTPUT_UNIT}
 
     def setup(self):
         where = f"block '{self.name}' ({self.type_name()})"
@@ -115,8 +122,8 @@ class StateSpace(Block):
         D = _matrix(self.D, q, m, "D", where)
         x0 = np.atleast_1d(self.x0).astype(float)
         self.matrices = (A, B, C, D)
-        self.add_input("u", m)
-        self.add_output("y", q, feedthrough=bool(np.any(D != 0)))
+        self.add_input("u", m, self.input_unit or None)
+        self.add_output("y", q, self.output_unit or None, feedthrough=bool(np.any(D != 0)))
         self.add_states(n, x0 if x0.size else np.zeros(n))
         self.p = np.concatenate([[n, m, q], A.ravel(), B.ravel(), C.ravel(), D.ravel()])
 
@@ -125,12 +132,23 @@ class StateSpace(Block):
 
 
 class TransferFunction(StateSpace):
-    """y = num(s)/den(s) u (SISO, proper), coefficients in descending powers of s."""
-    params = {"num": Param([1.0]), "den": Param([1.0, 1.0])}
+    """y = num(s)/den(s) u (SISO, proper), coefficients in descending powers of s.
+
+    From Python, `sys` takes a SISO `control.TransferFunction` (or any LTI object of
+    python-control) instead: `TransferFunction("plant", sys=control.tf([1], [1, 1]))`.
+    """
+    params = {"num": Param([1.0]), "den": Param([1.0, 1.0]),
+              "sys": Param(None, kind="any", doc="a SISO control.TransferFunction (from Python)"),
+              "input_unit": UNIT, "output_unit": OUTPUT_UNIT}
+
+    def __init__(self, name, sys=None, **values):
+        super().__init__(name, sys=sys, **values)
 
     def setup(self):
         from scipy import signal
         where = f"block '{self.name}' (TransferFunction)"
+        if self.sys is not None:
+            self.num, self.den = _coefficients(self.sys, where)
         num, den = np.atleast_1d(self.num).astype(float), np.atleast_1d(self.den).astype(float)
         if den.size == 0 or den[0] == 0 or np.trim_zeros(num, "f").size > den.size:
             raise ParameterError(f"{where}: needs a proper transfer function with den[0] != 0")
@@ -140,10 +158,27 @@ class TransferFunction(StateSpace):
         super().setup()
 
     @classmethod
-    def from_control(cls, name, tf):
+    def from_control(cls, name, tf, **values):
         """A TransferFunction block from a SISO `control.TransferFunction`."""
-        num, den = tf.num[0][0], tf.den[0][0]
-        return cls(name, num=list(map(float, num)), den=list(map(float, den)))
+        return cls(name, sys=tf, **values)
+
+
+def _coefficients(sys, where):
+    """(num, den) of a SISO python-control system (a state-space one is converted)."""
+    if not hasattr(sys, "num"):
+        try:
+            import control
+            sys = control.ss2tf(sys)
+        except Exception:
+            raise ParameterError(f"{where}, parameter 'sys': not a python-control system, "
+                                 f"got {type(sys).__name__}") from None
+    if getattr(sys, "ninputs", 1) != 1 or getattr(sys, "noutputs", 1) != 1:
+        raise ParameterError(f"{where}, parameter 'sys': needs a SISO system, got "
+                             f"{sys.noutputs} outputs x {sys.ninputs} inputs")
+    if getattr(sys, "dt", 0) not in (0, None):
+        raise ParameterError(f"{where}, parameter 'sys': needs a continuous-time system "
+                             f"(dt = {sys.dt})")
+    return [float(c) for c in np.real(sys.num[0][0])], [float(c) for c in np.real(sys.den[0][0])]
 
 
 @njit(cache=True)

@@ -14,7 +14,7 @@ def _unit(block):
 
 class Constant(Block):
     """y = value."""
-    params = {"value": Param(0.0, doc="output value(s)"), "unit": UNIT}
+    params = {"value": Param(0.0, doc="output value(s)", unit_param="unit"), "unit": UNIT}
 
     def setup(self):
         self.y = np.atleast_1d(self.value).astype(float)
@@ -35,8 +35,8 @@ def _step_out(t, x, d, u, p, y):
 class Step(Block):
     """y = initial for t < step_time, final from step_time on (s); integration stops there."""
     params = {"step_time": Param(0.0, "s", "time of the step"),
-              "initial": Param(0.0, doc="value before the step"),
-              "final": Param(1.0, doc="value from the step on"), "unit": UNIT}
+              "initial": Param(0.0, doc="value before the step", unit_param="unit"),
+              "final": Param(1.0, doc="value from the step on", unit_param="unit"), "unit": UNIT}
 
     def setup(self):
         a, b = np.broadcast_arrays(np.atleast_1d(self.initial), np.atleast_1d(self.final))
@@ -61,7 +61,7 @@ class Ramp(Block):
     """y = initial + slope * (t - start_time) after start_time (s)."""
     params = {"slope": Param(1.0, doc="slope (output unit per s)"),
               "start_time": Param(0.0, "s", "time the ramp starts"),
-              "initial": Param(0.0, doc="value before the start"), "unit": UNIT}
+              "initial": Param(0.0, doc="value before the start", unit_param="unit"), "unit": UNIT}
 
     def setup(self):
         a, b = np.broadcast_arrays(np.atleast_1d(self.slope), np.atleast_1d(self.initial))

@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import expr, units
-from .errors import ParameterError
+from .errors import ParameterError, UnitError
 
 EMPTY = np.zeros(0)
+MAX_ELEMENTS = 10**6       # elements of one port, state vector or parameter; default bound of ints
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,9 @@ class Param:
     kind: "real" (a number or a vector of numbers), "int", "bool", "str", "path" (a file,
     relative to the diagram file), "choice" (one of `choices`), "any" (a literal taken as
     is: tables, dicts).
-    size: required vector length (None: any). min: lower bound of every element.
+    size: required vector length (None: any). min, max: bounds of every element (an int's
+    default max is MAX_ELEMENTS). unit_param: the parameter that holds this one's unit (a
+    Step's `final` is in its `unit`), so a `{value, unit}` is checked against it.
     """
     default: object
     unit: str | None = None
@@ -50,6 +53,8 @@ class Param:
     choices: tuple = ()
     size: int | None = None
     min: float | None = None
+    max: float | None = None
+    unit_param: str | None = None
 
 
 @dataclass
@@ -104,14 +109,28 @@ class Block:
                                  f"'{unknown[0]}' (known: {known})")
         for key, spec in self.params.items():
             raw = values.get(key, spec.default)
-            value = convert_param(raw, spec, f"block '{name}' ({self.type_name()}), parameter '{key}'")
+            unit = spec.unit
+            if spec.unit_param:
+                unit = values.get(spec.unit_param, self.params[spec.unit_param].default)
+                unit = unit if isinstance(unit, str) and unit else None
+            value = convert_param(raw, spec, f"block '{name}' ({self.type_name()}), parameter "
+                                  f"'{key}'", unit)
             self.param_values[key] = value
             setattr(self, key, value)
         try:
             self.setup()
+        except UnitError as exc:
+            raise ParameterError(f"block '{name}' ({self.type_name()}): {exc}") from None
         except (ValueError, TypeError, IndexError) as exc:     # numpy refusing the values
             raise ParameterError(f"block '{name}' ({self.type_name()}): its parameters do not fit "
                                  f"together ({exc})") from exc
+        for port in self.inputs + self.outputs:
+            if port.unit is not None:
+                try:
+                    units.parse(port.unit)
+                except UnitError as exc:
+                    raise ParameterError(f"block '{name}' ({self.type_name()}), port "
+                                         f"'{port.name}': {exc}") from None
         if self.n_states == 0:      # a parameter named x0 (UnitDelay's) is not a continuous state
             self.x0 = EMPTY
         self._kernel = self.kernel()
@@ -127,7 +146,7 @@ class Block:
         """Declare ports, states and sample time from the parameters."""
 
     def add_input(self, name, shape=1, unit=None, dtype="float64", doc=""):
-        self.inputs.append(Port(name, _size(shape), unit, dtype, doc))
+        self.inputs.append(Port(name, _size(shape, self, name), unit, dtype, doc))
 
     def add_output(self, name, shape=1, unit=None, feedthrough=True, dtype="float64", doc=""):
         if feedthrough is True:
@@ -136,11 +155,11 @@ class Block:
             feed = ()
         else:
             feed = tuple(feedthrough)
-        self.outputs.append(Port(name, _size(shape), unit, dtype, doc, feed))
+        self.outputs.append(Port(name, _size(shape, self, name), unit, dtype, doc, feed))
 
     def add_states(self, n, x0=None, names=None):
         """Declare n continuous states with initial values x0 and names (1-based if omitted)."""
-        self.n_states = int(n)
+        self.n_states = _size(n, self, "states")
         self.x0 = np.zeros(n) if x0 is None else np.array(x0, dtype=float).reshape(n)
         self.state_names = list(names) if names else [f"x[{i + 1}]" for i in range(n)]
 
@@ -223,28 +242,44 @@ def per_element(block, n, *keys):
     return out
 
 
-def convert_param(raw, spec, where):
-    """Check and convert one parameter value to SI; ParameterError names `where`."""
+def convert_param(raw, spec, where, unit=None):
+    """Check and convert one parameter value to SI; ParameterError names `where`.
+
+    unit: the unit the value is in (default spec.unit); a `{value, unit}` is converted to it,
+    or to coherent SI when there is none."""
     value = raw
+    unit = spec.unit if unit is None else unit
     if isinstance(value, dict) and set(value) == {"value", "unit"} and spec.kind == "real":
-        try:       # to the parameter's unit, or to coherent SI when it declares none
-            factor = (units.parse(value["unit"])[0] if spec.unit is None
-                      else units.conversion(value["unit"], spec.unit))
-        except Exception as exc:
+        number = _real(value["value"], where)
+        try:
+            if unit is None:
+                scale, _, offset = units.info(value["unit"])
+                value = number * scale + offset
+            else:
+                value = units.convert(number, value["unit"], unit)
+        except (UnitError, TypeError) as exc:
             raise ParameterError(f"{where}: {exc}") from None
-        value = _real(value["value"], where) * factor
     if spec.kind == "real":
         value = _real(value, where)
+        if value.size > MAX_ELEMENTS:
+            raise ParameterError(f"{where}: {value.size} values (at most {MAX_ELEMENTS})")
+        if np.any(np.isnan(value)):
+            raise ParameterError(f"{where}: NaN is not a value")
         if spec.size is not None and value.size != spec.size:
             raise ParameterError(f"{where}: needs {spec.size} values, got {value.size}")
         if spec.min is not None and np.any(value < spec.min):
-            raise ParameterError(f"{where}: must be >= {spec.min}, got {value.tolist()}")
+            raise ParameterError(f"{where}: must be >= {spec.min}, got {_short(value)}")
+        if spec.max is not None and np.any(value > spec.max):
+            raise ParameterError(f"{where}: must be <= {spec.max}, got {_short(value)}")
         return float(value) if value.ndim == 0 else value
     if spec.kind == "int":
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-            raise ParameterError(f"{where}: must be an integer, got {value!r}")
+            raise ParameterError(f"{where}: must be an integer, got {_short(value)}")
         if spec.min is not None and value < spec.min:
             raise ParameterError(f"{where}: must be >= {spec.min}, got {value}")
+        top = MAX_ELEMENTS if spec.max is None else spec.max
+        if value > top:
+            raise ParameterError(f"{where}: must be <= {top}, got {value}")
         return int(value)
     if spec.kind == "bool":
         if not isinstance(value, (bool, np.bool_)):
@@ -285,10 +320,27 @@ def _arithmetic(value):
     return value
 
 
-def _size(shape):
-    if isinstance(shape, (tuple, list)):
-        return int(np.prod(shape))
-    return int(shape)
+def _short(value, limit=80):
+    """A value's repr, cut to `limit` characters for a one-line message."""
+    text = repr(value.tolist() if hasattr(value, "tolist") else value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _size(shape, block=None, port=""):
+    """A port or state count: an integer 0 <= n <= MAX_ELEMENTS (ParameterError otherwise)."""
+    dims = list(shape) if isinstance(shape, (tuple, list)) else [shape]
+    n = 1
+    for d in dims:
+        if isinstance(d, bool) or not (isinstance(d, (int, np.integer)) or
+                                       (isinstance(d, (float, np.floating)) and float(d).is_integer())):
+            n = None
+            break
+        n *= int(d)
+    if n is None or not 0 <= n <= MAX_ELEMENTS:
+        where = f"block '{block.name}' ({block.type_name()}), '{port}'" if block else f"'{port}'"
+        raise ParameterError(f"{where}: a width must be a whole number from 0 to {MAX_ELEMENTS}, "
+                             f"got {_short(shape)}")
+    return n
 
 
 def port_slices(sizes):

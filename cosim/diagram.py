@@ -290,12 +290,17 @@ def _check_types(flat, conn, src, dst):
                            f"is {dst_port.dtype}")
     if src_port.unit and dst_port.unit:
         try:
-            ok = units.same(src_port.unit, dst_port.unit)
+            ok = units.same(src_port.unit, dst_port.unit)     # also an unknown unit spelt alike
         except UnitError as exc:
-            raise DiagramError(conn.where + str(exc)) from None
+            raise DiagramError(conn.where + f"'{conn.src}' -> '{conn.dst}': {exc}") from None
         if not ok:
+            how = units.how_to_convert(src_port.unit, dst_port.unit)
             raise DiagramError(conn.where + f"unit mismatch: '{conn.src}' is in '{src_port.unit}' "
-                               f"but '{conn.dst}' expects '{dst_port.unit}'")
+                               f"but '{conn.dst}' expects '{dst_port.unit}'"
+                               + (f"; {how}" if how else ""))
+    elif dst_port.unit and src_port.unit is None:
+        flat.warnings.append(f"'{conn.src}' has no unit but '{conn.dst}' expects "
+                             f"'{dst_port.unit}'")
 
 
 def _leaf_port(flat, key, kind) -> Port:

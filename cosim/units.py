@@ -1,9 +1,19 @@
-"""Modelica/SI unit strings: parse, compare and convert.
+"""Modelica unit strings: parsed by Modelica's unit grammar, interpreted by pint.
 
-A unit string is a product of factors separated by `.` with at most one `/`,
-each factor a symbol with an optional integer exponent: `N.m`, `rad/s`,
-`m/s2`, `kg.m2`, `N.m.s/rad`, `1`. Units are compared by dimension and scale:
-`rad/s` and `rad` differ in dimension, `deg` and `rad` in scale.
+Grammar (Modelica Language Specification, section 19.1):
+
+    unit_expression  = unit_numerator ["/" unit_denominator]
+    unit_numerator   = "1" | unit_factors | "(" unit_expression ")"
+    unit_denominator = unit_factor | "(" unit_expression ")"
+    unit_factors     = unit_factor ["." unit_factors]
+    unit_factor      = unit_operand [["+" | "-"] integer]
+    unit_operand     = [prefix] symbol
+
+So `N.m`, `rad/s`, `m/s2`, `kg.m2`, `N.m.s/rad`, `1/(s.K)`, `kN`, `mA`, `us`, `degC`, `1`.
+Symbols are the SI base and derived units with the SI prefixes (y .. Y, `u` for micro),
+the units accepted beside SI (min, h, d, deg, l, t, bar, eV) and rev, rpm. The angle is
+a dimension of its own here (Modelica keeps `rad` apart from `1`): `rad/s` is not `1/s`.
+Offset units (`degC`, `degF`) stand alone; a value in them converts with its offset.
 """
 import math
 import re
@@ -11,71 +21,231 @@ from functools import lru_cache
 
 from .errors import UnitError
 
-# symbol -> (scale to SI, dimension exponents over (m, kg, s, A, K, rad))
-_BASE = {
-    "1": (1.0, (0, 0, 0, 0, 0, 0)),
-    "m": (1.0, (1, 0, 0, 0, 0, 0)),
-    "cm": (0.01, (1, 0, 0, 0, 0, 0)),
-    "mm": (0.001, (1, 0, 0, 0, 0, 0)),
-    "kg": (1.0, (0, 1, 0, 0, 0, 0)),
-    "g": (0.001, (0, 1, 0, 0, 0, 0)),
-    "s": (1.0, (0, 0, 1, 0, 0, 0)),
-    "ms": (0.001, (0, 0, 1, 0, 0, 0)),
-    "min": (60.0, (0, 0, 1, 0, 0, 0)),
-    "Hz": (1.0, (0, 0, -1, 0, 0, 0)),
-    "A": (1.0, (0, 0, 0, 1, 0, 0)),
-    "K": (1.0, (0, 0, 0, 0, 1, 0)),
-    "rad": (1.0, (0, 0, 0, 0, 0, 1)),
-    "deg": (math.pi / 180.0, (0, 0, 0, 0, 0, 1)),
-    "rev": (2.0 * math.pi, (0, 0, 0, 0, 0, 1)),
-    "rpm": (2.0 * math.pi / 60.0, (0, 0, -1, 0, 0, 1)),
-    "N": (1.0, (1, 1, -2, 0, 0, 0)),
-    "J": (1.0, (2, 1, -2, 0, 0, 0)),
-    "W": (1.0, (2, 1, -3, 0, 0, 0)),
-    "V": (1.0, (2, 1, -3, -1, 0, 0)),
-    "Ohm": (1.0, (2, 1, -3, -2, 0, 0)),
-}
+MAX_EXPONENT = 24          # |exponent| of one factor (m24 is far beyond any physical unit)
+MAX_LENGTH = 200           # characters of a unit string
 
-_FACTOR = re.compile(r"^([A-Za-z]+|1)(-?\d+)?$")
+# pint's canonical names of the symbols a Modelica unit may use
+_ALLOWED = {
+    "dimensionless", "meter", "gram", "second", "ampere", "kelvin", "mole", "candela",
+    "radian", "steradian", "hertz", "newton", "pascal", "joule", "watt", "coulomb", "volt",
+    "farad", "ohm", "Ohm", "siemens", "weber", "tesla", "henry", "degree_Celsius",
+    "degree_Fahrenheit", "lumen", "lux", "becquerel", "gray", "sievert", "katal",
+    "minute", "hour", "day", "degree", "liter", "metric_ton", "bar", "electron_volt",
+    "rev", "revolutions_per_minute"}
+_PREFIXES = {"", "yocto", "zepto", "atto", "femto", "pico", "nano", "micro", "milli", "centi",
+             "deci", "deca", "hecto", "kilo", "mega", "giga", "tera", "peta", "exa", "zetta",
+             "yotta"}
+# the order of the dimension tuple parse() returns
+DIMENSIONS = ("[length]", "[mass]", "[time]", "[current]", "[temperature]", "[angle]",
+              "[substance]", "[luminosity]")
+
+_TOKEN = re.compile(r"\s*(?:([A-Za-z_]+)([+-]?\d+)?|(1)(?![\d.])|([./()]))")
 
 
-@lru_cache(maxsize=None)
-def parse(unit):
-    """Return (scale, dimension) of a unit string; raise UnitError if it is not one."""
+@lru_cache(maxsize=1)
+def registry():
+    """The pint registry, with the angle as a base dimension (loaded on first use)."""
+    import os
+
+    import pint
+    folder = os.path.dirname(pint.__file__)
+    with open(os.path.join(folder, "default_en.txt")) as fh:
+        text = fh.read().replace("radian = [] = rad", "radian = [angle] = rad")
+    with open(os.path.join(folder, "constants_en.txt")) as fh:      # its one @import, inlined
+        text = text.replace("@import constants_en.txt", fh.read())
+    ureg = pint.UnitRegistry(None)
+    ureg.load_definitions(text.splitlines())
+    ureg.define("Ohm = ohm")                 # Modelica's spelling
+    ureg.define("rev = turn")
+    ureg.default_system = "mks"
+    return ureg
+
+
+@lru_cache(maxsize=4096)
+def info(unit):
+    """(scale, dimension, offset) of a unit string: SI value = scale * value + offset."""
     if not isinstance(unit, str) or not unit.strip():
-        raise UnitError(f"'{unit}' is not a unit string")
-    text = unit.strip()
-    num, _, den = text.partition("/")
-    if "/" in den:
-        raise UnitError(f"unit '{unit}' has more than one '/'")
-    scale, dims = 1.0, [0] * 6
-    for part, sign in ((num, 1), (den, -1)):
-        if sign < 0 and not den:
-            continue
-        for factor in part.split("."):
-            match = _FACTOR.match(factor)
-            if not match or match.group(1) not in _BASE:
-                raise UnitError(f"unknown unit '{factor}' in '{unit}'")
-            exp = sign * int(match.group(2) or 1)
-            base_scale, base_dims = _BASE[match.group(1)]
-            scale *= base_scale**exp
-            dims = [d + exp * b for d, b in zip(dims, base_dims)]
-    return scale, tuple(dims)
+        raise UnitError(f"{unit!r} is not a unit string")
+    if len(unit) > MAX_LENGTH:
+        raise UnitError(f"unit string of {len(unit)} characters (at most {MAX_LENGTH})")
+    tokens, pos = [], 0
+    while pos < len(unit):
+        match = _TOKEN.match(unit, pos)
+        if not match or match.end() == pos:
+            raise UnitError(f"'{unit}' is not a unit string (Modelica unit syntax: "
+                            f"factors like 'kg.m2', one '/', e.g. 'N.m/s')")
+        tokens.append(match.groups())
+        pos = match.end()
+    parser = _Parser(unit, tokens)
+    value = parser.expression()
+    if parser.pos != len(tokens):
+        raise UnitError(f"'{unit}' is not a unit string (unexpected '{_text(tokens[parser.pos])}'; "
+                        f"a denominator of several factors needs parentheses: 'W/(m2.K)')")
+    ureg = registry()
+    if value.offset:
+        return value.scale, value.dims, value.offset
+    try:
+        scale = float(ureg.Quantity(1.0, value.unit).to_base_units().magnitude)
+    except (OverflowError, ZeroDivisionError):
+        scale = math.inf
+    if not math.isfinite(scale) or scale == 0.0:
+        raise UnitError(f"unit '{unit}' is out of range")
+    dims = value.unit.dimensionality
+    extra = sorted(set(dims) - set(DIMENSIONS))
+    if extra:
+        raise UnitError(f"unit '{unit}' has the dimension {extra[0]}")
+    return scale, tuple(int(dims.get(d, 0)) for d in DIMENSIONS), 0.0
+
+
+def parse(unit):
+    """(scale to SI, dimension exponents over DIMENSIONS); UnitError if it is not a unit."""
+    scale, dims, _ = info(unit)
+    return scale, dims
 
 
 def same(a, b):
-    """True if two unit strings mean the same (equal dimension and scale)."""
-    if a == b:
-        return True
-    sa, da = parse(a)
-    sb, db = parse(b)
-    return da == db and math.isclose(sa, sb, rel_tol=1e-12)
+    """True if two unit strings mean the same; UnitError if either is not a unit."""
+    return info(a) == info(b) or (info(a)[1:] == info(b)[1:]
+                                  and math.isclose(info(a)[0], info(b)[0], rel_tol=1e-12))
 
 
 def conversion(from_unit, to_unit):
-    """Factor f such that value_in_to = f * value_in_from; UnitError if dimensions differ."""
-    sf, df = parse(from_unit)
-    st, dt = parse(to_unit)
+    """Factor f such that value_in_to = f * value_in_from; UnitError if dimensions differ
+    or an offset is needed (then use convert)."""
+    sf, df, of = info(from_unit)
+    st, dt, ot = info(to_unit)
     if df != dt:
         raise UnitError(f"cannot convert '{from_unit}' to '{to_unit}': dimensions differ")
+    if of != ot:
+        raise UnitError(f"'{from_unit}' to '{to_unit}' needs an offset, not only a factor")
     return sf / st
+
+
+def convert(value, from_unit, to_unit):
+    """value (a number or numpy array) in from_unit expressed in to_unit, offsets included."""
+    sf, df, of = info(from_unit)
+    st, dt, ot = info(to_unit)
+    if df != dt:
+        raise UnitError(f"cannot convert '{from_unit}' to '{to_unit}': dimensions differ")
+    return (value * sf + of - ot) / st
+
+
+def how_to_convert(from_unit, to_unit):
+    """A phrase saying how a signal in from_unit becomes one in to_unit, or None if the
+    dimensions differ."""
+    try:
+        sf, df, of = info(from_unit)
+        st, dt, ot = info(to_unit)
+    except UnitError:
+        return None
+    if df != dt:
+        return None
+    k = sf / st
+    if of == ot:
+        return f"they are convertible: insert a Gain with k = {k:.12g} ('{from_unit}' to '{to_unit}')"
+    return (f"they are convertible with an offset: y = {k:.12g} * u + {(of - ot) / st:.12g} "
+            f"(a Gain and a Sum with a Constant)")
+
+
+class _Value:
+    def __init__(self, unit, scale=1.0, dims=(), offset=0.0):
+        self.unit, self.scale, self.dims, self.offset = unit, scale, dims, offset
+
+
+class _Parser:
+    """Recursive descent over the tokens (symbol, exponent, one, operator) of a unit string."""
+
+    def __init__(self, text, tokens):
+        self.text, self.tokens, self.pos = text, tokens, 0
+
+    def peek(self):
+        return self.tokens[self.pos] if self.pos < len(self.tokens) else (None, None, None, None)
+
+    def take_op(self, op):
+        if self.peek()[3] == op:
+            self.pos += 1
+            return True
+        return False
+
+    def expression(self):
+        num = self.numerator()
+        if self.take_op("/"):
+            den = self.denominator()
+            self.no_offset(num, den)
+            return _Value(num.unit / den.unit)
+        return num
+
+    def numerator(self):
+        if self.peek()[2] == "1":
+            self.pos += 1
+            return _Value(registry().dimensionless)
+        if self.take_op("("):
+            return self.group()
+        value = self.factor()
+        while self.take_op("."):
+            other = self.factor()
+            self.no_offset(value, other)
+            value = _Value(value.unit * other.unit)
+        return value
+
+    def denominator(self):
+        if self.take_op("("):
+            return self.group()
+        return self.factor()
+
+    def group(self):
+        value = self.expression()
+        if not self.take_op(")"):
+            raise UnitError(f"'{self.text}': missing ')'")
+        return value
+
+    def factor(self):
+        symbol, exponent, _, _ = self.peek()
+        if symbol is None:
+            raise UnitError(f"'{self.text}' is not a unit string (a unit symbol is missing)")
+        self.pos += 1
+        unit = _symbol(symbol, self.text)
+        exp = int(exponent) if exponent else 1
+        if abs(exp) > MAX_EXPONENT:
+            raise UnitError(f"'{self.text}': exponent {exp} of '{symbol}' is beyond "
+                            f"+-{MAX_EXPONENT}")
+        if not unit._REGISTRY.Quantity(1, unit)._is_multiplicative:
+            if exp != 1:
+                raise UnitError(f"'{self.text}': the offset unit '{symbol}' takes no exponent")
+            q = unit._REGISTRY.Quantity(0.0, unit).to_base_units()
+            one = unit._REGISTRY.Quantity(1.0, unit).to_base_units()
+            return _Value(unit, float(one.magnitude - q.magnitude),
+                          tuple(int(unit.dimensionality.get(d, 0)) for d in DIMENSIONS),
+                          float(q.magnitude))
+        return _Value(unit**exp)
+
+    def no_offset(self, *values):
+        if any(v.offset for v in values):
+            raise UnitError(f"'{self.text}': an offset unit (degC, degF) cannot be combined "
+                            f"with others (use K)")
+
+
+def _symbol(symbol, text):
+    """The pint unit of one Modelica symbol (with its prefix)."""
+    ureg = registry()
+    try:
+        candidates = ureg.parse_unit_name(symbol, case_sensitive=True)
+    except Exception:
+        candidates = ()
+    ok = [(p, u) for p, u, suffix in candidates if not suffix and p in _PREFIXES and u in _ALLOWED
+          and symbol in {a + b for a in _spellings(ureg._prefixes[p]) if p or not a
+                         for b in _spellings(ureg._units[u])}]     # symbols, not names: m, not meters
+    if not ok:
+        raise UnitError(f"unknown unit '{symbol}' in '{text}'")
+    prefix, name = min(ok, key=lambda c: len(c[0]))       # 'cd' is candela, not centi-day
+    return ureg.Unit(prefix + name)
+
+
+def _spellings(definition):
+    own = {definition.name} if definition.name in ("Ohm", "rev") else set()   # defined above
+    return {definition.symbol or "", *definition.aliases, *own} - {"_"}
+
+
+def _text(token):
+    symbol, exponent, one, op = token
+    return op or one or (symbol + (exponent or ""))

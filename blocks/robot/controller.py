@@ -68,7 +68,7 @@ class JointController(Block):
 
     params = {
         "P": Param([1.0, 1.0, 1.0], "N.m/rad", "proportional gains (one or three)"),
-        "I": Param([0.0, 0.0, 0.0], "N.m/rad.s", "integral gains (one or three)"),
+        "I": Param([0.0, 0.0, 0.0], "N.m/(rad.s)", "integral gains (one or three)"),
         "D": Param([0.1, 0.1, 0.0], "N.m.s/rad", "derivative gains (one or three)"),
         "N": Param(100.0, "1/s", "derivative filter bandwidth", min=1e-9),
         "feed_forward": Param(False, kind="bool", doc="add the gravity feed-forward 5.6, 5.7"),

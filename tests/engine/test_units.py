@@ -13,9 +13,41 @@ SAME_DIMENSION = [["rad", "deg", "rev"], ["m", "mm", "cm"], ["s", "ms", "min"],
 
 def test_parse_compound_units():
     assert units.parse("N.m")[1] == units.parse("kg.m2/s2")[1]
-    assert units.parse("m/s2") == (1.0, (1, 0, -2, 0, 0, 0))
-    assert units.parse("1") == (1.0, (0, 0, 0, 0, 0, 0))
-    assert units.parse("N.m.s/rad")[1] == (2, 1, -1, 0, 0, -1)
+    assert units.parse("m/s2") == (1.0, (1, 0, -2, 0, 0, 0, 0, 0))
+    assert units.parse("1") == (1.0, (0, 0, 0, 0, 0, 0, 0, 0))
+    assert units.parse("N.m.s/rad")[1] == (2, 1, -1, 0, 0, -1, 0, 0)
+    assert units.same("N.m/(rad.s)", "kg.m2/(s3.rad)")
+    assert units.same("1/(s.K)", "s-1.K-1")
+
+
+@pytest.mark.parametrize("unit, scale, same_as", [
+    ("kN", 1e3, "N"), ("mA", 1e-3, "A"), ("mrad", 1e-3, "rad"), ("us", 1e-6, "s"),
+    ("km", 1e3, "m"), ("H", 1.0, "Wb/A"), ("Pa", 1.0, "N/m2"), ("Wb", 1.0, "V.s"),
+    ("kPa", 1e3, "N/m2"), ("Ohm", 1.0, "V/A"), ("kOhm", 1e3, "V/A"), ("MHz", 1e6, "1/s"),
+    ("rpm", 2 * math.pi / 60, "rev/min"), ("h", 3600.0, "s"), ("l", 1e-3, "m3")])
+def test_prefixes_and_derived_units(unit, scale, same_as):
+    assert units.parse(unit)[0] == pytest.approx(scale, rel=1e-12)
+    assert units.parse(unit)[1] == units.parse(same_as)[1]
+
+
+def test_offset_units_convert_with_their_offset():
+    assert units.convert(20.0, "degC", "K") == pytest.approx(293.15)
+    assert units.convert(212.0, "degF", "degC") == pytest.approx(100.0)
+    with pytest.raises(UnitError, match="needs an offset"):
+        units.conversion("degC", "K")
+    with pytest.raises(UnitError, match="cannot be combined"):
+        units.parse("degC/s")
+
+
+def test_rad_is_a_dimension_of_its_own():
+    assert not units.same("rad/s", "1/s")
+    assert not units.same("rad", "1")
+
+
+def test_convertible_units_say_how():
+    assert "Gain with k = 0.001" in units.how_to_convert("Pa", "kPa")
+    assert "offset" in units.how_to_convert("degC", "K")
+    assert units.how_to_convert("m", "s") is None
 
 
 def test_rad_per_s_is_not_rad():
@@ -30,7 +62,8 @@ def test_scale_differs_for_deg_and_rad():
     assert units.conversion("rpm", "rad/s") == pytest.approx(2 * math.pi / 60)
 
 
-@pytest.mark.parametrize("text", ["furlong", "m//s", "m/s/s", "", "N m"])
+@pytest.mark.parametrize("text", ["furlong", "m//s", "m/s/s", "", "N m", "meters", "m/s.kg",
+                                  "(m", "2", "m99", "Ym24", "x" * 300])
 def test_bad_unit_strings(text):
     with pytest.raises(UnitError):
         units.parse(text)
