@@ -5,7 +5,8 @@ import numpy as np
 from numba import njit
 
 from cosim.block import Block, Kernel, Param, per_element
-from cosim.errors import ParameterError
+from cosim import registry
+from cosim.errors import CosimError, DiagramError, ParameterError
 
 UNIT = Param("", kind="str", doc="unit of the ports ('' = any)")
 
@@ -210,20 +211,42 @@ class Function(Block):
             self.add_output(name, int(size))
 
     def output(self, t, x, d, u):
-        y = self.fn(t, *u)
+        where = f"block '{self.name}' (Function) at t = {t:.6g} s"
+        try:
+            y = self.fn(t, *u)
+        except (Exception, SystemExit) as exc:      # the user's code: any error, even sys.exit
+            raise CosimError(f"{where}: the callable raised {type(exc).__name__}: "
+                                  f"{_one_line(exc)}") from None
         if not isinstance(y, tuple):
             y = (y,)
         if len(y) != len(self.outputs):
-            raise ParameterError(f"block '{self.name}' (Function): the callable returned {len(y)} "
-                                 f"value(s) for {len(self.outputs)} output(s)")
-        return tuple(np.atleast_1d(np.asarray(v, dtype=float)) for v in y)
+            raise CosimError(f"{where}: the callable returned {len(y)} value(s) for "
+                                  f"{len(self.outputs)} output(s)")
+        out = []
+        for value, port in zip(y, self.outputs):
+            try:
+                arr = np.atleast_1d(np.asarray(value, dtype=float))
+            except (TypeError, ValueError):
+                arr = None
+            if arr is None or arr.ndim != 1 or arr.size != port.size:
+                got = (f"{type(value).__name__}" if arr is None
+                       else f"shape {arr.shape}")
+                raise CosimError(f"{where}: output '{port.name}' needs {port.size} number(s), "
+                                      f"the callable returned {got}")
+            out.append(arr)
+        return tuple(out)
+
+
+def _one_line(exc):
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 200 else text[:200] + "..."
 
 
 def _import(path, where):
-    module_name, _, attr = path.partition(":")
-    if not module_name or not attr:
-        raise ParameterError(f"{where}: 'function' must be an import path 'package.module:name', "
-                             f"got {path!r}")
+    try:
+        module_name, attr = registry.check_import(path, where)
+    except DiagramError as exc:
+        raise ParameterError(str(exc)) from None
     try:
         fn = getattr(importlib.import_module(module_name), attr)
     except (ImportError, AttributeError) as exc:

@@ -51,6 +51,33 @@ class Settings:
 
 
 SOLVERS = ("auto", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+MAX_ROWS = 10**7          # rows of an output grid (t_end / output_interval)
+NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
+
+
+def setting_error(key, value):
+    """Why a simulation setting's value is refused (None if it is fine): the one rule for
+    the [simulation] table, the command line and Python."""
+    import math
+    if key == "solver":
+        return None if value in SOLVERS else f"unknown solver '{value}' (one of {', '.join(SOLVERS)})"
+    if key == "fast" or value is None and key == "output_interval":
+        return None
+    if key == "max_step":
+        return None if value > 0 else f"'{key}' must be > 0 (inf for no limit), got {value}"
+    if not math.isfinite(value) or value <= 0:
+        return f"'{key}' must be a finite number > 0, got {value}"
+    if key == "rtol" and value >= 1:
+        return f"'rtol' must be below 1 (a relative tolerance), got {value}"
+    return None
+
+
+def check_name(name, where=""):
+    """DiagramError unless `name` follows the rule for block names."""
+    if not isinstance(name, str) or not NAME.match(name):
+        shown = repr(name) if len(repr(name)) <= 40 else repr(name)[:40] + "..."
+        raise DiagramError(where + f"block name {shown}: a name is a letter or '_' followed by "
+                           f"letters, digits or '_', at most 64 characters")
 
 
 class Diagram:
@@ -74,8 +101,7 @@ class Diagram:
         """Add a block (its name must be new); returns it."""
         if block.name in self.blocks:
             raise DiagramError(self._where() + f"two blocks are named '{block.name}'")
-        if "/" in block.name or "." in block.name:
-            raise DiagramError(self._where() + f"block name '{block.name}' may not contain '/' or '.'")
+        check_name(block.name, self._where())
         self.blocks[block.name] = block
         return block
 
@@ -182,6 +208,8 @@ def flatten(diagram):
     """Flatten subsystems and check every wire: ports, sizes, dtypes, units, drivers."""
     flat = FlatDiagram()
     _flatten_into(diagram, "", flat)
+    if not flat.blocks:
+        raise DiagramError(diagram._where() + "the diagram has no blocks")
     # every input element has a driver
     for name, block in flat.blocks.items():
         for port in block.inputs:

@@ -20,15 +20,25 @@
 A subsystem file (or inline table) adds `inputs = {e = ["pid.e"]}` and
 `outputs = {u = "pid.y"}`. Values are literals, `{value, unit}` tables, or
 plain arithmetic strings such as "2*pi/3" (parsed, never evaluated).
+
+Limits: a file (the diagram or a subsystem's) is a regular file of at most MAX_FILE_BYTES;
+values nest at most MAX_NESTING levels; subsystems nest at most MAX_SUBSYSTEM_DEPTH levels
+and never include themselves (files by identity, so a symlink or `./x/../x.toml` is the
+same file); a subsystem file lies in the top diagram's folder or below it.
 """
 import os
 import re
+import stat
 import tomllib
 
 from . import registry
 from .block import Param
-from .diagram import SOLVERS, Diagram, Subsystem
+from .diagram import Diagram, Subsystem, check_name, setting_error
 from .errors import CosimError, DiagramError
+
+MAX_FILE_BYTES = 64 * 2**20
+MAX_NESTING = 32
+MAX_SUBSYSTEM_DEPTH = 32
 
 TOP_KEYS = {"name", "description", "simulation", "blocks", "connections", "log", "unused",
             "subsystems", "inputs", "outputs", "metrics", "figures"}
@@ -36,30 +46,79 @@ SIM_KEYS = {"t_end": float, "solver": str, "rtol": float, "atol": float, "max_st
             "output_interval": float, "fast": bool}
 
 
-def load(path, overrides=None):
-    """Load a diagram file; overrides map 'block.param' (or 'sub/inner.param') to values."""
-    path = os.fspath(path)
+def load(path, overrides=None, allow_import=()):
+    """Load a diagram file; overrides map 'block.param' (or 'sub/inner.param') to values;
+    allow_import names modules whose block classes type strings may import (see registry)."""
+    with registry.allowing(allow_import):
+        return _load(os.fspath(path), overrides)
+
+
+def _load(path, overrides):
+    identity, text, data = _read(path, f"{path}: ", "diagram file")
+    overrides = dict(overrides or {})
+    for key, value in overrides.items():
+        _check_nesting(value, f"{path}: --set {key}: ")
+    root = os.path.dirname(os.path.realpath(path))
+    diagram = _build(data, path, text.splitlines(), overrides, stack=(identity,), root=root)
+    if overrides:
+        key = sorted(overrides)[0]
+        raise DiagramError(f"{path}: --set {key}: no such block parameter in the diagram")
+    from . import figures, metrics
+    loc = _Locator(path, text.splitlines(), "")
+    for table, check in (("metrics", metrics.validate), ("figures", figures.validate)):
+        if table in data:
+            try:
+                check(data[table], diagram)
+            except CosimError as exc:
+                raise DiagramError(loc.at(table, None) + str(exc)) from None
+    return diagram
+
+
+def _read(path, where, what):
+    """(identity, text, data) of a TOML file: a regular file within the size limit."""
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise DiagramError(f"{where}{what} not found" if what == "diagram file"
+                           else f"{where}file '{path}' not found") from None
+    except OSError as exc:
+        raise DiagramError(f"{where}cannot read '{path}' ({exc.strerror})") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise DiagramError(f"{where}'{path}' is not a regular file")
+    if info.st_size > MAX_FILE_BYTES:
+        raise DiagramError(f"{where}'{path}' has {info.st_size} bytes (at most {MAX_FILE_BYTES})")
     try:
         with open(path, "rb") as fh:
-            raw = fh.read()
-    except FileNotFoundError:
-        raise DiagramError(f"{path}: diagram file not found") from None
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
-        raise DiagramError(f"{path}: cannot read ({exc.strerror})") from None
+        raise DiagramError(f"{where}cannot read '{path}' ({exc.strerror})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise DiagramError(f"{where}'{path}' has more than {MAX_FILE_BYTES} bytes")
     try:
         text = raw.decode("utf-8")
         data = tomllib.loads(text)
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise DiagramError(f"{path}: not a valid TOML file ({exc})") from None
-    overrides = dict(overrides or {})
-    diagram = _build(data, path, text.splitlines(), overrides, stack=(os.path.abspath(path),))
-    if overrides:
-        key = sorted(overrides)[0]
-        raise DiagramError(f"{path}: --set {key}: no such block parameter in the diagram")
-    return diagram
+    except RecursionError:
+        raise DiagramError(f"{path}: values nest too deeply (at most {MAX_NESTING} levels)") from None
+    _check_nesting(data, f"{path}: ")
+    return ("file", info.st_dev, info.st_ino), text, data
 
 
-def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=None):
+def _check_nesting(value, where):
+    """DiagramError if lists and tables nest deeper than MAX_NESTING (checked without recursion)."""
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if depth > MAX_NESTING:
+            raise DiagramError(where + f"values nest more than {MAX_NESTING} levels")
+        if isinstance(item, dict):
+            stack.extend((v, depth + 1) for v in item.values())
+        elif isinstance(item, list):
+            stack.extend((v, depth + 1) for v in item)
+
+
+def _build(data, path, lines, overrides, stack, root, prefix="", table="", subsystems=None):
     loc = _Locator(path, lines, table)
     unknown = sorted(set(data) - TOP_KEYS - ({"type", "file", "diagram", "set"} if table else set()))
     if unknown:
@@ -80,11 +139,9 @@ def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=
         if not ok:
             raise DiagramError(loc.at("simulation", key) + f"'{key}' must be a {kind.__name__}, "
                                f"got {value!r}")
-        if key == "solver" and value not in SOLVERS:
-            raise DiagramError(loc.at("simulation", key) + f"unknown solver '{value}' "
-                               f"(one of {', '.join(SOLVERS)})")
-        if kind is float and key != "t_end" and value <= 0:
-            raise DiagramError(loc.at("simulation", key) + f"'{key}' must be > 0, got {value}")
+        problem = setting_error(key, value)
+        if problem:
+            raise DiagramError(loc.at("simulation", key) + problem)
         setattr(diagram.settings, key, float(value) if kind is float else value)
     subsystems = dict(subsystems or {})
     _expect(data.get("subsystems", {}), dict, loc, None, "subsystems")
@@ -92,8 +149,10 @@ def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=
     blocks = data.get("blocks", {})
     _expect(blocks, dict, loc, None, "blocks")
     for name, spec in blocks.items():
+        check_name(name, loc.at(f"blocks.{name}", None) if "\n" not in name else f"{path}: ")
         _expect(spec, dict, loc, None, f"blocks.{name}")
-        diagram.add(_block(name, dict(spec), path, lines, overrides, stack, prefix, subsystems, loc))
+        diagram.add(_block(name, dict(spec), path, lines, overrides, stack, root, prefix,
+                           subsystems, loc))
     conns = data.get("connections", [])
     _expect(conns, list, loc, None, "connections")
     for item in conns:
@@ -128,14 +187,14 @@ def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=
     return diagram
 
 
-def _block(name, spec, path, lines, overrides, stack, prefix, subsystems, loc):
+def _block(name, spec, path, lines, overrides, stack, root, prefix, subsystems, loc):
     type_name = spec.pop("type", None)
     if not isinstance(type_name, str):
         raise DiagramError(loc.at(f"blocks.{name}", None) + f"block '{name}' needs a 'type' "
                            f"(see `cosim blocks`)")
     full = prefix + name
     if type_name == "Subsystem":
-        return _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc)
+        return _subsystem(name, spec, path, lines, overrides, stack, root, full, subsystems, loc)
     try:
         cls = registry.resolve(type_name)
     except DiagramError as exc:
@@ -160,8 +219,11 @@ def _block(name, spec, path, lines, overrides, stack, prefix, subsystems, loc):
         raise DiagramError(loc.at(f"blocks.{name}", key) + str(exc)) from None
 
 
-def _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc):
+def _subsystem(name, spec, path, lines, overrides, stack, root, full, subsystems, loc):
     where = loc.at(f"blocks.{name}", None)
+    if len(stack) > MAX_SUBSYSTEM_DEPTH:
+        raise DiagramError(where + f"subsystem '{name}': subsystems nest more than "
+                           f"{MAX_SUBSYSTEM_DEPTH} levels")
     settings = spec.pop("set", {})
     _expect(settings, dict, loc, f"blocks.{name}", "set")
     for key in ("file", "diagram"):
@@ -170,24 +232,26 @@ def _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc)
                                f"be a string, got {spec[key]!r}")
     if "file" in spec:
         sub_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), spec.pop("file")))
-        if sub_path in stack:
+        real = os.path.realpath(sub_path)
+        if os.path.commonpath([root, real]) != root:
+            raise DiagramError(where + f"subsystem '{name}': file '{sub_path}' lies outside the "
+                               f"diagram's folder {root} (subsystem files must lie in it or below)")
+        identity, text, data = _read(sub_path, where + f"subsystem '{name}': ", "file")
+        if identity in stack:
             raise DiagramError(where + f"subsystem '{name}' includes itself ({sub_path})")
-        try:
-            with open(sub_path, "rb") as fh:
-                text = fh.read().decode("utf-8")
-            data = tomllib.loads(text)
-        except FileNotFoundError:
-            raise DiagramError(where + f"subsystem '{name}': file '{sub_path}' not found") from None
-        except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise DiagramError(f"{sub_path}: not a valid TOML file ({exc})") from None
         sub_lines, table, src = text.splitlines(), "", sub_path
-        stack = stack + (sub_path,)
+        stack = stack + (identity,)
     elif "diagram" in spec:
         key = spec.pop("diagram")
         if key not in subsystems:
             raise DiagramError(where + f"subsystem '{name}': no [subsystems.{key}] table "
                                f"(defined: {', '.join(sorted(subsystems)) or 'none'})")
         data, sub_lines, table, src = subsystems[key], lines, f"subsystems.{key}", path
+        _expect(data, dict, loc, None, f"subsystems.{key}")
+        identity = ("inline", id(data))       # the table itself, wherever it is named from
+        if identity in stack:
+            raise DiagramError(where + f"subsystem '{name}' includes itself ([subsystems.{key}])")
+        stack = stack + (identity,)
     else:
         raise DiagramError(where + f"subsystem '{name}' needs 'file' or 'diagram'")
     if spec:
@@ -195,7 +259,7 @@ def _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc)
                            f"(use 'set' for inner parameters)")
     for key, value in settings.items():
         overrides.setdefault(full + "/" + key, value)
-    inner = _build(data, src, sub_lines, overrides, stack, prefix=full + "/", table=table,
+    inner = _build(data, src, sub_lines, overrides, stack, root, prefix=full + "/", table=table,
                    subsystems=subsystems)
     leftover = sorted(k for k in overrides if k.startswith(full + "/"))
     if leftover:

@@ -9,7 +9,7 @@ import cosim
 from cosim_blocks.continuous import Integrator
 from cosim_blocks.math import Demux, Function, Gain, Mux, Product, Saturation, Sum
 from cosim_blocks.sources import Sine
-from cosim.errors import ParameterError
+from cosim.errors import CosimError, ParameterError
 from cosim.testing import check_declarations, run_block
 
 from . import functions
@@ -137,7 +137,7 @@ def test_function_errors_name_the_block():
     with pytest.raises(ParameterError, match="import path"):
         Function("f", function="no_colon_here")
     f = Function("f", function=functions.two_values)
-    with pytest.raises(ParameterError, match="returned 2 value"):
+    with pytest.raises(CosimError, match=r"block 'f' \(Function\) at t = 0 s: the callable returned 2 value"):
         out(f, [1.0])
 
 

@@ -119,7 +119,7 @@ def load_file_block(tmp_path, extra=""):
     (tmp_path / "data" / "values.txt").write_text("1.5\n-2.0\n")
     path = tmp_path / "f.toml"
     path.write_text(FILE_BLOCK.format(extra=extra))
-    return cosim.load(path)
+    return cosim.load(path, allow_import=["tests.engine"])
 
 
 def test_path_parameters_are_relative_to_the_diagram_file(tmp_path, monkeypatch):
