@@ -50,15 +50,17 @@ class DiscretePID(Block):
     params = {"kp": Param(1.0), "ki": Param(0.0), "kd": Param(0.0),
               "N": Param(100.0, "1/s", "derivative filter bandwidth", min=1e-9),
               "period": PERIOD, "offset": OFFSET,
-              "lower": Param(-np.inf), "upper": Param(np.inf), "n": Param(1, kind="int", min=1)}
+              "lower": Param(-np.inf), "upper": Param(np.inf), "n": Param(1, kind="int", min=1),
+              "input_unit": Param("", kind="str", doc="unit of the error ('' = any)"),
+              "output_unit": Param("", kind="str", doc="unit of the output ('' = any)")}
 
     def setup(self):
         n = self.n
         self.g = per_element(self, n, "kp", "ki", "kd", "N", "lower", "upper")
         if np.any(self.g[4] > self.g[5]):
             raise ParameterError(f"block '{self.name}' (DiscretePID): lower > upper")
-        self.add_input("e", n)
-        self.add_output("y", n)
+        self.add_input("e", n, self.input_unit or None)
+        self.add_output("y", n, self.output_unit or None)
         # d = [integral (n), previous error (n), filtered derivative (n), started flag]
         self.add_discrete_states(np.zeros(3 * n + 1))
         self.sample_time = Discrete(self.period, self.offset)

@@ -14,42 +14,63 @@ import sys
 PLUGINS = ("cosim.fmi.cli", "cosim.hil.cli", "cosim.identify.cli")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the one-line `error: ...` and exit code 2 of every user error."""
+
+    def error(self, message):
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def main(argv=None):
-    parser = _parser()
-    args = parser.parse_args(argv)
+    try:
+        parser = _parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
     logging.basicConfig(level=logging.WARNING if getattr(args, "quiet", False) else logging.INFO,
                         format="cosim: %(message)s", stream=sys.stderr)
-    from .errors import CosimError
+    from .errors import CosimError, Interrupted
     try:
         return args.handler(args) or 0
     except CosimError as exc:
         if args.debug:
             raise
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return 130 if isinstance(exc, Interrupted) else 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:           # `cosim blocks | head`: the reader left
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        print("error: the output was closed before everything was written (broken pipe)",
+              file=sys.stderr)
+        return 2
 
 
 def _parser():
     from . import __version__
-    parser = argparse.ArgumentParser(prog="cosim", description="Block-diagram co-simulator (FMI, HIL)")
+    parser = _Parser(prog="cosim", description="Block-diagram co-simulator (FMI, HIL)")
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a diagram file")
-    run.add_argument("diagram")
+    run.add_argument("diagram", help="the diagram file (TOML)")
     run.add_argument("--out", help="write the logged signals to this CSV file")
     run.add_argument("--plot", help="draw the diagram's figures to this image file (PNG, PDF, SVG)")
-    run.add_argument("--metrics", action="store_true", help="print the diagram's metrics as JSON")
+    run.add_argument("--metrics", action="store_true",
+                     help="print the diagram's [metrics] as a table with units")
+    run.add_argument("--metrics-json", action="store_true",
+                     help="print the diagram's [metrics] as JSON (for programs)")
     _simulation_options(run)
     run.set_defaults(handler=_run)
 
     check = sub.add_parser("check", help="validate a diagram; print its blocks and wires with units")
-    check.add_argument("diagram")
-    check.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE")
+    check.add_argument("diagram", help="the diagram file (TOML)")
+    check.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
+                       help="override a parameter (a TOML value)")
+    _allow_import_option(check)
     check.set_defaults(handler=_check)
 
     blocks = sub.add_parser("blocks", help="list every block type with its ports and parameters")
@@ -71,27 +92,39 @@ def _simulation_options(p):
     p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
                    help="override a parameter (a TOML value, e.g. '[1, 2]' or '{value = 5, unit = \"deg\"}')")
     p.add_argument("--solver", help="auto, RK45, RK23, DOP853, Radau, BDF or LSODA")
-    p.add_argument("--rtol", type=float)
-    p.add_argument("--atol", type=float)
-    p.add_argument("--max-step", type=float)
+    p.add_argument("--rtol", type=float, help="relative tolerance of the solver (0 < rtol < 1)")
+    p.add_argument("--atol", type=float, help="absolute tolerance of the solver (> 0)")
+    p.add_argument("--max-step", type=float, help="largest solver step (s)")
     p.add_argument("--output-interval", type=float, help="record on this time grid (s)")
     p.add_argument("--generic", action="store_true", help="do not fuse the plan with numba")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no notes")
+    _allow_import_option(p)
+
+
+def _allow_import_option(p):
+    p.add_argument("--allow-import", action="append", default=[], metavar="MODULE",
+                   help="let type strings 'MODULE.sub:Class' import block classes from MODULE")
 
 
 def parse_sets(items):
     """--set block.param=value items -> {"block.param": value}; values are TOML literals."""
     import tomllib
     from .errors import CosimError
+    from .loader import MAX_FILE_BYTES, MAX_NESTING
     out = {}
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or "." not in key:
-            raise CosimError(f"--set {item!r}: write BLOCK.PARAM=VALUE")
+            raise CosimError(f"--set {item[:60]!r}: write BLOCK.PARAM=VALUE")
+        if len(text) > MAX_FILE_BYTES:
+            raise CosimError(f"--set {key}: a value of {len(text)} characters")
         try:
             value = tomllib.loads(f"v = {text}")["v"]
         except tomllib.TOMLDecodeError:
             value = text
+        except RecursionError:
+            raise CosimError(f"--set {key}: the value nests more than {MAX_NESTING} "
+                             f"levels") from None
         out[key.strip()] = value
     return out
 
@@ -99,25 +132,71 @@ def parse_sets(items):
 def load_with_options(args):
     """Load args.diagram with --set overrides and return (diagram, simulate options)."""
     from .loader import load
-    diagram = load(args.diagram, parse_sets(args.set))
+    diagram = load(args.diagram, parse_sets(args.set),
+                   allow_import=getattr(args, "allow_import", ()))
     options = {k: v for k, v in (("solver", args.solver), ("rtol", args.rtol), ("atol", args.atol),
                                  ("max_step", args.max_step),
                                  ("output_interval", args.output_interval)) if v is not None}
+    from .diagram import setting_error
+    from .errors import CosimError
+    for key, value in (("t_end", getattr(args, "t_end", None)), *options.items()):
+        problem = value is not None and setting_error(key, value)
+        if problem:      # the rules of the [simulation] table, before anything runs
+            raise CosimError(f"--{key.replace('_', '-')}: {problem}")
     if args.generic:
         options["fast"] = False
     return diagram, options
 
 
+def check_output(path, option, extensions=None):
+    """CosimError unless `path` can be written (its folder exists and is writable, it is not
+    a folder) and ends in one of `extensions`: checked before a run starts."""
+    from .errors import CosimError
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise CosimError(f"{option} {path}: is a folder, not a file")
+    if not os.path.isdir(folder):
+        raise CosimError(f"{option} {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise CosimError(f"{option} {path}: cannot write there (permission denied)")
+    if extensions is not None:
+        ext = os.path.splitext(path)[1].lstrip(".").lower()
+        if ext not in extensions:
+            raise CosimError(f"{option} {path}: unknown image format '{ext}' (one of "
+                             f"{', '.join(sorted(extensions))})")
+
+
+def _partial_path(args):
+    """Where a failed run's partial CSV goes: --out, else beside the current directory's
+    <diagram>.partial.csv, else the temporary folder."""
+    if args.out:
+        return args.out
+    import tempfile
+    name = os.path.splitext(os.path.basename(args.diagram))[0] + ".partial.csv"
+    return name if os.access(".", os.W_OK) else os.path.join(tempfile.gettempdir(), name)
+
+
 def _run(args):
     from .errors import SimulationError
     diagram, options = load_with_options(args)
+    if args.out:
+        check_output(args.out, "--out")
+    if args.plot:
+        from matplotlib.figure import Figure
+        check_output(args.plot, "--plot", set(Figure().canvas.get_supported_filetypes()))
+    if (args.metrics or args.metrics_json) and not diagram.metrics:
+        from .errors import CosimError
+        raise CosimError(f"{args.diagram}: --metrics: the diagram has no [metrics] table "
+                         f"(kind = \"step\" with signal and reference, or kind = \"path\" with "
+                         f"position and reference)")
     for warning in diagram.check().warnings:
         logging.getLogger("cosim").warning("warning: %s", warning)
+    progress = not args.quiet and sys.stderr.isatty()      # a bar on a terminal, not into logs
     try:
-        result = diagram.simulate(t_end=args.t_end, progress=not args.quiet, **options)
+        result = diagram.simulate(t_end=args.t_end, progress=progress, **options)
     except SimulationError as exc:
         if exc.partial is not None and len(exc.partial.time):
-            path = args.out or os.path.splitext(os.path.basename(args.diagram))[0] + ".partial.csv"
+            path = _partial_path(args)
             exc.partial.to_csv(path)
             exc.args = (f"{exc.args[0]} (results until t = {exc.partial.time[-1]:.6g} s written to "
                         f"{path})",)
@@ -137,9 +216,13 @@ def _write_outputs(args, diagram, result):
         draw(diagram, result, args.plot)
         if not args.quiet:
             print(f"wrote {args.plot}", file=sys.stderr)
-    if args.metrics:
-        from .metrics import compute
-        print(json.dumps(compute(result, diagram.metrics), indent=2))
+    if args.metrics or args.metrics_json:
+        from .metrics import compute, table
+        values = compute(result, diagram.metrics)
+        if args.metrics_json:
+            print(json.dumps(values, indent=2))
+        if args.metrics:
+            print(table(values, result, diagram.metrics))
     elif not args.out and not args.plot:
         final = {c: float(v) for c, v in zip(result.columns, result.data[-1])}
         print(json.dumps({"t_end": float(result.time[-1]), "final": final}, indent=2))
@@ -148,7 +231,7 @@ def _write_outputs(args, diagram, result):
 def _check(args):
     from .loader import load
     from .plan import Plan
-    diagram = load(args.diagram, parse_sets(args.set))
+    diagram = load(args.diagram, parse_sets(args.set), allow_import=args.allow_import)
     plan = Plan(diagram, fast=False)
     flat = plan.flat
     print(f"diagram '{diagram.name}' ({args.diagram}): {len(flat.blocks)} blocks, "
@@ -196,7 +279,11 @@ def _sample_time(block):
 
 def _blocks(args):
     from . import registry
+    from .errors import CosimError
     names = args.names or list(registry.BUILTIN)
+    unknown = [n for n in names if n not in registry.BUILTIN and n not in registry.entry_points()]
+    if unknown:
+        raise CosimError(f"unknown block type '{unknown[0]}' (known: {', '.join(registry.BUILTIN)})")
     for name in names:
         try:
             cls = registry.resolve(name)

@@ -25,6 +25,10 @@ class SimulationError(CosimError):
         self.partial = partial
 
 
+class Interrupted(SimulationError):
+    """The user stopped the run (Ctrl-C); `partial` holds what was computed."""
+
+
 def located(message, file=None, line=None, block=None, key=None):
     """Prefix a message with where it comes from: `file:line: block 'b', key 'k': message`."""
     where = ""

@@ -12,8 +12,8 @@ import numpy as np
 from scipy import integrate, optimize
 
 from .block import Block
-from .diagram import SOLVERS
-from .errors import CosimError, SimulationError
+from .diagram import MAX_ROWS, setting_error
+from .errors import CosimError, Interrupted, SimulationError
 from .result import Result
 
 log = logging.getLogger("cosim")
@@ -22,6 +22,8 @@ _CLASSES = {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
 IMPLICIT = ("Radau", "BDF", "LSODA")
 STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff
+STALL_FLOOR = 1e-10    # a step or an event advancing less than this times max(1, t_end) ...
+STALL_COUNT = 10_000   # ... this many times in a row is no progress: the run stops
 
 
 def simulate(diagram, t_end=None, progress=False, plan=None, **options):
@@ -33,14 +35,38 @@ def simulate(diagram, t_end=None, progress=False, plan=None, **options):
     fast = options.pop("fast", None)
     opts = {k: options.get(k, getattr(settings, k)) for k in
             ("solver", "rtol", "atol", "max_step", "output_interval")}
-    t_end = settings.t_end if t_end is None else float(t_end)
-    if not t_end > 0:
-        raise CosimError(f"t_end must be > 0, got {t_end}")
-    if opts["solver"] not in SOLVERS:
-        raise CosimError(f"unknown solver '{opts['solver']}' (one of {', '.join(SOLVERS)})")
+    t_end = settings.t_end if t_end is None else t_end
+    for key, value in (("t_end", t_end), *opts.items()):
+        if key != "solver" and value is not None and not isinstance(value, (int, float)):
+            raise CosimError(f"'{key}' must be a number, got {value!r}")
+        problem = setting_error(key, value)
+        if problem:
+            raise CosimError(problem)
+    t_end = float(t_end)
+    if opts["output_interval"] and t_end / opts["output_interval"] > MAX_ROWS:
+        raise CosimError(f"'output_interval' {opts['output_interval']:g} s gives "
+                         f"{t_end / opts['output_interval']:.3g} rows over {t_end:g} s "
+                         f"(at most {MAX_ROWS})")
     if plan is None:
         plan = diagram.compile(fast=fast)
+    _check_sample_times(plan, t_end)
     return Run(plan, t_end, progress=progress, **opts).run()
+
+
+MAX_HITS = 10**8        # sample hits of one block in a run
+
+
+def _check_sample_times(plan, t_end):
+    """CosimError for a sample time that is not finite or would take more than MAX_HITS hits."""
+    for e in plan.discrete:
+        where = f"block '{e.name}': sample time"
+        if not (math.isfinite(e.period) and e.period > 0 and math.isfinite(e.offset)
+                and e.offset >= 0):
+            raise CosimError(f"{where}: period must be finite and > 0 and offset finite and >= 0, "
+                             f"got period {e.period}, offset {e.offset}")
+        if t_end / e.period > MAX_HITS:
+            raise CosimError(f"{where}: period {e.period:g} s gives {t_end / e.period:.3g} sample "
+                             f"hits over {t_end:g} s (at most {MAX_HITS})")
 
 
 class Run:
@@ -123,6 +149,9 @@ class Run:
             raise
         except CosimError as exc:
             raise SimulationError(str(exc), self.result()) from exc
+        except KeyboardInterrupt:
+            t = self.times[-1] if self.times else 0.0
+            raise Interrupted(f"interrupted at t = {t:.6g} s", self.result()) from None
         finally:
             if self.bar is not None:
                 self.bar.close()
@@ -159,7 +188,9 @@ class Run:
             bar = None
         z_prev = plan.zero_crossings(t, x) if plan.n_zero_crossings else None
         h_last = None
+        floor, stalled = STALL_FLOOR * max(1.0, t_end), 0
         while t < t_end - 1e-12 * max(1.0, t_end):
+            t_before = t
             t_stop = t_end
             for e in plan.discrete:
                 t_stop = min(t_stop, next_hit(e))
@@ -183,6 +214,11 @@ class Run:
                     z_prev = plan.zero_crossings(t, x)
             if bar is not None:
                 bar.update(t - bar.n)
+            stalled = stalled + 1 if t - t_before < floor else 0
+            if stalled > STALL_COUNT // 10:          # events or hits that do not advance time
+                raise SimulationError(f"no progress at t = {t:.6g} s: {stalled} events in a row "
+                                      f"less than {floor:.3g} s apart{_chatter(plan, t, x)}",
+                                      self.result())
         self.record_grid(t_end, lambda s: x, inclusive=True)
 
     def whole_segments(self, method):
@@ -275,6 +311,7 @@ class Run:
         if method in IMPLICIT and jac is not None:
             kwargs["jac"] = jac
         solver = _CLASSES[method](rhs, t0, x0, t_stop, **kwargs)
+        floor, small = STALL_FLOOR * max(1.0, self.t_end), 0
         try:
             while True:
                 t_old = solver.t
@@ -289,6 +326,15 @@ class Run:
                     raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite "
                                           f"at t = {t_new:.6g} s", self.result())
                 h = t_new - t_old
+                if h < floor:
+                    small += 1
+                    if small > STALL_COUNT:
+                        raise SimulationError(f"no progress at t = {t_new:.6g} s: {small} steps "
+                                              f"in a row below {floor:.3g} s (stiff: try solver "
+                                              f"= \"Radau\"){_culprit(plan, t_new, x_new)}",
+                                              self.result())
+                else:
+                    small = 0
                 # a step ending within rounding of t_stop ends the interval (no sliver step, and
                 # a grid point at a sample hit is recorded after the hit, not just before it)
                 last = (solver.status == "finished"
@@ -407,6 +453,19 @@ def _culprit(plan, t, x):
         return f" (fastest-changing states in block '{plan.state_owner[int(np.argmax(dx))]}')"
     except Exception:
         return ""
+
+
+def _chatter(plan, t, x):
+    """Which block's zero crossing sits at zero: the one that chatters."""
+    try:
+        z = np.abs(plan.zero_crossings(t, x))
+        i = int(np.argmin(z))
+        for e in plan.entries:
+            if e.zs.start <= i < e.zs.stop:
+                return f" (block '{e.name}' chatters: its zero crossing keeps firing)"
+    except Exception:
+        pass
+    return ""
 
 
 def _log_layout(plan):
