@@ -41,7 +41,8 @@ def draw(diagram, result, path):
     spec = dict(getattr(diagram, "figures", {}) or {})
     kind = spec.pop("kind", "signals")
     if kind == "signals":
-        return result.plot(path, spec.get("signals"), title=diagram.name)
+        result.plot(path, spec.get("signals"), title=diagram.name)
+        return path
     if kind not in KINDS:
         raise CosimError(f"[figures]: unknown kind {kind!r} (one of signals, {', '.join(KINDS)})")
     if "compare" in spec:          # another diagram to draw beside this run, e.g. the simulation
