@@ -4,7 +4,7 @@ import importlib
 import numpy as np
 from numba import njit
 
-from cosim.block import Block, Kernel, Param, per_element
+from cosim.block import Block, Kernel, Param, per_element, width
 from cosim import registry
 from cosim.errors import CosimError, DiagramError, ParameterError
 
@@ -167,10 +167,9 @@ class Mux(Block):
     params = {"sizes": Param([1, 1], doc="width of each input"), "unit": UNIT}
 
     def setup(self):
-        sizes = np.atleast_1d(self.sizes).astype(int)
-        for i, s in enumerate(sizes):
-            self.add_input(f"u{i + 1}", int(s), self.unit or None)
-        self.add_output("y", int(sizes.sum()), self.unit or None)
+        for i, s in enumerate(np.atleast_1d(self.sizes)):
+            self.add_input(f"u{i + 1}", s, self.unit or None)      # checks each width
+        self.add_output("y", sum(p.size for p in self.inputs), self.unit or None)
 
     def kernel(self):
         return Kernel(output=_copy_out)
@@ -181,10 +180,10 @@ class Demux(Block):
     params = {"sizes": Param([1, 1], doc="width of each output"), "unit": UNIT}
 
     def setup(self):
-        sizes = np.atleast_1d(self.sizes).astype(int)
-        self.add_input("u", int(sizes.sum()), self.unit or None)
+        sizes = [width(s, self, "sizes") for s in np.atleast_1d(self.sizes)]
+        self.add_input("u", sum(sizes), self.unit or None)
         for i, s in enumerate(sizes):
-            self.add_output(f"y{i + 1}", int(s), self.unit or None)
+            self.add_output(f"y{i + 1}", s, self.unit or None)
 
     def kernel(self):
         return Kernel(output=_copy_out)

@@ -146,7 +146,7 @@ class Block:
         """Declare ports, states and sample time from the parameters."""
 
     def add_input(self, name, shape=1, unit=None, dtype="float64", doc=""):
-        self.inputs.append(Port(name, _size(shape, self, name), unit, dtype, doc))
+        self.inputs.append(Port(name, width(shape, self, name), unit, dtype, doc))
 
     def add_output(self, name, shape=1, unit=None, feedthrough=True, dtype="float64", doc=""):
         if feedthrough is True:
@@ -155,11 +155,11 @@ class Block:
             feed = ()
         else:
             feed = tuple(feedthrough)
-        self.outputs.append(Port(name, _size(shape, self, name), unit, dtype, doc, feed))
+        self.outputs.append(Port(name, width(shape, self, name), unit, dtype, doc, feed))
 
     def add_states(self, n, x0=None, names=None):
         """Declare n continuous states with initial values x0 and names (1-based if omitted)."""
-        self.n_states = _size(n, self, "states")
+        self.n_states = width(n, self, "states")
         self.x0 = np.zeros(n) if x0 is None else np.array(x0, dtype=float).reshape(n)
         self.state_names = list(names) if names else [f"x[{i + 1}]" for i in range(n)]
 
@@ -326,7 +326,7 @@ def _short(value, limit=80):
     return text if len(text) <= limit else text[:limit] + "..."
 
 
-def _size(shape, block=None, port=""):
+def width(shape, block=None, port=""):
     """A port or state count: an integer 0 <= n <= MAX_ELEMENTS (ParameterError otherwise)."""
     dims = list(shape) if isinstance(shape, (tuple, list)) else [shape]
     n = 1
