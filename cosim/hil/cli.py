@@ -37,7 +37,8 @@ def add_arguments(parser):
     parser.add_argument("--duration-s", type=float, default=0.0,
                         help="stop after this many seconds (default 0: until interrupted)")
     parser.add_argument("--log-level", default="info",
-                        choices=["debug", "info", "warning", "error"])
+                        choices=["debug", "info", "warning", "error"],
+                        help="how much the emulator logs")
 
 
 def _run(args):

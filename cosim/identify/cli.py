@@ -28,7 +28,8 @@ def register(subparsers):
     runs.add_argument("--out", required=True, metavar="RUNS.csv", help="CSV to write (axis, speed, torque)")
     runs.add_argument("--friction", choices=("coulomb", "viscous", "seed"), default="coulomb",
                       help="the block's friction model (default coulomb, 6.1)")
-    runs.add_argument("--motor-form", choices=("consistent", "seed"), default="consistent")
+    runs.add_argument("--motor-form", choices=("consistent", "seed"), default="consistent",
+                      help="motor equation of the simulated plant (see FlexibleRobot)")
     runs.set_defaults(handler=_friction_runs)
 
     two_mass = kinds.add_parser("two-mass", help="grey-box fit of the two-mass model 4.46-4.49",
@@ -59,7 +60,7 @@ def register(subparsers):
                     "signals to the --output signals (block outputs, 'block.port' or 'block.port[i]'). "
                     "With --open the loops are cut at the inputs: then an output naming the same signal "
                     "gives the loop transfer, and --margins prints its stability margins.")
-    linearize.add_argument("diagram")
+    linearize.add_argument("diagram", help="the diagram file (TOML)")
     linearize.add_argument("--input", action="append", required=True, metavar="SIGNAL",
                            help="signal perturbed (repeatable)")
     linearize.add_argument("--output", action="append", required=True, metavar="SIGNAL",

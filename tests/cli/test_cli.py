@@ -158,7 +158,7 @@ def test_run_with_solver_options_and_metrics(tmp_path):
         type = "Integrator"
         """))
     out = tmp_path / "pi.csv"
-    proc = cosim("run", str(diagram), "--metrics", "--out", str(out), "--solver", "DOP853",
+    proc = cosim("run", str(diagram), "--metrics-json", "--out", str(out), "--solver", "DOP853",
                  "--rtol", "1e-10", "--atol", "1e-12", "--output-interval", "0.25",
                  "--t-end", "12", "--generic", "--quiet")
     assert proc.returncode == 0, proc.stderr
