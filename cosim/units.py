@@ -44,19 +44,31 @@ _TOKEN = re.compile(r"\s*(?:([A-Za-z_]+)([+-]?\d+)?|(1)(?![\d.])|([./()]))")
 
 @lru_cache(maxsize=1)
 def registry():
-    """The pint registry, with the angle as a base dimension (loaded on first use)."""
+    """The pint registry, with the angle as a base dimension (loaded on first use; its parsed
+    definitions are cached on disk beside numba's)."""
     import os
 
     import pint
+
+    from ._cache import cache_root
     folder = os.path.dirname(pint.__file__)
     with open(os.path.join(folder, "default_en.txt")) as fh:
         text = fh.read().replace("radian = [] = rad", "radian = [angle] = rad")
     with open(os.path.join(folder, "constants_en.txt")) as fh:      # its one @import, inlined
         text = text.replace("@import constants_en.txt", fh.read())
-    ureg = pint.UnitRegistry(None)
-    ureg.load_definitions(text.splitlines())
-    ureg.define("Ohm = ohm")                 # Modelica's spelling
-    ureg.define("rev = turn")
+    text += "\nOhm = ohm\nrev = turn\n"                # Modelica's spellings
+    cache = os.path.join(cache_root(), f"pint-{pint.__version__}")
+    path = os.path.join(cache, "units_en.txt")
+    try:
+        os.makedirs(cache, exist_ok=True)
+        if not os.path.exists(path) or open(path).read() != text:
+            with open(path + ".tmp", "w") as fh:
+                fh.write(text)
+            os.replace(path + ".tmp", path)
+        ureg = pint.UnitRegistry(path, cache_folder=cache)
+    except OSError:                                      # no writable cache: parse in memory
+        ureg = pint.UnitRegistry(None)
+        ureg.load_definitions(text.splitlines())
     ureg.default_system = "mks"
     return ureg
 
