@@ -97,12 +97,13 @@ def _friction(args):
 
     data = friction.read_csv(args.data)
     fits = friction.fit_axes(data)
-    print(f"{'axis':>4}  {'model':<16} {'parameters (+- standard error)':<52} {'R^2':>7}")
+    print(f"{'axis':>4}  {'model':<16} {'parameters (+- standard error)':<64} {'R^2':>7}")
     for axis, by_model in fits.items():
         for model, fit in by_model.items():
-            text = ", ".join(f"{n} = {v:.5g} +- {s:.2g}" for n, v, s in zip(fit.names, fit.values, fit.std_errors))
+            text = ", ".join(f"{n} = {v:.5g} +- {s:.2g} {'N.m' if n == 'a' else 'N.m.s/rad'}"
+                             for n, v, s in zip(fit.names, fit.values, fit.std_errors))
             label = "4.52 a*sign+b*w" if model == "coulomb_viscous" else "4.53 c*w"
-            print(f"{axis:>4}  {label:<16} {text:<52} {fit.r_squared:7.4f}")
+            print(f"{axis:>4}  {label:<16} {text:<64} {fit.r_squared:7.4f}")
     if args.plot:
         friction.plot(data, fits, args.plot)
         print(f"plot written to {args.plot}")

@@ -181,3 +181,13 @@ def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path):
     stdout, stderr = proc.communicate(timeout=120)     # about 1.4 s of runs: a bar would show
     assert proc.returncode == 0, stderr
     assert "simulated" not in stderr and "\r" not in stderr
+
+
+def test_fitted_friction_parameters_carry_units(capsys, tmp_path):
+    from cosim.identify import friction
+    data = tmp_path / "friction.csv"
+    friction.write_csv(data, friction.generate("coulomb_viscous"))
+    code, out, err = run_main(capsys, "identify", "friction", str(data))
+    assert code == 0, err
+    line = next(row for row in out.splitlines() if "4.52" in row)
+    assert " N.m, b = " in line and line.count("N.m.s/rad") == 1
