@@ -97,7 +97,7 @@ def test_cli_prints_the_metrics_as_json(tmp_path):
     out = tmp_path / "fig29.csv"
     png = tmp_path / "fig29.png"
     proc = subprocess.run([sys.executable, "-m", "cosim", "run", os.path.join(DIAGRAMS, "joint_step_noff.toml"),
-                           "--metrics", "--quiet", "--out", str(out), "--plot", str(png)],
+                           "--metrics-json", "--quiet", "--out", str(out), "--plot", str(png)],
                           capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads(proc.stdout)
