@@ -61,7 +61,7 @@ def setting_error(key, value):
     import math
     if key == "solver":
         return None if value in SOLVERS else f"unknown solver '{value}' (one of {', '.join(SOLVERS)})"
-    if key == "fast" or value is None and key == "output_interval":
+    if key == "fast" or value is None:        # None: the default (no output grid)
         return None
     if key == "max_step":
         return None if value > 0 else f"'{key}' must be > 0 (inf for no limit), got {value}"

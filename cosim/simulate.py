@@ -6,6 +6,7 @@ goes on. Signals are recorded at every solver step, or on an output grid.
 """
 import logging
 import math
+import numbers
 import sys
 
 import numpy as np
@@ -37,7 +38,7 @@ def simulate(diagram, t_end=None, progress=False, plan=None, **options):
             ("solver", "rtol", "atol", "max_step", "output_interval")}
     t_end = settings.t_end if t_end is None else t_end
     for key, value in (("t_end", t_end), *opts.items()):
-        if key != "solver" and value is not None and not isinstance(value, (int, float)):
+        if key != "solver" and value is not None and not isinstance(value, numbers.Real):
             raise CosimError(f"'{key}' must be a number, got {value!r}")
         problem = setting_error(key, value)
         if problem:
