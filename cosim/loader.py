@@ -149,7 +149,12 @@ def _build(data, path, lines, overrides, stack, root, prefix="", table="", subsy
     blocks = data.get("blocks", {})
     _expect(blocks, dict, loc, None, "blocks")
     for name, spec in blocks.items():
-        check_name(name, loc.at(f"blocks.{name}", None) if "\n" not in name else f"{path}: ")
+        try:
+            check_name(name)
+        except DiagramError as exc:       # a line only for a name short enough to search for
+            where = loc.at(f"blocks.{name}", None) if len(name) <= 1000 and "\n" not in name \
+                else f"{path}: "
+            raise DiagramError(where + str(exc)) from None
         _expect(spec, dict, loc, None, f"blocks.{name}")
         diagram.add(_block(name, dict(spec), path, lines, overrides, stack, root, prefix,
                            subsystems, loc))
