@@ -106,7 +106,7 @@ def test_bad_simulation_options():
         oscillator().simulate(1.0, tol=1e-3)
     with pytest.raises(CosimError, match="unknown solver 'Euler'"):
         oscillator().simulate(1.0, solver="Euler")
-    with pytest.raises(CosimError, match="t_end must be > 0"):
+    with pytest.raises(CosimError, match="'t_end' must be a finite number > 0"):
         oscillator().simulate(0.0)
 
 
