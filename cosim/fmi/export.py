@@ -42,8 +42,8 @@ class ExportError(CosimError):
 
 # ---------------------------------------------------------------- units
 
-# FMI BaseUnit attributes in the order of cosim.units' dimension exponents (m, kg, s, A, K, rad)
-_DIMENSIONS = ("m", "kg", "s", "A", "K", "rad")
+# FMI BaseUnit attributes in the order of cosim.units.DIMENSIONS
+_DIMENSIONS = ("m", "kg", "s", "A", "K", "rad", "mol", "cd")
 _FMI_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
@@ -51,9 +51,8 @@ def base_unit(unit: str) -> tuple[float, dict[str, int]]:
     """SI factor and base-unit exponents of a Modelica unit string,
     e.g. "N.m/rad" -> (1.0, {"kg": 1, "m": 2, "s": -2, "rad": -1}); a parenthesised
     denominator "N.m/(rad.s)" is read as in Modelica."""
-    numerator, slash, denominator = unit.partition("/")
     try:
-        scale, dims = units.parse(numerator + slash + denominator.strip("()"))
+        scale, dims = units.parse(unit)
     except UnitError as exc:
         raise ExportError(f"cannot export unit: {exc}") from None
     return scale, {name: e for name, e in zip(_DIMENSIONS, dims) if e}

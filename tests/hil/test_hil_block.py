@@ -112,9 +112,17 @@ def test_a_setpoint_out_of_range_is_refused_and_stops_the_run(emulator):
     assert emulator.log().count("refused write") == refused + 1
 
 
+class NaNSource(Constant):
+    """Zeros whose second element is NaN: parameters refuse NaN, a signal may still become one."""
+
+    def setup(self):
+        super().setup()
+        self.y = np.array([0.0, np.nan, 0.0])
+
+
 def test_a_non_finite_setpoint_never_leaves_the_host(emulator):
     refused = emulator.log().count("refused write")
-    source = Constant("ref", value=[0.0, float("nan"), 0.0], unit="rad")
+    source = NaNSource("ref", value=[0.0, 0.0, 0.0], unit="rad")
     with pytest.raises(SimulationError, match="not finite"):
         diagram(emulator.port, source).simulate(t_end=1.0)
     assert emulator.log().count("refused write") == refused
