@@ -11,12 +11,51 @@ def kinds():
     return {point.name: point for point in entry_points(group="cosim.figures")}
 
 
+SIGNAL_KEYS = ("signal", "position", "reference")     # keys of a kind that name signals
+
+
+def validate(spec, diagram):
+    """CosimError unless a [figures] table has a known kind, known keys and recorded signals."""
+    from .metrics import check_signal
+    if not isinstance(spec, dict):
+        raise CosimError(f"[figures] must be a table, got {type(spec).__name__}")
+    kind = spec.get("kind", "signals")
+    if kind == "signals":
+        unknown = sorted(set(spec) - {"kind", "signals"})
+        if unknown:
+            raise CosimError(f"[figures]: unknown key '{unknown[0]}' for kind \"signals\" "
+                             f"(known: kind, signals)")
+    elif kind not in kinds():
+        raise CosimError(f"[figures]: unknown kind {kind!r} (one of signals, "
+                         f"{', '.join(sorted(kinds()))})")
+    else:       # the keys of a registered kind are its drawing function's keyword arguments
+        import inspect
+        known = {"kind", "compare", "compare_label"} | {
+            name for name, p in inspect.signature(kinds()[kind].load()).parameters.items()
+            if p.kind == p.KEYWORD_ONLY or (p.kind == p.POSITIONAL_OR_KEYWORD and
+                                            name not in ("result", "path", "title"))}
+        unknown = sorted(set(spec) - known)
+        if unknown:
+            raise CosimError(f"[figures]: unknown key '{unknown[0]}' for kind \"{kind}\" "
+                             f"(known: {', '.join(sorted(known))})")
+    names = spec.get("signals", [])
+    if not isinstance(names, list):
+        raise CosimError("[figures] signals: must be a list of signal names")
+    names = names + [spec[k] for k in SIGNAL_KEYS if k in spec]
+    for name in names:
+        check_signal(name, diagram, "[figures]")
+    for key in ("compare", "compare_label"):
+        if key in spec and not isinstance(spec[key], str):
+            raise CosimError(f"[figures] {key}: must be a string, got {spec[key]!r}")
+
+
 def draw(diagram, result, path):
     """Draw the diagram's figure of `result` to `path`; returns path."""
     spec = dict(getattr(diagram, "figures", {}) or {})
     kind = spec.pop("kind", "signals")
     if kind == "signals":
-        return result.plot(path, spec.get("signals"), title=diagram.name)
+        result.plot(path, spec.get("signals"), title=diagram.name)
+        return path
     registered = kinds()
     if kind not in registered:
         raise CosimError(f"[figures]: unknown kind {kind!r} (one of signals, {', '.join(sorted(registered))})")

@@ -16,7 +16,7 @@ def register(subparsers):
                     "signals to the --output signals (block outputs, 'block.port' or 'block.port[i]'). "
                     "With --open the loops are cut at the inputs: then an output naming the same signal "
                     "gives the loop transfer, and --margins prints its stability margins.")
-    linearize.add_argument("diagram")
+    linearize.add_argument("diagram", help="the diagram file (TOML)")
     linearize.add_argument("--input", action="append", required=True, metavar="SIGNAL",
                            help="signal perturbed (repeatable)")
     linearize.add_argument("--output", action="append", required=True, metavar="SIGNAL",
