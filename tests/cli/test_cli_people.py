@@ -184,7 +184,7 @@ def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path):
 
 
 def test_fitted_friction_parameters_carry_units(capsys, tmp_path):
-    from cosim.identify import friction
+    from cosim_blocks.robot.identify import friction
     data = tmp_path / "friction.csv"
     friction.write_csv(data, friction.generate("coulomb_viscous"))
     code, out, err = run_main(capsys, "identify", "friction", str(data))
