@@ -72,13 +72,13 @@ def _parser():
 def commands():
     """The `register(subparsers)` functions of the installed entry points in `cosim.commands`."""
     from importlib.metadata import entry_points
-    found = []
-    for point in sorted(entry_points(group="cosim.commands"), key=lambda p: p.name):
+    found = {}
+    for point in entry_points(group="cosim.commands"):
         try:
-            found.append(point.load())
+            found.setdefault(point.name, point.load())     # once per name, the first installed
         except ImportError:            # an application whose package is missing
             continue
-    return found
+    return [found[name] for name in sorted(found)]
 
 
 def _simulation_options(p):
