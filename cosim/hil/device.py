@@ -63,8 +63,9 @@ class Device:
         self.heartbeat = 0
         self._client = ModbusTcpClient(host, port=port, timeout=self.timeout, retries=0,
                                        reconnect_delay=0)
-        cycle = sorted(regmap.cycle_registers, key=lambda r: r.address)
+        cycle = sorted((r for r in regmap.cycle_registers if not r.coil), key=lambda r: r.address)
         self._one_block = all(a.end == b.address for a, b in zip(cycle, cycle[1:]))
+        self._coils = regmap.coil_end > regmap.coil_start
 
     def connect(self):
         """Open the connection and continue the heartbeat from the device's last value."""
@@ -94,12 +95,17 @@ class Device:
             raise exc
         return response
 
-    def read(self):
-        """Every register of the map, decoded."""
+    def read(self, words=None):
+        """Every register (and coil) of the map, decoded; `words`: the registers already read."""
         m = self.regmap
-        r = self._request("a read", lambda: self._client.read_holding_registers(
-            m.read_start, count=m.read_end - m.read_start, device_id=self.device_id))
-        return Reading(m, m.decode_table(r.registers))
+        if words is None:
+            words = self._request("a read", lambda: self._client.read_holding_registers(
+                m.read_start, count=m.read_end - m.read_start, device_id=self.device_id)).registers
+        coils = []
+        if self._coils:
+            coils = self._request("a read of the coils", lambda: self._client.read_coils(
+                m.coil_start, count=m.coil_end - m.coil_start, device_id=self.device_id)).bits
+        return Reading(m, m.decode_table(words, coils))
 
     def read_fresh(self, within_s=1.0, poll_s=0.002):
         """The first Reading published after this call (by the map's refresh counter; without
@@ -123,10 +129,16 @@ class Device:
         registers cannot hold (nothing is written then)."""
         m = self.regmap
         beat = (self.heartbeat + 1) % m.modulo
-        words = {}
+        words, coils = {}, []
         for reg, value in zip(m.cycle_registers, [beat, *values]):
-            for k, w in enumerate(m.encode(reg, value)):
+            encoded = m.encode(reg, value)             # all checked before anything is written
+            if reg.coil:
+                coils.append((reg.address, encoded[0]))
+            for k, w in enumerate(encoded if not reg.coil else ()):
                 words[reg.address + k] = w
+        for address, bit in coils:
+            self._request("a set-point write", lambda: self._client.write_coil(
+                address, bit, device_id=self.device_id))
         start = min(words)
         if self._one_block:
             payload = [words[a] for a in range(start, start + len(words))]
@@ -134,9 +146,11 @@ class Device:
                 read_address=m.read_start, read_count=m.read_end - m.read_start, write_address=start,
                 values=payload, device_id=self.device_id))
             self.heartbeat = beat
-            return Reading(m, m.decode_table(r.registers))
+            return self.read(r.registers)
         for reg in m.cycle_registers:
-            self._write(reg.address, [words[reg.address + k] for k in range(reg.width)], "a set-point write")
+            if not reg.coil:
+                self._write(reg.address, [words[reg.address + k] for k in range(reg.width)],
+                            "a set-point write")
         self.heartbeat = beat
         return self.read()
 
@@ -147,6 +161,10 @@ class Device:
         """Write command `name` (one of the map's codes)."""
         m = self.regmap
         reg = m.registers[m.command]
+        if reg.coil:
+            self._request(f"the command {name}", lambda: self._client.write_coil(
+                reg.address, bool(m.codes[name]), device_id=self.device_id))
+            return
         self._write(reg.address, m.encode(reg, m.codes[name]), f"the command {name}")
 
     def sequence(self, name):

@@ -18,12 +18,13 @@ from cosim.errors import DiagramError
 # type -> (16-bit words, struct code of one word or of the whole value, integer range)
 TYPES = {"uint16": (1, "H", (0, 0xFFFF)), "int16": (1, "h", (-0x8000, 0x7FFF)),
          "uint32": (2, "I", (0, 0xFFFFFFFF)), "int32": (2, "i", (-0x80000000, 0x7FFFFFFF)),
-         "float32": (2, "f", None), "bit": (1, "H", None)}
+         "float32": (2, "f", None), "bit": (1, "H", None), "coil": (1, None, None)}
 WORD_ORDERS = ("big", "little")      # big: high word at the lower address ("ABCD")
 SEQUENCES = ("start", "enable", "stop", "finish")
 STATUS_BITS = ("enabled", "fault", "watchdog")
 MAX_ADDRESS = 0xFFFF
 MAX_READ = 125                       # registers in one Modbus read
+MAX_COILS = 2000                     # coils in one Modbus read
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,11 @@ class Register:
     @property
     def end(self):
         return self.address + self.width
+
+    @property
+    def coil(self):
+        """A coil lives in Modbus's coil table (functions 1, 5, 15), not among the registers."""
+        return self.type == "coil"
 
 
 @dataclass(frozen=True)
@@ -72,8 +78,12 @@ class RegisterMap:
         self.watchdog, self.status, self.refresh = watchdog, status, refresh
         self.command, self.codes, self.sequences = command, codes, sequences
         self.start_tolerance = start_tolerance
-        self.read_start = min(r.address for r in registers.values())
-        self.read_end = max(r.end for r in registers.values())
+        words = [r for r in registers.values() if not r.coil]
+        coils = [r for r in registers.values() if r.coil]
+        self.read_start = min(r.address for r in words)
+        self.read_end = max(r.end for r in words)
+        self.coil_start = min((r.address for r in coils), default=0)
+        self.coil_end = max((r.end for r in coils), default=0)
         # what the host writes every cycle: the heartbeat and every input element
         self.cycle_registers = [registers[heartbeat]] + [registers[n] for p in inputs for n in p.registers]
 
@@ -81,6 +91,8 @@ class RegisterMap:
         """The words of one value (scaled to raw, in the map's word order); ValueError if the
         raw value does not fit the register's type."""
         width, code, limits = TYPES[register.type]
+        if register.coil:
+            return [bool(value)]
         raw = (float(value) - register.offset) / register.scale
         if limits is not None:
             if not math.isfinite(raw) or not limits[0] <= round(raw) <= limits[1]:
@@ -94,6 +106,8 @@ class RegisterMap:
     def decode(self, register, words):
         """The scaled value of one register from its words."""
         width, code, _ = TYPES[register.type]
+        if register.coil:
+            return float(bool(words[0]))
         words = list(words[:width])
         if self.word_order == "little":
             words = words[::-1]
@@ -102,10 +116,14 @@ class RegisterMap:
             raw = raw >> register.bit & 1
         return raw * register.scale + register.offset
 
-    def decode_table(self, words):
-        """{name: value} of every register from the words read from read_start."""
-        base = self.read_start
-        return {n: self.decode(r, words[r.address - base:r.end - base]) for n, r in self.registers.items()}
+    def decode_table(self, words, coils=()):
+        """{name: value} of every register from the words read from read_start (and the coils
+        read from coil_start)."""
+        out = {}
+        for n, r in self.registers.items():
+            base, values = (self.coil_start, coils) if r.coil else (self.read_start, words)
+            out[n] = self.decode(r, values[r.address - base:r.end - base])
+        return out
 
     def bit(self, values, name):
         """Status bit `name` (enabled, fault, watchdog, ...) of decoded values; False if not mapped."""
@@ -198,6 +216,8 @@ def _build(data, loc, path):
             raise loc.error(f"[{table}] {key} = '{name}': no such register", table, key)
         if writable and registers[name].access != "rw":
             raise loc.error(f"[{table}] {key} = '{name}' is read-only (access = \"rw\" to write it)", table, key)
+        if registers[name].coil and table != "commands":
+            raise loc.error(f"[{table}] {key} = '{name}' is a coil; it needs a register", table, key)
         return name
 
     if "heartbeat" not in data:
@@ -233,6 +253,9 @@ def _build(data, loc, path):
     reg_map = RegisterMap(path, str(data.get("name", path)), str(data.get("device", "the device")), word_order, registers, inputs, outputs,
                           heartbeat, modulo, watchdog, status, refresh, command, codes, sequences,
                           float(tolerance))
+    if reg_map.coil_end - reg_map.coil_start > MAX_COILS:
+        raise loc.error(f"the coils span {reg_map.coil_end - reg_map.coil_start} addresses; one "
+                        f"Modbus read takes at most {MAX_COILS}", "registers")
     if reg_map.read_end - reg_map.read_start > MAX_READ:
         raise loc.error(f"the registers span {reg_map.read_end - reg_map.read_start} addresses; one "
                         f"Modbus read takes at most {MAX_READ}", "registers")
@@ -271,8 +294,11 @@ def _registers(table, loc):
         registers[name] = Register(name, address, kind, str(spec.get("unit", "")), access, float(scale),
                                    float(spec.get("offset", 0.0)), str(spec.get("doc", "")),
                                    loc.line("registers", name), bit)
-    words = sorted((r for r in registers.values() if r.bit is None), key=lambda r: r.address)
-    pairs = list(zip(words, words[1:]))
+    pairs = []
+    for table in (False, True):              # the registers, then the coils: two address spaces
+        words = sorted((r for r in registers.values() if r.bit is None and r.coil == table),
+                       key=lambda r: r.address)
+        pairs += list(zip(words, words[1:]))
     bits = {}
     for r in sorted((r for r in registers.values() if r.bit is not None), key=lambda r: r.line):
         if (r.address, r.bit) in bits:          # a bit may name part of a mapped word, not another bit

@@ -26,6 +26,7 @@ class Drive:
         self.heartbeat, self.beat_at = heartbeat, time.monotonic()
         self.counter, self.last = 0, time.monotonic()
         self.commands, self.refused = [], 0
+        self.fan = False                  # coil 0, written by the host; coil 1: beyond 8 mm
 
     def advance(self):
         now = time.monotonic()
@@ -97,6 +98,11 @@ class DriveServer:
 
         async def on_access(function_code, start_address, address, count, registers, set_values):
             drive.advance()
+            if function_code in (1, 5, 15):                 # the coils, packed in one word
+                if set_values is not None and address == 0:
+                    drive.fan = bool(set_values[0])
+                registers[0] = int(drive.fan) | int(drive.x > 0.008) << 1
+                return None
             if set_values is not None:
                 code = drive.write(address, [int(v) for v in set_values])
                 if code:
@@ -104,7 +110,12 @@ class DriveServer:
             registers[:10] = drive.table()
             return None
 
-        device = SimDevice(id=0, simdata=[SimData(BASE, count=10, values=0, datatype=DataType.REGISTERS)],
+        def block(address, count, kind):
+            return [SimData(address, count=count, values=0, datatype=kind)]
+
+        # separate tables (coils, discrete inputs, holding and input registers), as the map has coils
+        device = SimDevice(id=0, simdata=(block(0, 2, DataType.BITS), block(0, 1, DataType.BITS),
+                                          block(BASE, 10, DataType.REGISTERS), block(0, 1, DataType.REGISTERS)),
                            action=on_access)
         server = ModbusTcpServer(device, address=("127.0.0.1", self.port))
         self._loop, self._stop = asyncio.get_running_loop(), asyncio.Event()

@@ -32,18 +32,20 @@ def drive():
 def drive_diagram(port, source, **hil):
     d = Diagram("drive")
     d.add(source)
+    d.add(Constant("fan", value=1.0))
     d.add(HIL("hil", map=str(DRIVE_MAP), port=port, rate=50.0, **hil))
     d.connect("ref.y", "hil.x_ref")
-    d.log("hil.x", "hil.v", "hil.temperature", "hil.ready", "hil.period", "hil.missed", "ref.y")
+    d.connect("fan.y", "hil.fan")
+    d.log("hil.x", "hil.v", "hil.temperature", "hil.ready", "hil.limit", "hil.period", "hil.missed", "ref.y")
     return d
 
 
 def test_the_block_takes_its_ports_and_units_from_the_map():
     block = HIL("hil", map=str(DRIVE_MAP))
-    assert [(p.name, p.size, p.unit) for p in block.inputs] == [("x_ref", 1, "m")]
+    assert [(p.name, p.size, p.unit) for p in block.inputs] == [("x_ref", 1, "m"), ("fan", 1, None)]
     assert [(p.name, p.unit) for p in block.outputs] == [("x", "m"), ("v", "m/s"), ("temperature", "K"),
-                                                         ("ready", None), ("period", "s"), ("late", "1"),
-                                                         ("missed", "1")]
+                                                         ("ready", None), ("limit", None), ("period", "s"),
+                                                         ("late", "1"), ("missed", "1")]
     axes = HIL("hil", map=NI_AXES_MAP)
     assert [(p.name, p.size, p.unit) for p in axes.inputs] == [("qm_ref", 3, "rad")]
     assert [p.name for p in axes.outputs][:2] == ["qm", "qmd"]
@@ -59,6 +61,8 @@ def test_a_step_on_the_one_axis_drive(drive):
     assert result["hil.v"].max() > 0.05                         # 0.01 m / 0.05 s at the step
     assert result["hil.temperature"][-1] == pytest.approx(293.15)   # 200 * 0.1 + 273.15 K
     assert result["hil.ready"][0] == 0 and result["hil.ready"][-1] == 1  # a bit of the status word
+    assert result["hil.limit"][0] == 0 and result["hil.limit"][-1] == 1  # a coil, read
+    assert drive.drive.fan                                               # a coil, written
     # the map's sequences: start (fault_reset, shutdown), enable (switch_on), finish (shutdown)
     assert drive.drive.commands == [128, 6, 15, 6]
     assert drive.drive.refused == 0 and drive.drive.heartbeat < 256   # heartbeat modulo 256 wrapped
