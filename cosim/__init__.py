@@ -9,8 +9,9 @@ from .diagram import Diagram, Subsystem
 from .errors import CosimError, DiagramError, ParameterError, SimulationError
 from .loader import load
 from .result import Result
+from .sweeps import sweep
 
 __version__ = "0.1.0"
 __all__ = ["Block", "Constant", "Continuous", "Discrete", "Kernel", "Param", "Port", "Diagram",
            "Subsystem", "CosimError", "DiagramError", "ParameterError", "SimulationError", "load",
-           "Result", "__version__"]
+           "Result", "sweep", "__version__"]

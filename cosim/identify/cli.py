@@ -74,20 +74,36 @@ def register(subparsers):
     linearize.set_defaults(handler=_linearize)
 
     tune = subparsers.add_parser(
-        "tune", help="tune a JointController's PID gains to overshoot and stationary-error limits",
-        description="Search the P, I, D gains of the JointController BLOCK on the simulated nonlinear "
-                    "closed loop of DIAGRAM (and of the other diagrams given, with the same gains: e.g. "
-                    "a joint move and a line move), started from a linearization of the robot, until "
-                    "every step metric meets the limits; print the figures per joint and the "
-                    "stability margins, and write the tuned diagrams.")
+        "tune", help="tune block parameters (default a controller's P, I, D) to overshoot and "
+                     "stationary-error limits",
+        description="Search the parameters (--param, default the P, I, D gains of --block) on the "
+                    "simulated closed loops of DIAGRAM (and of the other diagrams given, with the same "
+                    "values: e.g. a joint move and a line move) until every step metric of their "
+                    "[metrics] meets the limits; with --scenarios, the worst case over every scenario "
+                    "(each candidate is one sweep). Prints the worst figures per element and writes "
+                    "the tuned diagrams.")
     tune.add_argument("diagram", nargs="+", help="diagram file(s) with [metrics] of kind step")
-    tune.add_argument("--block", default="controller", help="the JointController block (default controller)")
+    tune.add_argument("--block", default="controller", help="the block whose P, I, D are tuned (default controller)")
+    tune.add_argument("--param", action="append", default=[], metavar="BLOCK.PARAM",
+                      help="a parameter to tune instead (repeat; vectors of one length, e.g. controller.P)")
+    tune.add_argument("--start", metavar="DIAGRAM", help="take the start values from this diagram file "
+                      "(default the first diagram)")
+    tune.add_argument("--scenarios", metavar="FILE", help="sweep specification (CSV or TOML cases, e.g. "
+                      "diagrams/scenarios/workspace.toml): tune the worst case over its runs")
+    tune.add_argument("--scheduler", default="sync", help="where the scenario runs execute: sync (default), "
+                      "local (a Dask LocalCluster) or tcp://HOST:PORT")
+    tune.add_argument("--workers", type=int, help="worker processes of --scheduler local (default one per core)")
     tune.add_argument("--overshoot", type=float, default=10.0, help="overshoot limit, %% of the step (default 10)")
     tune.add_argument("--stationary-error", type=float, default=10.0,
                       help="stationary-error limit, %% of the step (default 10)")
-    tune.add_argument("--evaluations", type=int, default=150, help="simulations the search may run (default 150)")
+    tune.add_argument("--aim", type=float, default=0.5, help="fraction of each limit the search aims below "
+                      "(default 0.5)")
+    tune.add_argument("--step", type=float, default=0.7, help="first search step, natural-log units "
+                      "(default 0.7, a factor 2; smaller from good start values)")
+    tune.add_argument("--evaluations", type=int, default=150, help="rounds (simulations or sweeps) the search "
+                      "may run (default 150)")
     tune.add_argument("--out", metavar="TUNED.toml", action="append", default=[],
-                      help="write the diagram with the tuned gains (once per diagram, in order)")
+                      help="write the diagram with the tuned values (once per diagram, in order)")
     tune.set_defaults(handler=_tune)
 
 
@@ -201,30 +217,28 @@ def _linearize(args):
 
 def _tune(args):
     import logging
-    import numpy as np
     from cosim.errors import CosimError
     from cosim.identify import tune
+    from cosim.loader import load
 
     if args.out and len(args.out) != len(args.diagram):
         raise CosimError(f"tune: {len(args.diagram)} diagrams but {len(args.out)} --out files (give one per diagram)")
     logging.getLogger("cosim").setLevel(logging.WARNING)     # no solver notes from every simulation
-    requirements = tune.Requirements(overshoot=args.overshoot, stationary_error=args.stationary_error)
-    result, margins = tune.tune_diagram(args.diagram, args.block, requirements, max_evaluations=args.evaluations)
+    requirements = tune.Requirements(overshoot=args.overshoot, stationary_error=args.stationary_error, aim=args.aim)
+    params = args.param or tune.gain_paths(args.block)
+    start = tune.parameter_values(load(args.start), params) if args.start else None
+    result = tune.tune_diagram(args.diagram, params, requirements, max_evaluations=args.evaluations,
+                               scenarios=args.scenarios, scheduler=args.scheduler, workers=args.workers,
+                               step=args.step, start=start)
     verdict = "meets" if result.meets else "does NOT meet"
-    print(f"tuned gains ({result.evaluations} simulation rounds), {verdict} overshoot <= {args.overshoot:g} % "
-          f"and stationary error <= {args.stationary_error:g} %:")
-    for j, (P, I, D) in enumerate(result.gains):
-        print(f"  joint {j + 1}: P = {P:.6g} N.m/rad, I = {I:.6g} N.m/(rad.s), D = {D:.6g} N.m.s/rad")
+    scope = " on every scenario" if args.scenarios else ""
+    print(f"tuned values ({result.evaluations} rounds), {verdict} overshoot <= {args.overshoot:g} % "
+          f"and stationary error <= {args.stationary_error:g} %{scope}:")
+    print("  " + tune.values_text(params, result.gains).replace("; ", "\n  "))
     print(tune.figures_text(result.figures))
-    for label, rows in margins.items():
-        for row in rows:
-            gm = "inf" if not np.isfinite(row["gain_margin"]) else f"{20 * np.log10(row['gain_margin']):.3g} dB"
-            print(f"  {label} joint {row['joint']} loop (linearized): gain margin {gm}, phase margin "
-                  f"{row['phase_margin']:.3g} deg at {row['gain_crossover']:.4g} rad/s, "
-                  f"stability margin {row['stability_margin']:.3g}")
-    note = "\n".join(["figures of the simulated closed loops with these gains:"]
-                     + tune.figures_text(result.figures).splitlines())
+    note = "\n".join([f"worst figures{scope} ({args.scenarios or 'the diagram as written'}):"]
+                     + [line.split(" (worst at")[0] for line in tune.figures_text(result.figures).splitlines()])
     for source, target in zip(args.diagram, args.out):
-        tune.write_tuned(source, target, args.block, result.gains, note=note)
+        tune.write_tuned(source, target, params, result.gains, note=note)
         print(f"tuned diagram written to {target}")
     return 0 if result.meets else 1

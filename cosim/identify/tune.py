@@ -1,17 +1,16 @@
-"""PID tuning of the joint controller to the seed's requirements (section 1.2).
+"""Tuning of any block parameters to a diagram's step [metrics]: overshoot and stationary error limits.
 
-The requirements: overshoot at most 10 % of the step and stationary error
-at most 10 % of the step, per joint, for joint moves and for line moves.
+The seed's requirements (section 1.2) are the defaults: overshoot at most
+10 % of the step and stationary error at most 10 % of the step, per element.
 
-``search`` minimizes, over the logarithms of the nine gains (P, I, D per
-joint), the summed tracking cost of the responses plus a heavy penalty for
-every figure above its aim (a fraction of the limit, so that the result has
-room to spare). The responses come from an ``evaluate(gains)`` callable:
-``linear_evaluator`` uses the linearized closed loop (fast; the start), and
-``diagram_evaluator`` simulates the nonlinear closed loop of a diagram file.
-``tune_diagram`` tunes one gain set for several diagrams at once (a joint
-move and a line move) and checks every candidate's phase and stability
-margins on the linearized robot.
+``search`` minimizes, over the logarithms of the tuned values (a matrix:
+rows the elements, columns the parameters, e.g. P, I, D per joint), the
+summed tracking cost (IAE) plus a heavy penalty for every figure above its
+aim (a fraction of the limit, so that the result has room to spare). The
+figures come from an ``evaluate(values)`` callable: ``linear_evaluator``
+closes PID loops around a linear plant, ``diagram_evaluator`` simulates
+diagram files, over a set of scenarios (a sweep) when one is given, and
+returns the worst case of each figure over the scenarios.
 """
 
 from dataclasses import dataclass
@@ -19,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, DiagramError
 
 SEED_GAINS = np.array([[1.0, 0.0, 0.1], [1.0, 0.0, 0.1], [1.0, 0.0, 0.0]])   # 6.5-6.8, rows joints, (P, I, D)
 
@@ -31,8 +30,6 @@ class Requirements:
     stationary_error: float = 10.0
     aim: float = 0.5
     torque_limit: float | None = None      # N.m; figures with 'torque_peak' above it count as violations
-    phase_margin: float = 45.0             # deg, least phase margin of each linearized joint loop
-    stability_margin: float = 0.5          # least min |1 + L| (peak sensitivity at most 2, i.e. 6 dB)
 
 
 def step_figures(t, y, y0, reference):
@@ -48,9 +45,7 @@ def step_figures(t, y, y0, reference):
 def violation(figures, requirements):
     """Sum over rows of how far each figure exceeds its aim, relative to the aim (0 when all are met).
 
-    A 'torque_peak' figure (N.m) counts against ``requirements.torque_limit``
-    itself; rows with 'phase_margin' (deg) and 'stability_margin' count when
-    below the requirements' least values.
+    A 'torque_peak' figure (N.m) counts against ``requirements.torque_limit`` itself.
     """
     total = 0.0
     for row in figures:
@@ -58,10 +53,6 @@ def violation(figures, requirements):
             if key in row:
                 aim = requirements.aim * getattr(requirements, key)
                 total += max(0.0, row[key] - aim) / aim
-        for key in ("phase_margin", "stability_margin"):
-            if key in row:
-                least = getattr(requirements, key)
-                total += max(0.0, least - row[key]) / least
         if requirements.torque_limit is not None and "torque_peak" in row:
             # ten times the weight: beyond its limit the torque saturates and the linear model is void
             total += 10.0 * max(0.0, row["torque_peak"] - requirements.torque_limit) / requirements.torque_limit
@@ -69,28 +60,31 @@ def violation(figures, requirements):
 
 
 def meets(figures, requirements):
-    """True when every step row is within the limits (not the aims) of ``requirements``; margin rows are advisory."""
+    """True when every step row is within the limits (not the aims) of ``requirements``."""
     return all(row["overshoot"] <= requirements.overshoot and row["stationary_error"] <= requirements.stationary_error
                for row in figures if "overshoot" in row)
 
 
 @dataclass
 class TuneResult:
-    """Tuned gains (rows joints, columns P, I, D), their figures per joint, and the search's bookkeeping."""
+    """Tuned values (rows elements, columns parameters), their figures, and the search's bookkeeping."""
     gains: np.ndarray
     figures: list
     evaluations: int
     meets: bool
 
 
-def search(evaluate, start, requirements=Requirements(), max_evaluations=150, penalty=100.0, free=None):
-    """Search gains from ``start`` (3x3) so that ``evaluate(gains)`` meets ``requirements``.
+def search(evaluate, start, requirements=Requirements(), max_evaluations=150, penalty=100.0, free=None,
+           step=0.7, progress=None):
+    """Search values from ``start`` (rows elements, columns parameters) so that ``evaluate`` meets ``requirements``.
 
-    ``evaluate`` returns one dict per joint with 'overshoot', 'stationary_error'
-    (percent) and 'iae' (s). ``free`` (3x3 bools, default all) marks the gains
-    searched; the others keep their start values. Zero start gains that are
-    free start at 1 % of the joint's P. Every evaluation is remembered and the
-    best one is returned.
+    ``evaluate`` returns one dict per element (and metric) with 'overshoot',
+    'stationary_error' (percent) and 'iae' (s). ``free`` (bools like start,
+    default all) marks the values searched; the others keep their start
+    values. Zero start values that are free start at 1 % of the row's first
+    value. ``step``: the initial simplex's size in log units. Every
+    evaluation is remembered and the best one is returned; ``progress``
+    (callable(count, best cost)) is told after each.
     """
     start = np.array(start, float)
     free = np.ones_like(start, bool) if free is None else np.asarray(free, bool)
@@ -119,15 +113,17 @@ def search(evaluate, start, requirements=Requirements(), max_evaluations=150, pe
             return 1e6
         if value < best["cost"]:
             best.update(cost=value, gains=gains, figures=figures)
+        if progress is not None:
+            progress(count[0], best["cost"])
         return value
 
     z0 = np.log(begin[free])
-    simplex = np.vstack([z0] + [z0 + 0.7 * np.eye(z0.size)[i] for i in range(z0.size)])
+    simplex = np.vstack([z0] + [z0 + step * np.eye(z0.size)[i] for i in range(z0.size)])
     scipy.optimize.minimize(cost, z0, method="Nelder-Mead",
                             options={"maxfev": max_evaluations, "initial_simplex": simplex,
                                      "xatol": 1e-3, "fatol": 1e-4})
     if "gains" not in best:
-        raise CosimError("tune: no evaluation of the closed loop succeeded; check the diagram and the start gains")
+        raise CosimError("tune: no evaluation of the closed loop succeeded; check the diagram and the start values")
     return TuneResult(gains=best["gains"], figures=best["figures"], evaluations=count[0],
                       meets=meets(best["figures"], requirements))
 
@@ -175,72 +171,171 @@ def linear_evaluator(plant, references, duration, filter_time=1e-3, samples=1000
     return evaluate
 
 
-GAIN_NAMES = ("P", "I", "D")     # the JointController's gain parameters (3-vectors, one per joint)
+GAIN_NAMES = ("P", "I", "D")     # a PID-like block's gain parameters (--block BLOCK tunes these)
 
 
-def step_rows(diagram, result):
-    """Per-joint figures of every 'step' metric of the diagram: cosim.metrics plus the normalized IAE (s).
+def gain_paths(block, names=GAIN_NAMES):
+    """Parameter paths of a block's gains: ['controller.P', 'controller.I', 'controller.D']."""
+    return [f"{block}.{name}" for name in names]
 
-    Rows carry 'metric' (its name), 'joint' (1-based), 'overshoot' and
-    'stationary_error' (percent of the step, cosim.metrics.step_metrics) and
-    'iae': the integral of |reference(t_end) - actual| / |step|.
-    """
-    from cosim import metrics
 
+def _step_specs(diagram):
     specs = diagram.metrics if isinstance(diagram.metrics, list) else [diagram.metrics]
     specs = [s for s in specs if s and s.get("kind") == "step"]
     if not specs:
         raise CosimError(f"{diagram.source or diagram.name}: tune needs a [metrics] table of kind \"step\" "
                          "(signal and reference) to measure overshoot and stationary error")
-    rows = []
-    for spec in specs:
+    return specs
+
+
+def step_iae(diagram, result):
+    """{'NAME.iae[j]': s} per moving element of every step metric: the integral of
+    |reference(t_end) - actual| / |step| (s). A sweep's ``measure``."""
+    from cosim import metrics
+
+    out = {}
+    for spec in _step_specs(diagram):
         actual = np.atleast_2d(result[spec["signal"]].T).T
         reference = np.atleast_2d(result[spec["reference"]].T).T
         for j, row in enumerate(metrics.step_metrics(result.time, actual, reference)):
-            if row["stationary_error_pct"] is None:
-                continue                                  # this element does not move
-            error = np.abs(reference[-1, j] - actual[:, j]) / abs(row["step"])
-            rows.append({"metric": spec.get("name", "joints"), "joint": j + 1,
-                         "overshoot": row["overshoot_pct"], "stationary_error": row["stationary_error_pct"],
-                         "iae": float(np.trapezoid(error, result.time))})
-    return rows
+            if row["stationary_error_pct"] is not None:
+                error = np.abs(reference[-1, j] - actual[:, j]) / abs(row["step"])
+                out[f"{spec.get('name') or 'joints'}.iae[{j + 1}]"] = float(np.trapezoid(error, result.time))
+    return out
 
 
-def gain_overrides(block, gains, names=GAIN_NAMES):
-    """--set style overrides {'block.P': [P1, P2, P3], ...} for a 3x3 gain array (rows joints)."""
-    return {f"{block}.{name}": [float(v) for v in np.asarray(gains)[:, k]] for k, name in enumerate(names)}
+def parameter_values(diagram, paths):
+    """The start matrix of a loaded diagram: rows the elements, columns the parameter paths.
+
+    Every path must name a number or a vector of the same length (scalars
+    count as one element).
+    """
+    from cosim.sweeps.space import value_of
+
+    columns = []
+    for path in paths:
+        value = np.atleast_1d(np.asarray(value_of(diagram, path), float))
+        if value.ndim != 1:
+            raise DiagramError(f"{diagram.source}: tune {path}: not a number or a vector")
+        columns.append(value)
+    sizes = {c.size for c in columns}
+    if len(sizes) > 1:
+        raise DiagramError(f"{diagram.source}: tune: the parameters have different lengths "
+                           f"({', '.join(f'{p}: {c.size}' for p, c in zip(paths, columns))})")
+    return np.column_stack(columns)
 
 
 def diagram_gains(diagram, block, names=GAIN_NAMES):
-    """The 3x3 gains (rows joints, columns P, I, D) of ``block`` in a loaded diagram."""
-    from cosim.errors import DiagramError
-
-    if block not in diagram.blocks:
-        raise DiagramError(f"{diagram.source}: tune --block {block}: no such block "
-                           f"(blocks: {', '.join(diagram.blocks)})")
-    values = diagram.blocks[block].param_values
-    missing = [n for n in names if n not in values]
-    if missing:
-        raise DiagramError(f"{diagram.source}: block '{block}' has no gain parameter '{missing[0]}' "
-                           f"(tune needs {', '.join(names)})")
-    return np.column_stack([np.broadcast_to(np.asarray(values[n], float), (3,)) for n in names])
+    """The gains of ``block`` in a loaded diagram (rows elements, columns ``names``)."""
+    return parameter_values(diagram, gain_paths(block, names))
 
 
-def diagram_evaluator(path, block, names=GAIN_NAMES, t_end=None):
-    """evaluate(gains): simulate the diagram file with the block's gains replaced; its step_rows."""
-    from cosim.loader import load
+def value_overrides(paths, values):
+    """Sweep parameters {path: value} for a value matrix (a column a path; one-element columns as numbers)."""
+    values = np.asarray(values, float)
+    return {path: ([float(v) for v in values[:, k]] if values.shape[0] > 1 else float(values[0, k]))
+            for k, path in enumerate(paths)}
 
-    def evaluate(gains):
-        diagram = load(path, gain_overrides(block, gains, names))
-        return step_rows(diagram, diagram.simulate(t_end=t_end))
+
+def gain_overrides(block, gains, names=GAIN_NAMES):
+    """--set style overrides {'block.P': [P1, P2, P3], ...} for a gain matrix (rows elements)."""
+    return value_overrides(gain_paths(block, names), gains)
+
+
+def worst_rows(label, rows):
+    """Figures per step metric and element, the worst over the sweep's ok runs.
+
+    Rows carry 'metric' ('LABEL NAME'), 'joint' (the element, 1-based),
+    'overshoot', 'stationary_error' (percent), 'iae' (s) and 'worst_at' (the
+    parameters of the run with the largest overshoot or error relative to its limit).
+    """
+    figures = {}
+    for row in rows:
+        for key, value in row.items():
+            for figure, column in (("overshoot", ".overshoot_pct["), ("stationary_error", ".stationary_error_pct["),
+                                   ("iae", ".iae[")):
+                if column in key and value is not None:
+                    name, element = key.split(column)
+                    entry = figures.setdefault((name, int(element[:-1])), {"overshoot": 0.0, "stationary_error": 0.0,
+                                                                          "iae": 0.0, "worst_at": {}, "_worst": -1})
+                    entry[figure] = max(entry[figure], value)
+                    if figure != "iae" and value > entry["_worst"]:
+                        entry["_worst"], entry["worst_at"] = value, row["params"]
+    return [{"metric": f"{label} {name}", "joint": element,
+             **{k: v for k, v in entry.items() if k != "_worst"}} for (name, element), entry in figures.items()]
+
+
+def diagram_evaluator(paths, params, scenarios=None, pool="sync", options=None):
+    """evaluate(values): every diagram file of ``paths`` run with the parameters set, over every
+    scenario of the sweep specification ``scenarios`` (a CSV/TOML cases file; the factors that
+    apply to each file), on ``pool`` (a scheduler name or an open cosim.sweeps.run.Pool).
+    Returns worst_rows per diagram; ArithmeticError when a run fails."""
+    import os
+    from cosim.sweeps import space, sweep
+
+    paths = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
+    cases = {path: space.cases(scenarios, path) if scenarios else [{}] for path in paths}
+
+    def evaluate(values):
+        fixed = value_overrides(params, values)
+        rows = []
+        for path in paths:
+            runs = [dict(case, **fixed) for case in cases[path]]
+            result = sweep(path, runs=runs, scheduler=pool, measure=step_iae, options=options, progress=False,
+                           plot=False)
+            if result.failed:
+                raise ArithmeticError(f"{path}: {len(result.failed)} of {len(runs)} runs failed "
+                                      f"({result.failed[0]['status']})")
+            scenarios_only = [dict(row, params={k: v for k, v in row["params"].items() if k not in fixed})
+                              for row in result.rows]
+            rows += worst_rows(os.path.splitext(os.path.basename(path))[0], scenarios_only)
+        return rows
 
     return evaluate
 
 
-def write_tuned(source, target, block, gains, names=GAIN_NAMES, note=""):
-    """Copy diagram file ``source`` to ``target`` with the block's gains replaced.
+def tune_diagram(paths, params, requirements=Requirements(), max_evaluations=150, scenarios=None,
+                 scheduler="sync", workers=None, step=0.7, start=None, progress=None, log=print):
+    """Tune the parameters ``params`` (paths, or a block name for its P, I, D), the same values in
+    every diagram file of ``paths``, to the worst case of their step metrics over ``scenarios``.
 
-    The copy is rewritten from the parsed TOML: the source's comments are not
+    The start is ``start`` or the first diagram's values. Returns a TuneResult whose
+    figures are the worst-case rows of the returned values.
+    """
+    import os
+    from tqdm import tqdm
+    from cosim.loader import load
+    from cosim.sweeps.run import Pool
+
+    paths = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
+    params = gain_paths(params) if isinstance(params, str) else list(params)
+    start = parameter_values(load(paths[0]), params) if start is None else np.asarray(start, float)
+    with Pool(scheduler, workers) as pool:
+        evaluate = diagram_evaluator(paths, params, scenarios, pool)
+        try:
+            first = evaluate(start)
+            log("start: " + values_text(params, start) + "\n" + figures_text(first))
+        except ArithmeticError as exc:
+            log(f"start {values_text(params, start)}: {exc}")
+        bar = tqdm(total=max_evaluations, unit="round", desc="tune", disable=None if progress is None
+                   else not progress, leave=False)
+
+        def told(count, cost):
+            bar.set_postfix_str(f"cost {cost:.4g}", refresh=False)
+            bar.update(count - bar.n)
+            if bar.disable and count % 10 == 0:
+                log(f"round {count}: best cost {cost:.4g}")
+        try:
+            return search(evaluate, start, requirements, max_evaluations=max_evaluations, step=step, progress=told)
+        finally:
+            bar.close()
+
+
+def write_tuned(source, target, params, values, note=""):
+    """Copy diagram file ``source`` to ``target`` with the tuned parameters replaced.
+
+    ``params``: paths 'block.param' (or a block name for its P, I, D). The
+    copy is rewritten from the parsed TOML: the source's comments are not
     kept; a header names the source and carries ``note``. Paths inside the
     diagram (subsystem files) stay as written, relative to the target's folder.
     """
@@ -248,162 +343,36 @@ def write_tuned(source, target, block, gains, names=GAIN_NAMES, note=""):
     import tomllib
     import tomli_w
 
+    params = gain_paths(params) if isinstance(params, str) else list(params)
     with open(source, "rb") as fh:
         data = tomllib.load(fh)
-    for k, name in enumerate(names):
-        data["blocks"][block][name] = [float(f"{v:.6g}") for v in np.asarray(gains)[:, k]]
+    for path, value in value_overrides(params, values).items():
+        block, _, name = path.partition(".")
+        if "/" in block or "." in name or "[" in name or block not in data.get("blocks", {}):
+            raise CosimError(f"tune --out: {path}: only parameters of top-level blocks can be written")
+        data["blocks"][block][name] = [float(f"{v:.6g}") for v in value] if isinstance(value, list) \
+            else float(f"{value:.6g}")
     if "name" in data:
         data["name"] += ", tuned gains"
     relative = os.path.relpath(os.path.abspath(source), os.path.dirname(os.path.abspath(target)))
-    header = f"# Tuned by `cosim tune` from {relative} (gains of block '{block}').\n"
+    header = f"# Tuned by `cosim tune` from {relative} ({', '.join(params)}).\n"
     header += "".join(f"# {line}\n" for line in note.splitlines())
     with open(target, "w", encoding="utf-8") as fh:
         fh.write(header + "\n" + tomli_w.dumps(data))
 
 
-def _robot_block(diagram):
-    """The diagram's FlexibleRobot block (top level), or None."""
-    try:
-        from cosim_blocks.robot.plant import FlexibleRobot
-    except ImportError:
-        return None
-    return next((b for b in diagram.blocks.values() if isinstance(b, FlexibleRobot)), None)
-
-
-def _rows_cost(rows, requirements, penalty=100.0):
-    return sum(row.get("iae", 0.0) for row in rows) + penalty * violation(rows, requirements)
-
-
-def _linear_start(diagram, controller, robot, requirements, evaluations, margin_rows):
-    """Gains searched on the robot linearized at its qa0, for the motor-angle steps of the diagram's arm-angle metric.
-
-    ``margin_rows(gains)`` adds the margins (and raises on instability) of
-    every operating point being tuned. None when the diagram has no step
-    metric on the robot's arm angles qa.
-    """
-    from cosim_blocks.robot.parameters import PARAM_INDEX
-    from cosim.identify.linearize import linearize_robot_block
-
-    specs = diagram.metrics if isinstance(diagram.metrics, list) else [diagram.metrics]
-    metric = next((s for s in specs if s and s.get("kind") == "step" and s.get("signal") == f"{robot.name}.qa"),
-                  None)
-    if metric is None:
-        return None
-    result = diagram.simulate()
-    reference = np.atleast_2d(result[metric["reference"]].T).T
-    actual = np.atleast_2d(result[metric["signal"]].T).T
-    ratios = robot.p_robot[[PARAM_INDEX[f"n{j}"] for j in (1, 2, 3)]]
-    motor_steps = (reference[-1] - actual[0]) / ratios
-    motor_steps = np.where(np.abs(motor_steps) > 1e-9, motor_steps, 1e-3)
-    limit = float(controller.param_values.get("torque_limit", np.inf))
-    bounded = Requirements(requirements.overshoot, requirements.stationary_error, requirements.aim,
-                           limit if np.isfinite(limit) else None)
-    plant = linearize_robot_block(robot)
-    filter_time = 1.0 / float(controller.param_values.get("N", 100.0))
-    steps = linear_evaluator(plant, motor_steps, diagram.settings.t_end, filter_time)
-
-    def evaluate(gains):
-        return steps(gains) + margin_rows(gains)
-
-    return search(evaluate, diagram_gains(diagram, controller.name), bounded, max_evaluations=evaluations).gains
-
-
-def tune_diagram(paths, block, requirements=Requirements(), max_evaluations=150, linear_evaluations=100,
-                 log=print):
-    """Tune the P, I, D gains of JointController ``block``, the same in every diagram file of ``paths``.
-
-    The figures are the step metrics of all the diagrams (e.g. a joint move and
-    a line move, as section 1.2 asks), each row's 'metric' prefixed by its
-    diagram's file name.
-    1. Linear start: for the first diagram with a FlexibleRobot whose arm
-       angles a step metric measures, the plant is linearized at its qa0
-       (analytic Jacobian) and the gains are searched on that linear closed
-       loop for the same motor-angle steps, with the controller's torque
-       limit as a bound.
-    2. The better of the first diagram's gains and the linear result starts
-       the search on the simulated diagrams.
-    3. Every evaluation also checks, on each diagram's robot linearized at its
-       qa0, that the closed loop is stable and each joint loop has the phase
-       margin and stability margin (min |1 + L|) of ``requirements``; short
-       margins count as violations. Returns (TuneResult with the step figures,
-       {diagram name: margin rows of joint_margins}).
-    """
-    import os
-    from cosim.loader import load
-    from cosim.identify.linearize import closed_loop_poles, joint_margins, joint_responses, linearize_robot_block
-
-    paths = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
-    diagrams = [load(path) for path in paths]
-    evaluators = [diagram_evaluator(path, block) for path in paths]
-    labels = [os.path.splitext(os.path.basename(path))[0] for path in paths]
-
-    loops = []                                  # (label, plant, responses, filter time) per diagram with a robot
-    for label, diagram in zip(labels, diagrams):
-        robot = _robot_block(diagram)
-        if robot is not None:
-            plant = linearize_robot_block(robot)
-            loops.append((label, plant, joint_responses(plant),
-                          1.0 / float(diagram.blocks[block].param_values.get("N", 100.0))))
-
-    def margin_rows(gains):
-        rows = []
-        for label, plant, responses, filter_time in loops:
-            if np.max(closed_loop_poles(plant, gains, filter_time).real) >= 0:
-                raise ArithmeticError(f"{label}: the linearized closed loop is unstable")
-            rows += [dict(row, metric=f"{label} margins") for row in
-                     joint_margins(plant, gains, filter_time, responses=responses)]
-        return rows
-
-    def evaluate(gains):
-        rows = margin_rows(gains)
-        for label, single in zip(labels, evaluators):
-            rows += [dict(row, metric=f"{label} {row['metric']}") for row in single(gains)]
-        return rows
-
-    start = diagram_gains(diagrams[0], block)
-    candidates = [start]
-    for diagram in diagrams:
-        robot = _robot_block(diagram)
-        linear = None if robot is None else _linear_start(diagram, diagram.blocks[block], robot, requirements,
-                                                           linear_evaluations, margin_rows)
-        if linear is not None:
-            log("linear start: " + _gains_text(linear))
-            candidates.append(linear)
-            break
-    scored = []
-    for gains in candidates:
-        try:
-            rows = evaluate(gains)
-        except (ArithmeticError, CosimError) as exc:
-            log(f"start {_gains_text(gains)}: {exc}")
-            continue
-        log("start " + _gains_text(gains) + "\n" + figures_text(rows))
-        scored.append((_rows_cost(rows, requirements), gains))
-    if not scored:
-        raise CosimError("tune: neither the diagram's gains nor the linear start give a stable closed loop")
-    best_start = min(scored, key=lambda item: item[0])[1]
-    result = search(evaluate, best_start, requirements, max_evaluations=max_evaluations)
-    margins = {label: [row for row in margin_rows(result.gains) if row["metric"] == f"{label} margins"]
-               for label, *_ in loops}
-    for rows in margins.values():
-        for row in rows:
-            row["closed_loop_stable"] = True      # margin_rows raised otherwise
-    result.figures = [row for row in result.figures if "overshoot" in row]
-    return result, margins
-
-
-def _gains_text(gains):
-    return "; ".join(f"joint {j + 1}: P {g[0]:.4g}, I {g[1]:.4g}, D {g[2]:.4g}" for j, g in enumerate(gains))
+def values_text(params, values):
+    """'controller.P = [..], ...' with 6 significant digits."""
+    return "; ".join(f"{p} = {np.array2string(np.asarray(values)[:, k], precision=6, separator=', ')}"
+                     for k, p in enumerate(params))
 
 
 def figures_text(rows):
-    """One line per joint and metric: overshoot and stationary error in percent (margin rows: the margins)."""
+    """One line per metric and element: the (worst-case) overshoot and stationary error in percent."""
     lines = []
     for row in rows:
-        if "overshoot" in row:
-            lines.append(f"  {row['metric']} joint {row['joint']}: overshoot {row['overshoot']:.2f} %, "
-                         f"stationary error {row['stationary_error']:.2f} %")
-        else:
-            lines.append(f"  {row['metric']} joint {row['joint']}: phase margin {row['phase_margin']:.3g} deg, "
-                         f"stability margin {row['stability_margin']:.3g}")
+        worst = row.get("worst_at")
+        at = "" if not worst else " (worst at " + ", ".join(f"{k}={v}" for k, v in worst.items()) + ")"
+        lines.append(f"  {row['metric']} joint {row['joint']}: overshoot {row['overshoot']:.2f} %, "
+                     f"stationary error {row['stationary_error']:.2f} %{at}")
     return "\n".join(lines)

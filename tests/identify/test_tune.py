@@ -160,5 +160,43 @@ def test_tune_command_runs_a_short_search_and_writes_the_diagram(tmp_path, capsy
                  "--stationary-error", "10", "--evaluations", "4", "--out", str(out)])
     text = capsys.readouterr().out
     assert code in (0, 1)
-    assert "joint_step_noff joints joint 2: overshoot" in text and "phase margin" in text
+    assert "joint_step_noff joints joint 2: overshoot" in text and "controller.P = [" in text
     assert out.exists()
+
+
+SCENARIOS = """
+[factors.spring]
+cases = [{}, { "plant.A" = [[0.0, 1.0], [-4.0, -0.5]] }, { "plant.A" = [[0.0, 1.0], [-1.0, -0.2]] }]
+"""
+
+
+def test_tune_over_scenarios_meets_the_limits_on_every_scenario(tmp_path):
+    from cosim.sweeps import sweep
+    spec = tmp_path / "springs.toml"
+    spec.write_text(SCENARIOS)
+    params = ["pid.kp", "pid.ki", "pid.kd"]
+    requirements = tune.Requirements(overshoot=10.0, stationary_error=5.0, aim=0.8)
+    result = tune.tune_diagram("tests/sweeps/msd.toml", params, requirements, max_evaluations=40,
+                               scenarios=spec, scheduler="sync", step=0.5, start=[[40.0, 20.0, 2.0]],
+                               log=lambda text: None)
+    assert result.meets, result.figures
+    # the figures are the worst over the scenarios: check against a sweep of those values
+    fixed = tune.value_overrides(params, result.gains)
+    rows = sweep("tests/sweeps/msd.toml", cases=str(spec), scheduler="sync", progress=False).rows
+    assert len(rows) == 3
+    again = sweep("tests/sweeps/msd.toml", runs=[dict(r["params"], **fixed) for r in rows], scheduler="sync",
+                  progress=False).rows
+    worst = max(r["joints.overshoot_pct[1]"] for r in again)
+    assert result.figures[0]["overshoot"] == pytest.approx(worst)
+    assert worst <= 10.0 < max(r["joints.overshoot_pct[1]"] for r in rows)     # the start did not meet it
+    assert result.figures[0]["worst_at"] in [r["params"] for r in rows]
+
+
+def test_tune_writes_any_top_level_parameter(tmp_path):
+    import cosim
+    target = tmp_path / "msd_tuned.toml"
+    tune.write_tuned("tests/sweeps/msd.toml", target, ["pid.kp", "pid.kd"], [[12.5, 3.25]])
+    diagram = cosim.load(target)
+    assert diagram.blocks["pid"].param_values["kp"] == 12.5 and diagram.blocks["pid"].param_values["kd"] == 3.25
+    with pytest.raises(cosim.CosimError, match="top-level"):
+        tune.write_tuned("tests/sweeps/msd.toml", target, ["pid.kp[1]"], [[1.0]])

@@ -1,0 +1,184 @@
+"""Running a sweep's runs: in this process (sync) or on a Dask cluster (local or by address).
+
+Workers keep each diagram loaded once per process (keyed by path and content
+hash; the compiled kernels stay in the process and on disk), take runs in
+batches, and send one row per run back as each batch finishes. A run that
+fails is a row with its one-line error; a batch whose worker dies is retried
+by Dask, then split, so that only the run that kills its worker is recorded
+as failed.
+"""
+import hashlib
+import logging
+import math
+import os
+import time
+
+from cosim.errors import CosimError
+
+_DIAGRAMS = {}          # per process: (path, digest) -> the loaded base diagram
+
+
+def file_digest(path):
+    """SHA-1 of a diagram file's bytes."""
+    try:
+        with open(path, "rb") as fh:
+            return hashlib.sha1(fh.read()).hexdigest()
+    except OSError as exc:
+        raise CosimError(f"{path}: cannot read the diagram ({exc.strerror})") from None
+
+
+def base_diagram(path, digest):
+    """The diagram file loaded once in this process (checked against the client's digest)."""
+    key = (path, digest)
+    if key not in _DIAGRAMS:
+        from cosim.loader import load
+        if file_digest(path) != digest:
+            raise CosimError(f"{path}: this worker's copy of the diagram differs from the client's")
+        _DIAGRAMS[key] = load(path)
+    return _DIAGRAMS[key]
+
+
+def flat_metrics(metrics):
+    """{'joints.overshoot_pct[2]': 3.1, 'path.max_error_m': ...} from cosim.metrics.compute's output."""
+    out = {}
+    for name, value in metrics.items():
+        rows = value if isinstance(value, list) else [value]
+        for j, row in enumerate(rows):
+            suffix = f"[{j + 1}]" if isinstance(value, list) else ""
+            for key, v in row.items():
+                if isinstance(v, (int, float)) or v is None:
+                    out[f"{name}.{key}{suffix}"] = None if v is None else float(v)
+    return out
+
+
+def run_one(path, digest, run, options, measure=None, signals=None):
+    """One run {'run_id', 'params'} -> its row: parameters, metrics, status, wall_s."""
+    from cosim.loader import load
+    from cosim.metrics import compute
+    from cosim.sweeps.space import overrides
+
+    start = time.perf_counter()
+    row = {"run_id": run["run_id"], "params": run["params"], "status": "ok"}
+    try:
+        diagram = load(path, overrides(base_diagram(path, digest), run["params"]))
+        result = diagram.simulate(**options)
+        if diagram.metrics:
+            row.update(flat_metrics(compute(result, diagram.metrics)))
+        if measure is not None:
+            row.update(measure(diagram, result))
+        if signals:
+            os.makedirs(signals, exist_ok=True)
+            result.to_csv(os.path.join(signals, f"{run['run_id']}.csv"))
+    except Exception as exc:            # a failed run is a row, never the end of the sweep
+        text = str(exc).strip().splitlines()
+        row["status"] = (text[0] if text else type(exc).__name__) if isinstance(exc, CosimError) \
+            else f"{type(exc).__name__}: {text[0] if text else ''}"
+    row["wall_s"] = time.perf_counter() - start
+    return row
+
+
+def run_batch(path, digest, runs, options, measure=None, signals=None):
+    """Rows of several runs, in order (the unit of work a Dask task carries)."""
+    logging.getLogger("cosim").setLevel(logging.WARNING)
+    return [run_one(path, digest, run, options, measure, signals) for run in runs]
+
+
+def batch_size(n_runs, n_workers, largest=64):
+    """Runs per task: about eight tasks per worker, at most ``largest``."""
+    return max(1, min(largest, math.ceil(n_runs / (8 * max(1, n_workers)))))
+
+
+def execute(path, runs, scheduler="local", workers=None, batch=None, options=None, measure=None,
+            signals=None):
+    """Yield the rows of ``runs`` (dicts with run_id and params) as they finish.
+
+    scheduler: "sync" (this process), "local" (a LocalCluster, one process per
+    core or ``workers``), or the address of a running scheduler ("tcp://host:8786").
+    """
+    with Pool(scheduler, workers) as pool:
+        yield from pool.rows(path, runs, batch, options, measure, signals)
+
+
+class Pool:
+    """Where runs execute: this process ("sync"), a new LocalCluster ("local") or a scheduler's
+    address; a context manager that closes what it started. Reused, it keeps the workers warm."""
+
+    def __init__(self, scheduler="local", workers=None):
+        self.scheduler, self.workers, self.cluster, self.client = scheduler, workers, None, None
+        if scheduler not in ("sync", "local") and "://" not in str(scheduler):
+            raise CosimError(f"--scheduler {scheduler!r}: give local, sync or an address tcp://HOST:PORT")
+
+    def __enter__(self):
+        if self.scheduler == "sync":
+            return self
+        import dask
+        from distributed import Client, LocalCluster
+
+        logging.getLogger("distributed").setLevel(logging.ERROR)     # its notes are not the user's
+        if self.scheduler == "local":
+            with dask.config.set({"distributed.scheduler.allowed-failures": 2}):
+                self.cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1,
+                                            processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
+        else:
+            try:
+                self.client = Client(self.scheduler, timeout=30)
+            except OSError as exc:
+                raise CosimError(f"--scheduler {self.scheduler}: cannot reach the Dask scheduler ({exc})") from None
+        return self
+
+    def __exit__(self, *exc):
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        return False
+
+    @property
+    def n_workers(self):
+        if self.client is None:
+            return 1
+        return max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    def rows(self, path, runs, batch=None, options=None, measure=None, signals=None):
+        """Yield one row per run as runs finish (in this process: in order)."""
+        path = os.path.abspath(path)
+        digest = file_digest(path)
+        options = dict(options or {})
+        if self.client is None:
+            for run in runs:
+                yield run_batch(path, digest, [run], options, measure, signals)[0]
+            return
+        yield from _on_dask(self.client, path, digest, runs, batch or batch_size(len(runs), self.n_workers),
+                            options, measure, signals)
+
+
+def _on_dask(client, path, digest, runs, size, options, measure, signals):
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    pending = {}
+
+    def submit(group):
+        future = client.submit(run_batch, path, digest, group, options, measure, signals, pure=False)
+        pending[future.key] = group
+        return future
+
+    queue = as_completed([submit(runs[i:i + size]) for i in range(0, len(runs), size)])
+    for future in queue:
+        group = pending.pop(future.key)
+        try:
+            rows = future.result()
+        except KilledWorker:
+            if len(group) > 1:                 # find the run that kills its worker: one task each
+                for run in group:
+                    queue.add(submit([run]))
+                continue
+            rows = [dict(run_id=group[0]["run_id"], params=group[0]["params"], wall_s=float("nan"),
+                         status="failed: the run crashed its worker (retried, crashed every time)")]
+        except Exception as exc:
+            rows = [dict(run_id=r["run_id"], params=r["params"], wall_s=float("nan"),
+                         status=f"failed on the cluster: {type(exc).__name__}: {exc}".splitlines()[0])
+                    for r in group]
+        future.release()
+        yield from rows
