@@ -23,6 +23,7 @@ def main(argv=None):
     parser.add_argument("--out", help="Markdown file to write (default benchmarks/results.md; "
                         "quick mode writes none unless given)")
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling report")
+    parser.add_argument("--no-sweep", action="store_true", help="skip the sweep benchmark (benchmarks/sweep.py)")
     args = parser.parse_args(argv)
     repeats = args.repeats if args.repeats is not None else (0 if args.quick else 3)
     started = time.perf_counter()
@@ -42,6 +43,9 @@ def main(argv=None):
             except Exception as exc:
                 extra.append(f"`cosim run diagrams/joint_step_noff.toml`: {exc}")
     sections = [] if args.no_scaling else scaling_report(rows, exps, args.quick, log)
+    if not args.no_sweep:
+        from .sweep import sweep_report
+        sections += sweep_report(args.quick, log)
     extra.append(f"speed-up over (b) = (b)'s median wall time / this one's; real-time factor = "
                  f"simulated s / wall s; reference: (b)'s equations with Radau at rtol 1e-8; "
                  f"agreement target {suite.AGREEMENT_DEG} deg; suite took "

@@ -43,3 +43,4 @@ def test_quick_mode_runs_and_agrees(tmp_path):
             assert r["note"].startswith("skipped:"), r
     assert re.search(r"^- machine: \d+ cores", text, re.M)
     assert "## Cost per block per call" in text
+    assert "## Sweeps on Dask" in text and "sweep, LocalCluster 2 workers" in text

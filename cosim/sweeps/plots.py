@@ -8,13 +8,18 @@ from .table import metric_families
 
 
 def draw(rows, path, grid=None, sampled=False, limit=6):
-    """Write one figure of up to ``limit`` metrics to ``path``; returns the path (None without ok runs)."""
+    """Write one figure of up to ``limit`` metrics to ``path``; returns the path (None without ok runs).
+
+    Every metric column has its panel when there are at most ``limit``, else
+    each metric its worst element."""
     from matplotlib.figure import Figure
 
     ok = [row for row in rows if row["status"] == "ok"]
     families = {name: cols for name, cols in metric_families(ok).items() if _numeric(ok, cols)}
     if not ok or not families:
         return None
+    if sum(len(cols) for cols in families.values()) <= limit:
+        families = {col: [col] for cols in families.values() for col in cols}
     names = list(families)[:limit]
     numeric = [p for p in dict.fromkeys(p for row in ok for p in row["params"])
                if all(_number(row["params"].get(p)) for row in ok)]
@@ -46,7 +51,8 @@ def draw(rows, path, grid=None, sampled=False, limit=6):
             ax.set_xlabel(numeric[0])
             ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-    figure.suptitle(f"{len(ok)} runs" + (f", {len(rows) - len(ok)} failed" if len(rows) > len(ok) else ""))
+    figure.suptitle(f"{len(ok)} runs" + (f", {len(rows) - len(ok)} failed" if len(rows) > len(ok) else ""),
+                    fontsize="medium")
     figure.savefig(path, dpi=110)
     return path
 

@@ -5,7 +5,8 @@ hash; the compiled kernels stay in the process and on disk), take runs in
 batches, and send one row per run back as each batch finishes. A run that
 fails is a row with its one-line error; a batch whose worker dies is retried
 by Dask, then split, so that only the run that kills its worker is recorded
-as failed.
+as failed. How often Dask retries a task whose worker died is its setting
+``distributed.scheduler.allowed-failures`` (default 3).
 """
 import hashlib
 import logging
@@ -111,18 +112,16 @@ class Pool:
     def __enter__(self):
         if self.scheduler == "sync":
             return self
-        import dask
         from distributed import Client, LocalCluster
 
         logging.getLogger("distributed").setLevel(logging.ERROR)     # its notes are not the user's
         if self.scheduler == "local":
-            with dask.config.set({"distributed.scheduler.allowed-failures": 2}):
-                self.cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1,
-                                            processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+            self.cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1,
+                                        processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         else:
             try:
-                self.client = Client(self.scheduler, timeout=30)
+                self.client = Client(self.scheduler)      # waits distributed.comm.timeouts.connect
             except OSError as exc:
                 raise CosimError(f"--scheduler {self.scheduler}: cannot reach the Dask scheduler ({exc})") from None
         return self
@@ -157,7 +156,7 @@ def _on_dask(client, path, digest, runs, size, options, measure, signals):
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
-    pending = {}
+    pending, suspects, alone = {}, [], set()   # suspects: runs of a batch whose worker died, run one at a time
 
     def submit(group):
         future = client.submit(run_batch, path, digest, group, options, measure, signals, pure=False)
@@ -170,15 +169,20 @@ def _on_dask(client, path, digest, runs, size, options, measure, signals):
         try:
             rows = future.result()
         except KilledWorker:
-            if len(group) > 1:                 # find the run that kills its worker: one task each
-                for run in group:
-                    queue.add(submit([run]))
-                continue
-            rows = [dict(run_id=group[0]["run_id"], params=group[0]["params"], wall_s=float("nan"),
-                         status="failed: the run crashed its worker (retried, crashed every time)")]
+            if future.key not in alone:        # find the run that kills its worker: each alone
+                suspects += group
+                rows = []
+            else:
+                rows = [dict(run_id=group[0]["run_id"], params=group[0]["params"], wall_s=float("nan"),
+                             status="failed: the run crashed its worker (retried, crashed every time)")]
         except Exception as exc:
             rows = [dict(run_id=r["run_id"], params=r["params"], wall_s=float("nan"),
                          status=f"failed on the cluster: {type(exc).__name__}: {exc}".splitlines()[0])
                     for r in group]
+        alone.discard(future.key)
         future.release()
+        if suspects and not alone:
+            suspect = submit([suspects.pop(0)])
+            alone.add(suspect.key)
+            queue.add(suspect)
         yield from rows
