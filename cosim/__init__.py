@@ -9,6 +9,7 @@ from .diagram import Diagram, Subsystem
 from .errors import CosimError, DiagramError, ParameterError, SimulationError
 from .loader import load
 from .result import Result
+from .sweeps import sweep
 
 
 def _compile(diagram, **options):
@@ -28,4 +29,4 @@ Diagram.compiler, Diagram.runner = _compile, _simulate
 __version__ = "0.1.0"
 __all__ = ["Block", "Constant", "Continuous", "Discrete", "Kernel", "Param", "Port", "Diagram",
            "Subsystem", "CosimError", "DiagramError", "ParameterError", "SimulationError", "load",
-           "Result", "__version__"]
+           "Result", "sweep", "__version__"]
