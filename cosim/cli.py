@@ -229,7 +229,8 @@ def _write_outputs(args, diagram, result):
                   file=sys.stderr)
     if args.plot:
         from .figures import draw
-        draw(diagram, result, args.plot)
+        from .loader import load
+        draw(diagram, result, args.plot, load=load)
         if not args.quiet:
             print(f"wrote {args.plot}", file=sys.stderr)
     if args.metrics or args.metrics_json:

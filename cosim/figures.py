@@ -49,8 +49,9 @@ def validate(spec, diagram):
             raise CosimError(f"[figures] {key}: must be a string, got {spec[key]!r}")
 
 
-def draw(diagram, result, path):
-    """Draw the diagram's figure of `result` to `path`; returns path."""
+def draw(diagram, result, path, load=None):
+    """Draw the diagram's figure of `result` to `path`; returns path. load(path) -> Diagram
+    loads the diagram a [figures] table names in `compare` (cosim.load)."""
     spec = dict(getattr(diagram, "figures", {}) or {})
     kind = spec.pop("kind", "signals")
     if kind == "signals":
@@ -60,15 +61,15 @@ def draw(diagram, result, path):
     if kind not in registered:
         raise CosimError(f"[figures]: unknown kind {kind!r} (one of signals, {', '.join(sorted(registered))})")
     if "compare" in spec:          # another diagram to draw beside this run, e.g. the simulation
-        spec["compare"] = _run_compare(diagram, spec.pop("compare"), spec.pop("compare_label", None))
+        spec["compare"] = _run_compare(diagram, spec.pop("compare"), spec.pop("compare_label", None),
+                                       load)
     registered[kind].load()(result, path, title=diagram.name, **spec)
     return path
 
 
-def _run_compare(diagram, path, label):
+def _run_compare(diagram, path, label, load):
+    """The run of another diagram (its path relative to this one's file) to draw beside."""
     import os
-
-    from .loader import load
     base = os.path.dirname(os.path.abspath(diagram.source)) if diagram.source else "."
     other = load(os.path.join(base, path))
     result = other.simulate()
