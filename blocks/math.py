@@ -6,6 +6,7 @@ from numba import njit
 
 from cosim.block import Block, Kernel, Param, per_element, width
 from cosim import registry
+from cosim.diagram import NAME
 from cosim.errors import CosimError, DiagramError, ParameterError
 
 UNIT = Param("", kind="str", doc="unit of the ports ('' = any)")
@@ -192,7 +193,8 @@ class Demux(Block):
 class Function(Block):
     """A user's Python callable f(t, *inputs) -> tuple of outputs, with declared ports.
 
-    `function` is an import path 'package.module:name' (never code in the file);
+    `function` is an import path 'package.module:name' (never code in the file) into a
+    module the user allows, as for block types (see cosim.registry);
     `inputs` / `outputs` map port names to widths; all outputs feed through.
     """
     params = {"function": Param("", kind="any", doc="import path package.module:callable (or a callable from Python)"),
@@ -204,10 +206,14 @@ class Function(Block):
         self.fn = self.function if callable(self.function) else _import(self.function, where)
         ins, outs = dict(self.param_values["inputs"]), dict(self.param_values["outputs"])
         self.inputs, self.outputs = [], []     # the parameters of these names shadowed the port lists
+        for name in list(ins) + list(outs):
+            if not NAME.match(name):
+                raise ParameterError(f"block '{self.name}' (Function): port name {name[:40]!r} "
+                                     f"(a letter or '_', then letters, digits or '_')")
         for name, size in ins.items():
-            self.add_input(name, int(size))
+            self.add_input(name, size)
         for name, size in outs.items():
-            self.add_output(name, int(size))
+            self.add_output(name, size)
 
     def output(self, t, x, d, u):
         where = f"block '{self.name}' (Function) at t = {t:.6g} s"

@@ -46,6 +46,12 @@ def main(argv=None):
         print("error: the output was closed before everything was written (broken pipe)",
               file=sys.stderr)
         return 2
+    except OSError as exc:            # a file that could not be written after all (disk full)
+        if args.debug:
+            raise
+        print(f"error: {exc.filename + ': ' if exc.filename else ''}{exc.strerror or exc}",
+              file=sys.stderr)
+        return 2
 
 
 def _parser():
@@ -197,9 +203,12 @@ def _run(args):
     except SimulationError as exc:
         if exc.partial is not None and len(exc.partial.time):
             path = _partial_path(args)
-            exc.partial.to_csv(path)
-            exc.args = (f"{exc.args[0]} (results until t = {exc.partial.time[-1]:.6g} s written to "
-                        f"{path})",)
+            try:
+                exc.partial.to_csv(path)
+                kept = f"written to {path}"
+            except OSError as err:
+                kept = f"NOT written: {path}: {err.strerror}"
+            exc.args = (f"{exc.args[0]} (results until t = {exc.partial.time[-1]:.6g} s {kept})",)
         raise
     _write_outputs(args, diagram, result)
     return 0
@@ -280,10 +289,11 @@ def _sample_time(block):
 def _blocks(args):
     from . import registry
     from .errors import CosimError
-    names = args.names or list(registry.BUILTIN)
-    unknown = [n for n in names if n not in registry.BUILTIN and n not in registry.entry_points()]
+    known = list(registry.BUILTIN) + sorted(set(registry.entry_points()) - set(registry.BUILTIN))
+    names = args.names or known
+    unknown = [n for n in names if n not in known]
     if unknown:
-        raise CosimError(f"unknown block type '{unknown[0]}' (known: {', '.join(registry.BUILTIN)})")
+        raise CosimError(f"unknown block type '{unknown[0]}' (known: {', '.join(known)})")
     for name in names:
         try:
             cls = registry.resolve(name)

@@ -248,3 +248,11 @@ def test_plot_never_switches_the_backend(tmp_path):
     assert fig.axes[0].get_ylabel() == "[m]"
     html = result._repr_html_()
     assert "<td>s.y</td><td>m</td>" in html
+
+
+def test_function_ports_need_names_and_whole_widths():
+    from tests.blocks import functions
+    with pytest.raises(ParameterError, match=r"port name 'a\\nb'"):
+        Function("f", function=functions.scaled_time, inputs={"a\nb": 1})
+    with pytest.raises(ParameterError, match="whole number .* got 2.5"):
+        Function("f", function=functions.scaled_time, inputs={"u": 2.5})
