@@ -114,8 +114,9 @@ class Result:
         """A matplotlib Figure: one panel per logged port (or per name in `signals`), or all of
         them in one axes with overlay=True. Saved to `path` (PNG, PDF, SVG) when given.
 
-        Without a path the figure comes from pyplot and shows inline in Jupyter; the backend
-        is never switched (a saved figure is drawn without pyplot at all)."""
+        Without a path the figure comes from pyplot (plt.show() shows it) and, returned, shows
+        inline in Jupyter; the backend is never switched (a saved figure is drawn without
+        pyplot at all)."""
         names = list(signals or self.ports())
         for name in names:
             if name not in self:
@@ -150,4 +151,8 @@ class Result:
         fig.tight_layout()
         if path is not None:
             fig.savefig(path, dpi=110)
+        else:
+            import matplotlib
+            if "inline" in matplotlib.get_backend():    # Jupyter shows the returned Figure, once
+                plt.close(fig)
         return fig
