@@ -125,7 +125,7 @@ class Block:
             raise ParameterError(f"block '{name}' ({self.type_name()}): its parameters do not fit "
                                  f"together ({exc})") from exc
         for port in self.inputs + self.outputs:
-            if port.unit is not None:
+            if port.unit:
                 try:
                     units.parse(port.unit)
                 except UnitError as exc:

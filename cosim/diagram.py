@@ -326,7 +326,7 @@ def _check_types(flat, conn, src, dst):
             raise DiagramError(conn.where + f"unit mismatch: '{conn.src}' is in '{src_port.unit}' "
                                f"but '{conn.dst}' expects '{dst_port.unit}'"
                                + (f"; {how}" if how else ""))
-    elif dst_port.unit and src_port.unit is None:
+    elif dst_port.unit and not src_port.unit:
         flat.warnings.append(f"'{conn.src}' has no unit but '{conn.dst}' expects "
                              f"'{dst_port.unit}'")
 
