@@ -49,3 +49,10 @@ def slow_after_marker(t, u):
             open(marker, "w").close()
     time.sleep(0.002)
     return u
+
+
+def slow(t, u):
+    """u, 1 ms per call."""
+    import time
+    time.sleep(0.001)
+    return u

@@ -1,9 +1,13 @@
 """The command line for people: every user error one `error:` line and exit 2, outputs
 checked before the run, partial results kept, Ctrl-C, metrics tables, help, progress."""
+import fcntl
 import os
+import pty
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import textwrap
 import time
 
@@ -164,23 +168,45 @@ def test_ctrl_c_writes_the_partial_csv_and_exits_130(tmp_path):
     assert "Traceback" not in stderr
 
 
-def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path):
+def test_a_progress_bar_only_on_a_terminal(tmp_path):
     diagram = tmp_path / "slow.toml"
     diagram.write_text(textwrap.dedent("""
-        connections = ["src.y -> f.u"]
+        connections = ["src.y -> f.u", "f.y -> x.u"]
         [simulation]
-        t_end = 0.7
-        output_interval = 0.001
+        t_end = 0.5
+        max_step = 0.002
+        solver = "RK45"
         [blocks.src]
         type = "Ramp"
         [blocks.f]
         type = "Function"
-        function = "tests.blocks.functions:slow_after_marker"
+        function = "tests.blocks.functions:slow"
+        [blocks.x]
+        type = "Integrator"
         """))
     proc = cosim("run", str(diagram), "--out", str(tmp_path / "slow.csv"))
-    stdout, stderr = proc.communicate(timeout=120)     # about 1.4 s of runs: a bar would show
+    stdout, stderr = proc.communicate(timeout=120)     # 1.5 s or more: a bar would show
     assert proc.returncode == 0, stderr
     assert "simulated" not in stderr and "\r" not in stderr
+    # and on a terminal it does
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))   # 100 columns
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(diagram), "--out",
+                             str(tmp_path / "slow.csv")], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=slave)
+    os.close(slave)
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:                                # the terminal closed with the process
+            break
+        if not chunk:
+            break
+        seen += chunk
+    assert proc.wait(timeout=120) == 0
+    os.close(master)
+    assert b"s simulated" in seen
 
 
 def test_fitted_friction_parameters_carry_units(capsys, tmp_path):
