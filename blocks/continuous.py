@@ -5,6 +5,7 @@ from numba import njit
 from cosim_blocks.math import clip_into, limit_crossings
 from cosim.block import Block, Kernel, Param, per_element
 from cosim.errors import ParameterError
+from cosim_blocks.ccode import choice, fragment, real
 
 UNIT = Param("", kind="str", doc="unit of the input ('' = any)")
 
@@ -56,6 +57,15 @@ class Integrator(Block):
     def kernel(self):
         return Kernel(output=_int_out, derivative=_int_der, params=self.p,
                       zero_crossings=_int_zc if self.limited else None)
+
+    def c_code(self):
+        n = self.n_states
+        return fragment("integrator", "continuous.c", "derivatives", "initial",
+                        *(("zero_crossings", "event") if self.limited else ()),
+                        dims=(n, int(self.limited)), state_names=tuple(self.state_names),
+                        n_zero_crossings=self.n_zero_crossings,
+                        real_parameters=(real(self, "x0", self.x0), real(self, "lower", self.p[:n]),
+                                         real(self, "upper", self.p[n:])))
 
 
 @njit(cache=True)
@@ -123,6 +133,15 @@ class StateSpace(Block):
     def kernel(self):
         return Kernel(output=_ss_out, derivative=_ss_der, params=self.p)
 
+    def c_code(self):
+        A, B, C, D = self.matrices
+        doc = "(row-major)"
+        return fragment("state_space", "continuous.c", "derivatives", "initial",
+                        dims=(A.shape[0], B.shape[1], C.shape[0]), state_names=tuple(self.state_names),
+                        real_parameters=tuple(real(self, key, m, doc=f"matrix {key} {doc}")
+                                              for key, m in zip("ABCD", self.matrices))
+                        + (real(self, "x0", self.x0),))
+
 
 class TransferFunction(StateSpace):
     """y = num(s)/den(s) u (SISO, proper), coefficients in descending powers of s."""
@@ -138,6 +157,16 @@ class TransferFunction(StateSpace):
         A, B, C, D = signal.tf2ss(num, den)
         self.A, self.B, self.C, self.D, self.x0 = A, B, C, D, []
         super().setup()
+
+    def c_code(self):
+        num = np.atleast_1d(self.num).astype(float)
+        den = np.atleast_1d(self.den).astype(float)
+        num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
+        num = np.concatenate([np.zeros(den.size - num.size), num])
+        return fragment("transfer_function", "continuous.c", "derivatives", "initial", dims=(den.size,),
+                        state_names=tuple(self.state_names),
+                        real_parameters=(real(self, "num", num, doc="numerator, descending powers of s, "
+                                              "padded in front to the length of den"), real(self, "den", den)))
 
     @classmethod
     def from_control(cls, name, tf):
@@ -171,6 +200,11 @@ class Derivative(Block):
 
     def kernel(self):
         return Kernel(output=_deriv_out, derivative=_deriv_der, params=self.p)
+
+    def c_code(self):
+        return fragment("derivative", "continuous.c", "derivatives", "initial", dims=(self.n,),
+                        state_names=tuple(self.state_names),
+                        real_parameters=(real(self, "a"), real(self, "x0", self.x0)))
 
 
 @njit(cache=True)
@@ -237,3 +271,13 @@ class PID(Block):
 
     def kernel(self):
         return Kernel(output=_pid_out, derivative=_pid_der, params=self.p)
+
+    def c_code(self):
+        n = self.n
+        vec = self.p[2:].reshape(7, n)
+        keys = ("kp", "ki", "kd", "N", "lower", "upper", "kb")
+        return fragment("pid", "continuous.c", "derivatives", "initial", dims=(n,),
+                        state_names=tuple(self.state_names),
+                        real_parameters=tuple(real(self, k, v) for k, v in zip(keys, vec))
+                        + (real(self, "e0", self.x0[n:]),),
+                        integer_parameters=(choice(self, "anti_windup", {k: int(v) for k, v in ANTI_WINDUP.items()}),))

@@ -3,6 +3,7 @@ import numpy as np
 
 from cosim.block import Block, Discrete, Param, per_element
 from cosim.errors import ParameterError
+from cosim_blocks.ccode import fragment, real
 
 PERIOD = Param(0.01, "s", "sample period", min=1e-12)
 OFFSET = Param(0.0, "s", "time of the first sample", min=0.0)
@@ -20,6 +21,10 @@ class ZeroOrderHold(Block):
 
     def output(self, t, x, d, u):
         return (u[0].copy(),)
+
+    def c_code(self):
+        return fragment("zero_order_hold", "discrete.c", dims=(self.n,),
+                        real_parameters=(real(self, "period"), real(self, "offset")))
 
 
 class UnitDelay(Block):
@@ -39,6 +44,11 @@ class UnitDelay(Block):
 
     def update(self, t, x, d, u):
         return u[0].copy()
+
+    def c_code(self):
+        return fragment("unit_delay", "discrete.c", "update", "initial", dims=(self.d0.size,),
+                        n_discrete=self.d0.size,
+                        real_parameters=(real(self, "period"), real(self, "offset"), real(self, "x0", self.d0)))
 
 
 class DiscretePID(Block):
@@ -62,6 +72,13 @@ class DiscretePID(Block):
         # d = [integral (n), previous error (n), filtered derivative (n), started flag]
         self.add_discrete_states(np.zeros(3 * n + 1))
         self.sample_time = Discrete(self.period, self.offset)
+
+    def c_code(self):
+        kp, ki, kd, nf, lo, hi = self.g
+        return fragment("discrete_pid", "discrete.c", "update", dims=(self.n,), n_discrete=self.d0.size,
+                        real_parameters=(real(self, "kp", kp), real(self, "ki", ki), real(self, "kd", kd),
+                                         real(self, "N", nf), real(self, "period"), real(self, "offset"),
+                                         real(self, "lower", lo), real(self, "upper", hi)))
 
     def _terms(self, d, e):
         n = self.n

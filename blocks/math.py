@@ -6,6 +6,7 @@ from numba import njit
 
 from cosim.block import Block, Kernel, Param, per_element
 from cosim.errors import ParameterError
+from cosim_blocks.ccode import fragment, real
 
 UNIT = Param("", kind="str", doc="unit of the ports ('' = any)")
 
@@ -53,6 +54,13 @@ class Gain(Block):
     def kernel(self):
         return Kernel(output=_gain_out, params=self.p)
 
+    def c_code(self):
+        rows, cols = int(self.p[0]), int(self.p[1])
+        kind = 0 if rows == 0 else (1 if cols == 0 else 2)
+        n_out = self.outputs[0].size
+        return fragment("gain", "math.c", dims=(kind, n_out, cols if kind == 2 else n_out),
+                        real_parameters=(real(self, "k", self.p[2:], doc="gain (a matrix row-major)"),))
+
 
 @njit(cache=True)
 def _sum_out(t, x, d, u, p, y):
@@ -81,6 +89,9 @@ class Sum(Block):
     def kernel(self):
         return Kernel(output=_sum_out, params=self.p)
 
+    def c_code(self):
+        return fragment("sum", "math.c", dims=(self.n, self.p.size, *map(int, self.p)))
+
 
 @njit(cache=True, error_model="numpy")      # u / 0 gives inf (reported as not finite), no raise
 def _product_out(t, x, d, u, p, y):
@@ -108,6 +119,9 @@ class Product(Block):
 
     def kernel(self):
         return Kernel(output=_product_out, params=self.p)
+
+    def c_code(self):
+        return fragment("product", "math.c", dims=(self.n, self.p.size, *map(int, self.p)))
 
 
 @njit(cache=True)
@@ -154,6 +168,11 @@ class Saturation(Block):
     def kernel(self):
         return Kernel(output=_sat_out, zero_crossings=_sat_zc, params=self.p)
 
+    def c_code(self):
+        n = self.n
+        return fragment("saturation", "math.c", "zero_crossings", dims=(n,), n_zero_crossings=2 * n,
+                        real_parameters=(real(self, "lower", self.p[:n]), real(self, "upper", self.p[n:])))
+
 
 @njit(cache=True)
 def _copy_out(t, x, d, u, p, y):
@@ -174,6 +193,9 @@ class Mux(Block):
     def kernel(self):
         return Kernel(output=_copy_out)
 
+    def c_code(self):
+        return fragment("copy", "math.c", dims=(self.outputs[0].size,))
+
 
 class Demux(Block):
     """[y1, y2, ...] = u split into parts of widths `sizes`."""
@@ -187,6 +209,9 @@ class Demux(Block):
 
     def kernel(self):
         return Kernel(output=_copy_out)
+
+    def c_code(self):
+        return fragment("copy", "math.c", dims=(self.inputs[0].size,))
 
 
 class Function(Block):

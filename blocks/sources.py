@@ -4,6 +4,8 @@ from numba import njit
 
 from cosim.block import Block, Constant as ConstantTime, Kernel, Param
 from cosim.errors import ParameterError
+from cosim.fmi.cmodel import RealParameter
+from cosim_blocks.ccode import fragment, real
 
 UNIT = Param("", kind="str", doc="unit of the output ('' = any)")
 
@@ -23,6 +25,9 @@ class Constant(Block):
 
     def output(self, t, x, d, u):
         return (self.y,)
+
+    def c_code(self):
+        return fragment("constant", "sources.c", dims=(self.y.size,), real_parameters=(real(self, "value", self.y),))
 
 
 @njit(cache=True)
@@ -49,6 +54,11 @@ class Step(Block):
     def kernel(self):
         return Kernel(output=_step_out, params=self.p)
 
+    def c_code(self):
+        n = self.outputs[0].size
+        return fragment("step", "sources.c", "next_event", dims=(n,), real_parameters=(
+            real(self, "step_time"), real(self, "initial", self.p[1:1 + n]), real(self, "final", self.p[1 + n:])))
+
 
 @njit(cache=True)
 def _ramp_out(t, x, d, u, p, y):
@@ -74,6 +84,11 @@ class Ramp(Block):
     def kernel(self):
         return Kernel(output=_ramp_out, params=self.p)
 
+    def c_code(self):
+        n = self.outputs[0].size
+        return fragment("ramp", "sources.c", "next_event", dims=(n,), real_parameters=(
+            real(self, "slope", self.p[1:1 + n]), real(self, "start_time"), real(self, "initial", self.p[1 + n:])))
+
 
 @njit(cache=True)
 def _sine_out(t, x, d, u, p, y):
@@ -95,6 +110,11 @@ class Sine(Block):
 
     def kernel(self):
         return Kernel(output=_sine_out, params=self.p)
+
+    def c_code(self):
+        n = self.outputs[0].size
+        return fragment("sine", "sources.c", dims=(n,), real_parameters=tuple(
+            real(self, key, self.p[k * n:(k + 1) * n]) for k, key in enumerate(("amplitude", "frequency", "phase", "bias"))))
 
 
 @njit(cache=True)
@@ -183,3 +203,22 @@ class FromTable(Block):
     def kernel(self):
         cubic = self.interpolation == "cubic" and self._times.size >= 2
         return Kernel(output=spline_output if cubic else table_output, params=self.p)
+
+    def c_code(self):
+        cubic = self.interpolation == "cubic" and self._times.size >= 2
+        return table_c_code(self, self.p, cubic, 1 if self.interpolation == "hold" else 0)
+
+
+def table_c_code(block, p, cubic, hold, doc=""):
+    """The C fragment of a time table with kernel parameters p (of table_output or spline_output)."""
+    m, n = int(p[0]), block.outputs[0].size if len(block.outputs) == 1 else sum(o.size for o in block.outputs)
+    times = p[1:1 + m] if cubic else p[2:2 + m]
+    time = real(block, "time", times, doc="sample times (s)") if "time" in block.params else \
+        RealParameter("time", tuple(times), "s", "sample times")
+    if cubic:
+        rows = (RealParameter("coefficients", tuple(p[1 + m:-n]), "1", f"cubic spline{doc}: per segment, 4 "
+                              "powers (descending) x columns"), RealParameter("last", tuple(p[-n:]), "1", "last row"))
+    else:
+        rows = (RealParameter("values", tuple(p[2 + m:]), "1", f"table rows{doc} (row-major)"),)
+    return fragment("from_table", "sources.c", "next_event", dims=(m, n, 2 if cubic else hold),
+                    real_parameters=(time, *rows))

@@ -100,3 +100,14 @@ class JointController(Block):
 
     def kernel(self):
         return Kernel(output=_controller_output, derivative=_controller_derivative, params=self.p)
+
+    def c_code(self):
+        """C fragment (blocks/robot/c/robot_blocks.c): gains, limits and the feed-forward's model parameters."""
+        from .ccode import robot_fragment
+        from cosim_blocks.ccode import choice, real
+        gains = tuple(real(self, k, self.p[i:i + 3]) for k, i in (("P", _P), ("I", _I), ("D", _D)))
+        return robot_fragment(self, "joint_controller", "derivatives",
+                              real_parameters=gains + tuple(real(self, k) for k in ("N", "torque_limit", "kb")),
+                              integer_parameters=(choice(self, "feed_forward", {False: 0, True: 1}),
+                                                  choice(self, "anti_windup", {k: int(v) for k, v in ANTI_WINDUP.items()})),
+                              state_names=tuple(self.state_names))

@@ -217,3 +217,10 @@ class ForwardKinematics(Block):
 
     def kernel(self):
         return Kernel(output=_forward_kinematics_out, params=np.asarray(self.lengths, dtype=float))
+
+    def c_code(self):
+        """C fragment (blocks/robot/c/robot_blocks.c) with the link lengths."""
+        from cosim_blocks.ccode import real
+
+        from .ccode import robot_fragment
+        return robot_fragment(self, "forward_kinematics", real_parameters=(real(self, "lengths"),), model=False)

@@ -66,3 +66,8 @@ class TrajectoryPlanner(Block):
 
     def kernel(self):
         return Kernel(output=spline_output if self.cubic else table_output, params=self._params)
+
+    def c_code(self):
+        """The precomputed time table of [q_ref, p_ref] as a FromTable C fragment."""
+        from cosim_blocks.sources import table_c_code
+        return table_c_code(self, self._params, self.cubic, 0, doc=" of [q_ref (rad), p_ref (m)]")

@@ -105,6 +105,12 @@ class FlexibleRobot(Block):
         from cosim_fmus.robot.robot_cmodel import robot_c_model
         return robot_c_model(self)
 
+    def c_code(self):
+        """This plant as a block fragment (blocks/robot/c/flexible_robot.c) around the C model
+        of its own FMU (fmus/robot/robot_model.c): the same parameters, states and modes."""
+        from .ccode import plant_fragment
+        return plant_fragment(self.c_model())
+
     def _held(self, x, u):
         held = np.empty(3)
         dy.stick_torque(x, np.asarray(u[0], dtype=float), self.p_robot, self.friction_model, held)

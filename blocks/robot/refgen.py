@@ -54,3 +54,11 @@ class ReferenceGenerator(Block):
 
     def kernel(self):
         return Kernel(output=_refgen_output, derivative=_refgen_derivative, params=self.p)
+
+    def c_code(self):
+        """C fragment (blocks/robot/c/robot_blocks.c): alpha, qa_ref0 and the model parameters."""
+        from .ccode import robot_fragment
+        from cosim_blocks.ccode import real
+        return robot_fragment(self, "reference_generator", "derivatives", "initial",
+                              real_parameters=(real(self, "alpha"), real(self, "qa_ref0")),
+                              state_names=tuple(self.state_names))

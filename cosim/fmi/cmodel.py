@@ -27,6 +27,18 @@ event indicator): it updates the modes ip[n_integer_parameters + k] and may
 change x; it returns 1 | 2 as the modes | the states changed (0: nothing); the
 FMU calls it again until the modes settle.
 
+A model with real discrete states (`CModel.discrete_states`, e.g. the held outputs of
+a sampled block) or time events (`CModel.time_events`) finds them after its real
+parameters, at rp[n_real_parameters + k], and implements
+
+    double model_time_event(double t, int initial, double *x, const double *u, double *rp, int *ip);
+
+called when the initial state is known (initial = 1: first set the discrete states'
+start values) and at every event: it does what is due at t (sample hits) and returns
+the time of its next time event (INFINITY: none); the FMU stops there (Model
+Exchange: nextEventTime; Co-Simulation: an internal step ends there). Such a model
+also implements model_event (which may do nothing).
+
 The sources may `#include "model.h"`, which the exporter writes: it declares
 these functions and holds `CModel.include`.
 """
@@ -40,7 +52,7 @@ import numpy as np
 from cosim.errors import CosimError, ParameterError
 
 C_FUNCTIONS = ("model_initial_state", "model_derivatives", "model_outputs", "model_event_indicators",
-               "model_event")
+               "model_event", "model_time_event")
 
 
 @dataclass(frozen=True)
@@ -101,6 +113,8 @@ class CModel:
     c_sources: (file name, text) pairs; `.c` files are compiled, others (headers) only shipped.
     states: scalar state names, e.g. "qa[1]"; the derivative of each is named "der(<state>)".
     modes: names of integer discrete states (start 0, set by model_event), e.g. "stick[1]".
+    discrete_states: names of real discrete states (set by model_time_event).
+    time_events: the sources implement model_time_event (and model_event).
     """
     name: str
     description: str
@@ -114,6 +128,8 @@ class CModel:
     n_event_indicators: int = 0
     modes: list[str] = field(default_factory=list)
     default_experiment: DefaultExperiment = field(default_factory=DefaultExperiment)
+    discrete_states: list[str] = field(default_factory=list)
+    time_events: bool = False
 
     def __post_init__(self):
         if not self.name.isidentifier():
@@ -132,3 +148,37 @@ def scalar_names(signal: Signal | RealParameter) -> list[str]:
     if signal.size == 1:
         return [signal.name]
     return [f"{signal.name}[{i + 1}]" for i in range(signal.size)]
+
+
+BLOCK_FUNCTIONS = ("outputs", "derivatives", "zero_crossings", "event", "update", "initial", "next_event")
+
+
+@dataclass(frozen=True)
+class CBlock:
+    """A block's C fragment (blocks/c/block.h): what `c_code()` of a block returns for the
+    diagram exporter (cosim/fmi/compose.py).
+
+    prefix: the C functions are `<prefix>_<f>` for f in `functions` (of BLOCK_FUNCTIONS).
+    sources: (file name, text) pairs; `.c` files are compiled (each once per FMU).
+    dims: the sizes the functions read as n[], fixed at export.
+    real_parameters, integer_parameters: the block's parameters as FMU parameters, in the
+    order of p and ip; a sampled block has real parameters "period" and "offset" (s).
+    state_names: its continuous states; n_discrete: its real discrete states;
+    n_zero_crossings: its event indicators; modes: its integer discrete states (after ip).
+    """
+    prefix: str
+    sources: tuple
+    dims: tuple = ()
+    real_parameters: tuple = ()
+    integer_parameters: tuple = ()
+    state_names: tuple = ()
+    n_discrete: int = 0
+    n_zero_crossings: int = 0
+    modes: tuple = ()
+    functions: tuple = ("outputs",)
+
+    def __post_init__(self):
+        unknown = set(self.functions) - set(BLOCK_FUNCTIONS)
+        if "outputs" not in self.functions or unknown:
+            raise CosimError(f"C fragment {self.prefix}: functions must include outputs, "
+                             f"unknown: {sorted(unknown)}")

@@ -1,5 +1,6 @@
 /* FMI 2.0 interface (Model Exchange and Co-Simulation) of an exported model: wraps the
    model_* functions through instance.c. */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -217,8 +218,8 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
     info->valuesOfContinuousStatesChanged = (changed & 2) ? fmi2True : fmi2False;
-    info->nextEventTimeDefined = fmi2False;
-    info->nextEventTime = 0.0;
+    info->nextEventTimeDefined = isfinite(INST->d.next_time) ? fmi2True : fmi2False;
+    info->nextEventTime = isfinite(INST->d.next_time) ? INST->d.next_time : 0.0;
     return fmi2OK;
 }
 

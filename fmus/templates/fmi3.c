@@ -1,5 +1,6 @@
 /* FMI 3.0 interface (Model Exchange and Co-Simulation) of an exported model: wraps the
    model_* functions through instance.c. */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -372,8 +373,8 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
     if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = (changed & 2) ? fmi3True : fmi3False;
-    if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
-    if (nextEventTime) *nextEventTime = 0.0;
+    if (nextEventTimeDefined) *nextEventTimeDefined = isfinite(INST->d.next_time) ? fmi3True : fmi3False;
+    if (nextEventTime) *nextEventTime = isfinite(INST->d.next_time) ? INST->d.next_time : 0.0;
     return fmi3OK;
 }
 

@@ -34,6 +34,7 @@ void instance_reset(Instance *inst) {
     for (int i = 0; i < NIP; i++) inst->d.ip[i] = IP_START[i];
     inst->d.mode = MODE_INSTANTIATED;
     inst->d.tolerance = DEFAULT_TOLERANCE;
+    inst->d.next_time = INFINITY;
 }
 
 Instance *instance_new(const char *name, int co_simulation, LogFunction log, int logging_on) {
@@ -73,9 +74,18 @@ void instance_free(Instance *inst) {
 
 #define MAX_MODE_ITERATIONS 20
 
-int instance_event_update(Instance *inst) {
+/* The model's time events due at TIME (sample hits; initial: start values of the discrete
+   states first), then its modes iterated to a fixed point. */
+static int event_update(Instance *inst, int initial) {
     int changed = 0;
-#if NMODES > 0
+#if TIME_EVENTS
+    double before = inst->d.next_time;
+    inst->d.next_time = model_time_event(TIME, initial, X, U, RP, inst->d.ip);
+    if (inst->d.next_time != before) changed |= 1;
+#else
+    (void)initial;
+#endif
+#if HAS_EVENTS
     for (int k = 0; k < MAX_MODE_ITERATIONS; k++) {
         int flags = model_event(TIME, X, U, RP, inst->d.ip);
         changed |= flags;
@@ -83,16 +93,16 @@ int instance_event_update(Instance *inst) {
         if (k == MAX_MODE_ITERATIONS - 1)
             instance_log(inst, STATUS_WARNING, "logStatusWarning", "%s: modes did not settle at t=%g s", inst->name, TIME);
     }
+#endif
     if (changed) {
         inst->d.computed = 0;
         instance_log(inst, STATUS_OK, "logEvents", "%s: event at t=%.17g s: %s", inst->name, TIME,
                      (changed & 2) ? "modes and states changed" : "modes changed");
     }
-#else
-    (void)inst;
-#endif
     return changed;
 }
+
+int instance_event_update(Instance *inst) { return event_update(inst, 0); }
 
 static void compute_initial_state(Instance *inst) {
     if (!inst->d.state_computed) {
@@ -100,7 +110,7 @@ static void compute_initial_state(Instance *inst) {
         for (int k = 0; k < NMODES; k++) inst->d.ip[NIP + k] = 0;
         inst->d.state_computed = 1;
         inst->d.computed = 0;
-        instance_event_update(inst);
+        event_update(inst, 1);
     }
 }
 
@@ -186,6 +196,7 @@ int instance_enter_initialization(Instance *inst, double start_time, int toleran
 }
 
 int instance_exit_initialization(Instance *inst) {
+    if (ND > 0 || TIME_EVENTS) inst->d.state_computed = 0;  /* sample at t0 the inputs as they are now */
     compute_initial_state(inst);
     instance_event_update(inst);  /* the modes with the inputs as they are now */
     inst->d.mode = inst->co_simulation ? MODE_STEP : MODE_EVENT;
@@ -258,15 +269,15 @@ int instance_do_step(Instance *inst, double t, double h) {
     double t_end = t + h;
     TIME = t;
     for (long steps = 0; TIME < t_end; steps++) {
-        double t0 = TIME;
+        double t0 = TIME, t_stop = fmin(t_end, inst->d.next_time);  /* internal steps end at time events */
         int status = 0;
-        if (NZ == 0 || NMODES == 0) {
-            status = solver_integrate(rhs, inst, NX, &TIME, t_end, X, &inst->d.step_size, inst->d.tolerance,
+        if (NZ == 0 || !HAS_EVENTS) {
+            status = solver_integrate(rhs, inst, NX, &TIME, t_stop, X, &inst->d.step_size, inst->d.tolerance,
                                       inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
         } else {
             memcpy(inst->x_start, X, sizeof(double) * NX);
             model_event_indicators(t0, X, U, RP, inst->d.ip, inst->z_start);
-            status = solver_step(rhs, inst, NX, &TIME, t_end, X, &inst->d.step_size, inst->d.tolerance,
+            status = solver_step(rhs, inst, NX, &TIME, t_stop, X, &inst->d.step_size, inst->d.tolerance,
                                  inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
             if (status == 0) {
                 model_event_indicators(TIME, X, U, RP, inst->d.ip, inst->z_mid);
@@ -276,6 +287,7 @@ int instance_do_step(Instance *inst, double t, double h) {
                 }
             }
         }
+        if (status == 0 && TIME >= inst->d.next_time) instance_event_update(inst);
         if (status != 0 || steps > 10000000) {
             instance_log(inst, STATUS_ERROR, "logStatusError", "%s: %s", inst->name,
                          status != 0 ? message : "too many steps");

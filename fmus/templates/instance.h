@@ -1,8 +1,8 @@
 /* The state of one FMU instance, shared by the FMI 2 and FMI 3 wrappers (fmi2.c, fmi3.c).
    Real variables live in one array indexed by value reference (see model_config.h,
-   which the exporter generates): time, inputs, outputs, real parameters, states,
-   derivatives, event indicators; integer parameters and then the model's modes
-   (integer discrete states) follow in their own array. */
+   which the exporter generates): time, inputs, outputs, real parameters, real discrete
+   states, states, derivatives, event indicators; integer parameters and then the model's
+   modes (integer discrete states) follow in their own array. */
 #ifndef COSIM_INSTANCE_H
 #define COSIM_INSTANCE_H
 
@@ -11,6 +11,7 @@
 #include "model.h"
 
 #define POSITIVE(n) ((n) > 0 ? (n) : 1)
+#define HAS_EVENTS (NMODES > 0 || TIME_EVENTS)  /* model_event is called at events */
 
 enum { STATUS_OK = 0, STATUS_WARNING = 1, STATUS_DISCARD = 2, STATUS_ERROR = 3 };
 
@@ -27,6 +28,7 @@ typedef struct {
     Mode mode;
     double step_size;    /* CS: the integrator's next step proposal (s) */
     double tolerance;    /* CS: relative and absolute tolerance of the integrator */
+    double next_time;    /* the next time event (s), INFINITY: none */
 } ModelData;
 
 struct Instance;
@@ -61,7 +63,7 @@ int instance_exit_initialization(Instance *inst);
 void instance_set_time(Instance *inst, double t);
 void instance_set_states(Instance *inst, const double *x);
 void instance_update(Instance *inst);  /* outputs, derivatives, event indicators */
-int instance_event_update(Instance *inst);  /* at an event: 1 | 2 if modes | states changed */
+int instance_event_update(Instance *inst);  /* at an event: 1 | 2 if modes (or discrete states) | states changed */
 int instance_do_step(Instance *inst, double t, double h);
 
 #endif

@@ -1,0 +1,37 @@
+"""Helpers for the blocks' `c_code()`: their C fragments (blocks/c/, blocks/robot/c/) as a
+`cosim.fmi.cmodel.CBlock`, parameters with the units and docs the blocks declare."""
+from pathlib import Path
+
+import numpy as np
+
+from cosim.fmi.cmodel import CBlock, IntegerParameter, RealParameter
+
+C_DIR = Path(__file__).resolve().parent / "c"
+
+
+def source(path: Path) -> tuple[str, str]:
+    """(file name, text) of a C file."""
+    return path.name, path.read_text()
+
+
+def real(block, key: str, values=None, name: str | None = None, doc: str | None = None) -> RealParameter:
+    """The block parameter `key` as an FMU parameter (values default to the block's)."""
+    spec = block.params[key]
+    values = getattr(block, key) if values is None else values
+    return RealParameter(name or key, tuple(float(v) for v in np.atleast_1d(np.asarray(values, dtype=float)).ravel()),
+                         spec.unit or "1", spec.doc if doc is None else doc)
+
+
+def choice(block, key: str, codes: dict) -> IntegerParameter:
+    """A choice (or bool) parameter as an integer FMU parameter; codes maps choice -> code."""
+    spec = block.params[key]
+    value = getattr(block, key)
+    return IntegerParameter(key, int(codes[value]), spec.doc or key,
+                            {int(c): str(v) for v, c in codes.items()})
+
+
+def fragment(prefix: str, file: str, *functions: str, extra_sources=(), **fields) -> CBlock:
+    """The CBlock of a fragment in blocks/c/<file> (or a path) with these functions besides outputs."""
+    path = Path(file) if Path(file).is_absolute() else C_DIR / file
+    sources = (source(path), source(C_DIR / "block.h"), *extra_sources)
+    return CBlock(prefix, sources, functions=("outputs", *functions), **fields)

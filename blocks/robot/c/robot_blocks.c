@@ -1,0 +1,100 @@
+/* The robot's blocks (blocks/robot/): ReferenceGenerator, JointController,
+   ForwardKinematics and the FlexibleRobot plant, on top of the generated dynamics
+   (fmus/robot/robot_dynamics.c). See blocks/c/block.h. */
+#include <math.h>
+
+#include "block.h"
+#include "robot_dynamics.h"
+
+/* ReferenceGenerator (seed 5.1-5.4): p = [alpha (s), qa_ref0 (3, rad), robot parameters
+   (ROBOT_NP)]; x = w = [w1 (3), w2 (3), z = n qm_ref (3)]; u = qa_ref; y = [qm_ref, qad_ref,
+   qadd_ref] (as refgen_outputs and refgen_derivatives of blocks/robot/dynamics.py) */
+#define REFGEN_ROBOT 4
+
+void reference_generator_initial(const int *n, const double *p, const int *ip, double *x0, double *d0) {
+    (void)n; (void)ip; (void)d0;
+    const double *rp = p + REFGEN_ROBOT, *qa0 = p + 1;
+    double G[3];
+    robot_gravity(qa0, rp, G);
+    for (int j = 0; j < 3; j++) {
+        x0[j] = qa0[j];
+        x0[3 + j] = 0.0;
+        x0[6 + j] = qa0[j] + G[j] / rp[ROBOT_P_K1 + j];
+    }
+}
+
+void reference_generator_outputs(BLOCK_ARGS, double *y) {
+    (void)n; (void)ip; (void)t; (void)d;
+    const double *rp = p + REFGEN_ROBOT;
+    double alpha = p[0];
+    for (int j = 0; j < 3; j++) {
+        double qad = (u[j] - x[j]) / alpha;
+        y[j] = x[6 + j] / rp[ROBOT_P_n1 + j];
+        y[3 + j] = qad;
+        y[6 + j] = (qad - x[3 + j]) / alpha;
+    }
+}
+
+void reference_generator_derivatives(BLOCK_ARGS, double *dx) {
+    const double *rp = p + REFGEN_ROBOT;
+    double y[9], M[9], C[3], G[3];
+    reference_generator_outputs(n, p, ip, t, x, d, u, y);
+    robot_rigid_terms(u, y + 3, rp, M, C, G);
+    for (int j = 0; j < 3; j++) {
+        double torque = C[j] + G[j] + rp[ROBOT_P_K1 + j] * u[j] + rp[ROBOT_P_D1 + j] * y[3 + j];
+        for (int k = 0; k < 3; k++) torque += M[3 * j + k] * y[6 + k];
+        dx[j] = y[3 + j];
+        dx[3 + j] = y[6 + j];
+        dx[6 + j] = (torque - rp[ROBOT_P_K1 + j] * x[6 + j]) / rp[ROBOT_P_D1 + j];
+    }
+}
+
+/* JointController (seed 5.4-5.7): p = [P (3), I (3), D (3), N, torque_limit, kb, robot
+   parameters (ROBOT_NP)]; ip = [feed_forward (0/1), anti_windup (0 none, 1 clamping,
+   2 back-calculation)]; x = [integrals (3), derivative filters (3)];
+   u = [qa_ref (3), qm_ref (3), qm (3)]; y = tau (3, N.m) */
+enum { C_P = 0, C_I = 3, C_D = 6, C_N = 9, C_LIM = 10, C_KB = 11, C_ROBOT = 12 };
+
+static void controller_raw(const double *p, const int *ip, const double *x, const double *u, double *raw) {
+    double ff[3] = {0.0, 0.0, 0.0};
+    if (ip[0] != 0) {
+        double G[3];
+        robot_gravity(u, p + C_ROBOT, G);
+        for (int j = 0; j < 3; j++) ff[j] = p[C_ROBOT + ROBOT_P_n1 + j] * G[j];
+    }
+    for (int j = 0; j < 3; j++) {
+        double e = u[3 + j] - u[6 + j];
+        raw[j] = p[C_P + j] * e + x[j] + p[C_D + j] * p[C_N] * (e - x[3 + j]) + ff[j];
+    }
+}
+
+void joint_controller_outputs(BLOCK_ARGS, double *y) {
+    (void)n; (void)t; (void)d;
+    double raw[3], lim = p[C_LIM];
+    controller_raw(p, ip, x, u, raw);
+    for (int j = 0; j < 3; j++) y[j] = fmin(fmax(raw[j], -lim), lim);
+}
+
+void joint_controller_derivatives(BLOCK_ARGS, double *dx) {
+    (void)n; (void)t; (void)d;
+    double raw[3], lim = p[C_LIM];
+    controller_raw(p, ip, x, u, raw);
+    for (int j = 0; j < 3; j++) {
+        double e = u[3 + j] - u[6 + j], push = p[C_I + j] * e;
+        dx[3 + j] = p[C_N] * (e - x[3 + j]);
+        if (ip[1] == 1) dx[j] = (raw[j] > lim && push > 0.0) || (raw[j] < -lim && push < 0.0) ? 0.0 : push;
+        else if (ip[1] == 2) dx[j] = push + p[C_KB] * (fmin(fmax(raw[j], -lim), lim) - raw[j]);
+        else dx[j] = push;
+    }
+}
+
+/* ForwardKinematics (4.13): p = lengths L1, L2, L3 (m); u = q (rad); y = tool position (m) */
+void forward_kinematics_outputs(BLOCK_ARGS, double *y) {
+    (void)n; (void)ip; (void)t; (void)x; (void)d;
+    double l1 = p[0], l2 = p[1], l3 = p[2];
+    double c2 = cos(u[1]), s2 = sin(u[1]), c3 = cos(u[2]), s3 = sin(u[2]);
+    double reach = c2 * (l3 * c3 + l2) - l3 * s2 * s3;
+    y[0] = cos(u[0]) * reach;
+    y[1] = sin(u[0]) * reach;
+    y[2] = l3 * c2 * s3 + s2 * (l3 * c3 + l2) + l1;
+}
