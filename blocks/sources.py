@@ -209,8 +209,9 @@ class FromTable(Block):
         return table_c_code(self, self.p, cubic, 1 if self.interpolation == "hold" else 0)
 
 
-def table_c_code(block, p, cubic, hold, doc=""):
-    """The C fragment of a time table with kernel parameters p (of table_output or spline_output)."""
+def table_c_code(block, p, cubic, hold, doc="", corners=False):
+    """The C fragment of a time table with kernel parameters p (of table_output or spline_output);
+    corners: time events at its first and last times."""
     m, n = int(p[0]), block.outputs[0].size if len(block.outputs) == 1 else sum(o.size for o in block.outputs)
     times = p[1:1 + m] if cubic else p[2:2 + m]
     time = real(block, "time", times, doc="sample times (s)") if "time" in block.params else \
@@ -220,5 +221,5 @@ def table_c_code(block, p, cubic, hold, doc=""):
                               "powers (descending) x columns"), RealParameter("last", tuple(p[-n:]), "1", "last row"))
     else:
         rows = (RealParameter("values", tuple(p[2 + m:]), "1", f"table rows{doc} (row-major)"),)
-    return fragment("from_table", "sources.c", "next_event", dims=(m, n, 2 if cubic else hold),
+    return fragment("from_table", "sources.c", "next_event", dims=(m, n, 2 if cubic else hold, int(corners)),
                     real_parameters=(time, *rows))

@@ -40,7 +40,8 @@ void sine_outputs(BLOCK_ARGS, double *y) {
     for (int i = 0; i < w; i++) y[i] = p[3 * w + i] + p[i] * sin(2.0 * BLOCK_PI * p[w + i] * t + p[2 * w + i]);
 }
 
-/* FromTable: n = [m sample times, width, interpolation: 0 linear, 1 hold, 2 cubic];
+/* FromTable: n = [m sample times, width, interpolation: 0 linear, 1 hold, 2 cubic, corners: time
+   events at the first and last times (the TrajectoryPlanner's move)];
    linear, hold: p = [time (m), values (m rows of width)]; cubic: p = [time (m),
    coefficients (m - 1 segments x 4 powers x width, descending powers), last row (width)] */
 static int segment(const double *times, int m, double t) {  /* the last k with times[k] <= t */
@@ -83,6 +84,10 @@ void from_table_outputs(BLOCK_ARGS, double *y) {
 
 double from_table_next_event(const int *n, const double *p, const int *ip, double t) {
     (void)ip;
+    if (n[3]) {
+        if (p[0] > t + 1e-12) return p[0];
+        return p[n[0] - 1] > t + 1e-12 ? p[n[0] - 1] : INFINITY;
+    }
     if (n[2] != 1) return INFINITY;
     for (int k = 0; k < n[0]; k++)
         if (p[k] > t + 1e-12) return p[k];

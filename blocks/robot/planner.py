@@ -70,4 +70,4 @@ class TrajectoryPlanner(Block):
     def c_code(self):
         """The precomputed time table of [q_ref, p_ref] as a FromTable C fragment."""
         from cosim_blocks.sources import table_c_code
-        return table_c_code(self, self._params, self.cubic, 0, doc=" of [q_ref (rad), p_ref (m)]")
+        return table_c_code(self, self._params, self.cubic, 0, doc=" of [q_ref (rad), p_ref (m)]", corners=True)
