@@ -73,6 +73,7 @@ void instance_free(Instance *inst) {
 }
 
 #define MAX_MODE_ITERATIONS 20
+#define EVENT_TIME_TOLERANCE 1e-12  /* a time event this close (relative) is due now, as in the model */
 
 /* The model's time events due at TIME (sample hits; initial: start values of the discrete
    states first), then its modes iterated to a fixed point. */
@@ -269,6 +270,7 @@ int instance_do_step(Instance *inst, double t, double h) {
     double t_end = t + h;
     TIME = t;
     for (long steps = 0; TIME < t_end; steps++) {
+        if (inst->d.next_time - TIME <= EVENT_TIME_TOLERANCE * fmax(1.0, fabs(TIME))) instance_event_update(inst);
         double t0 = TIME, t_stop = fmin(t_end, inst->d.next_time);  /* internal steps end at time events */
         int status = 0;
         if (NZ == 0 || !HAS_EVENTS) {
@@ -287,7 +289,8 @@ int instance_do_step(Instance *inst, double t, double h) {
                 }
             }
         }
-        if (status == 0 && TIME >= inst->d.next_time) instance_event_update(inst);
+        if (status == 0 && inst->d.next_time - TIME <= EVENT_TIME_TOLERANCE * fmax(1.0, fabs(TIME)))
+            instance_event_update(inst);
         if (status != 0 || steps > 10000000) {
             instance_log(inst, STATUS_ERROR, "logStatusError", "%s: %s", inst->name,
                          status != 0 ? message : "too many steps");

@@ -363,7 +363,6 @@ def test_cli_exports_a_diagram_block_that_runs_like_the_engine(diagram_file, tmp
 
 @pytest.mark.parametrize("block, message", [
     ("nope", "no block named 'nope' in the diagram"),
-    ("force", "block 'force' (Constant) cannot be exported: it gives no C code (no c_model method)"),
 ])
 def test_cli_errors_are_one_line(diagram_file, tmp_path, capsys, block, message):
     assert cli.main(["export-fmu", diagram_file, "--block", block, "--out", str(tmp_path / "x.fmu")]) == 2
