@@ -14,12 +14,19 @@ def source(path: Path) -> tuple[str, str]:
     return path.name, path.read_text()
 
 
+# parameters that only scale what a block computes now (gains, limits, amplitudes): tunable
+# after initialization; those that set states, sample times or events stay fixed
+TUNABLE = frozenset({"k", "value", "initial", "final", "slope", "amplitude", "frequency", "phase", "bias",
+                     "lower", "upper", "kp", "ki", "kd", "kb", "N", "P", "I", "D", "torque_limit",
+                     "A", "B", "C", "D", "num", "den", "a", "alpha"})
+
+
 def real(block, key: str, values=None, name: str | None = None, doc: str | None = None) -> RealParameter:
     """The block parameter `key` as an FMU parameter (values default to the block's)."""
     spec = block.params[key]
     values = getattr(block, key) if values is None else values
     return RealParameter(name or key, tuple(float(v) for v in np.atleast_1d(np.asarray(values, dtype=float)).ravel()),
-                         spec.unit or "1", spec.doc if doc is None else doc)
+                         spec.unit or "1", spec.doc if doc is None else doc, tunable=key in TUNABLE)
 
 
 def choice(block, key: str, codes: dict) -> IntegerParameter:

@@ -72,11 +72,13 @@ class Signal:
 
 @dataclass(frozen=True)
 class RealParameter:
-    """A real parameter (value in `unit`, SI); exported as `name[i]` when size > 1."""
+    """A real parameter (value in `unit`, SI); exported as `name[i]` when size > 1; tunable: it
+    may change after initialization (event mode, between communication steps)."""
     name: str
     value: float | tuple[float, ...] | list[float]
     unit: str = "1"
     description: str = ""
+    tunable: bool = False
 
     @property
     def values(self) -> tuple[float, ...]:

@@ -135,7 +135,7 @@ def compose(diagram, blocks=None, name="diagram") -> CModel:
         description=f"{diagram.name}: " + ", ".join(vname(p) for p in parts) + " (exported by cosim)",
         c_sources=list(sources.items()),
         inputs=inputs, outputs=outputs,
-        real_parameters=[RealParameter(f"{vname(p.name)}.{r.name}", r.values, r.unit, r.description)
+        real_parameters=[RealParameter(f"{vname(p.name)}.{r.name}", r.values, r.unit, r.description, r.tunable)
                          for p in parts.values() for r in p.code.real_parameters],
         integer_parameters=[IntegerParameter(f"{vname(p.name)}.{q.name}", q.value, q.description, q.allowed)
                             for p in parts.values() for q in p.code.integer_parameters],

@@ -160,7 +160,8 @@ def variables(model: CModel) -> list[Variable]:
         for name, value in zip(scalar_names(par), par.values):
             if not math.isfinite(value):
                 raise ExportError(f"{model.name}: parameter {name} = {value} is not finite")
-            out.append(Variable(name, vr, "parameter", "parameter", "fixed", "exact", par.description,
+            out.append(Variable(name, vr, "parameter", "parameter", "tunable" if par.tunable else "fixed", "exact",
+                                par.description,
                                 _unit(par.unit), value))
             vr += 1
     for i, name in enumerate(model.discrete_states):
@@ -411,6 +412,7 @@ def model_config_h(model: CModel, guid: str, interface: str) -> str:
         f"#define N_REAL_VR {lay.ip}", f"#define VR_IP {lay.ip}", "",
         _c_array("double", "U_START", [v.start for v in vs if v.kind == "input"], fmt),
         _c_array("double", "RP_START", [v.start for v in vs if v.kind == "parameter"], fmt),
+        _c_array("int", "RP_TUNABLE", [int(v.variability == "tunable") for v in vs if v.kind == "parameter"], str),
         _c_array("int", "IP_START", [v.start for v in vs if v.kind == "integer"], str),
         _c_array("char *const", "IP_NAMES", [v.name for v in vs if v.kind == "integer"], _c_string),
         _c_array("char *const", "STATE_NAMES", list(model.states), _c_string),

@@ -144,13 +144,15 @@ int instance_set_real(Instance *inst, unsigned vr, double value) {
         return STATUS_OK;
     }
     if (is_parameter(vr)) {
-        if (mode != MODE_INSTANTIATED && mode != MODE_INITIALIZATION) {
+        int initializing = mode == MODE_INSTANTIATED || mode == MODE_INITIALIZATION;
+        if (!initializing && !RP_TUNABLE[vr - VR_RP]) {
             instance_log(inst, STATUS_ERROR, "logStatusError",
                          "%s: fixed parameter (value reference %u) set after initialization", inst->name, vr);
             return STATUS_ERROR;
         }
         RP[vr - VR_RP] = value;
-        inst->d.computed = inst->d.state_computed = 0;
+        inst->d.computed = 0;
+        if (initializing) inst->d.state_computed = 0;  /* a tunable one changes no state */
         return STATUS_OK;
     }
     instance_log(inst, STATUS_ERROR, "logStatusError", "%s: Float64 variable with value reference %u cannot be set",

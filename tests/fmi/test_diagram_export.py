@@ -294,3 +294,31 @@ def test_cli_refuses_by_name_in_one_line(tmp_path, capsys, args, message):
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_gains_are_tunable_and_initial_values_fixed_after_initialization(fmus, tmp_path):
+    """Between communication steps a tunable gain takes effect at once; a fixed start value
+    (it sets a state) is refused."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    path = fmus["pi"]
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v for v in md.modelVariables}
+    assert (vr["kp.k"].variability, vr["integral.x0"].variability) == ("tunable", "fixed")
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path, str(tmp_path / "pi")),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="pi")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([vr["e"].valueReference], [0.1])
+    fmu.doStep(0.0, 0.01)
+    before = fmu.getReal([vr["u"].valueReference])[0]
+    fmu.setReal([vr["kp.k"].valueReference], [12.0])
+    after = fmu.getReal([vr["u"].valueReference])[0]
+    assert after - before == pytest.approx(0.6, rel=1e-12)      # (12 - 6) * e
+    with pytest.raises(FMICallException):
+        fmu.setReal([vr["integral.x0"].valueReference], [0.2])
+    fmu.terminate()
+    fmu.freeInstance()
