@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from cosim.block import Discrete
 from cosim.diagram import Subsystem, _resolve_source, _resolve_targets
 
-from .cmodel import CBlock, CModel, DefaultExperiment, IntegerParameter, RealParameter, Signal
+from .cmodel import CBlock, CModel, DefaultExperiment, IntegerParameter, RealParameter, Signal, scalar_names
 from .export import ExportError
 
 MODEL_FILE = "diagram_model.c"
@@ -119,7 +119,11 @@ def compose(diagram, blocks=None, name="diagram") -> CModel:
                 key = (part.name, port.name, i)
                 part.inputs.append(("u", u_of[key]) if key in u_of else
                                    ("S", plan.signal_offsets[(src, src_port)] + e))
-    outputs, y_index = _outputs(diagram, flat, plan, parts, subsystem, vname)
+    states = [f"{vname(p.name)}.{st}" for p in parts.values() for st in p.code.state_names]
+    u_names = [n for sig in inputs for n in scalar_names(sig)]
+    depends = _input_dependencies(flat, parts, u_of, u_names)
+    outputs, y_index = _outputs(diagram, flat, plan, parts, subsystem, vname,
+                                lambda leaf, port: tuple(states) + tuple(sorted(depends(leaf, port))))
     order = [parts[e.name] for e in plan.order if e.name in chosen_set]
     source = _c_source(diagram, list(parts.values()), order, plan.S.size, rp, ip, y_index, n_sampled)
 
@@ -139,7 +143,7 @@ def compose(diagram, blocks=None, name="diagram") -> CModel:
                          for p in parts.values() for r in p.code.real_parameters],
         integer_parameters=[IntegerParameter(f"{vname(p.name)}.{q.name}", q.value, q.description, q.allowed)
                             for p in parts.values() for q in p.code.integer_parameters],
-        states=[f"{vname(p.name)}.{s}" for p in parts.values() for s in p.code.state_names],
+        states=states,
         n_event_indicators=z,
         modes=[f"{vname(p.name)}.{m}" for p in parts.values() for m in p.code.modes],
         discrete_states=[n for p in parts.values() for n in _discrete_names(p, vname(p.name))],
@@ -190,14 +194,37 @@ def _offset(signals):
     return sum(s.size for s in signals)
 
 
-def _outputs(diagram, flat, plan, parts, subsystem, vname):
-    """FMU output signals and the index in S of each of their scalars."""
+def _input_dependencies(flat, parts, u_of, u_names):
+    """depends(leaf, output port): the FMU input scalars the output depends on directly, through
+    the feedthrough of the chosen blocks (an FMU importer orders its loops by them)."""
+    memo = {}
+
+    def depends(leaf, port_name):
+        if (leaf, port_name) not in memo:
+            block, found = parts[leaf].block, set()
+            feedthrough = block.output_port(port_name).feedthrough
+            for port in block.inputs:
+                for i in range(port.size if port.name in feedthrough else 0):
+                    key = (leaf, port.name, i)
+                    if key in u_of:
+                        found.add(u_names[u_of[key]])
+                    else:
+                        found |= depends(*flat.wires[key][:2])
+            memo[(leaf, port_name)] = found
+        return memo[(leaf, port_name)]
+    return depends
+
+
+def _outputs(diagram, flat, plan, parts, subsystem, vname, depends_on):
+    """FMU output signals (with the states and inputs they depend on) and the index in S of
+    each of their scalars."""
     signals, index = [], []
     if subsystem:
         sub = diagram.blocks[subsystem]
         for port in sub.outputs:
             leaf, leaf_port, elems = _resolve_source(sub.diagram, subsystem + "/", sub.diagram.outports[port.name], "")
-            signals.append(Signal(port.name, port.size, _unit(port), port.doc or f"output {port.name}"))
+            signals.append(Signal(port.name, port.size, _unit(port), port.doc or f"output {port.name}",
+                                  depends_on=depends_on(leaf, leaf_port)))
             index += [plan.signal_offsets[(leaf, leaf_port)] + e for e in elems]
         return signals, index
     wanted = {(b, p) for (dst, _, _), (b, p, _) in flat.wires.items() if dst not in parts and b in parts}
@@ -207,7 +234,8 @@ def _outputs(diagram, flat, plan, parts, subsystem, vname):
     for name, part in parts.items():
         for port in part.block.outputs:
             if (name, port.name) in wanted:
-                signals.append(Signal(f"{vname(name)}.{port.name}", port.size, _unit(port), port.doc))
+                signals.append(Signal(f"{vname(name)}.{port.name}", port.size, _unit(port), port.doc,
+                                      depends_on=depends_on(name, port.name)))
                 index += [plan.signal_offsets[(name, port.name)] + i for i in range(port.size)]
     return signals, index
 

@@ -322,3 +322,12 @@ def test_gains_are_tunable_and_initial_values_fixed_after_initialization(fmus, t
         fmu.setReal([vr["integral.x0"].valueReference], [0.2])
     fmu.terminate()
     fmu.freeInstance()
+
+
+def test_output_dependencies_follow_the_feedthrough_of_the_chosen_blocks(fmus):
+    md = fmpy.read_model_description(fmus["controller"])
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    deps = {u.variable.name: {v.name for v in u.dependencies} & inputs for u in md.outputs}
+    assert deps["refgen.qm_ref[1]"] == set()      # a state output of the reference generator
+    # tau: the feed-forward from qa_ref and the error from qm; qm_ref comes from a state
+    assert deps["controller.tau[1]"] == {f"controller.{p}[{j}]" for p in ("qa_ref", "qm") for j in (1, 2, 3)}
