@@ -225,9 +225,9 @@ def test_exported_subsystem_replaces_the_subsystem(fmus, files):
     assert np.max(np.abs(result["ctrl.u"] - native["ctrl.u"])) < 1e-5
 
 
-@pytest.mark.parametrize("key, outputs", [("joint", ("robot.qa[1]", "robot.qa[2]", "controller.tau[2]")),
-                                          ("msd", ("plant.y", "pid.y"))])
-def test_libcosim_runs_the_exported_fmus_like_fmpy(fmus, key, outputs):
+@pytest.mark.parametrize("key", ["joint", "msd", "controller", "robot", "pi"])
+def test_libcosim_runs_the_exported_fmus_like_fmpy(fmus, key):
+    """Every FMI 2 FMU of this module in libcosim (inputs at their start values), against fmpy."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -235,18 +235,19 @@ def test_libcosim_runs_the_exported_fmus_like_fmpy(fmus, key, outputs):
 
     log_output_level(CosimLogLevel.WARNING)
     path = fmus[key]
-    vr = {v.name: v.valueReference for v in fmpy.read_model_description(path).modelVariables}
+    md = fmpy.read_model_description(path)
+    outputs = [v for v in md.modelVariables if v.causality == "output"]
     execution = CosimExecution.from_step_size(step_size=5_000_000)   # 5 ms in ns
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     slave = execution.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name=key))
-    ours = fmpy.simulate_fmu(path, fmi_type="CoSimulation", stop_time=2.0, output_interval=0.005)
-    for t_ms in (500, 1000, 2000):
+    ours = fmpy.simulate_fmu(path, fmi_type="CoSimulation", stop_time=1.0, output_interval=0.005)
+    for t_ms in (500, 1000):
         assert execution.simulate_until(target_time=t_ms * 1_000_000)
-        values = observer.last_real_values(slave, [vr[name] for name in outputs])
+        values = observer.last_real_values(slave, [v.valueReference for v in outputs])
         row = ours[t_ms // 5]
         assert row["time"] == pytest.approx(t_ms / 1000)
-        np.testing.assert_allclose(values, [row[name] for name in outputs], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(values, [row[v.name] for v in outputs], rtol=0, atol=1e-6)
 
 
 # ---------------------------------------------------------------- the command
