@@ -387,7 +387,7 @@ def _c_source(diagram, parts, order, ns, nrp, nip, y_index, n_sampled):
         for p in sampled:
             if "update" in p.code.functions:
                 L.append(f"        if (due[{p.sampled}]) {{")
-                L += ["    " + line for line in _gather(p)]
+                L += ["        " + line for line in _gather(p)]
                 ipa = "ib" if p.code.modes else f"ip + {p.ip}"
                 L.append(f"            {p.code.prefix}_update(N_{_id(p)}, rp + {p.rp}, {ipa}, t, x + {p.x}, "
                          f"d + {p.d}, ub);")
