@@ -8,6 +8,7 @@ from cosim.block import Block, Kernel, Param, per_element, width
 from cosim import registry
 from cosim.diagram import NAME
 from cosim.errors import CosimError, DiagramError, ParameterError
+from cosim_blocks.ccode import fragment, real
 
 UNIT = Param("", kind="str", doc="unit of the ports ('' = any)")
 
@@ -55,6 +56,13 @@ class Gain(Block):
     def kernel(self):
         return Kernel(output=_gain_out, params=self.p)
 
+    def c_code(self):
+        rows, cols = int(self.p[0]), int(self.p[1])
+        kind = 0 if rows == 0 else (1 if cols == 0 else 2)
+        n_out = self.outputs[0].size
+        return fragment("gain", "math.c", dims=(kind, n_out, cols if kind == 2 else n_out),
+                        real_parameters=(real(self, "k", self.p[2:], doc="gain (a matrix row-major)"),))
+
 
 @njit(cache=True)
 def _sum_out(t, x, d, u, p, y):
@@ -83,6 +91,9 @@ class Sum(Block):
     def kernel(self):
         return Kernel(output=_sum_out, params=self.p)
 
+    def c_code(self):
+        return fragment("sum", "math.c", dims=(self.n, self.p.size, *map(int, self.p)))
+
 
 @njit(cache=True, error_model="numpy")      # u / 0 gives inf (reported as not finite), no raise
 def _product_out(t, x, d, u, p, y):
@@ -110,6 +121,9 @@ class Product(Block):
 
     def kernel(self):
         return Kernel(output=_product_out, params=self.p)
+
+    def c_code(self):
+        return fragment("product", "math.c", dims=(self.n, self.p.size, *map(int, self.p)))
 
 
 @njit(cache=True)
@@ -156,6 +170,11 @@ class Saturation(Block):
     def kernel(self):
         return Kernel(output=_sat_out, zero_crossings=_sat_zc, params=self.p)
 
+    def c_code(self):
+        n = self.n
+        return fragment("saturation", "math.c", "zero_crossings", dims=(n,), n_zero_crossings=2 * n,
+                        real_parameters=(real(self, "lower", self.p[:n]), real(self, "upper", self.p[n:])))
+
 
 @njit(cache=True)
 def _copy_out(t, x, d, u, p, y):
@@ -175,6 +194,9 @@ class Mux(Block):
     def kernel(self):
         return Kernel(output=_copy_out)
 
+    def c_code(self):
+        return fragment("copy", "math.c", dims=(self.outputs[0].size,))
+
 
 class Demux(Block):
     """[y1, y2, ...] = u split into parts of widths `sizes`."""
@@ -188,6 +210,9 @@ class Demux(Block):
 
     def kernel(self):
         return Kernel(output=_copy_out)
+
+    def c_code(self):
+        return fragment("copy", "math.c", dims=(self.inputs[0].size,))
 
 
 class Function(Block):
