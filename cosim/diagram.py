@@ -48,6 +48,7 @@ class Settings:
     max_step: float = float("inf")
     output_interval: float | None = None
     fast: bool = True          # use the fused numba plan when every continuous block has a kernel
+    coupling: object = None    # Co-Simulation coupling (cosim.fmi.coupling.Coupling; None: hold)
 
 
 SOLVERS = ("auto", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")

@@ -70,9 +70,13 @@ def _build(data, path, lines, overrides, stack, prefix="", table="", subsystems=
     sim = data.get("simulation", {})
     _expect(sim, dict, loc, None, "simulation")
     for key, value in sim.items():
+        if key == "coupling":
+            from .fmi.coupling import parse
+            diagram.settings.coupling = parse(value, loc.at("simulation", key))
+            continue
         if key not in SIM_KEYS:
             raise DiagramError(loc.at("simulation", key) + f"unknown simulation setting '{key}' "
-                               f"(known: {', '.join(SIM_KEYS)})")
+                               f"(known: {', '.join(SIM_KEYS)}, coupling)")
         kind = SIM_KEYS[key]
         ok = isinstance(value, bool) if kind is bool else (
             isinstance(value, (int, float)) and not isinstance(value, bool) if kind is float

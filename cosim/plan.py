@@ -100,6 +100,7 @@ class Plan:
         self.state_owner = np.empty(nx, dtype=object)
         for e in self.stateful:
             self.state_owner[e.xs] = e.name
+        self.drive = None         # callable(t, S) writing signals driven from outside (a master)
         self.fused = None
         use_fast = diagram.settings.fast if fast is None else fast
         if use_fast and self.cont:
@@ -116,6 +117,8 @@ class Plan:
     # -- evaluation ---------------------------------------------------------------------
     def continuous_outputs(self, t, x):
         """Compute the outputs of every continuous block at (t, x) into S."""
+        if self.drive is not None:
+            self.drive(t, self.S)
         if self.fused is not None:
             self.fused.outputs(t, x, self.d, self.S)
             return
@@ -126,6 +129,8 @@ class Plan:
     def rhs(self, t, x):
         """dx/dt of the whole diagram at (t, x), discrete outputs held."""
         if self.fused is not None:
+            if self.drive is not None:
+                self.drive(t, self.S)
             return self.fused.rhs(t, x, self.d, self.S)
         self.continuous_outputs(t, x)
         dx = np.empty(self.n_states)

@@ -25,12 +25,15 @@ STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as 
 
 
 def simulate(diagram, t_end=None, progress=False, plan=None, **options):
-    """Simulate a Diagram; options: solver, rtol, atol, max_step, output_interval, fast."""
+    """Simulate a Diagram; options: solver, rtol, atol, max_step, output_interval, fast,
+    coupling (of Co-Simulation FMUs: a scheme name, a table or a cosim.fmi.coupling.Coupling)."""
     settings = diagram.settings
-    unknown = set(options) - {"solver", "rtol", "atol", "max_step", "output_interval", "fast"}
+    unknown = set(options) - {"solver", "rtol", "atol", "max_step", "output_interval", "fast",
+                              "coupling"}
     if unknown:
         raise CosimError(f"unknown simulation option '{sorted(unknown)[0]}'")
     fast = options.pop("fast", None)
+    coupling = options.pop("coupling", settings.coupling)
     opts = {k: options.get(k, getattr(settings, k)) for k in
             ("solver", "rtol", "atol", "max_step", "output_interval")}
     t_end = settings.t_end if t_end is None else float(t_end)
@@ -40,6 +43,10 @@ def simulate(diagram, t_end=None, progress=False, plan=None, **options):
         raise CosimError(f"unknown solver '{opts['solver']}' (one of {', '.join(SOLVERS)})")
     if plan is None:
         plan = diagram.compile(fast=fast)
+    from .fmi import master          # the Co-Simulation master, where a coupling asks for it
+    if master.wanted(plan, coupling):
+        return master.MasterRun(plan, t_end, master.parse(coupling), progress=progress,
+                                **opts).run()
     return Run(plan, t_end, progress=progress, **opts).run()
 
 

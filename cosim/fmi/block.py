@@ -55,6 +55,11 @@ class FMU(Block):
         "instance": Param("", kind="str", doc="instance name ('' = the block's name)"),
         "logging": Param(False, kind="bool", doc="log every FMU message, not only its "
                          "warnings and errors"),
+        "coupling": Param("", kind="choice", choices=("", "explicit", "implicit"),
+                          doc="Co-Simulation coupling of this FMU ('': the diagram's "
+                              "[simulation] coupling)"),
+        "extrapolation": Param("", kind="choice", choices=("", "constant", "linear", "quadratic"),
+                               doc="Co-Simulation output extrapolation ('': the diagram's)"),
     }
 
     def setup(self):
@@ -249,6 +254,44 @@ class FMU(Block):
         self._y = self._outputs.get(inst)
         return d
 
+    # -- Co-Simulation master (cosim.fmi.master) -------------------------------------------
+    def cs_capabilities(self):
+        """What the FMU offers a master: state get/set, input interpolation, variable steps."""
+        cs = self.md.coSimulation
+        return {"state": bool(cs.canGetAndSetFMUstate),
+                "interpolate": self.fmi == 2 and bool(cs.canInterpolateInputs),
+                "variable_step": bool(cs.canHandleVariableCommunicationStepSize)}
+
+    def cs_outputs(self):
+        """The FMU's outputs at its current communication point, concatenated."""
+        return self._y
+
+    def get_fmu_state(self):
+        inst = self._running()
+        return inst.call("getFMUstate", inst.fmu.getFMUState)
+
+    def set_fmu_state(self, state):
+        inst = self._running()
+        inst.call("setFMUstate", inst.fmu.setFMUState, state)
+
+    def free_fmu_state(self, state):
+        inst = self._running()
+        inst.call("freeFMUstate", inst.fmu.freeFMUState, state)
+
+    def do_step(self, t, h, u, du=None):
+        """Inputs u (and du, the first derivatives of the Real ones, per s), doStep(t, h) with
+        a state set back allowed; returns the outputs at t + h."""
+        inst = self._running()
+        self._inputs.set(inst, u)
+        if du is not None:
+            self._inputs.set_derivatives(inst, du)
+        status = inst.call(f"doStep(t = {t:.6g} s, h = {h:.6g} s)", inst.fmu.doStep, t, h, False)
+        if self.fmi == 3 and status[1]:
+            raise FMUError(f"{self.where}: the FMU asked to end the simulation at "
+                           f"t = {t + h:.6g} s")
+        self._y = self._outputs.get(inst)
+        return self._y
+
     def _running(self):
         if self._instance is None:
             raise FMUError(f"{self.where}: the FMU is not initialized (call initialize first)")
@@ -399,6 +442,13 @@ class _Values:
             elif name not in ("Real", "Float64", "Float32"):
                 chosen = [int(round(v)) for v in chosen]
             inst.call(f"set{name}", getattr(inst.fmu, "set" + name), vrs, list(chosen))
+
+    def set_derivatives(self, inst, derivatives):
+        """First time derivatives of the Real variables (FMI 2 setRealInputDerivatives)."""
+        for name, index, vrs in self.groups:
+            if name == "Real":
+                inst.call("setRealInputDerivatives", inst.fmu.setRealInputDerivatives, vrs,
+                          [1] * len(vrs), [float(v) for v in derivatives[index]])
 
 
 def _accessor(fmi_type, fmi):

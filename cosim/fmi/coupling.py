@@ -1,0 +1,84 @@
+"""Co-Simulation coupling settings: `[simulation] coupling`, a scheme name or a table.
+
+    coupling = "implicit"
+    [simulation.coupling]
+    scheme = "implicit"          # explicit | implicit
+    iteration = "newton"         # fixed-point | newton (implicit only)
+    relaxation = 1.0             # fixed-point: next guess = guess + relaxation * (result - guess)
+    max_iterations = 10          # then the macro step is halved (or accepted with a warning)
+    tolerance = 0.0              # relative residual tolerance (0: the simulation's rtol; atol too)
+    extrapolation = "constant"   # constant | linear | quadratic (from past communication points)
+    order = ""                   # gauss-seidel | jacobi ("": jacobi if explicit, else gauss-seidel)
+    step_control = false         # error estimate, accept/reject with rollback, resize
+    min_step = 0.0               # s (0: the FMUs' step / 64)
+    max_step = 0.0               # s (0: the FMUs' step x 64)
+"""
+from dataclasses import dataclass, fields
+
+from cosim.errors import DiagramError
+
+SCHEMES = ("explicit", "implicit")
+ITERATIONS = ("fixed-point", "newton")
+EXTRAPOLATIONS = {"constant": 0, "linear": 1, "quadratic": 2}     # polynomial degree
+ORDERS = ("gauss-seidel", "jacobi")
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """How the master couples the Co-Simulation FMUs of a diagram (see the module doc)."""
+    scheme: str = "explicit"
+    iteration: str = "fixed-point"
+    relaxation: float = 1.0
+    max_iterations: int = 10
+    tolerance: float = 0.0
+    extrapolation: str = "constant"
+    order: str = ""
+    step_control: bool = False
+    min_step: float = 0.0
+    max_step: float = 0.0
+
+    @property
+    def sweep(self):
+        """The order of the subsystems in one pass: gauss-seidel or jacobi."""
+        if self.order:
+            return self.order
+        return "jacobi" if self.scheme == "explicit" else "gauss-seidel"
+
+
+_CHOICES = {"scheme": SCHEMES, "iteration": ITERATIONS, "extrapolation": tuple(EXTRAPOLATIONS),
+            "order": ORDERS + ("",)}
+
+
+def parse(value, where=""):
+    """A Coupling from a scheme name, a table (dict) or a Coupling; bad input -> DiagramError."""
+    if value is None or isinstance(value, Coupling):
+        return value
+    if isinstance(value, str):
+        value = {"scheme": value}
+    if not isinstance(value, dict):
+        raise DiagramError(f"{where}'coupling' must be a scheme name ({', '.join(SCHEMES)}) or a "
+                           f"table, got {value!r}")
+    known = {f.name: f for f in fields(Coupling)}
+    out = {}
+    for key, v in value.items():
+        if key not in known:
+            raise DiagramError(f"{where}unknown coupling setting '{key}' (known: {', '.join(known)})")
+        kind = type(known[key].default)
+        if key in _CHOICES:
+            if v not in _CHOICES[key]:
+                raise DiagramError(f"{where}coupling {key} must be one of "
+                                   f"{', '.join(c for c in _CHOICES[key] if c)}, got {v!r}")
+        elif kind is bool:
+            if not isinstance(v, bool):
+                raise DiagramError(f"{where}coupling {key} must be true or false, got {v!r}")
+        elif isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0 \
+                or (kind is int and (v != int(v) or v < 1)):
+            raise DiagramError(f"{where}coupling {key} must be a number >= "
+                               f"{1 if kind is int else 0}, got {v!r}")
+        out[key] = kind(v)
+    if out.get("relaxation", 1.0) <= 0 or out.get("relaxation", 1.0) > 2:
+        raise DiagramError(f"{where}coupling relaxation must be in (0, 2], got {out['relaxation']}")
+    c = Coupling(**out)
+    if c.min_step and c.max_step and c.min_step > c.max_step:
+        raise DiagramError(f"{where}coupling min_step {c.min_step} s > max_step {c.max_step} s")
+    return c

@@ -1,0 +1,405 @@
+"""The Co-Simulation master: macro steps over the diagram's Co-Simulation FMUs.
+
+Without a `coupling` setting a Co-Simulation FMU is a sampled block (sample and hold,
+cosim.fmi.block).  With one, this master takes the FMUs out of the engine's sample hits
+and steps the whole diagram macro step by macro step, [t, t + H]:
+
+- a *pass* integrates the native part of the diagram over [t, t + H] (with its own
+  sample hits and events) while each FMU's outputs follow a polynomial in time
+  (extrapolated from past communication points, or interpolated towards a guess at
+  t + H), then steps each FMU with its inputs as a polynomial (value and first
+  derivative where the FMU can interpolate inputs, else their mean over the step);
+  Gauss-Seidel: the FMUs step one after the other, each seeing the newest end values;
+  Jacobi: every subsystem sees the previous pass's values;
+- a scheme (cosim.fmi.schemes) runs one pass (explicit) or repeats it until the FMU
+  outputs at t + H agree with the guess the pass started from (implicit), rolling back
+  the engine's continuous, discrete and recorded state and every FMU's state
+  (fmi2GetFMUstate / fmi2SetFMUstate) before each repetition;
+- with step control the difference between the extrapolated and the computed outputs
+  is the error estimate: a step above the tolerance is rolled back and retried smaller,
+  the next step resized, between min_step and max_step.
+
+result.info reports macro_steps, rejected_steps, coupling_iterations, rollbacks and
+coupling_residual (the largest |output - guess| at an accepted step, in the outputs'
+units).
+"""
+import logging
+from dataclasses import replace
+
+import numpy as np
+
+from cosim.simulate import Run
+
+from . import coupling as cpl
+from .block import FMU
+from .schemes import Explicit, scheme_for
+
+log = logging.getLogger("cosim")
+parse = cpl.parse
+
+
+def members_of(plan):
+    """The plan's entries that are Co-Simulation FMUs."""
+    return [e for e in plan.discrete if isinstance(e.block, FMU) and e.block.kind == "cs"]
+
+
+def wanted(plan, coupling):
+    """True when the plan has Co-Simulation FMUs and a coupling is asked for (diagram or block)."""
+    members = members_of(plan)
+    return bool(members) and (coupling is not None or any(
+        e.block.coupling or e.block.extrapolation for e in members))
+
+
+def _poly(times, values, t0):
+    """(3, m) coefficients in powers of (t - t0) of the polynomial through the points."""
+    n = len(times)
+    c = np.zeros((3, values[0].size))
+    if n == 1:
+        c[0] = values[0]
+    else:
+        c[:n] = np.linalg.solve(np.vander(np.asarray(times) - t0, n, increasing=True),
+                                np.asarray(values))
+    return c
+
+
+class Member:
+    """One Co-Simulation FMU under the master: its signals, history and saved state."""
+
+    def __init__(self, entry, coupling, notices):
+        b = self.block = entry.block
+        self.entry, self.name = entry, entry.name
+        caps = b.cs_capabilities()
+        self.restorable, self.interpolate = caps["state"], caps["interpolate"]
+        self.variable_step = caps["variable_step"]
+        self.degree = cpl.EXTRAPOLATIONS[b.extrapolation or coupling.extrapolation]
+        scheme = b.coupling or coupling.scheme
+        if scheme == "implicit" and not self.restorable:
+            notices.append(f"block '{self.name}': the FMU cannot get and set its state "
+                           f"(canGetAndSetFMUstate): coupled explicitly")
+            scheme = "explicit"
+        self.iterates = scheme == "implicit"
+        s = entry.out_slices
+        self.out = slice(s[0].start, s[-1].stop) if s else slice(0, 0)
+        self.history = []            # (t, y, u) at the last communication points
+        self.saved = None
+        self.dirty = False           # stepped since its state was saved
+        self.done = None             # an explicit member's outputs, once stepped in a macro step
+
+    def inputs(self, S):
+        views = self.entry.in_views
+        return np.concatenate([S[v] for v in views]) if views else np.zeros(0)
+
+    def remember(self, t, y, u):
+        self.history = (self.history + [(t, y.copy(), u.copy())])[-3:]
+
+    def coefficients(self, which, t, end=None, t_end=None):
+        """Polynomial of outputs (which=1) or inputs (2) over the step: through the past
+        points (as many as the degree wants), and through (t_end, end) when given."""
+        if end is None:
+            pts = self.history[-(self.degree + 1):]
+        else:
+            pts = self.history[-max(self.degree, 1):] + [(t_end, None, None)]
+        times = [p[0] for p in pts]
+        values = [p[which] for p in pts]
+        if end is not None:
+            values[-1] = end
+        return _poly(times, values, t)
+
+    def save(self):
+        if self.restorable:
+            self.saved = self.block.get_fmu_state()
+        self.dirty, self.done = False, None
+
+    def release(self):
+        if self.saved is not None:
+            self.block.free_fmu_state(self.saved)
+        self.saved, self.dirty, self.done = None, False, None
+
+    def step(self, t, h, u_end):
+        """doStep(t, h) from the saved state with the inputs as a polynomial; outputs at t + h."""
+        if self.dirty:
+            self.block.set_fmu_state(self.saved)
+        c = self.coefficients(2, t, u_end, t + h)
+        if self.interpolate:
+            y = self.block.do_step(t, h, c[0], c[1])
+        else:
+            y = self.block.do_step(t, h, c[0] + c[1] * h / 2 + c[2] * h * h / 3)
+        self.dirty = True
+        return y.copy()
+
+
+class MasterRun(Run):
+    """A Run whose Co-Simulation FMUs are stepped by the master (see the module doc)."""
+
+    def __init__(self, plan, t_end, coupling, **options):
+        super().__init__(plan, t_end, **options)
+        notices = []
+        entries = members_of(plan)
+        self.members = [Member(e, coupling, notices) for e in entries]
+        self.native = [e for e in plan.discrete if e not in entries]
+        steps = sorted({m.block.h for m in self.members})
+        self.h0 = steps[0]
+        if len(steps) > 1:
+            notices.append(f"one communication step for all FMUs: {self.h0:g} s (the smallest "
+                           f"of their steps {', '.join(f'{s:g}' for s in steps)})")
+        self.retry = all(m.restorable and m.variable_step for m in self.members)
+        if coupling.step_control and not self.retry:
+            notices.append("step control needs FMUs that get and set their state and accept "
+                           "variable steps: fixed communication step")
+            coupling = replace(coupling, step_control=False)
+        if coupling.iteration == "newton" and coupling.order == "jacobi":
+            notices.append("the Newton iteration runs its passes in Gauss-Seidel order")
+            coupling = replace(coupling, order="gauss-seidel")
+        self.cp = coupling
+        self.min_step = coupling.min_step or self.h0 / 64
+        self.max_step_c = coupling.max_step or self.h0 * 64
+        self.tol = coupling.tolerance or self.rtol
+        self.scheme = (scheme_for(coupling) if any(m.iterates for m in self.members)
+                       else Explicit)(coupling)
+        for text in notices:
+            log.warning("notice: %s", text)
+        self.notices = notices
+        # one flat vector z of all members' outputs; which elements feed some input
+        sizes = [m.out.stop - m.out.start for m in self.members]
+        offsets = np.cumsum([0] + sizes)
+        for m, a, b in zip(self.members, offsets[:-1], offsets[1:]):
+            m.z = slice(int(a), int(b))
+        self.idx = np.concatenate([np.arange(m.out.start, m.out.stop) for m in self.members])
+        read = set()
+        for e in plan.entries:
+            for v in e.in_views:
+                read.update(np.arange(v.start, v.stop).tolist() if isinstance(v, slice)
+                            else np.asarray(v).tolist())
+        self.coupled = np.array([i in read for i in self.idx], dtype=bool)
+        iterating = np.zeros(self.idx.size, dtype=bool)
+        for m in self.members:
+            iterating[m.z] = m.iterates
+        self.checked = self.coupled & iterating       # the residual's elements
+        self.stats = {"macro_steps": 0, "rejected_steps": 0, "coupling_iterations": 0,
+                      "rollbacks": 0, "coupling_residual": 0.0, "unconverged_steps": 0}
+
+    # -- the signals driven by the FMUs -----------------------------------------------------
+    def drive(self, t, S):
+        dt = t - self.t0
+        S[self.idx] = self.C[0] + dt * (self.C[1] + dt * self.C[2])
+
+    def set_drive(self, t, coefficients):
+        self.t0, self.C = t, coefficients
+
+    def hold(self, t, z):
+        c = np.zeros((3, z.size))
+        c[0] = z
+        self.set_drive(t, c)
+
+    def outputs(self):
+        return np.concatenate([m.block.cs_outputs() for m in self.members])
+
+    def predict(self, t, h):
+        """Each member's outputs at t + h extrapolated from its past communication points."""
+        z = np.empty(self.idx.size)
+        for m in self.members:
+            c = m.coefficients(1, t)
+            z[m.z] = c[0] + h * (c[1] + h * c[2])
+        return z
+
+    def scaled(self, a, b, tol):
+        """max |a - b| / (atol + tol |.|) over the residual's elements (0 when there are none)."""
+        if not self.checked.any():
+            return 0.0
+        a, b = a[self.checked], b[self.checked]
+        return float(np.max(np.abs(a - b) / (self.atol + tol * np.maximum(np.abs(a), np.abs(b)))))
+
+    # -- engine state ----------------------------------------------------------------------
+    def snapshot(self, t, x):
+        p = self.plan
+        return (t, x.copy(), p.d.copy(), p.S.copy(), dict(self.hit_count), len(self.times),
+                self.grid_pos, None if self.z_prev is None else self.z_prev.copy(), self.h_last)
+
+    def restore(self, snap):
+        t, x, d, S, hits, n, grid_pos, z_prev, h_last = snap
+        self.plan.d[:] = d
+        self.plan.S[:] = S
+        self.hit_count = dict(hits)
+        del self.times[n:], self.rows[n:]
+        self.grid_pos = grid_pos
+        self.z_prev = None if z_prev is None else z_prev.copy()
+        self.h_last = h_last
+        return x.copy()
+
+    def next_hit(self, e):
+        return e.offset + self.hit_count[e] * e.period
+
+    def due(self, t):
+        return [e for e in self.native if self.next_hit(e) <= t + 1e-12 * max(1.0, t)]
+
+    def major(self, t, x, first=False):
+        """Outputs and updates of the native part at a major time t (FMU outputs as driven)."""
+        self.drive(t, self.plan.S)
+        hits = self.due(t)
+        self.plan.major_step(t, x, hits, first=first)
+        for e in hits:
+            self.hit_count[e] += 1
+        self.record_point(t)
+        if self.plan.n_zero_crossings:
+            self.z_prev = self.plan.zero_crossings(t, x)
+
+    def advance(self, t, x, t1):
+        """Integrate the native part from t to t1 (its hits and events inside); state at t1-."""
+        plan = self.plan
+        while t < t1 - 1e-12 * max(1.0, t1):
+            t_stop = t1
+            for e in self.native:
+                t_stop = min(t_stop, self.next_hit(e))
+            for e in self.time_events:
+                t_stop = min(t_stop, e.block.next_time_event(t))
+            if plan.n_states == 0:
+                t, event = t_stop, False
+            else:
+                t, x, self.z_prev, self.h_last, event = self._integrate(
+                    self.method, t, x, t_stop, self.z_prev, self.h_last, None)
+            if not event and t < t1 - 1e-12 * max(1.0, t1):
+                self.record_grid(t, lambda s: x, inclusive=False)
+                self.major(t, x)
+        return x
+
+    def whole_segments(self, method):
+        return False        # the recorded rows must see the driven FMU outputs
+
+    def _left_limited(self, t_stop):
+        t_left, rhs, jac = super()._left_limited(t_stop)
+        drive, S = self.drive, self.plan.S
+
+        def driven_rhs(t, x):
+            drive(t if t < t_left else t_left, S)
+            return rhs(t, x)
+
+        def driven_jac(t, x):
+            drive(t if t < t_left else t_left, S)
+            return jac(t, x)
+        return t_left, driven_rhs, (driven_jac if jac is not None else None)
+
+    # -- one pass ---------------------------------------------------------------------------
+    def coupled_pass(self, t, h, snap, guess, u_guess=None):
+        """Native part over [t, t + h] seeing the FMU outputs go towards `guess` (None:
+        extrapolated), then every FMU stepped.  Returns (x at t + h, outputs z at t + h,
+        inputs at t + h for the next Jacobi pass)."""
+        self.stats["coupling_iterations"] += 1
+        x = self.restore(snap)
+        t1 = t + h
+        t_left = float(np.nextafter(t1, -np.inf))
+        pred = self.predict(t, h)
+        self.set_drive(t, np.hstack([m.coefficients(1, t, None if guess is None else guess[m.z],
+                                                    t1) for m in self.members]))
+        x = self.advance(t, x, t1)
+        jacobi = self.cp.sweep == "jacobi"
+        current = (pred if guess is None else guess).copy()
+        z = current.copy()
+        S = self.plan.S
+        for k, m in enumerate(self.members):
+            if m.done is not None:              # an explicit member: stepped once per step
+                z[m.z] = m.done
+            else:
+                if jacobi:
+                    u_end = None if u_guess is None else u_guess[k]
+                else:
+                    self.hold(t1, current)
+                    self.plan.continuous_outputs(t_left, x)
+                    u_end = m.inputs(S)
+                z[m.z] = m.step(t, h, u_end)
+                if not m.iterates:
+                    m.done = z[m.z].copy()
+            if not jacobi:
+                current[m.z] = z[m.z]
+        u_next = None
+        if jacobi:
+            self.hold(t1, current)
+            self.plan.continuous_outputs(t_left, x)
+            u_next = [m.inputs(S) for m in self.members]
+        return x, z, u_next
+
+    # -- the loop ---------------------------------------------------------------------------
+    def _loop(self):
+        plan = self.plan
+        t, x = 0.0, plan.initial_state()
+        self.hit_count = {e: 0 for e in self.native}
+        self.z_prev, self.h_last = None, None
+        self.hold(t, self.outputs())
+        plan.drive = self.drive
+        try:
+            self.major(t, x, first=True)
+            for m in self.members:
+                m.remember(t, m.block.cs_outputs(), m.inputs(plan.S))
+            self.method = self._choose_method(x)
+            if plan.n_zero_crossings:
+                self.z_prev = plan.zero_crossings(t, x)
+            h = self.h0
+            end = self.t_end
+            while t < end - 1e-12 * max(1.0, end):
+                h = min(h, end - t)
+                if end - t - h < 1e-3 * h:
+                    h = end - t
+                t, x, h = self.macro_step(t, x, h)
+        finally:
+            plan.drive = None
+            for m in self.members:
+                m.release()
+            self.info.update(self.stats)
+            self.info["coupling"] = self.scheme.describe(self)
+        self.record_grid(end, lambda s: x, inclusive=True)
+
+    def macro_step(self, t, x, h):
+        """One accepted macro step from t (rolled back and retried while rejected)."""
+        snap = self.snapshot(t, x)
+        step_control = self.cp.step_control
+        while True:
+            for m in self.members:
+                m.save()
+            x_end, z, residual, converged = self.scheme.solve(self, t, h, snap)
+            if not converged and self.retry and h / 2 >= self.min_step:
+                self.reject(snap)
+                h /= 2
+                continue
+            if not converged:
+                self.stats["unconverged_steps"] += 1
+            factor = 2.0
+            if step_control:
+                err, order = self.error(t, h, z)
+                factor = min(2.0, max(0.2, 0.9 * err ** (-1.0 / order))) if err > 0 else 2.0
+                if err > 1 and h > self.min_step * (1 + 1e-9):
+                    self.reject(snap)
+                    h = max(self.min_step, h * factor)
+                    continue
+            break
+        for m in self.members:
+            m.release()
+        self.stats["macro_steps"] += 1
+        self.stats["coupling_residual"] = max(self.stats["coupling_residual"], residual)
+        t1 = t + h
+        self.hold(t1, z)
+        self.major(t1, x_end)
+        for m in self.members:
+            m.remember(t1, z[m.z], m.inputs(self.plan.S))
+        if step_control:
+            h = min(self.max_step_c, max(self.min_step, h * factor))
+        else:
+            h = min(self.h0, 2 * h)         # back to the communication step after a halving
+        return t1, x_end, h
+
+    def reject(self, snap):
+        self.stats["rejected_steps"] += 1
+        self.stats["rollbacks"] += 1
+        for m in self.members:
+            if m.dirty:
+                m.block.set_fmu_state(m.saved)
+            m.release()
+        self.restore(snap)
+
+    def error(self, t, h, z):
+        """(error estimate, its order): the extrapolated against the computed outputs."""
+        pred = self.predict(t, h)
+        order = 1 + min(min(m.degree, len(m.history) - 1) for m in self.members)
+        mask = self.coupled
+        if not mask.any():
+            return 0.0, order
+        a, b = z[mask], pred[mask]
+        return float(np.max(np.abs(a - b) / (self.atol + self.rtol * np.abs(a)))), order
