@@ -266,6 +266,17 @@ class FMU(Block):
         """The FMU's outputs at its current communication point, concatenated."""
         return self._y
 
+    def cs_feedthrough(self):
+        """True when some output depends directly on an input (the ModelStructure)."""
+        return any(fmivars.feedthrough(self.md, s, self.input_specs) for s in self.output_specs)
+
+    def cs_read(self, u):
+        """Set the inputs u at the current communication point; returns the outputs then."""
+        inst = self._running()
+        self._inputs.set(inst, u)
+        self._y = self._outputs.get(inst)
+        return self._y
+
     def get_fmu_state(self):
         inst = self._running()
         return inst.call("getFMUstate", inst.fmu.getFMUState)

@@ -28,6 +28,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from cosim.plan import DISC
 from cosim.simulate import Run
 
 from . import coupling as cpl
@@ -51,14 +52,21 @@ def wanted(plan, coupling):
 
 
 def _poly(times, values, t0):
-    """(3, m) coefficients in powers of (t - t0) of the polynomial through the points."""
-    n = len(times)
+    """(3, m) coefficients in powers of (t - t0) of the polynomial through the (1 to 3) points
+    (Newton's divided differences)."""
     c = np.zeros((3, values[0].size))
-    if n == 1:
-        c[0] = values[0]
-    else:
-        c[:n] = np.linalg.solve(np.vander(np.asarray(times) - t0, n, increasing=True),
-                                np.asarray(values))
+    c[0] = values[0]
+    if len(times) > 1:
+        a, b = times[0] - t0, times[1] - t0
+        fab = (values[1] - values[0]) / (b - a)
+        c[0] -= fab * a
+        c[1] = fab
+        if len(times) > 2:
+            fbc = (values[2] - values[1]) / (times[2] - times[1])
+            fabc = (fbc - fab) / (times[2] - times[0])
+            c[0] += fabc * a * b
+            c[1] -= fabc * (a + b)
+            c[2] = fabc
     return c
 
 
@@ -71,6 +79,7 @@ class Member:
         caps = b.cs_capabilities()
         self.restorable, self.interpolate = caps["state"], caps["interpolate"]
         self.variable_step = caps["variable_step"]
+        self.feedthrough = b.cs_feedthrough()
         self.degree = cpl.EXTRAPOLATIONS[b.extrapolation or coupling.extrapolation]
         scheme = b.coupling or coupling.scheme
         if scheme == "implicit" and not self.restorable:
@@ -124,6 +133,8 @@ class Member:
             y = self.block.do_step(t, h, c[0], c[1])
         else:
             y = self.block.do_step(t, h, c[0] + c[1] * h / 2 + c[2] * h * h / 3)
+        if self.feedthrough:        # outputs at t + h from the inputs at t + h
+            y = self.block.cs_read(c[0] + h * (c[1] + h * c[2]))
         self.dirty = True
         return y.copy()
 
@@ -226,6 +237,21 @@ class MasterRun(Run):
         self.h_last = h_last
         return x.copy()
 
+    def settle(self, t, x):
+        """At the start: the outputs of FMUs with feedthrough from their inputs at t (in order)."""
+        if not any(m.feedthrough for m in self.members):
+            return
+        plan, hits = self.plan, self.due(t)
+        for m in self.members:
+            self.hold(t, self.outputs())
+            self.drive(t, plan.S)
+            for e in plan.order:
+                if e.kind != DISC or e.root in hits:
+                    e.write(plan.S, e.block.output(t, x[e.xs], plan.d[e.ds], e.inputs(plan.S)))
+            if m.feedthrough:
+                m.block.cs_read(m.inputs(plan.S))
+        self.hold(t, self.outputs())
+
     def next_hit(self, e):
         return e.offset + self.hit_count[e] * e.period
 
@@ -311,8 +337,8 @@ class MasterRun(Run):
             if not jacobi:
                 current[m.z] = z[m.z]
         u_next = None
-        if jacobi:
-            self.hold(t1, current)
+        if jacobi:                              # the next pass's inputs: from these outputs
+            self.hold(t1, z)
             self.plan.continuous_outputs(t_left, x)
             u_next = [m.inputs(S) for m in self.members]
         return x, z, u_next
@@ -326,6 +352,7 @@ class MasterRun(Run):
         self.hold(t, self.outputs())
         plan.drive = self.drive
         try:
+            self.settle(t, x)
             self.major(t, x, first=True)
             for m in self.members:
                 m.remember(t, m.block.cs_outputs(), m.inputs(plan.S))
