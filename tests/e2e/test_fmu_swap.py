@@ -80,3 +80,61 @@ def test_fmu_diagram_names_the_missing_fmu():
     with pytest.raises(cosim.CosimError, match="robot"):
         cosim.load(os.path.join(DIAGRAMS, "joint_step_ff_fmu.toml"),
                    {"robot.path": os.path.join(ROOT, "fmus", "build", "no_such.fmu")})
+
+
+# -- the Co-Simulation master (cosim.fmi.master, issue 14) ----------------------------------
+NEWTON = {"scheme": "implicit", "iteration": "newton"}
+
+
+def master_error(fmu_name, path, native_result, step, coupling, t_end, **options):
+    """max |qa - native qa| (rad) over [0, t_end] with the robot stepped by the master."""
+    diagram = cosim.load(os.path.join(DIAGRAMS, fmu_name),
+                         {"robot.path": path, "robot.interface": "cs", "robot.step": step})
+    result = diagram.simulate(t_end=t_end, coupling=coupling, **(TIGHT | options))
+    n = result.time.size
+    np.testing.assert_allclose(result.time, native_result.time[:n])
+    return float(np.max(np.abs(result["robot.qa"] - native_result["robot.qa"][:n]))), result
+
+
+def test_master_explicit_scheme_is_the_sample_and_hold(robot_fmu, native):
+    """Explicit, Jacobi, constant extrapolation: the master steps the robot as the sampled
+    block does (the robot's outputs have no feedthrough)."""
+    ref = native["joint_step_ff.toml"]
+    held, _ = master_error("joint_step_ff_fmu.toml", robot_fmu, ref, 1e-3, None, 0.3)
+    explicit, r = master_error("joint_step_ff_fmu.toml", robot_fmu, ref, 1e-3, "explicit", 0.3)
+    assert explicit == pytest.approx(held, rel=1e-3)
+    assert r.info["macro_steps"] == 300 and r.info["rollbacks"] == 0
+
+
+def test_implicit_coupling_of_the_joint_step_at_1ms(robot_fmu, native):
+    """Iterating each 1 ms step until torque and motor angle agree halves the hold's error
+    (1.9e-2 -> 8.7e-3 rad, the largest at t = 25 ms on joint 3); the 1e-3 target is not met:
+    joint 3 (no D gain) rings at 1.8e3 rad/s, which a polynomial over 1 ms (omega h = 1.8)
+    cannot follow, and the error falls as h^1.5 (2e-2 at 2 ms, 3.1e-3 at 0.5 ms)."""
+    ref = native["joint_step_ff.toml"]
+    held, _ = master_error("joint_step_ff_fmu.toml", robot_fmu, ref, 1e-3, None, 0.1)
+    implicit, r = master_error("joint_step_ff_fmu.toml", robot_fmu, ref, 1e-3, NEWTON, 0.1)
+    assert implicit < 1e-2 and implicit < held / 2
+    assert r.info["unconverged_steps"] == 0 and r.info["rollbacks"] > 0
+
+
+def test_implicit_coupling_of_the_line_move_at_5ms_is_within_1e_3_rad(robot_fmu, native):
+    ref = native["trajectory_ab.toml"]
+    held, _ = master_error("trajectory_ab_fmu.toml", robot_fmu, ref, 5e-3, None, 2.0)
+    implicit, _ = master_error("trajectory_ab_fmu.toml", robot_fmu, ref, 5e-3, NEWTON, 2.0)
+    assert held > 1e-2 and implicit < 1e-4
+
+
+@pytest.mark.parametrize("native_name, fmu_name, t_end", [
+    ("joint_step_ff.toml", "joint_step_ff_fmu.toml", 0.5),
+    ("trajectory_ab.toml", "trajectory_ab_fmu.toml", 2.0)])
+def test_step_control_at_rtol_1e_4_chooses_its_steps_within_1e_3_rad(robot_fmu, native, native_name,
+                                                                     fmu_name, t_end):
+    """rtol 1e-4 for the steps and the native part's solver: LSODA, as `auto` picks it for
+    the whole experiments (over these shorter runs it would pick RK45, whose error at 1e-4
+    on the stiff reference filter is 1.3e-3 rad by itself)."""
+    err, r = master_error(fmu_name, robot_fmu, native[native_name], 1e-3,
+                          NEWTON | {"step_control": True, "extrapolation": "linear"}, t_end,
+                          rtol=1e-4, solver="LSODA")
+    assert err < 1e-3
+    assert r.info["macro_steps"] != round(t_end / 1e-3)
