@@ -10,6 +10,7 @@ import sys
 import time
 
 from . import report, suite
+from .cosim_master import master_report
 from .scaling import scaling_report
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -23,6 +24,8 @@ def main(argv=None):
     parser.add_argument("--out", help="Markdown file to write (default benchmarks/results.md; "
                         "quick mode writes none unless given)")
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling report")
+    parser.add_argument("--no-master", action="store_true", help="skip the Co-Simulation "
+                        "coupling report (benchmarks/cosim_master.py)")
     args = parser.parse_args(argv)
     repeats = args.repeats if args.repeats is not None else (0 if args.quick else 3)
     started = time.perf_counter()
@@ -42,6 +45,8 @@ def main(argv=None):
             except Exception as exc:
                 extra.append(f"`cosim run diagrams/joint_step_noff.toml`: {exc}")
     sections = [] if args.no_scaling else scaling_report(rows, exps, args.quick, log)
+    if not args.no_master:
+        sections += master_report(args.quick, log)
     extra.append(f"speed-up over (b) = (b)'s median wall time / this one's; real-time factor = "
                  f"simulated s / wall s; reference: (b)'s equations with Radau at rtol 1e-8; "
                  f"agreement target {suite.AGREEMENT_DEG} deg; suite took "

@@ -43,3 +43,5 @@ def test_quick_mode_runs_and_agrees(tmp_path):
             assert r["note"].startswith("skipped:"), r
     assert re.search(r"^- machine: \d+ cores", text, re.M)
     assert "## Cost per block per call" in text
+    assert "## Co-Simulation coupling: accuracy against wall time" in text
+    assert re.search(r"^\| two-mass oscillator \| implicit, Newton \| 5 \| \d", text, re.M)

@@ -1,0 +1,214 @@
+"""Co-Simulation coupling: accuracy against wall time per scheme and communication step.
+
+On the robot swapped for its Co-Simulation FMU (joint step, line move; error = max |qa|
+against the native block at rtol 1e-6) and on the two-mass oscillator (two CS FMUs coupled
+force/displacement, tests/fmi/two_mass.py; error = max |x1| against the exact solution),
+with fmpy's own Co-Simulation loop (fmpy.ssp.simulate_ssp: Jacobi, hold) and libcosim
+(libcosimpy, its fixed-step algorithm) running the same two FMUs at the same step.  The
+robot's controller is a native block, which neither can run: they have no robot rows.
+
+`python -m benchmarks.cosim_master [--quick]` prints the section alone.
+"""
+import math
+import os
+import sys
+import tempfile
+import time
+import zipfile
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TIGHT = {"rtol": 1e-6, "atol": 1e-9}
+NEWTON = {"scheme": "implicit", "iteration": "newton"}
+SCHEMES = [("hold (no coupling set)", None),
+           ("explicit, Gauss-Seidel, linear", {"scheme": "explicit", "order": "gauss-seidel",
+                                               "extrapolation": "linear"}),
+           ("implicit, fixed-point", {"scheme": "implicit"}),
+           ("implicit, Newton", NEWTON)]
+STEP_CONTROL = ("implicit, Newton, step control (rtol 1e-4)",
+                NEWTON | {"step_control": True, "extrapolation": "linear"})
+HEADER = ["experiment", "scheme", "step (ms)", "error", "wall (s)", "macro steps", "rejected",
+          "iterations", "rollbacks"]
+
+
+def _row(experiment, scheme, step, err, wall, info):
+    cells = [info.get(k, "-") for k in ("macro_steps", "rejected_steps", "coupling_iterations",
+                                        "rollbacks")]
+    return [experiment, scheme, f"{step * 1e3:g}", "diverged" if not math.isfinite(err) or err > 1e3
+            else f"{err:.2e}", f"{wall:.3g}"] + [str(c) for c in cells]
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+# -- the robot ------------------------------------------------------------------------------
+def robot_rows(quick, log, out_dir):
+    import cosim
+    from cosim.fmi.export import block_c_model, export_fmu
+    diagrams = os.path.join(ROOT, "diagrams")
+    base = cosim.load(os.path.join(diagrams, "joint_step_ff.toml"))
+    fmu = str(export_fmu(block_c_model(base.blocks["robot"], "robot"), os.path.join(out_dir, "robot.fmu")))
+    rows = []
+    cases = [("joint step", "joint_step_ff.toml", "joint_step_ff_fmu.toml", 0.1 if quick else None),
+             ("line move", "trajectory_ab.toml", "trajectory_ab_fmu.toml", 0.6 if quick else None)]
+    steps = (1e-3,) if quick else (1e-3, 5e-3)
+    schemes = SCHEMES[::3] if quick else SCHEMES
+    for name, native_file, fmu_file, t_end in cases:
+        ref = cosim.load(os.path.join(diagrams, native_file)).simulate(t_end=t_end, **TIGHT)
+        runs = [(label, c, h, TIGHT) for h in steps for label, c in schemes]
+        runs.append((STEP_CONTROL[0], STEP_CONTROL[1], 1e-3, {"rtol": 1e-4, "atol": 1e-9}))
+        for label, coupling, h, tol in runs:
+            d = cosim.load(os.path.join(diagrams, fmu_file),
+                           {"robot.path": fmu, "robot.interface": "cs", "robot.step": h})
+            options = dict(tol, solver="LSODA") if t_end else dict(tol)
+            r, wall = _timed(lambda: d.simulate(t_end=t_end, coupling=coupling, **options))
+            err = float(np.max(np.abs(r["robot.qa"] - ref["robot.qa"])))
+            log(f"  master: {name}, {label}, {h * 1e3:g} ms: {err:.2e} rad, {wall:.2f} s")
+            rows.append(_row(name, label, h, err, wall, r.info))
+    return rows
+
+
+# -- the two-mass oscillator ----------------------------------------------------------------
+def oscillator_rows(quick, log, out_dir):
+    sys.path.insert(0, ROOT)
+    from tests.fmi import two_mass
+    paths = two_mass.build(out_dir)
+    t_end = 0.5 if quick else 5.0
+    steps = (5e-3,) if quick else (1e-3, 5e-3, 1e-2)
+    schemes = SCHEMES[::3] if quick else SCHEMES
+    rows = []
+    name = "two-mass oscillator"
+    runs = [(label, c, h, TIGHT) for h in steps for label, c in schemes]
+    if not quick:
+        runs.append((STEP_CONTROL[0], STEP_CONTROL[1] | {"extrapolation": "quadratic"}, 1e-2,
+                     {"rtol": 1e-4, "atol": 1e-7}))
+    for label, coupling, h, tol in runs:
+        d = two_mass.diagram(paths, h)
+        try:
+            r, wall = _timed(lambda: d.simulate(t_end=t_end, coupling=coupling, **tol))
+            err, info = float(np.max(np.abs(r["mass1.x1"] - two_mass.reference(r.time)))), r.info
+        except Exception as exc:          # an explicit run that blew up past the float range
+            log(f"  master: {name}, {label}: {exc}")
+            err, wall, info = math.inf, math.nan, {}
+        log(f"  master: {name}, {label}, {h * 1e3:g} ms: {err:.2e} m, {wall:.2f} s")
+        rows.append(_row(name, label, h, err, wall, info))
+    notes = []
+    for label, fn in (("fmpy simulate_ssp (Jacobi, hold)", _fmpy_ssp),
+                      ("libcosim fixed-step", _libcosim)):
+        for h in steps:
+            try:
+                (t, x1), wall = _timed(lambda: fn(paths, h, t_end, out_dir))
+                err = float(np.max(np.abs(x1 - two_mass.reference(t))))
+                log(f"  master: {name}, {label}, {h * 1e3:g} ms: {err:.2e} m, {wall:.2f} s")
+                rows.append(_row(name, label, h, err, wall, {"macro_steps": len(t)}))
+            except ImportError as exc:
+                notes.append(f"{label}: skipped: {exc}")
+                break
+    return rows, notes
+
+
+def _fmpy_ssp(paths, h, t_end, out_dir):
+    """fmpy's own master loop over an SSP of the two FMUs; x1 at the end of each step."""
+    from fmpy.ssp.simulation import simulate_ssp
+    ssp = os.path.join(out_dir, "two_mass.ssp")
+    if not os.path.exists(ssp):
+        with zipfile.ZipFile(ssp, "w") as z:
+            z.writestr("SystemStructure.ssd", SSD)
+            for name, path in paths.items():
+                z.write(path, f"resources/{name}.fmu")
+    rows = simulate_ssp(ssp, stop_time=t_end, step_size=h)
+    return rows["time"] + h, rows["mass1.x1"]
+
+
+def _libcosim(paths, h, t_end, out_dir):
+    import fmpy
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    log_output_level(CosimLogLevel.WARNING)
+    vr = {name: {v.name: v.valueReference for v in fmpy.read_model_description(p).modelVariables}
+          for name, p in paths.items()}
+    step_ns = int(round(h * 1e9))
+    execution = CosimExecution.from_step_size(step_size=step_ns)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    s1 = execution.add_local_slave(CosimLocalSlave(fmu_path=paths["mass1"], instance_name="mass1"))
+    s2 = execution.add_local_slave(CosimLocalSlave(fmu_path=paths["mass2"], instance_name="mass2"))
+    execution.connect_real_variables(s2, vr["mass2"]["F"], s1, vr["mass1"]["F"])
+    execution.connect_real_variables(s1, vr["mass1"]["x1"], s2, vr["mass2"]["x1"])
+    execution.connect_real_variables(s1, vr["mass1"]["v1"], s2, vr["mass2"]["v1"])
+    n = int(round(t_end / h))
+    t, x1 = np.arange(1, n + 1) * h, np.empty(n)
+    for k in range(n):
+        execution.step()
+        x1[k] = observer.last_real_values(s1, [vr["mass1"]["x1"]])[0]
+    return t, x1
+
+
+SSD = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+    xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0" name="two_mass">
+  <ssd:System name="root">
+    <ssd:Elements>
+      <ssd:Component name="mass1" source="resources/mass1.fmu" type="application/x-fmu-sharedlibrary">
+        <ssd:Connectors>
+          <ssd:Connector name="F" kind="input"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="x1" kind="output"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="v1" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors>
+      </ssd:Component>
+      <ssd:Component name="mass2" source="resources/mass2.fmu" type="application/x-fmu-sharedlibrary">
+        <ssd:Connectors>
+          <ssd:Connector name="x1" kind="input"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="v1" kind="input"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="F" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors>
+      </ssd:Component>
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startElement="mass2" startConnector="F" endElement="mass1" endConnector="F"/>
+      <ssd:Connection startElement="mass1" startConnector="x1" endElement="mass2" endConnector="x1"/>
+      <ssd:Connection startElement="mass1" startConnector="v1" endElement="mass2" endConnector="v1"/>
+    </ssd:Connections>
+  </ssd:System>
+</ssd:SystemStructureDescription>
+"""
+
+
+def master_report(quick, log):
+    """The section as (title, header, rows, notes) tuples for benchmarks.report.document."""
+    title = "Co-Simulation coupling: accuracy against wall time"
+    notes = ["error: robot max |qa - native qa| (rad) at rtol 1e-6 (step control: rtol 1e-4); "
+             "oscillator max |x1 - exact| (m), amplitude 0.1 m; 'diverged' above 1e3",
+             "iterations = passes over the macro step (native part integrated, every FMU "
+             "stepped); rollbacks = passes repeated from the saved state"]
+    if quick:
+        notes.append("quick mode: short runs, the first and last scheme only")
+    with tempfile.TemporaryDirectory(prefix="cosim_master_") as out_dir:
+        rows = []
+        try:
+            rows += robot_rows(quick, log, out_dir)
+            osc, extra = oscillator_rows(quick, log, out_dir)
+            rows += osc
+            notes += extra
+        except FileNotFoundError as exc:          # no gcc: nothing to build the FMUs with
+            return [(title, [], [], [f"skipped: {exc}"])]
+    return [(title, HEADER, rows, notes)]
+
+
+def main(argv=None):
+    from .report import table
+    quick = "--quick" in (argv if argv is not None else sys.argv[1:])
+    for title, header, rows, notes in master_report(quick, lambda m: print(m, file=sys.stderr)):
+        print(f"## {title}\n")
+        print("\n".join(table(header, rows)) + "\n" if rows else "")
+        print("\n".join(f"- {n}" for n in notes))
+
+
+if __name__ == "__main__":
+    main()
