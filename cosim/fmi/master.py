@@ -51,10 +51,15 @@ def wanted(plan, coupling):
         e.block.coupling or e.block.extrapolation for e in members))
 
 
+NODES = np.array([0.0, 0.25, 0.5, 0.75, 1.0])     # where the inputs are sampled, per step
+WEIGHTS = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0          # Boole's rule: the mean
+MOMENTS = WEIGHTS * (NODES - 0.5)                  # the mean of u (s/h - 1/2)
+
+
 def _poly(times, values, t0):
-    """(3, m) coefficients in powers of (t - t0) of the polynomial through the (1 to 3) points
+    """(4, m) coefficients in powers of (t - t0) of the polynomial through the (1 to 3) points
     (Newton's divided differences)."""
-    c = np.zeros((3, values[0].size))
+    c = np.zeros((4, values[0].size))
     c[0] = values[0]
     if len(times) > 1:
         a, b = times[0] - t0, times[1] - t0
@@ -124,17 +129,25 @@ class Member:
             self.block.free_fmu_state(self.saved)
         self.saved, self.dirty, self.done = None, False, None
 
-    def step(self, t, h, u_end):
-        """doStep(t, h) from the saved state with the inputs as a polynomial; outputs at t + h."""
+    def step(self, t, h, samples):
+        """doStep(t, h) from the saved state; outputs at t + h.  samples: the inputs at the
+        nodes t + NODES h (the first from the history), or None: extrapolated.  The FMU gets
+        their mean over the step (Boole's rule), or, where it interpolates inputs, their
+        best linear fit (the mean and the first moment kept)."""
         if self.dirty:
             self.block.set_fmu_state(self.saved)
-        c = self.coefficients(2, t, u_end, t + h)
+        if samples is None:
+            c = self.coefficients(2, t)
+            samples = [c[0] + (s * h) * (c[1] + (s * h) * (c[2] + (s * h) * c[3])) for s in NODES]
+        samples = np.asarray(samples)
+        mean = WEIGHTS @ samples
         if self.interpolate:
-            y = self.block.do_step(t, h, c[0], c[1])
+            slope = 12.0 * (MOMENTS @ samples) / h
+            y = self.block.do_step(t, h, mean - slope * h / 2, slope)
         else:
-            y = self.block.do_step(t, h, c[0] + c[1] * h / 2 + c[2] * h * h / 3)
+            y = self.block.do_step(t, h, mean)
         if self.feedthrough:        # outputs at t + h from the inputs at t + h
-            y = self.block.cs_read(c[0] + h * (c[1] + h * c[2]))
+            y = self.block.cs_read(samples[-1])
         self.dirty = True
         return y.copy()
 
@@ -192,13 +205,13 @@ class MasterRun(Run):
     # -- the signals driven by the FMUs -----------------------------------------------------
     def drive(self, t, S):
         dt = t - self.t0
-        S[self.idx] = self.C[0] + dt * (self.C[1] + dt * self.C[2])
+        S[self.idx] = self.C[0] + dt * (self.C[1] + dt * (self.C[2] + dt * self.C[3]))
 
     def set_drive(self, t, coefficients):
         self.t0, self.C = t, coefficients
 
     def hold(self, t, z):
-        c = np.zeros((3, z.size))
+        c = np.zeros((4, z.size))
         c[0] = z
         self.set_drive(t, c)
 
@@ -269,6 +282,32 @@ class MasterRun(Run):
         if self.plan.n_zero_crossings:
             self.z_prev = self.plan.zero_crossings(t, x)
 
+    def advance_sampled(self, t, x, t1):
+        """advance() to t1 through the sampling nodes; self.nodes: (t-, x, S) at each."""
+        self.nodes = []
+        for s in NODES[1:]:
+            ts = t1 if s == 1.0 else t + s * (t1 - t)
+            x = self.advance(t if not self.nodes else self.nodes[-1][0], x, ts)
+            t_left = float(np.nextafter(ts, -np.inf))
+            self.plan.continuous_outputs(t_left, x)
+            self.nodes.append((ts, t_left, x.copy(), self.plan.S.copy()))
+        return x
+
+    def sampled_inputs(self, t, ends):
+        """Each member's inputs at the nodes, the FMU outputs going towards `ends`."""
+        S = self.plan.S
+        end_state = S.copy()
+        self.set_drive(t, np.hstack([m.coefficients(1, t, ends[m.z], self.nodes[-1][0])
+                                     for m in self.members]))
+        out = [[m.history[-1][2]] for m in self.members]
+        for _, t_left, x, S_node in self.nodes:
+            S[:] = S_node
+            self.plan.continuous_outputs(t_left, x)
+            for k, m in enumerate(self.members):
+                out[k].append(m.inputs(S))
+        S[:] = end_state
+        return out
+
     def advance(self, t, x, t1):
         """Integrate the native part from t to t1 (its hits and events inside); state at t1-."""
         plan = self.plan
@@ -278,6 +317,9 @@ class MasterRun(Run):
                 t_stop = min(t_stop, self.next_hit(e))
             for e in self.time_events:
                 t_stop = min(t_stop, e.block.next_time_event(t))
+            if t_stop <= t + 1e-12 * max(1.0, t):      # a hit at a sampling node
+                self.major(t, x)
+                continue
             if plan.n_states == 0:
                 t, event = t_stop, False
             else:
@@ -308,39 +350,31 @@ class MasterRun(Run):
     def coupled_pass(self, t, h, snap, guess, u_guess=None):
         """Native part over [t, t + h] seeing the FMU outputs go towards `guess` (None:
         extrapolated), then every FMU stepped.  Returns (x at t + h, outputs z at t + h,
-        inputs at t + h for the next Jacobi pass)."""
+        the input samples for the next Jacobi pass)."""
         self.stats["coupling_iterations"] += 1
         x = self.restore(snap)
         t1 = t + h
-        t_left = float(np.nextafter(t1, -np.inf))
         pred = self.predict(t, h)
         self.set_drive(t, np.hstack([m.coefficients(1, t, None if guess is None else guess[m.z],
                                                     t1) for m in self.members]))
-        x = self.advance(t, x, t1)
+        x = self.advance_sampled(t, x, t1)
         jacobi = self.cp.sweep == "jacobi"
         current = (pred if guess is None else guess).copy()
         z = current.copy()
-        S = self.plan.S
         for k, m in enumerate(self.members):
             if m.done is not None:              # an explicit member: stepped once per step
                 z[m.z] = m.done
             else:
                 if jacobi:
-                    u_end = None if u_guess is None else u_guess[k]
+                    samples = None if u_guess is None else u_guess[k]
                 else:
-                    self.hold(t1, current)
-                    self.plan.continuous_outputs(t_left, x)
-                    u_end = m.inputs(S)
-                z[m.z] = m.step(t, h, u_end)
+                    samples = self.sampled_inputs(t, current)[k]
+                z[m.z] = m.step(t, h, samples)
                 if not m.iterates:
                     m.done = z[m.z].copy()
             if not jacobi:
                 current[m.z] = z[m.z]
-        u_next = None
-        if jacobi:                              # the next pass's inputs: from these outputs
-            self.hold(t1, z)
-            self.plan.continuous_outputs(t_left, x)
-            u_next = [m.inputs(S) for m in self.members]
+        u_next = self.sampled_inputs(t, z) if jacobi else None   # from these outputs
         return x, z, u_next
 
     # -- the loop ---------------------------------------------------------------------------

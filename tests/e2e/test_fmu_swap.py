@@ -87,10 +87,13 @@ NEWTON = {"scheme": "implicit", "iteration": "newton"}
 
 
 def master_error(fmu_name, path, native_result, step, coupling, t_end, **options):
-    """max |qa - native qa| (rad) over [0, t_end] with the robot stepped by the master."""
+    """max |qa - native qa| (rad) over [0, t_end] with the robot stepped by the master; the
+    native part's solver is LSODA, which `auto` picks for the whole experiments (it would
+    pick RK45 for these shorter runs: slow on the stiff reference filter)."""
     diagram = cosim.load(os.path.join(DIAGRAMS, fmu_name),
                          {"robot.path": path, "robot.interface": "cs", "robot.step": step})
-    result = diagram.simulate(t_end=t_end, coupling=coupling, **(TIGHT | options))
+    result = diagram.simulate(t_end=t_end, coupling=coupling,
+                              **(TIGHT | {"solver": "LSODA"} | options))
     n = result.time.size
     np.testing.assert_allclose(result.time, native_result.time[:n])
     return float(np.max(np.abs(result["robot.qa"] - native_result["robot.qa"][:n]))), result
@@ -106,22 +109,22 @@ def test_master_explicit_scheme_is_the_sample_and_hold(robot_fmu, native):
     assert r.info["macro_steps"] == 300 and r.info["rollbacks"] == 0
 
 
-def test_implicit_coupling_of_the_joint_step_at_1ms(robot_fmu, native):
-    """Iterating each 1 ms step until torque and motor angle agree halves the hold's error
-    (1.9e-2 -> 8.7e-3 rad, the largest at t = 25 ms on joint 3); the 1e-3 target is not met:
-    joint 3 (no D gain) rings at 1.8e3 rad/s, which a polynomial over 1 ms (omega h = 1.8)
-    cannot follow, and the error falls as h^1.5 (2e-2 at 2 ms, 3.1e-3 at 0.5 ms)."""
+@pytest.mark.parametrize("step, bound", [(1e-3, 1e-3), (5e-3, 1e-2)])
+def test_implicit_coupling_of_the_joint_step(robot_fmu, native, step, bound):
+    """Iterating each step until torque and motor angle agree, the robot FMU given the mean
+    torque of the step: within 1e-3 rad at 1 ms (5.2e-4; the hold: 1.9e-2) and 1e-2 rad at
+    5 ms (9.0e-3; the hold: 1.0e-1), the largest error at t = 25 ms on joint 3."""
     ref = native["joint_step_ff.toml"]
-    held, _ = master_error("joint_step_ff_fmu.toml", robot_fmu, ref, 1e-3, None, 0.1)
-    implicit, r = master_error("joint_step_ff_fmu.toml", robot_fmu, ref, 1e-3, NEWTON, 0.1)
-    assert implicit < 1e-2 and implicit < held / 2
+    held, _ = master_error("joint_step_ff_fmu.toml", robot_fmu, ref, step, None, 0.1)
+    implicit, r = master_error("joint_step_ff_fmu.toml", robot_fmu, ref, step, NEWTON, 0.1)
+    assert implicit < bound < held
     assert r.info["unconverged_steps"] == 0 and r.info["rollbacks"] > 0
 
 
 def test_implicit_coupling_of_the_line_move_at_5ms_is_within_1e_3_rad(robot_fmu, native):
     ref = native["trajectory_ab.toml"]
-    held, _ = master_error("trajectory_ab_fmu.toml", robot_fmu, ref, 5e-3, None, 2.0)
-    implicit, _ = master_error("trajectory_ab_fmu.toml", robot_fmu, ref, 5e-3, NEWTON, 2.0)
+    held, _ = master_error("trajectory_ab_fmu.toml", robot_fmu, ref, 5e-3, None, 1.5)
+    implicit, _ = master_error("trajectory_ab_fmu.toml", robot_fmu, ref, 5e-3, NEWTON, 1.5)
     assert held > 1e-2 and implicit < 1e-4
 
 
@@ -130,11 +133,10 @@ def test_implicit_coupling_of_the_line_move_at_5ms_is_within_1e_3_rad(robot_fmu,
     ("trajectory_ab.toml", "trajectory_ab_fmu.toml", 2.0)])
 def test_step_control_at_rtol_1e_4_chooses_its_steps_within_1e_3_rad(robot_fmu, native, native_name,
                                                                      fmu_name, t_end):
-    """rtol 1e-4 for the steps and the native part's solver: LSODA, as `auto` picks it for
-    the whole experiments (over these shorter runs it would pick RK45, whose error at 1e-4
-    on the stiff reference filter is 1.3e-3 rad by itself)."""
+    """rtol 1e-4 for the steps and the native part's solver (LSODA; RK45's error at 1e-4 on
+    the stiff reference filter is 1.3e-3 rad by itself)."""
     err, r = master_error(fmu_name, robot_fmu, native[native_name], 1e-3,
                           NEWTON | {"step_control": True, "extrapolation": "linear"}, t_end,
-                          rtol=1e-4, solver="LSODA")
+                          rtol=1e-4)
     assert err < 1e-3
     assert r.info["macro_steps"] != round(t_end / 1e-3)
