@@ -157,6 +157,7 @@ class MasterRun(Run):
 
     def __init__(self, plan, t_end, coupling, **options):
         super().__init__(plan, t_end, **options)
+        coupling = coupling or cpl.Coupling()       # set on the blocks only
         notices = []
         entries = members_of(plan)
         self.members = [Member(e, coupling, notices) for e in entries]
@@ -171,6 +172,9 @@ class MasterRun(Run):
             notices.append("step control needs FMUs that get and set their state and accept "
                            "variable steps: fixed communication step")
             coupling = replace(coupling, step_control=False)
+        if not coupling.order:
+            coupling = replace(coupling, order="gauss-seidel" if any(m.iterates for m in self.members)
+                               else "jacobi")
         if coupling.iteration == "newton" and coupling.order == "jacobi":
             notices.append("the Newton iteration runs its passes in Gauss-Seidel order")
             coupling = replace(coupling, order="gauss-seidel")
@@ -178,8 +182,8 @@ class MasterRun(Run):
         self.min_step = coupling.min_step or self.h0 / 64
         self.max_step_c = coupling.max_step or self.h0 * 64
         self.tol = coupling.tolerance or self.rtol
-        self.scheme = (scheme_for(coupling) if any(m.iterates for m in self.members)
-                       else Explicit)(coupling)
+        self.scheme = (scheme_for(replace(coupling, scheme="implicit"))
+                       if any(m.iterates for m in self.members) else Explicit)(coupling)
         for text in notices:
             log.warning("notice: %s", text)
         self.notices = notices

@@ -112,6 +112,16 @@ def test_an_fmu_without_state_get_and_set_falls_back_to_explicit_with_a_notice(f
     np.testing.assert_allclose(r["mass1.x1"], expected["mass1.x1"], rtol=1e-12)
 
 
+def test_the_blocks_alone_can_ask_for_implicit_coupling(fmus):
+    expected, _ = run(fmus, 5e-3, "implicit", t_end=0.2)
+    d = two_mass.diagram(fmus, 5e-3)
+    for name in ("mass1", "mass2"):
+        d.blocks[name].coupling = "implicit"
+    r = d.simulate(t_end=0.2, **TIGHT)
+    np.testing.assert_allclose(r["mass1.x1"], expected["mass1.x1"], rtol=1e-12)
+    assert r.info["coupling"].startswith("implicit fixed-point")
+
+
 def test_coupling_settings_are_checked():
     assert parse("implicit") == Coupling(scheme="implicit")
     assert parse({"scheme": "implicit", "iteration": "newton"}).sweep == "gauss-seidel"
