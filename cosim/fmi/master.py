@@ -7,8 +7,10 @@ and steps the whole diagram macro step by macro step, [t, t + H]:
 - a *pass* integrates the native part of the diagram over [t, t + H] (with its own
   sample hits and events) while each FMU's outputs follow a polynomial in time
   (extrapolated from past communication points, or interpolated towards a guess at
-  t + H), then steps each FMU with its inputs as a polynomial (value and first
-  derivative where the FMU can interpolate inputs, else their mean over the step);
+  t + H) and samples every FMU's inputs at t + H/4, H/2, 3H/4 and H, then steps each
+  FMU with the mean of its inputs over the step (Boole's rule: the constant input with
+  the impulse of the native signal), or where the FMU can interpolate inputs, with their
+  best linear fit (value and first derivative, fmi2SetRealInputDerivatives);
   Gauss-Seidel: the FMUs step one after the other, each seeing the newest end values;
   Jacobi: every subsystem sees the previous pass's values;
 - a scheme (cosim.fmi.schemes) runs one pass (explicit) or repeats it until the FMU
