@@ -411,6 +411,10 @@ class MasterRun(Run):
             for m in self.members:
                 m.release()
             self.info.update(self.stats)
+            if self.stats["unconverged_steps"]:
+                log.warning("the coupling did not converge in %d of %d macro steps (largest "
+                            "residual %.3g)", self.stats["unconverged_steps"],
+                            self.stats["macro_steps"], self.stats["coupling_residual"])
             self.info["coupling"] = self.scheme.describe(self)
         self.record_grid(end, lambda s: x, inclusive=True)
 
