@@ -62,7 +62,8 @@ def parse(value, where=""):
     out = {}
     for key, v in value.items():
         if key not in known:
-            raise DiagramError(f"{where}unknown coupling setting '{key}' (known: {', '.join(known)})")
+            raise DiagramError(f"{where}unknown coupling setting '{key}' "
+                               f"(known: {', '.join(known)})")
         kind = type(known[key].default)
         if key in _CHOICES:
             if v not in _CHOICES[key]:

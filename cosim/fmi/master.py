@@ -174,9 +174,9 @@ class MasterRun(Run):
             notices.append("step control needs FMUs that get and set their state and accept "
                            "variable steps: fixed communication step")
             coupling = replace(coupling, step_control=False)
+        iterating = any(m.iterates for m in self.members)
         if not coupling.order:
-            coupling = replace(coupling, order="gauss-seidel" if any(m.iterates for m in self.members)
-                               else "jacobi")
+            coupling = replace(coupling, order="gauss-seidel" if iterating else "jacobi")
         if coupling.iteration == "newton" and coupling.order == "jacobi":
             notices.append("the Newton iteration runs its passes in Gauss-Seidel order")
             coupling = replace(coupling, order="gauss-seidel")
@@ -184,8 +184,8 @@ class MasterRun(Run):
         self.min_step = coupling.min_step or self.h0 / 64
         self.max_step_c = coupling.max_step or self.h0 * 64
         self.tol = coupling.tolerance or self.rtol
-        self.scheme = (scheme_for(replace(coupling, scheme="implicit"))
-                       if any(m.iterates for m in self.members) else Explicit)(coupling)
+        self.scheme = (scheme_for(replace(coupling, scheme="implicit")) if iterating
+                       else Explicit)(coupling)
         for text in notices:
             log.warning("notice: %s", text)
         self.notices = notices

@@ -41,9 +41,10 @@ def test_explicit_master_reads_feedthrough_outputs_at_the_communication_point(fm
 
 
 def test_explicit_diverges_where_implicit_is_stable_and_accurate(fmus):
-    """At a 5 ms step (stiff coupling: 45 rad/s) the explicit schemes blow up, Jacobi and
-    Gauss-Seidel alike; the implicit one stays within 3 % of the amplitude, by fixed-point
-    iteration and by Newton (fewer passes), each step iterated to the residual tolerance."""
+    """At a 5 ms step (stiff coupling: 45 rad/s) the explicit schemes with constant
+    extrapolation blow up, the hold (Jacobi) and Gauss-Seidel alike; the implicit one stays
+    within 3 % of the amplitude, by fixed-point iteration and by Newton (fewer passes), each
+    step iterated to the residual tolerance."""
     _, hold = run(fmus, 5e-3, None)
     _, jacobi = run(fmus, 5e-3, "explicit")
     _, seidel = run(fmus, 5e-3, {"scheme": "explicit", "order": "gauss-seidel"})
