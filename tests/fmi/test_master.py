@@ -3,6 +3,7 @@ with the project's exporter and coupled force/displacement, against the exact so
 import logging
 import shutil
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,17 +94,22 @@ def test_step_control_rejects_resizes_and_meets_the_tolerance(fmus):
     assert steps.max() > 1.5 * steps.min()          # it resized
 
 
-def test_an_fmu_without_state_get_and_set_falls_back_to_explicit_with_a_notice(fmus, tmp_path,
-                                                                               caplog):
-    """The same mass 2 FMU, its model description saying canGetAndSetFMUstate="false"."""
-    path = tmp_path / "mass2_nostate.fmu"
-    with zipfile.ZipFile(fmus["mass2"]) as src, zipfile.ZipFile(path, "w") as dst:
+def _declaring(path, tmp_path, attribute):
+    """A copy of the FMU whose model description declares `attribute` false."""
+    out = tmp_path / f"{attribute}_{Path(path).name}"
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(out, "w") as dst:
         for item in src.infolist():
             data = src.read(item)
             if item.filename == "modelDescription.xml":
-                data = data.replace(b'canGetAndSetFMUstate="true"', b'canGetAndSetFMUstate="false"')
+                data = data.replace(f'{attribute}="true"'.encode(), f'{attribute}="false"'.encode())
             dst.writestr(item, data)
-    paths = dict(fmus, mass2=str(path))
+    return str(out)
+
+
+def test_an_fmu_without_state_get_and_set_falls_back_to_explicit_with_a_notice(fmus, tmp_path,
+                                                                               caplog):
+    """The same mass 2 FMU, its model description saying canGetAndSetFMUstate="false"."""
+    paths = dict(fmus, mass2=_declaring(fmus["mass2"], tmp_path, "canGetAndSetFMUstate"))
     with caplog.at_level(logging.WARNING, logger="cosim"):
         r = two_mass.diagram(paths, 1e-3).simulate(t_end=0.1, coupling="implicit", **TIGHT)
     assert any("mass2" in m and "canGetAndSetFMUstate" in m for m in caplog.messages)
@@ -111,6 +117,27 @@ def test_an_fmu_without_state_get_and_set_falls_back_to_explicit_with_a_notice(f
     mixed.blocks["mass2"].coupling = "explicit"
     expected = mixed.simulate(t_end=0.1, coupling="implicit", **TIGHT)
     np.testing.assert_allclose(r["mass1.x1"], expected["mass1.x1"], rtol=1e-12)
+
+
+def test_step_control_needs_variable_steps(fmus, tmp_path, caplog):
+    paths = dict(fmus, mass1=_declaring(fmus["mass1"], tmp_path,
+                                        "canHandleVariableCommunicationStepSize"))
+    with caplog.at_level(logging.WARNING, logger="cosim"):
+        r = two_mass.diagram(paths, 1e-2).simulate(
+            t_end=0.2, coupling={"scheme": "implicit", "step_control": True}, **TIGHT)
+    assert any("step control needs" in m for m in caplog.messages)
+    assert r.info["macro_steps"] == 20 and r.info["rejected_steps"] == 0
+
+
+def test_a_step_that_does_not_converge_is_halved(fmus):
+    """Five fixed-point passes are too few at 10 ms (and enough at 5 ms): steps are rolled
+    back and halved, then grow back to the communication step."""
+    r, err = run(fmus, 1e-2, {"scheme": "implicit", "max_iterations": 5}, t_end=0.2)
+    assert r.info["rejected_steps"] > 0 and r.info["macro_steps"] > 20
+    assert r.info["unconverged_steps"] == 0
+    assert np.diff(r.time).max() == pytest.approx(1e-2)
+    assert np.diff(r.time).min() == pytest.approx(5e-3)
+    assert err < 0.03 * AMPLITUDE
 
 
 def test_the_blocks_alone_can_ask_for_implicit_coupling(fmus):
