@@ -125,6 +125,19 @@ def _fmpy_ssp(paths, h, t_end, out_dir):
 
 
 def _libcosim(paths, h, t_end, out_dir):
+    """libcosim's fixed-step master; its FMI Library prints to fd 1: sent to stderr here, so
+    that stdout stays the report."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        return _libcosim_run(paths, h, t_end)
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _libcosim_run(paths, h, t_end):
     import fmpy
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level

@@ -257,19 +257,29 @@ class MasterRun(Run):
         return x.copy()
 
     def settle(self, t, x):
-        """At the start: the outputs of FMUs with feedthrough from their inputs at t (in order)."""
-        if not any(m.feedthrough for m in self.members):
-            return
+        """At the start: the outputs at t, then blocks that wait for their inputs leave
+        initialization (leave_initialization, where a block has it), then FMUs with
+        feedthrough read their outputs from their inputs at t, in order.  Returns x0."""
         plan, hits = self.plan, self.due(t)
-        for m in self.members:
+
+        def outputs_only():
             self.hold(t, self.outputs())
             self.drive(t, plan.S)
             for e in plan.order:
                 if e.kind != DISC or e.root in hits:
                     e.write(plan.S, e.block.output(t, x[e.xs], plan.d[e.ds], e.inputs(plan.S)))
+
+        outputs_only()
+        for e in plan.entries:
+            if hasattr(e.block, "leave_initialization"):
+                e.block.leave_initialization(t, e.inputs(plan.S))
+        x = plan.initial_state()
+        for m in self.members:
             if m.feedthrough:
+                outputs_only()
                 m.block.cs_read(m.inputs(plan.S))
         self.hold(t, self.outputs())
+        return x
 
     def next_hit(self, e):
         return e.offset + self.hit_count[e] * e.period
@@ -392,7 +402,7 @@ class MasterRun(Run):
         self.hold(t, self.outputs())
         plan.drive = self.drive
         try:
-            self.settle(t, x)
+            x = self.settle(t, x)
             self.major(t, x, first=True)
             for m in self.members:
                 m.remember(t, m.block.cs_outputs(), m.inputs(plan.S))
