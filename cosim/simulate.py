@@ -43,10 +43,11 @@ def simulate(diagram, t_end=None, progress=False, plan=None, **options):
         raise CosimError(f"unknown solver '{opts['solver']}' (one of {', '.join(SOLVERS)})")
     if plan is None:
         plan = diagram.compile(fast=fast)
-    from .fmi import master          # the Co-Simulation master, where a coupling asks for it
-    if master.wanted(plan, coupling):
-        return master.MasterRun(plan, t_end, master.parse(coupling), progress=progress,
-                                **opts).run()
+    for kind in dict.fromkeys(type(e.block) for e in plan.entries):
+        master = getattr(kind, "master_run", None)       # a block type with its own master
+        run = master(plan, t_end, coupling, progress=progress, **opts) if master else None
+        if run is not None:
+            return run.run()
     return Run(plan, t_end, progress=progress, **opts).run()
 
 

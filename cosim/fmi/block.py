@@ -255,6 +255,15 @@ class FMU(Block):
         return d
 
     # -- Co-Simulation master (cosim.fmi.master) -------------------------------------------
+    @classmethod
+    def master_run(cls, plan, t_end, coupling, **options):
+        """The Co-Simulation master's run of the plan where a coupling asks for one, or None
+        (the engine asks each block type of a plan)."""
+        from . import master
+        if not master.wanted(plan, coupling):
+            return None
+        return master.MasterRun(plan, t_end, master.parse(coupling), **options)
+
     def cs_capabilities(self):
         """What the FMU offers a master: state get/set, input interpolation, variable steps."""
         cs = self.md.coSimulation

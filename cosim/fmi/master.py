@@ -34,7 +34,6 @@ from cosim.plan import DISC
 from cosim.simulate import Run
 
 from . import coupling as cpl
-from .block import FMU
 from .schemes import Explicit, scheme_for
 
 log = logging.getLogger("cosim")
@@ -42,8 +41,9 @@ parse = cpl.parse
 
 
 def members_of(plan):
-    """The plan's entries that are Co-Simulation FMUs."""
-    return [e for e in plan.discrete if isinstance(e.block, FMU) and e.block.kind == "cs"]
+    """The plan's entries that are Co-Simulation FMUs (cosim.fmi.block.FMU)."""
+    return [e for e in plan.discrete
+            if hasattr(e.block, "cs_capabilities") and e.block.kind == "cs"]
 
 
 def wanted(plan, coupling):

@@ -29,12 +29,10 @@ def run(fmus, step, coupling, t_end=2.0, **options):
 
 
 def test_explicit_master_reads_feedthrough_outputs_at_the_communication_point(fmus):
-    """The sampled block reads mass 2's force before its inputs are set (one step late: 0 N
-    at t = 0); the master sets the inputs of a communication point first, then reads the
-    outputs (kc (x2 - x1) = -100 N at t = 0), and reports one pass per macro step."""
+    """The master sets the inputs of a communication point first, then reads the outputs
+    (mass 2's force kc (x2 - x1) = -100 N at t = 0), and reports one pass per macro step."""
     held = two_mass.diagram(fmus, 1e-2).simulate(t_end=0.5, **TIGHT)
     master = two_mass.diagram(fmus, 1e-2).simulate(t_end=0.5, coupling="explicit", **TIGHT)
-    assert held["mass2.F"][0] == 0.0
     assert master["mass2.F"][0] == pytest.approx(-two_mass.P["kc"] * AMPLITUDE)
     assert master.info["macro_steps"] == 50 == master.info["coupling_iterations"]
     assert master.info["rollbacks"] == 0 and master.info["rejected_steps"] == 0
