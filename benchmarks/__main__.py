@@ -10,6 +10,7 @@ import sys
 import time
 
 from . import report, suite
+from .cosim_master import master_report
 from .scaling import scaling_report
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -24,6 +25,8 @@ def main(argv=None):
                         "quick mode writes none unless given)")
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling report")
     parser.add_argument("--no-sweep", action="store_true", help="skip the sweep benchmark (benchmarks/sweep.py)")
+    parser.add_argument("--no-master", action="store_true", help="skip the Co-Simulation "
+                        "coupling report (benchmarks/cosim_master.py)")
     args = parser.parse_args(argv)
     repeats = args.repeats if args.repeats is not None else (0 if args.quick else 3)
     started = time.perf_counter()
@@ -46,6 +49,8 @@ def main(argv=None):
     if not args.no_sweep:
         from .sweep import sweep_report
         sections += sweep_report(args.quick, log)
+    if not args.no_master:
+        sections += master_report(args.quick, log)
     extra.append(f"speed-up over (b) = (b)'s median wall time / this one's; real-time factor = "
                  f"simulated s / wall s; reference: (b)'s equations with Radau at rtol 1e-8; "
                  f"agreement target {suite.AGREEMENT_DEG} deg; suite took "

@@ -29,12 +29,15 @@ STALL_COUNT = 10_000   # ... this many times in a row is no progress: the run st
 
 
 def simulate(diagram, t_end=None, progress=False, plan=None, **options):
-    """Simulate a Diagram; options: solver, rtol, atol, max_step, output_interval, fast."""
+    """Simulate a Diagram; options: solver, rtol, atol, max_step, output_interval, fast,
+    coupling (of Co-Simulation FMUs: a scheme name, a table or a cosim.fmi.coupling.Coupling)."""
     settings = diagram.settings
-    unknown = set(options) - {"solver", "rtol", "atol", "max_step", "output_interval", "fast"}
+    unknown = set(options) - {"solver", "rtol", "atol", "max_step", "output_interval", "fast",
+                              "coupling"}
     if unknown:
         raise CosimError(f"unknown simulation option '{sorted(unknown)[0]}'")
     fast = options.pop("fast", None)
+    coupling = options.pop("coupling", settings.coupling)
     opts = {k: options.get(k, getattr(settings, k)) for k in
             ("solver", "rtol", "atol", "max_step", "output_interval")}
     t_end = settings.t_end if t_end is None else t_end
@@ -52,6 +55,11 @@ def simulate(diagram, t_end=None, progress=False, plan=None, **options):
     if plan is None:
         plan = Plan(diagram, fast=fast)
     _check_sample_times(plan, t_end)
+    for kind in dict.fromkeys(type(e.block) for e in plan.entries):
+        master = getattr(kind, "master_run", None)       # a block type with its own master
+        run = master(plan, t_end, coupling, progress=progress, **opts) if master else None
+        if run is not None:
+            return run.run()
     return Run(plan, t_end, progress=progress, **opts).run()
 
 
