@@ -2,7 +2,7 @@
 import numpy as np
 from numba import njit
 
-from cosim_blocks.math import clip_into, limit_crossings
+from cosim_blocks.math import clip_into, clip_slope, limit_crossings
 from cosim.block import Block, Kernel, Param, per_element
 from cosim.errors import ParameterError
 
@@ -30,6 +30,16 @@ def _int_zc(t, x, d, u, p, z):
     limit_crossings(x, p, z)
 
 
+@njit(cache=True)
+def _int_jac(t, x, d, u, p, A):
+    n = x.size
+    clip_slope(x, p, A, 0, 0)
+    for i in range(n):
+        lo, hi = p[i], p[n + i]
+        if not ((x[i] >= hi and u[i] > 0.0) or (x[i] <= lo and u[i] < 0.0)):
+            A[n + i, n + i] = 1.0
+
+
 class Integrator(Block):
     """y = x, dx/dt = u, with optional limits lower <= x <= upper (held at a limit)."""
     params = {"x0": Param(0.0, doc="initial state(s)"),
@@ -54,7 +64,7 @@ class Integrator(Block):
         return np.clip(x, self.p[:n], self.p[n:]), d
 
     def kernel(self):
-        return Kernel(output=_int_out, derivative=_int_der, params=self.p,
+        return Kernel(output=_int_out, derivative=_int_der, params=self.p, jacobian=_int_jac,
                       zero_crossings=_int_zc if self.limited else None)
 
 
@@ -84,6 +94,24 @@ def _ss_out(t, x, d, u, p, y):
         for j in range(m):
             acc += p[dd + i * m + j] * u[j]
         y[i] = acc
+
+
+@njit(cache=True)
+def _ss_jac(t, x, d, u, p, A):
+    # rows [y(q), dx(n)], columns [x(n), u(m)]: [[C, D], [A, B]]
+    n, m, q = int(p[0]), int(p[1]), int(p[2])
+    a, b, c = 3, 3 + n * n, 3 + n * n + n * m
+    dd = c + q * n
+    for i in range(q):
+        for j in range(n):
+            A[i, j] = p[c + i * n + j]
+        for j in range(m):
+            A[i, n + j] = p[dd + i * m + j]
+    for i in range(n):
+        for j in range(n):
+            A[q + i, j] = p[a + i * n + j]
+        for j in range(m):
+            A[q + i, n + j] = p[b + i * m + j]
 
 
 def _matrix(value, rows, cols, name, where):
@@ -121,7 +149,7 @@ class StateSpace(Block):
         self.p = np.concatenate([[n, m, q], A.ravel(), B.ravel(), C.ravel(), D.ravel()])
 
     def kernel(self):
-        return Kernel(output=_ss_out, derivative=_ss_der, params=self.p)
+        return Kernel(output=_ss_out, derivative=_ss_der, params=self.p, jacobian=_ss_jac)
 
 
 class TransferFunction(StateSpace):
@@ -158,6 +186,14 @@ def _deriv_out(t, x, d, u, p, y):
         y[i] = (u[i] - x[i]) / p[0]
 
 
+@njit(cache=True)
+def _deriv_jac(t, x, d, u, p, A):
+    n = x.size
+    for i in range(n):
+        A[i, i] = A[n + i, i] = -1.0 / p[0]
+        A[i, n + i] = A[n + i, n + i] = 1.0 / p[0]
+
+
 class Derivative(Block):
     """Filtered derivative y = s / (a s + 1) u per element (a: time constant, s)."""
     params = {"a": Param(0.01, "s", "filter time constant", min=1e-12),
@@ -170,7 +206,7 @@ class Derivative(Block):
         self.p = np.array([self.a])
 
     def kernel(self):
-        return Kernel(output=_deriv_out, derivative=_deriv_der, params=self.p)
+        return Kernel(output=_deriv_out, derivative=_deriv_der, params=self.p, jacobian=_deriv_jac)
 
 
 @njit(cache=True)
@@ -207,6 +243,31 @@ def _pid_der(t, x, d, u, p, dx):
             dx[i] = e
 
 
+@njit(cache=True)
+def _pid_jac(t, x, d, u, p, A):
+    # rows [y(n), integral'(n), filter'(n)], columns [integral(n), filter(n), e(n)]
+    n = int(p[0])
+    aw = p[1]
+    for i in range(n):
+        kp, ki, kd, nf = p[2 + i], p[2 + n + i], p[2 + 2 * n + i], p[2 + 3 * n + i]
+        lo, hi = p[2 + 4 * n + i], p[2 + 5 * n + i]
+        e = u[i]
+        raw = _pid_raw(x, u, p, i)
+        inside = 1.0 if lo <= raw <= hi else 0.0
+        g_int, g_filt, g_e = ki, -kd * nf, kp + kd * nf        # d raw / d (integral, filter, e)
+        A[i, i], A[i, n + i], A[i, 2 * n + i] = inside * g_int, inside * g_filt, inside * g_e
+        A[2 * n + i, n + i], A[2 * n + i, 2 * n + i] = -nf, nf
+        if aw == 1.0:
+            if not ((raw > hi and e > 0.0) or (raw < lo and e < 0.0)):
+                A[n + i, 2 * n + i] = 1.0
+        elif aw == 2.0:
+            kb = p[2 + 6 * n + i] * (inside - 1.0)
+            A[n + i, i], A[n + i, n + i] = kb * g_int, kb * g_filt
+            A[n + i, 2 * n + i] = 1.0 + kb * g_e
+        else:
+            A[n + i, 2 * n + i] = 1.0
+
+
 ANTI_WINDUP = {"none": 0.0, "clamping": 1.0, "backcalc": 2.0}
 
 
@@ -236,4 +297,4 @@ class PID(Block):
         self.p = np.concatenate([[n, ANTI_WINDUP[self.anti_windup]], *vec])
 
     def kernel(self):
-        return Kernel(output=_pid_out, derivative=_pid_der, params=self.p)
+        return Kernel(output=_pid_out, derivative=_pid_der, params=self.p, jacobian=_pid_jac)

@@ -30,6 +30,19 @@ def _gain_out(t, x, d, u, p, y):
         y[i] = acc
 
 
+@njit(cache=True)
+def _gain_jac(t, x, d, u, p, A):
+    rows = int(p[0])
+    if rows == 0 or int(p[1]) == 0:
+        for i in range(A.shape[0]):
+            A[i, i] = p[2] if rows == 0 else p[2 + i]
+        return
+    cols = int(p[1])
+    for i in range(rows):
+        for j in range(cols):
+            A[i, j] = p[2 + i * cols + j]
+
+
 class Gain(Block):
     """y = k u: k a scalar (n inputs), a vector (elementwise) or a matrix (rows x cols)."""
     params = {"k": Param(1.0, doc="gain: number, vector or matrix (list of rows)"),
@@ -51,7 +64,7 @@ class Gain(Block):
         self.add_output("y", n_out, self.output_unit or None)
 
     def kernel(self):
-        return Kernel(output=_gain_out, params=self.p)
+        return Kernel(output=_gain_out, params=self.p, jacobian=_gain_jac)
 
 
 @njit(cache=True)
@@ -62,6 +75,14 @@ def _sum_out(t, x, d, u, p, y):
         for j in range(p.size):
             acc += p[j] * u[j * n + i]
         y[i] = acc
+
+
+@njit(cache=True)
+def _sum_jac(t, x, d, u, p, A):
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(p.size):
+            A[i, j * n + i] = p[j]
 
 
 class Sum(Block):
@@ -79,7 +100,7 @@ class Sum(Block):
         self.p = np.array([1.0 if s == "+" else -1.0 for s in self.signs])
 
     def kernel(self):
-        return Kernel(output=_sum_out, params=self.p)
+        return Kernel(output=_sum_out, params=self.p, jacobian=_sum_jac)
 
 
 @njit(cache=True, error_model="numpy")      # u / 0 gives inf (reported as not finite), no raise
@@ -90,6 +111,19 @@ def _product_out(t, x, d, u, p, y):
         for j in range(p.size):
             acc = acc * u[j * n + i] if p[j] > 0 else acc / u[j * n + i]
         y[i] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def _product_jac(t, x, d, u, p, A):
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(p.size):
+            acc = 1.0              # the other factors
+            for k in range(p.size):
+                if k != j:
+                    acc = acc * u[k * n + i] if p[k] > 0 else acc / u[k * n + i]
+            v = u[j * n + i]
+            A[i, j * n + i] = acc if p[j] > 0 else -acc / (v * v)
 
 
 class Product(Block):
@@ -107,7 +141,7 @@ class Product(Block):
         self.p = np.array([1.0 if s == "*" else -1.0 for s in self.ops])
 
     def kernel(self):
-        return Kernel(output=_product_out, params=self.p)
+        return Kernel(output=_product_out, params=self.p, jacobian=_product_jac)
 
 
 @njit(cache=True)
@@ -125,6 +159,19 @@ def limit_crossings(v, limits, z):
     for i in range(n):
         z[i] = v[i] - limits[i]
         z[n + i] = v[i] - limits[n + i]
+
+
+@njit(cache=True)
+def clip_slope(v, limits, A, r0, c0):
+    """A[r0 + i, c0 + i] = d clip(v)_i / d v_i: 1 between the limits, 0 beyond them."""
+    n = v.size
+    for i in range(n):
+        A[r0 + i, c0 + i] = 1.0 if limits[i] <= v[i] <= limits[n + i] else 0.0
+
+
+@njit(cache=True)
+def _sat_jac(t, x, d, u, p, A):
+    clip_slope(u, p, A, 0, 0)
 
 
 @njit(cache=True)
@@ -152,13 +199,19 @@ class Saturation(Block):
         self.p = np.concatenate([lo, hi])
 
     def kernel(self):
-        return Kernel(output=_sat_out, zero_crossings=_sat_zc, params=self.p)
+        return Kernel(output=_sat_out, zero_crossings=_sat_zc, params=self.p, jacobian=_sat_jac)
 
 
 @njit(cache=True)
 def _copy_out(t, x, d, u, p, y):
     for i in range(y.size):
         y[i] = u[i]
+
+
+@njit(cache=True)
+def _copy_jac(t, x, d, u, p, A):
+    for i in range(A.shape[0]):
+        A[i, i] = 1.0
 
 
 class Mux(Block):
@@ -172,7 +225,7 @@ class Mux(Block):
         self.add_output("y", int(sizes.sum()), self.unit or None)
 
     def kernel(self):
-        return Kernel(output=_copy_out)
+        return Kernel(output=_copy_out, jacobian=_copy_jac)
 
 
 class Demux(Block):
@@ -186,7 +239,7 @@ class Demux(Block):
             self.add_output(f"y{i + 1}", int(s), self.unit or None)
 
     def kernel(self):
-        return Kernel(output=_copy_out)
+        return Kernel(output=_copy_out, jacobian=_copy_jac)
 
 
 class Function(Block):

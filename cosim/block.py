@@ -70,12 +70,17 @@ class Kernel:
     `output(t, x, d, u, p, y)` and `derivative(t, x, d, u, p, dx)` are
     module-level `numba.njit(cache=True)` functions over flat float64 arrays
     (u: inputs concatenated in declared order, y: outputs concatenated, p:
-    `params`). `zero_crossings(t, x, d, u, p, z)` is optional.
+    `params`). `zero_crossings(t, x, d, u, p, z)` is optional, and so is
+    `jacobian(t, x, d, u, p, A)`: the exact partials into the zeroed A of shape
+    (ny + nx, nx + nu), rows [outputs, derivatives], columns [states, inputs]
+    (the fused plan chains them through the wiring; without it, it differentiates
+    the block's kernels numerically).
     """
     output: object = None
     derivative: object = None
     params: np.ndarray = field(default_factory=lambda: EMPTY)
     zero_crossings: object = None
+    jacobian: object = None
 
 
 class Block:

@@ -5,6 +5,7 @@ derivative passes are generated as Python source calling those kernels on
 slices of the flat arrays, compiled by numba and cached on disk (by a hash of
 the generated text and of the kernels' source files), so later runs load it.
 """
+import functools
 import hashlib
 import importlib.util
 import inspect
@@ -27,15 +28,23 @@ def cache_dir():
 
 
 class Fused:
-    """The compiled passes of one plan, with its parameter and work buffers bound."""
+    """The compiled passes of one plan, with its parameter and work buffers bound.
 
-    def __init__(self, module, params, work):
+    band = (ml, mu): lower and upper bandwidth of the Jacobian's structure (states of
+    blocks that do not interact never meet); pattern = (rows, cols) of its structural
+    non-zeros."""
+
+    def __init__(self, module, params, work, band, pattern):
         self._outputs = module.outputs
         self._rhs = module.rhs
         self._jac = module.jacobian
+        self._left = module.rhs_left, module.jacobian_left, module.jacobian_banded_left
         self._rows = module.output_rows
         self.P = params
         self.W = work
+        self.band = band
+        self.pattern = pattern
+        self._warm = False
 
     def outputs(self, t, x, d, S):
         self._outputs(t, x, d, S, self.P, self.W)
@@ -45,16 +54,24 @@ class Fused:
 
     def warm_up(self, x, d, S, index):
         """Load (or compile) every function of the plan now, not in the middle of a run."""
-        self.rhs(0.0, x, d, S)
+        if self._warm:
+            return
+        for fn in self._left:
+            fn(0.0, x, 1.0, d, S, self.P, self.W)
         self.jacobian(0.0, x, d, S)
         self.output_rows(np.zeros(1), x.reshape(1, -1).copy(), d, S, index)
         self.outputs(0.0, x, d, S)
+        self._warm = True
 
-    def bound(self, d, S):
-        """(rhs, jacobian, extra args): call as rhs(t, x, *args), for the solvers' inner loop."""
-        return self._rhs, self._jac, (d, S, self.P, self.W)
+    def bound(self, d, S, banded=False):
+        """(rhs, jacobian, extra args) for the solvers' inner loop: call as
+        rhs(t, x, t_left, *args), time held at t_left from there on (a left limit); banded:
+        the Jacobian in LAPACK's band storage, J[i - j + mu, j], (ml, mu) = band."""
+        rhs, jac, jac_banded = self._left
+        return rhs, jac_banded if banded else jac, (d, S, self.P, self.W)
 
     def jacobian(self, t, x, d, S):
+        """The exact d(rhs)/dx (n x n), chained from the blocks' partials."""
         return self._jac(t, x, d, S, self.P, self.W)
 
     def output_rows(self, times, X, d, S, index):
@@ -72,7 +89,7 @@ def build_fused(plan):
             return None
     if any(e not in cont for e in plan.stateful) or any(e.only is not None for e in plan.order):
         return None
-    lines, imports, sources = [], {}, set()
+    imports, sources = {}, set()
     p_parts, p_off, w_off = [], 0, 0
 
     def ref(fn):
@@ -83,11 +100,13 @@ def build_fused(plan):
         key = (py.__module__, py.__qualname__)
         if key not in imports:
             imports[key] = alias
-            sources.add(inspect.getsourcefile(py))
+            sources.add(_source_file(py))
         return imports[key]
 
-    out_lines, der_lines = [], []
-    for e in cont:
+    structure = _structure(cont)
+    needed = structure[4]
+    out_lines, state_lines, der_lines, calls = [], [], [], {}
+    for i, e in enumerate(cont):
         k = e.block._kernel
         params = np.asarray(k.params, dtype=float).ravel()
         p_slice = f"P[{p_off}:{p_off + params.size}]"
@@ -95,19 +114,22 @@ def build_fused(plan):
         p_off += params.size
         u_expr, gather, w_off = _inputs(e, w_off)
         xs, ds = f"x[{e.xs.start}:{e.xs.stop}]", f"d[{e.ds.start}:{e.ds.stop}]"
+        calls[e.name] = (xs, ds, u_expr, p_slice, gather)
         if e.block.outputs:
             y0, y1 = e.out_slices[0].start, e.out_slices[-1].stop
-            out_lines += gather
-            out_lines.append(f"{ref(k.output)}(t, {xs}, {ds}, {u_expr}, {p_slice}, S[{y0}:{y1}])")
+            call = gather + [f"{ref(k.output)}(t, {xs}, {ds}, {u_expr}, {p_slice}, S[{y0}:{y1}])"]
+            out_lines += call
+            if i in needed:
+                state_lines += call
         if e.block.n_states:
             der_lines += gather         # again: inputs computed after this block's outputs
             der_lines.append(f"{ref(k.derivative)}(t, {xs}, {ds}, {u_expr}, {p_slice}, "
                              f"dx[{e.xs.start}:{e.xs.stop}])")
-    text = _module_text(imports, out_lines, der_lines, plan.n_states)
+    jac_lines, band, pattern = _jacobian(plan, structure, calls, ref)
+    text = _module_text(imports, out_lines, state_lines, der_lines, jac_lines, plan.n_states, band)
     digest = hashlib.sha1(text.encode())
     for src in sorted(sources):
-        with open(src, "rb") as fh:
-            digest.update(fh.read())
+        digest.update(_file_digest(src))
     name = f"cosim_plan_{digest.hexdigest()[:16]}"
     path = os.path.join(cache_dir(), name + ".py")
     if not os.path.exists(path):
@@ -124,7 +146,168 @@ def build_fused(plan):
         spec.loader.exec_module(module)
         sys.modules[name] = module
     params = np.concatenate(p_parts) if p_parts else np.zeros(0)
-    return Fused(module, params, np.zeros(max(w_off, 1)))
+    return Fused(module, params, np.zeros(max(w_off, 1)), band, pattern)
+
+
+@functools.lru_cache(maxsize=None)
+def _source_file(fn):
+    return inspect.getsourcefile(fn)
+
+
+@functools.lru_cache(maxsize=None)
+def _file_digest(path):
+    """SHA-1 of a kernel's source file, read once per process."""
+    with open(path, "rb") as fh:
+        return hashlib.sha1(fh.read()).digest()
+
+
+def _structure(cont):
+    """(owner, inputs, drivers, live, needed) of the continuous blocks (by index in cont):
+    owner maps a signal index to (block, row in its outputs); inputs are a block's input
+    signal indices; drivers the blocks driving them; live: reached from a state; needed:
+    reaching a derivative (the blocks the right-hand side must evaluate)."""
+    owner = {}
+    for i, e in enumerate(cont):
+        if e.block.outputs:
+            y0 = e.out_slices[0].start
+            for s in range(y0, e.out_slices[-1].stop):
+                owner[s] = (i, s - y0)
+    inputs = [_input_indices(e) for e in cont]
+    drivers = [sorted({owner[s][0] for s in idx if s in owner}) for idx in inputs]
+    consumers = [[] for _ in cont]
+    for i, ds in enumerate(drivers):
+        for j in ds:
+            consumers[j].append(i)
+    stateful = [i for i, e in enumerate(cont) if e.block.n_states]
+    return owner, inputs, drivers, _reach(stateful, consumers), _reach(stateful, drivers)
+
+
+def _reach(start, edges):
+    seen, todo = set(start), list(start)
+    while todo:
+        for j in edges[todo.pop()]:
+            if j not in seen:
+                seen.add(j)
+                todo.append(j)
+    return seen
+
+
+def _jacobian(plan, structure, calls, ref):
+    """Lines of the chained Jacobian, its band (ml, mu) and structural pattern (rows, cols).
+
+    Only blocks between states count: reached from a state (live) and reaching a
+    derivative (needed). Each block's partials A (its kernel's, or forward differences of
+    its kernels) are chained in evaluation order: D_b = dy_b/dx over the columns of its
+    connected component, from A and the D of the blocks that drive its inputs."""
+    cont = plan.cont
+    owner, inputs, drivers, live, needed = structure
+    active = live & needed
+    root = list(range(len(cont)))              # union-find: connected components of the wiring
+
+    def find(i):
+        while root[i] != i:
+            root[i] = root[root[i]]
+            i = root[i]
+        return i
+    for i in active:
+        for j in drivers[i]:
+            if j in active:
+                root[find(i)] = find(j)
+    window = {}
+    for i in active:
+        xs = cont[i].xs
+        if xs.stop > xs.start:
+            lo, hi = window.get(find(i), (xs.start, xs.stop))
+            window[find(i)] = (min(lo, xs.start), max(hi, xs.stop))
+    feeds = {j for i in active for j in drivers[i] if j in active}
+    lines, ml, mu, rows, cols = ["J = np.zeros(shape)"], 0, 0, [], []
+    pass2 = []
+    for i, e in enumerate(cont):
+        if i not in active:
+            continue
+        lo, hi = window[find(i)]
+        b = e.block
+        ny, nx, nu = sum(p.size for p in b.outputs), b.n_states, inputs[i].size
+        xoff = e.xs.start - lo
+        xs, ds, u_expr, p_slice, gather = calls[e.name]
+        lines += gather
+        lines.append(f"A{i} = np.zeros(({ny + nx}, {nx + nu}))")
+        if b._kernel.jacobian is not None:
+            lines.append(f"{ref(b._kernel.jacobian)}(t, {xs}, {ds}, {u_expr}, {p_slice}, A{i})")
+        else:
+            lines += _difference_lines(i, b, xs, ds, u_expr, p_slice, ref)
+        du = _gather_lines(i, inputs[i], owner, active, lo, hi)
+        if i in feeds:
+            early = [ln for ln, j in du if j < i]     # later drivers: no feedthrough
+            lines.append(f"DU{i} = np.zeros(({nu}, {hi - lo}))")
+            lines += early
+            lines.append(f"D{i} = np.zeros(({ny}, {hi - lo}))")
+            lines.append(f"chain(A{i}, 0, {ny}, {nx}, {xoff}, DU{i}, D{i})")
+        if nx:
+            pass2.append(f"DU{i} = np.zeros(({nu}, {hi - lo}))")
+            pass2 += [ln for ln, _ in du]
+            pass2.append(f"F = np.zeros(({nx}, {hi - lo}))")
+            pass2.append(f"chain(A{i}, {ny}, {ny + nx}, {nx}, {xoff}, DU{i}, F)")
+            pass2.append(f"put(J, {e.xs.start}, {lo}, F, banded, mu)")
+            ml = max(ml, e.xs.stop - 1 - lo)
+            mu = max(mu, hi - 1 - e.xs.start)
+            r, c = np.meshgrid(np.arange(e.xs.start, e.xs.stop), np.arange(lo, hi), indexing="ij")
+            rows.append(r.ravel())
+            cols.append(c.ravel())
+    lines += pass2
+    pattern = (np.concatenate(rows), np.concatenate(cols)) if rows else (np.zeros(0, int),) * 2
+    return lines, (ml, mu), pattern
+
+
+def _input_indices(e):
+    views = e.in_views
+    if not views:
+        return np.zeros(0, dtype=np.intp)
+    return np.concatenate([np.arange(v.start, v.stop) if isinstance(v, slice) else v
+                           for v in views]).astype(np.intp)
+
+
+def _gather_lines(i, idx, owner, active, lo, hi):
+    """[(line, driver)]: copy the rows of the drivers' D into DU{i}, in runs."""
+    out, k = [], 0
+    while k < idx.size:
+        src = owner.get(int(idx[k]))
+        if src is None or src[0] not in active:
+            k += 1
+            continue
+        j, r = src
+        n = 1
+        while k + n < idx.size and owner.get(int(idx[k + n])) == (j, r + n):
+            n += 1
+        out.append((f"DU{i}[{k}:{k + n}, :] = D{j}[{r}:{r + n}, :]", j))
+        k += n
+    return out
+
+
+def _difference_lines(i, b, xs, ds, u_expr, p_slice, ref):
+    """Forward differences of a block's own kernels into A{i} (a block without jacobian)."""
+    k = b._kernel
+    ny, nx = sum(p.size for p in b.outputs), b.n_states
+    out = [f"xb = {xs}.copy()", f"ub = {u_expr}.copy()"]
+    if ny:
+        out += [f"y0 = np.empty({ny})", f"{ref(k.output)}(t, xb, {ds}, ub, {p_slice}, y0)"]
+    if nx:
+        out += [f"f0 = np.empty({nx})", f"{ref(k.derivative)}(t, xb, {ds}, ub, {p_slice}, f0)"]
+    out += ["for j in range(xb.size + ub.size):",
+            "    if j < xb.size:",
+            "        h = 1.49e-8 * max(1.0, abs(xb[j]))",
+            "        xb[j] += h",
+            "    else:",
+            "        h = 1.49e-8 * max(1.0, abs(ub[j - xb.size]))",
+            "        ub[j - xb.size] += h"]
+    if ny:
+        out += [f"    y1 = np.empty({ny})", f"    {ref(k.output)}(t, xb, {ds}, ub, {p_slice}, y1)",
+                f"    A{i}[0:{ny}, j] = (y1 - y0) / h"]
+    if nx:
+        out += [f"    f1 = np.empty({nx})", f"    {ref(k.derivative)}(t, xb, {ds}, ub, {p_slice}, f1)",
+                f"    A{i}[{ny}:{ny + nx}, j] = (f1 - f0) / h"]
+    out += ["    xb[:] = " + xs, "    ub[:] = " + u_expr]
+    return out
 
 
 def _inputs(e, w_off):
@@ -147,37 +330,69 @@ def _inputs(e, w_off):
     return f"W[{start}:{start + idx.size}]", lines, w_off + idx.size
 
 
-def _module_text(imports, out_lines, der_lines, n_states):
+def _module_text(imports, out_lines, state_lines, der_lines, jac_lines, n_states, band):
     head = ["# generated by cosim.fused: the fused passes of one plan", "import numpy as np",
             "from numba import njit"]
     head += [f"from {mod} import {qual} as {alias}" for (mod, qual), alias in imports.items()]
     body = ["", "", "@njit(cache=True)", "def outputs(t, x, d, S, P, W):"]
     body += ["    " + line for line in out_lines] or ["    pass"]
-    body += ["", "", "@njit(cache=True)", "def rhs(t, x, d, S, P, W):", "    outputs(t, x, d, S, P, W)",
+    body += ["", "", "@njit(cache=True)", "def state_outputs(t, x, d, S, P, W):",
+             "    # only the outputs that the derivatives need"]
+    body += ["    " + line for line in state_lines] or ["    pass"]
+    body += ["", "", "@njit(cache=True)", "def rhs(t, x, d, S, P, W):", "    state_outputs(t, x, d, S, P, W)",
              f"    dx = np.empty({n_states})"]
     body += ["    " + line for line in der_lines]
     body += ["    return dx", ""]
-    body += JACOBIAN.splitlines()
+    body += ["", "@njit(cache=True)", "def _jacobian(t, x, d, S, P, W, shape, banded, mu):",
+             "    state_outputs(t, x, d, S, P, W)"]
+    body += ["    " + line for line in jac_lines]
+    body += ["    return J", ""]
+    body += JACOBIAN.format(n=n_states, ml=band[0], mu=band[1]).splitlines()
     return "\n".join(head + body)
 
 
 JACOBIAN = """
 @njit(cache=True)
 def jacobian(t, x, d, S, P, W):
-    # forward differences of rhs, column by column (step sqrt(eps) scaled by |x|)
-    n = x.size
-    f0 = rhs(t, x, d, S, P, W)
-    J = np.empty((n, n))
-    xp = x.copy()
-    for j in range(n):
-        h = 1.49e-8 * max(1.0, abs(x[j]))
-        xp[j] = x[j] + h
-        fj = rhs(t, xp, d, S, P, W)
-        for i in range(n):
-            J[i, j] = (fj[i] - f0[i]) / h
-        xp[j] = x[j]
-    rhs(t, x, d, S, P, W)
-    return J
+    return _jacobian(t, x, d, S, P, W, ({n}, {n}), False, 0)
+
+
+@njit(cache=True)
+def rhs_left(t, x, t_left, d, S, P, W):
+    return rhs(min(t, t_left), x, d, S, P, W)
+
+
+@njit(cache=True)
+def jacobian_left(t, x, t_left, d, S, P, W):
+    return _jacobian(min(t, t_left), x, d, S, P, W, ({n}, {n}), False, 0)
+
+
+@njit(cache=True)
+def jacobian_banded_left(t, x, t_left, d, S, P, W):
+    return _jacobian(min(t, t_left), x, d, S, P, W, ({ml} + {mu} + 1, {n}), True, {mu})
+
+
+@njit(cache=True)
+def chain(A, r0, r1, nx, xoff, DU, out):
+    # out = A[r0:r1, nx:] @ DU, plus A[r0:r1, :nx] in the block's own state columns
+    for i in range(r1 - r0):
+        for k in range(DU.shape[0]):
+            a = A[r0 + i, nx + k]
+            if a != 0.0:
+                for c in range(DU.shape[1]):
+                    out[i, c] += a * DU[k, c]
+        for k in range(nx):
+            out[i, xoff + k] += A[r0 + i, k]
+
+
+@njit(cache=True)
+def put(J, r0, c0, F, banded, mu):
+    for i in range(F.shape[0]):
+        for c in range(F.shape[1]):
+            if banded:
+                J[r0 + i - c0 - c + mu, c0 + c] = F[i, c]
+            else:
+                J[r0 + i, c0 + c] = F[i, c]
 
 
 @njit(cache=True)

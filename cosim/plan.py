@@ -135,7 +135,7 @@ class Plan:
         return dx
 
     def jacobian(self, t, x):
-        """d(rhs)/dx by forward differences inside the fused plan (None on the generic path)."""
+        """The exact d(rhs)/dx of the fused plan, chained from the blocks' partials."""
         return self.fused.jacobian(t, x, self.d, self.S)
 
     def zero_crossings(self, t, x):

@@ -9,7 +9,8 @@ import math
 import sys
 
 import numpy as np
-from scipy import integrate, optimize
+from scipy import integrate, optimize, sparse
+from scipy.sparse import csgraph
 
 from .block import Block
 from .diagram import SOLVERS
@@ -22,6 +23,7 @@ _CLASSES = {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
 IMPLICIT = ("Radau", "BDF", "LSODA")
 STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff
+SPARSE_MIN = 48        # states from which a structured (banded or sparse) Jacobian pays off
 
 
 def simulate(diagram, t_end=None, progress=False, plan=None, **options):
@@ -191,26 +193,48 @@ class Run:
         return (method == "LSODA" and self.grid is not None and not self.plan.n_zero_crossings
                 and not self.step_hooks)
 
-    def _left_limited(self, t_stop):
+    def _left_limited(self, t_stop, structure=None):
         """(t_left, rhs, jac) for an interval ending at t_stop; jac is None on the generic path.
 
         Inside the interval, signals that jump at t_stop (a Step, a held table) keep their
         value from the left: the solver's last stage at t_stop must not see the new value.
-        On the fused path both call the numba functions directly, with no Python layers."""
+        On the fused path both call the numba functions directly, with no Python layers;
+        structure "banded" gives the Jacobian in band storage, "sparse" as a CSC matrix."""
         plan = self.plan
         t_left = float(np.nextafter(t_stop, -np.inf))
         if plan.fused is None:
             def rhs(t, x):
                 return plan.rhs(t if t < t_left else t_left, x)
             return t_left, rhs, None
-        f_rhs, f_jac, args = plan.fused.bound(plan.d, plan.S)
+        f_rhs, f_jac, args = plan.fused.bound(plan.d, plan.S, banded=structure == "banded")
+        args = (t_left,) + args
 
         def rhs(t, x):
-            return f_rhs(t if t < t_left else t_left, x, *args)
+            return f_rhs(t, x, *args)
 
-        def jac(t, x):
-            return f_jac(t if t < t_left else t_left, x, *args)
+        if structure == "sparse":
+            rows, cols = plan.fused.pattern
+            shape = (plan.n_states, plan.n_states)
+
+            def jac(t, x):
+                J = f_jac(t, x, *args)
+                return sparse.csc_matrix((J[rows, cols], (rows, cols)), shape=shape)
+        else:
+            def jac(t, x):
+                return f_jac(t, x, *args)
         return t_left, rhs, jac
+
+    def structure(self, method):
+        """How the solver gets the Jacobian: "banded" (LSODA) or "sparse" (BDF, Radau) when
+        the fused plan's structure is much thinner than a dense matrix, else "dense"."""
+        fused, n = self.plan.fused, self.plan.n_states
+        if fused is None or n < SPARSE_MIN:
+            return "dense"
+        if method == "LSODA" and sum(fused.band) + 1 <= n // 3:
+            return "banded"
+        if method in ("BDF", "Radau") and fused.pattern[0].size <= n * n // 4:
+            return "sparse"
+        return "dense"
 
     def _tally(self, rhs_calls, jacobians, steps=None):
         """Add a segment's solver work to the result's info (steps: where the solver counts them)."""
@@ -223,7 +247,14 @@ class Run:
     def _integrate_segment(self, t0, x0, t_stop):
         """Integrate t0 -> t_stop with odeint (LSODA, stepping in Fortran); record the grid."""
         plan = self.plan
-        _, rhs, jac = self._left_limited(t_stop)
+        banded = self.structure("LSODA") == "banded"
+        band = dict(zip(("ml", "mu"), self.plan.fused.band)) if banded else {}
+        if plan.fused is not None:          # odeint calls the numba functions directly
+            f_rhs, f_jac, args = plan.fused.bound(plan.d, plan.S, banded)
+            args = (float(np.nextafter(t_stop, -np.inf)),) + args
+        else:
+            _, f_rhs, f_jac = self._left_limited(t_stop)
+            args = ()
         g = self.grid
         lo = self.grid_pos
         while lo < len(g) and g[lo] <= t0 + 1e-12:
@@ -233,9 +264,9 @@ class Run:
             hi += 1
         times = np.concatenate([[t0], g[lo:hi], [t_stop]])
         hmax = self.max_step if np.isfinite(self.max_step) else 0.0
-        ys, info = integrate.odeint(rhs, x0, times, Dfun=jac, tfirst=True, rtol=self.rtol,
-                                    atol=self.atol, hmax=hmax, mxstep=10**7, full_output=True,
-                                    tcrit=[t_stop])
+        ys, info = integrate.odeint(f_rhs, x0, times, args=args, Dfun=f_jac, tfirst=True,
+                                    rtol=self.rtol, atol=self.atol, hmax=hmax, mxstep=10**7,
+                                    full_output=True, tcrit=[t_stop], **band)
         self._tally(info["nfe"][-1], info["nje"][-1], info["nst"][-1])
         if info["message"] != "Integration successful.":
             done = np.flatnonzero(info["tcur"] > 0)
@@ -271,9 +302,12 @@ class Run:
         kwargs = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
         if h_last and t_stop > t0:
             kwargs["first_step"] = min(h_last, t_stop - t0)
-        t_left, rhs, jac = self._left_limited(t_stop)
+        structure = self.structure(method)
+        t_left, rhs, jac = self._left_limited(t_stop, structure)
         if method in IMPLICIT and jac is not None:
             kwargs["jac"] = jac
+            if structure == "banded":
+                kwargs["lband"], kwargs["uband"] = plan.fused.band
         solver = _CLASSES[method](rhs, t0, x0, t_stop, **kwargs)
         try:
             while True:
@@ -341,13 +375,18 @@ class Run:
                              "(set solver to override)", lam, self.t_end)
             self.info["fastest_mode"] = lam
         self.info["solver"] = method
+        if method in IMPLICIT:
+            self.info["jacobian"] = ("exact, " if self.plan.fused is not None else "") + \
+                self.structure(method)
         return method
 
 
 def _fastest_mode(plan, x0):
-    """Largest |eigenvalue| (1/s) of the finite-difference Jacobian at t = 0."""
+    """Largest |eigenvalue| (1/s) of the Jacobian at t = 0 (the fused plan's exact one, else
+    finite differences): the eigenvalues of its strongly connected blocks, which are those
+    of the whole matrix, so that independent parts cost no more than each alone."""
     n = plan.n_states
-    if n > (1000 if plan.fused is not None else 400):       # eigenvalues cost O(n^3)
+    if n > (4000 if plan.fused is not None else 400):
         return 0.0
     if plan.fused is not None:
         J = plan.jacobian(0.0, x0)
@@ -362,7 +401,17 @@ def _fastest_mode(plan, x0):
         plan.rhs(0.0, x0)
     if not np.all(np.isfinite(J)):
         return 0.0
-    return float(np.max(np.abs(np.linalg.eigvals(J))))
+    if n <= 64:
+        return float(np.max(np.abs(np.linalg.eigvals(J))))
+    count, label = csgraph.connected_components(sparse.csr_matrix(J), directed=True,
+                                                connection="strong")
+    fastest = 0.0
+    for k in range(count):
+        part = np.flatnonzero(label == k)
+        if len(part) > 1000:                # eigenvalues cost O(n^3)
+            return 0.0
+        fastest = max(fastest, float(np.max(np.abs(np.linalg.eigvals(J[np.ix_(part, part)])))))
+    return fastest
 
 
 def _crossed(z_old, z_new):

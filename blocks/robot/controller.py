@@ -63,6 +63,39 @@ def _controller_derivative(t, x, d, u, p, dx):
             dx[j] = push
 
 
+@njit(cache=True)
+def _controller_jacobian(t, x, d, u, p, A):
+    # rows [tau(3), integral'(3), filter'(3)], columns [integral(3), filter(3), u(9)]
+    raw = np.empty(3)
+    _raw_torque(x, u, p, raw)
+    ff = np.zeros((3, 3))
+    if p[_FF] != 0.0:
+        dy.gravity_feedforward_jacobian(u[0:3], p[:NP], ff)
+    lim, nf = p[_LIM], p[_NF]
+    draw = np.zeros((3, 15))          # d raw / d [x, u]
+    for j in range(3):
+        draw[j, j] = 1.0
+        draw[j, 3 + j] = -p[_D + j] * nf
+        draw[j, 9 + j] = p[_P + j] + p[_D + j] * nf
+        draw[j, 12 + j] = -(p[_P + j] + p[_D + j] * nf)
+        for k in range(3):
+            draw[j, 6 + k] = ff[j, k]
+    for j in range(3):
+        inside = 1.0 if -lim <= raw[j] <= lim else 0.0
+        A[j, :] = inside * draw[j, :]
+        A[6 + j, 3 + j] = -nf
+        A[6 + j, 9 + j] = nf
+        A[6 + j, 12 + j] = -nf
+        e = u[3 + j] - u[6 + j]
+        push = p[_I + j] * e
+        outward = (raw[j] > lim and push > 0.0) or (raw[j] < -lim and push < 0.0)
+        if not (p[_AW] == 1.0 and outward):
+            A[3 + j, 9 + j] = p[_I + j]
+            A[3 + j, 12 + j] = -p[_I + j]
+        if p[_AW] == 2.0:
+            A[3 + j, :] += p[_KB] * (inside - 1.0) * draw[j, :]
+
+
 class JointController(Block):
     """Diagonal PID on qm_ref - qm (rad) plus gravity feed-forward from qa_ref -> motor torques tau (N.m)."""
 
@@ -99,4 +132,5 @@ class JointController(Block):
                                   ANTI_WINDUP[self.anti_windup], self.kb]])
 
     def kernel(self):
-        return Kernel(output=_controller_output, derivative=_controller_derivative, params=self.p)
+        return Kernel(output=_controller_output, derivative=_controller_derivative, params=self.p,
+                      jacobian=_controller_jacobian)

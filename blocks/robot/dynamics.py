@@ -181,6 +181,15 @@ def plant_jacobian(x, tau, p, motor_form, friction_model, stick_mode, J):
 
 
 @njit(cache=True)
+def plant_input_jacobian(x, tau, p, motor_form, friction_model, stick_mode, Ju):
+    """d(dx)/dtau (12x3) into Ju (zeroed): only the motor accelerations depend on tau."""
+    for j in range(3):
+        if friction_model == FRICTION_COULOMB and (stick_mode[j] != 0.0 or p[_N + j] * x[9 + j] == 0.0):
+            continue       # stuck, or held by static friction (Karnopp): tau does not move it
+        Ju[9 + j, j] = _motor_gain(p, motor_form, j) / p[_N + j]
+
+
+@njit(cache=True)
 def equilibrium(qa0, p, x0):
     """Rest state at arm angles qa0: qm = (qa0 + K^-1 G(qa0)) / n, speeds 0 (into x0, 12)."""
     G = np.empty(3)
@@ -201,6 +210,19 @@ def gravity_feedforward(qa_ref, p, tau):
     gen.gravity(qa_ref, p, G)
     for j in range(3):
         tau[j] = p[_N + j] * G[j]
+
+
+@njit(cache=True)
+def gravity_feedforward_jacobian(qa_ref, p, J):
+    """d tau_ff / d qa_ref (3x3) into J: n_j dG_j/dqa_k."""
+    dM = np.empty(27)
+    dC_dqa = np.empty(9)
+    dC_dqad = np.empty(9)
+    dG = np.empty(9)
+    gen.rigid_partials(qa_ref, np.zeros(3), p, dM, dC_dqa, dC_dqad, dG)
+    for j in range(3):
+        for k in range(3):
+            J[j, k] = p[_N + j] * dG[3 * j + k]
 
 
 # Reference generator (5.1-5.4): state w = [w1(3), w2(3), z(3)] with
@@ -235,6 +257,44 @@ def refgen_derivatives(w, qa_ref, alpha, p, dw):
         dw[j] = y[3 + j]
         dw[3 + j] = y[6 + j]
         dw[6 + j] = (torque - p[_K + j] * w[6 + j]) / p[_D + j]
+
+
+@njit(cache=True)
+def refgen_jacobian(w, qa_ref, alpha, p, A):
+    """Partials of the reference generator into the zeroed A (18 x 12): rows [y(9), dw(9)],
+    columns [w(9), qa_ref(3)]."""
+    y = np.empty(9)
+    refgen_outputs(w, qa_ref, alpha, p, y)
+    M = np.empty(9)
+    C = np.empty(3)
+    G = np.empty(3)
+    dM = np.empty(27)
+    dC_dqa = np.empty(9)
+    dC_dqad = np.empty(9)
+    dG = np.empty(9)
+    gen.rigid_terms(qa_ref, y[3:6], p, M, C, G)
+    gen.rigid_partials(qa_ref, y[3:6], p, dM, dC_dqa, dC_dqad, dG)
+    a2 = alpha * alpha
+    for j in range(3):
+        A[j, 6 + j] = 1.0 / p[_N + j]                      # qm_ref = z / n
+        A[3 + j, j], A[3 + j, 9 + j] = -1.0 / alpha, 1.0 / alpha         # qad_ref
+        A[6 + j, j], A[6 + j, 3 + j], A[6 + j, 9 + j] = -1.0 / a2, -1.0 / alpha, 1.0 / a2
+        A[9 + j, :] = A[3 + j, :]                           # w1' = qad_ref
+        A[12 + j, :] = A[6 + j, :]                          # w2' = qadd_ref
+    for j in range(3):
+        D = p[_D + j]
+        for l in range(3):
+            t_qa = dC_dqa[3 * j + l] + dG[3 * j + l]
+            for k in range(3):
+                t_qa += dM[9 * l + 3 * j + k] * y[6 + k]
+            if l == j:
+                t_qa += p[_K + j]
+            t_qad = dC_dqad[3 * j + l] + (D if l == j else 0.0)
+            t_qadd = M[3 * j + l]
+            A[15 + j, 9 + l] = (t_qa + t_qad / alpha + t_qadd / a2) / D
+            A[15 + j, l] = (-t_qad / alpha - t_qadd / a2) / D
+            A[15 + j, 3 + l] = -t_qadd / alpha / D
+        A[15 + j, 6 + j] = -p[_K + j] / D
 
 
 @njit(cache=True)

@@ -43,6 +43,14 @@ def _plant_derivative(t, x, d, u, p, dx):
 
 
 @njit(cache=True)
+def _plant_jacobian(t, x, d, u, p, A):
+    for i in range(12):
+        A[i, i] = 1.0                                   # y = x
+    dy.plant_jacobian(x, u, p[:NP], int(p[NP]), int(p[NP + 1]), d, A[12:24, 0:12])
+    dy.plant_input_jacobian(x, u, p[:NP], int(p[NP]), int(p[NP + 1]), d, A[12:24, 12:15])
+
+
+@njit(cache=True)
 def _plant_zero_crossings(t, x, d, u, p, z):
     held = np.empty(3)
     dy.stick_torque(x, u, p[:NP], int(p[NP + 1]), held)
@@ -98,7 +106,7 @@ class FlexibleRobot(Block):
     def kernel(self):
         coulomb = self.friction_model == dy.FRICTION_COULOMB
         return Kernel(output=_plant_output, derivative=_plant_derivative, params=self.p,
-                      zero_crossings=_plant_zero_crossings if coulomb else None)
+                      jacobian=_plant_jacobian, zero_crossings=_plant_zero_crossings if coulomb else None)
 
     def c_model(self):
         """This plant as C code for FMU export (fmus/robot/robot_cmodel.py)."""

@@ -28,6 +28,11 @@ def _refgen_derivative(t, x, d, u, p, dx):
     dy.refgen_derivatives(x, u, p[NP], p[:NP], dx)
 
 
+@njit(cache=True)
+def _refgen_jacobian(t, x, d, u, p, A):
+    dy.refgen_jacobian(x, u, p[NP], p[:NP], A)
+
+
 class ReferenceGenerator(Block):
     """qa_ref (rad) -> qm_ref (rad, motor side), with estimates of qad_ref (rad/s) and qadd_ref (rad/s2)."""
 
@@ -53,4 +58,5 @@ class ReferenceGenerator(Block):
         self.p = np.concatenate([self.p_robot, [self.alpha]])
 
     def kernel(self):
-        return Kernel(output=_refgen_output, derivative=_refgen_derivative, params=self.p)
+        return Kernel(output=_refgen_output, derivative=_refgen_derivative, params=self.p,
+                      jacobian=_refgen_jacobian)
