@@ -2,8 +2,8 @@
 
 State X = [plant x (12): qa, qad, qm, qmd | reference generator w (9) | PID integral of I e (3),
 derivative filter (3)], 27 values (rad, rad/s). The block equations are those of
-`loop_numpy` (plain Python and numpy, nothing compiled): what a careful user writes with
-numpy and scipy alone.
+`loop_numpy` (plain Python and numpy, nothing compiled), M, C and G evaluated in plain
+Python; `baseline_lambdify` runs the same loop with them lambdified to numpy.
 """
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -16,9 +16,9 @@ N_STATES = 27
 class ClosedLoop:
     """rhs(t, X) -> dX/dt of the whole loop; counts its calls in nfev."""
 
-    def __init__(self, exp):
+    def __init__(self, exp, blocks=None):
         self.exp = exp
-        self.blocks = LoopBlocks(exp)
+        self.blocks = blocks or LoopBlocks(exp)
         self.nfev = 0
 
     def x0(self):
@@ -39,9 +39,9 @@ class ClosedLoop:
         return dX
 
 
-def simulate(exp, method="RK45", rtol=None, atol=None):
+def simulate(exp, method="RK45", rtol=None, atol=None, blocks=None):
     """Integrate the closed loop; returns (final arm angles qa (rad), rhs evaluations)."""
-    loop = ClosedLoop(exp)
+    loop = ClosedLoop(exp, blocks)
     sol = solve_ivp(loop.rhs, (0.0, exp.t_end), loop.x0(), method=method,
                     rtol=exp.rtol if rtol is None else rtol, atol=exp.atol if atol is None else atol)
     if not sol.success:

@@ -23,10 +23,13 @@ def _vec(p, stem):
 
 
 class LoopBlocks:
-    """Equations of the three blocks of one experiment, with their work buffers."""
+    """Equations of the three blocks of one experiment, with their work buffers; M, C, G
+    from `rigid_terms(qa, qad, p, M, C, G)` and `gravity(qa, p, G)` (default: the generated
+    functions as plain Python)."""
 
-    def __init__(self, exp):
+    def __init__(self, exp, rigid_terms=_rigid_terms, gravity=_gravity):
         self.exp = exp
+        self.rigid_terms, self.gravity = rigid_terms, gravity
         p = self.p = np.asarray(exp.p, float)
         self.n, self.K, self.D, self.Im = (_vec(p, s) for s in ("n", "K", "D", "Imzz"))
         friction = {FRICTION_SEED: ("Ffric", None), FRICTION_VISCOUS: ("c", None),
@@ -48,7 +51,7 @@ class LoopBlocks:
     def refgen_der(self, w, qa_ref):
         _, qad_ref, qadd_ref = self.refgen_out(w, qa_ref)
         M, C, G = self.M, self.C, self.G
-        _rigid_terms(qa_ref, qad_ref, self.p, M, C, G)
+        self.rigid_terms(qa_ref, qad_ref, self.p, M, C, G)
         demand = M.reshape(3, 3) @ qadd_ref + C + G + self.K * qa_ref + self.D * qad_ref
         return np.concatenate([qad_ref, qadd_ref, (demand - self.K * w[6:9]) / self.D])
 
@@ -57,7 +60,7 @@ class LoopBlocks:
         e = qm_ref - qm
         raw = self.kp * e + c[0:3] + self.kd * self.N * (e - c[3:6])
         if self.exp.feedforward:
-            _gravity(qa_ref, self.p, self.G)
+            self.gravity(qa_ref, self.p, self.G)
             raw = raw + self.n * self.G
         return e, raw
 
@@ -77,7 +80,7 @@ class LoopBlocks:
         n = self.n
         qa, qad, qm, qmd = x[0:3], x[3:6], x[6:9], x[9:12]
         M, C, G = self.M, self.C, self.G
-        _rigid_terms(qa, qad, self.p, M, C, G)
+        self.rigid_terms(qa, qad, self.p, M, C, G)
         spring = self.K * (qa - n * qm) + self.D * (qad - n * qmd)
         v = n * qmd
         friction = self.fv * v + self.fc * np.sign(v)
