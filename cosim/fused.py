@@ -29,13 +29,14 @@ def cache_dir():
 class Fused:
     """The compiled passes of one plan, with its parameter and work buffers bound."""
 
-    def __init__(self, module, params, work):
+    def __init__(self, module, params, work, param_slices):
         self._outputs = module.outputs
         self._rhs = module.rhs
         self._jac = module.jacobian
         self._rows = module.output_rows
         self.P = params
         self.W = work
+        self.param_slices = param_slices    # block name -> its slice of P
 
     def outputs(self, t, x, d, S):
         self._outputs(t, x, d, S, self.P, self.W)
@@ -74,6 +75,7 @@ def build_fused(plan):
         return None
     lines, imports, sources = [], {}, set()
     p_parts, p_off, w_off = [], 0, 0
+    p_slices = {}
 
     def ref(fn):
         py = getattr(fn, "py_func", None)
@@ -91,6 +93,7 @@ def build_fused(plan):
         k = e.block._kernel
         params = np.asarray(k.params, dtype=float).ravel()
         p_slice = f"P[{p_off}:{p_off + params.size}]"
+        p_slices[e.name] = slice(p_off, p_off + params.size)
         p_parts.append(params)
         p_off += params.size
         u_expr, gather, w_off = _inputs(e, w_off)
@@ -124,7 +127,7 @@ def build_fused(plan):
         spec.loader.exec_module(module)
         sys.modules[name] = module
     params = np.concatenate(p_parts) if p_parts else np.zeros(0)
-    return Fused(module, params, np.zeros(max(w_off, 1)))
+    return Fused(module, params, np.zeros(max(w_off, 1)), p_slices)
 
 
 def _inputs(e, w_off):

@@ -31,6 +31,7 @@ BUILTIN = {
     "JointController": "cosim_blocks.robot.controller:JointController",
     "ForwardKinematics": "cosim_blocks.robot.kinematics:ForwardKinematics",
     "TrajectoryPlanner": "cosim_blocks.robot.planner:TrajectoryPlanner",
+    "OperatorReference": "cosim_blocks.robot.console.reference:OperatorReference",
     "FMU": "cosim.fmi.block:FMU",
     "HIL": "cosim.hil.block:HIL",
 }

@@ -1,0 +1,40 @@
+"""Recording of a live run: the CSV of `cosim run` (time, then block.port[i]), row by row.
+
+Every row is flushed as it is written, so a closed page, a lost connection, Ctrl-C or a
+killed process keeps every row recorded until then.
+"""
+import csv
+import os
+
+
+def column_names(signals, sizes):
+    """CSV columns of output references of these sizes: 'block.port' or 'block.port[i]'."""
+    columns = []
+    for ref, size in zip(signals, sizes):
+        columns += [f"{ref}[{i + 1}]" for i in range(size)] if size > 1 else [ref]
+    return columns
+
+
+class Recorder:
+    """Appends rows (t, values) to a CSV file with a header of `columns`."""
+
+    def __init__(self, path, columns):
+        self.path = os.path.abspath(path)
+        folder = os.path.dirname(self.path)
+        if not os.path.isdir(folder):
+            raise OSError(f"cannot record to '{path}': folder '{folder}' does not exist")
+        exists = os.path.exists(self.path) and os.path.getsize(self.path) > 0
+        self._fh = open(self.path, "a", newline="", buffering=1)
+        self._csv = csv.writer(self._fh)
+        if not exists:
+            self._csv.writerow(["time"] + list(columns))
+        self.rows = 0
+
+    def write(self, t, values):
+        self._csv.writerow([repr(float(t))] + [repr(float(v)) for v in values])
+        self._fh.flush()
+        self.rows += 1
+
+    def close(self):
+        if not self._fh.closed:
+            self._fh.close()

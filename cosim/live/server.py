@@ -1,0 +1,183 @@
+"""The web server of a live session: a page, a WebSocket stream, commands, the recording.
+
+An ASGI app (Starlette, served by uvicorn). Routes: `/` the page (index.html of
+`page_dir`), `/static/...` its files, `/ws` the WebSocket, `/api/status` and
+`/api/record.csv` (the recording so far, the CSV of `cosim run`).
+
+The WebSocket sends `hello` (columns, units, role, the recent history), then `data`
+frames (the new samples) and `status` frames at `frame_rate`; it receives
+`{"type": "command", "id": n, "cmd": {...}}` and answers `{"type": "reply", "id": n,
+"ok": bool, "message": ...}`. One client at a time is the operator (the first to
+connect, or the first to ask with `take_control` once the operator has gone); the others
+watch: their commands are refused. Access: with a token, every request needs it (query
+`token=`, an `Authorization: Bearer` header, or the cookie the page sets); WebSocket
+connections whose Origin is not this server are refused.
+"""
+import asyncio
+import itertools
+import json
+import logging
+import os
+from http.cookies import SimpleCookie
+from urllib.parse import parse_qs
+
+import numpy as np
+from starlette.applications import Starlette
+from starlette.responses import FileResponse, JSONResponse, PlainTextResponse
+from starlette.routing import Mount, Route, WebSocketRoute
+from starlette.staticfiles import StaticFiles
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from cosim.errors import CosimError
+
+log = logging.getLogger("cosim.live")
+COOKIE = "cosim_token"
+
+
+class LiveServer:
+    """Serves one live session. on_command(cmd) -> reply dict (CosimError: refused);
+    status() -> dict sent with every frame; on_release() when the operator leaves;
+    layout: a dict for the page, sent in the hello."""
+
+    def __init__(self, session, page_dir, on_command, status, on_release=None, token=None,
+                 frame_rate=30.0, title="cosim", layout=None):
+        self.session, self.page_dir = session, page_dir
+        self.on_command, self.status, self.on_release = on_command, status, on_release
+        self.token, self.frame_rate, self.title = token, frame_rate, title
+        self.layout = layout or {}      # what the page needs to know of the signals
+        self.operator = None            # id of the client in control
+        self._ids = itertools.count(1)
+        self.app = _Guard(Starlette(routes=[
+            Route("/", self.page),
+            Route("/api/status", self.api_status),
+            Route("/api/record.csv", self.record),
+            WebSocketRoute("/ws", self.stream),
+            Mount("/static", StaticFiles(directory=os.path.join(page_dir, "static"))),
+        ]), token)
+
+    async def page(self, request):
+        response = FileResponse(os.path.join(self.page_dir, "index.html"))
+        if self.token:
+            response.set_cookie(COOKIE, self.token, httponly=True, samesite="strict")
+        return response
+
+    async def api_status(self, request):
+        return JSONResponse(self._status())
+
+    async def record(self, request):
+        rec = self.session.recorder
+        if rec is None or not os.path.exists(rec.path):
+            return PlainTextResponse("no recording (start the console with --record)", 404)
+        return FileResponse(rec.path, media_type="text/csv",
+                            filename=os.path.basename(rec.path))
+
+    def _status(self):
+        s = self.session
+        return {"error": s.error, **self.status(), "timing": s.timing(), "samples": s.seq,
+                "running": s.running, "operator": self.operator is not None}
+
+    async def stream(self, ws: WebSocket):
+        if not _same_origin(ws):
+            await ws.close(code=1008)
+            return
+        await ws.accept()
+        me = next(self._ids)
+        if self.operator is None:
+            self.operator = me
+        s = self.session
+        seq = max(0, s.seq - (s._buffer.maxlen or 0))
+        samples = s.samples_since(seq)
+        seq = samples[-1][0] if samples else s.seq
+        await ws.send_text(json.dumps({
+            "type": "hello", "client": me, "role": self._role(me), "title": self.title,
+            "columns": s.columns, "units": s.units, "rate": s.rate, "layout": self.layout,
+            "t": [x[1] for x in samples], "rows": [x[2].tolist() for x in samples]}))
+        sender = asyncio.create_task(self._send_frames(ws, me, seq))
+        try:
+            while True:
+                message = json.loads(await ws.receive_text())
+                await ws.send_text(json.dumps(await self._handle(me, message)))
+        except (WebSocketDisconnect, RuntimeError, json.JSONDecodeError):
+            pass
+        finally:
+            sender.cancel()
+            if self.operator == me:
+                self.operator = None
+                if self.on_release is not None:
+                    self.on_release()
+
+    async def _send_frames(self, ws, me, seq):
+        loop = asyncio.get_running_loop()
+        next_frame = loop.time()
+        try:
+            while True:
+                next_frame = max(next_frame + 1.0 / self.frame_rate, loop.time() - 0.5)
+                await asyncio.sleep(max(0.0, next_frame - loop.time()))
+                samples = self.session.samples_since(seq)
+                if samples:
+                    seq = samples[-1][0]
+                    rows = np.array([x[2] for x in samples])
+                    await ws.send_text(json.dumps({"type": "data", "t": [x[1] for x in samples],
+                                                   "rows": rows.tolist()}))
+                await ws.send_text(json.dumps({"type": "status", "role": self._role(me),
+                                               **self._status()}))
+        except (WebSocketDisconnect, RuntimeError, asyncio.CancelledError):
+            pass
+
+    def _role(self, me):
+        return "operator" if self.operator == me else "viewer"
+
+    async def _handle(self, me, message):
+        ident = message.get("id")
+        if message.get("type") == "take_control":
+            if self.operator is None:
+                self.operator = me
+            ok = self.operator == me
+            return {"type": "reply", "id": ident, "ok": ok,
+                    "message": "you are the operator" if ok else "another operator is in control"}
+        if message.get("type") != "command" or not isinstance(message.get("cmd"), dict):
+            return {"type": "reply", "id": ident, "ok": False, "message": "unknown message"}
+        if self.operator != me:
+            return {"type": "reply", "id": ident, "ok": False,
+                    "message": "read-only: another operator is in control"}
+        try:
+            reply = await asyncio.to_thread(self.on_command, message["cmd"])
+        except CosimError as exc:
+            return {"type": "reply", "id": ident, "ok": False, "message": str(exc)}
+        return {"type": "reply", "id": ident, "ok": True, **reply}
+
+
+def _same_origin(ws):
+    """A WebSocket from a page of this server (or from a client that sends no Origin)."""
+    origin = ws.headers.get("origin")
+    if origin is None:
+        return True
+    host = ws.headers.get("host", "")
+    return origin in (f"http://{host}", f"https://{host}")
+
+
+class _Guard:
+    """ASGI middleware: with a token, every HTTP request and WebSocket must carry it."""
+
+    def __init__(self, app, token):
+        self.app, self.token = app, token
+
+    async def __call__(self, scope, receive, send):
+        if self.token and scope["type"] in ("http", "websocket") and not self._allowed(scope):
+            if scope["type"] == "websocket":
+                await send({"type": "websocket.close", "code": 1008})
+                return
+            await PlainTextResponse("a token is needed: open the page as /?token=...",
+                                    401)(scope, receive, send)
+            return
+        await self.app(scope, receive, send)
+
+    def _allowed(self, scope):
+        query = parse_qs(scope.get("query_string", b"").decode())
+        if self.token in query.get("token", []):
+            return True
+        headers = {k.decode().lower(): v.decode() for k, v in scope.get("headers", [])}
+        if headers.get("authorization") == f"Bearer {self.token}":
+            return True
+        cookie = SimpleCookie(headers.get("cookie", ""))
+        return COOKIE in cookie and cookie[COOKIE].value == self.token
