@@ -37,14 +37,16 @@ COOKIE = "cosim_token"
 class LiveServer:
     """Serves one live session. on_command(cmd) -> reply dict (CosimError: refused);
     status() -> dict sent with every frame; on_release() when the operator leaves;
-    layout: a dict for the page, sent in the hello."""
+    layout: a dict for the page, sent in the hello; urgent: names of commands (an
+    emergency stop) run at once in the server's event loop rather than in a worker thread."""
 
     def __init__(self, session, page_dir, on_command, status, on_release=None, token=None,
-                 frame_rate=30.0, title="cosim", layout=None):
+                 frame_rate=30.0, title="cosim", layout=None, urgent=()):
         self.session, self.page_dir = session, page_dir
         self.on_command, self.status, self.on_release = on_command, status, on_release
         self.token, self.frame_rate, self.title = token, frame_rate, title
         self.layout = layout or {}      # what the page needs to know of the signals
+        self.urgent = set(urgent)       # commands handled at once, in the server's own loop
         self.operator = None            # id of the client in control
         self._ids = itertools.count(1)
         self.app = _Guard(Starlette(routes=[
@@ -141,7 +143,10 @@ class LiveServer:
             return {"type": "reply", "id": ident, "ok": False,
                     "message": "read-only: another operator is in control"}
         try:
-            reply = await asyncio.to_thread(self.on_command, message["cmd"])
+            if message["cmd"].get("cmd") in self.urgent:   # no hop to a worker thread
+                reply = self.on_command(message["cmd"])
+            else:
+                reply = await asyncio.to_thread(self.on_command, message["cmd"])
         except CosimError as exc:
             return {"type": "reply", "id": ident, "ok": False, "message": str(exc)}
         return {"type": "reply", "id": ident, "ok": True, **reply}

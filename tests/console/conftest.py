@@ -21,7 +21,7 @@ class Console:
     """A running `python -m cosim_blocks.robot.console` on a free loopback port."""
 
     def __init__(self, log_dir, *args, host=HOST, token=None):
-        self.port = free_port()
+        self.port, self.host = free_port(), host
         self.record = log_dir / f"console-{self.port}.csv"
         self.url = f"http://{host}:{self.port}/" + (f"?token={token}" if token else "")
         self.token = token
@@ -43,7 +43,7 @@ class Console:
             time.sleep(0.1)
 
     def status(self):
-        url = f"http://{HOST}:{self.port}/api/status"
+        url = f"http://{self.host}:{self.port}/api/status"
         request = urllib.request.Request(url, headers={"Authorization": f"Bearer {self.token}"}
                                          if self.token else {})
         with urllib.request.urlopen(request, timeout=5) as r:

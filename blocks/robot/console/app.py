@@ -120,9 +120,9 @@ class RobotConsole:
             self._closing.wait(0.05)
 
     def _stop_axes(self):
-        """Stop the axes and put their brakes on, at once: later set-points are refused."""
+        """Stop the axes and put their brakes on, in one command (the map's reset: stop, then
+        brakes): later set-points are refused by the axes themselves."""
         with self._axes_lock:
-            self.axes.stop()
             self.axes.reset()
 
     # -- commands from the page ----------------------------------------------------------
@@ -222,7 +222,7 @@ def serve(console, host="127.0.0.1", port=8080, token=None):
 
     server = LiveServer(_SessionView(console), str(PAGE), console.command, console.status,
                         on_release=console.release, token=token, title="robot console",
-                        layout=console.layout())
+                        layout=console.layout(), urgent=("estop",))
     config = uvicorn.Config(server.app, host=host, port=port, log_level="warning",
                             ws_ping_interval=5.0, ws_ping_timeout=5.0)
     uvicorn.Server(config).run()

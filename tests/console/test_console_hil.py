@@ -1,0 +1,96 @@
+"""The operator console against the axes emulator subprocess, end to end in headless Chromium."""
+import os
+import time
+
+import pytest
+
+from cosim.hil.client import AxesClient
+from cosim.hil.process import HOST, Emulator
+
+from .test_console_sim import settled, shot, status, wait_status
+
+A = [-0.5880026035475676, 1.0451619938204273, -2.259608873487382]   # rad, at rest at A
+ESTOP_TARGET_S = 0.100
+
+
+@pytest.fixture(scope="module")
+def emulator(tmp_path_factory):
+    emu = Emulator(tmp_path_factory.mktemp("hil"), args=("--qa0", *A))
+    yield emu
+    emu.kill()
+
+
+@pytest.fixture(scope="module")
+def axes(emulator):
+    with AxesClient(HOST, emulator.port, timeout=1.0) as client:
+        yield client
+
+
+@pytest.fixture(scope="module")
+def page(browser, start_console, emulator):
+    console = start_console("--hil", f"{HOST}:{emulator.port}")
+    page = browser.new_page(viewport={"width": 1400, "height": 1150})
+    page.goto(console.url)
+    page.wait_for_function("window.consoleStatus && window.consoleStatus.axes.enabled")
+    yield page
+    page.close()
+
+
+def test_the_page_drives_the_axes(page, axes):
+    assert page.inner_text("#backend").startswith("axes at 127.0.0.1:")
+    assert status(page)["qa_deg"] == pytest.approx([-33.69, 59.88, -129.47], abs=0.2)  # sags a little
+    page.fill("#jm-1", "-20")
+    page.fill("#jm-2", "70")
+    page.fill("#jm-3", "-110")
+    page.fill("#jm-speed", "40")
+    page.click("#jm-go")
+    wait_status(page, lambda s: s["mode"] == "joint")
+    s = settled(page)
+    assert s["qa_deg"] == pytest.approx([-20.0, 70.0, -110.0], abs=0.5)
+    m = axes.read()
+    assert m.enabled and 0.5 * m.qm == pytest.approx(
+        [s / 57.29577951308232 for s in s["qa_deg"]], abs=2e-3)
+    shot(page, "hil")
+
+
+def test_gains_of_the_axes_are_not_reachable(page):
+    page.click("#g-apply")
+    page.wait_for_function("document.getElementById('message').textContent.includes('own position loop')")
+
+
+def test_emergency_stop_stops_the_axes_within_100_ms(page, axes):
+    page.fill("#jm-1", "20")
+    page.fill("#jm-speed", "30")
+    page.click("#jm-go")
+    wait_status(page, lambda s: s["mode"] == "joint")
+    time.sleep(0.4)
+    assert abs(axes.read().qmd[0]) > 0.1          # rad/s: the motor turns
+    started = time.monotonic()
+    page.click("#estop")
+    while True:
+        m = axes.read()
+        if not m.enabled and abs(m.qmd).max() < 1e-3:
+            break
+        assert time.monotonic() - started < 2.0, "the axes did not stop"
+    latency = time.monotonic() - started
+    print(f"emergency stop: the emulator reported the axes stopped after {1e3 * latency:.1f} ms")
+    assert latency <= ESTOP_TARGET_S
+    wait_status(page, lambda s: s["latched"])
+    page.wait_for_selector("#estop.latched")
+    stopped_at = axes.read().qm
+    time.sleep(0.3)
+    assert axes.read().qm == pytest.approx(stopped_at, abs=1e-6)   # braked: nothing moves
+
+
+def test_reset_enables_the_axes_again_where_they_are(page, axes):
+    where = axes.read().qm
+    page.click("#reset")
+    wait_status(page, lambda s: not s["latched"] and s["axes"].get("enabled"), timeout=60)
+    time.sleep(0.3)
+    m = axes.read()
+    assert m.enabled and m.qm == pytest.approx(where, abs=1e-3)
+    page.fill("#jm-1", "-25")
+    page.click("#jm-go")
+    wait_status(page, lambda s: s["mode"] == "joint")
+    s = settled(page)
+    assert s["qa_deg"][0] == pytest.approx(-25.0, abs=0.5)
