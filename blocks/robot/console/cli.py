@@ -68,3 +68,11 @@ def _check_host(host):
     except ValueError:
         if host != "localhost":
             raise CosimError(f"console: --host must be an IP address or localhost, got '{host}'")
+
+
+def register(subparsers):
+    """Add `console` to the `cosim` command's subparsers (entry point group cosim.commands)."""
+    parser = subparsers.add_parser("console", help=HELP, description=HELP)
+    add_arguments(parser)
+    parser.set_defaults(handler=run)
+    return parser
