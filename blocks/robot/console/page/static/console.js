@@ -129,7 +129,7 @@ function buildPlots() {
     if (def.names.some((n) => !n)) { el.textContent = def.title + ": not measured on this backend"; continue; }
     const s = [{}];
     def.names.forEach((n, k) => { for (let i = 0; i < 3; i++) s.push(series(n, i, def.dashed[k])); });
-    plots[key] = new uPlot({ title: def.title, width: el.clientWidth || 700, height: 170, series: s,
+    plots[key] = new uPlot({ title: def.title, width: el.clientWidth || 700, height: 190, series: s,
       scales: { x: { time: false } }, legend: { show: key === "angles" } }, [[]], el);
   }
   drawSoon();
