@@ -34,7 +34,7 @@ class Fused:
     blocks that do not interact never meet); pattern = (rows, cols) of its structural
     non-zeros."""
 
-    def __init__(self, module, params, work, band, pattern):
+    def __init__(self, module, params, work, band, pattern, param_slices):
         self._outputs = module.outputs
         self._rhs = module.rhs
         self._jac = module.jacobian
@@ -45,6 +45,7 @@ class Fused:
         self.band = band
         self.pattern = pattern
         self._warm = False
+        self.param_slices = param_slices    # block name -> its slice of P
 
     def outputs(self, t, x, d, S):
         self._outputs(t, x, d, S, self.P, self.W)
@@ -91,6 +92,7 @@ def build_fused(plan):
         return None
     imports, sources = {}, set()
     p_parts, p_off, w_off = [], 0, 0
+    p_slices = {}
 
     def ref(fn):
         py = getattr(fn, "py_func", None)
@@ -110,6 +112,7 @@ def build_fused(plan):
         k = e.block._kernel
         params = np.asarray(k.params, dtype=float).ravel()
         p_slice = f"P[{p_off}:{p_off + params.size}]"
+        p_slices[e.name] = slice(p_off, p_off + params.size)
         p_parts.append(params)
         p_off += params.size
         u_expr, gather, w_off = _inputs(e, w_off)
@@ -146,7 +149,7 @@ def build_fused(plan):
         spec.loader.exec_module(module)
         sys.modules[name] = module
     params = np.concatenate(p_parts) if p_parts else np.zeros(0)
-    return Fused(module, params, np.zeros(max(w_off, 1)), band, pattern)
+    return Fused(module, params, np.zeros(max(w_off, 1)), band, pattern, p_slices)
 
 
 @functools.lru_cache(maxsize=None)

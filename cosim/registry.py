@@ -55,6 +55,7 @@ BUILTIN = {
     "DataTypeConversion": "cosim_blocks.logic:DataTypeConversion",
     "Compare": "cosim_blocks.logic:Compare",
     "Logic": "cosim_blocks.logic:Logic",
+    "OperatorReference": "cosim_blocks.robot.console.reference:OperatorReference",
     "FMU": "cosim.fmi.block:FMU",
     "HIL": "cosim.hil.block:HIL",
 }
