@@ -9,6 +9,8 @@ import numpy as np
 
 from cosim.block import Block, Constant as ConstantTime, Param
 from cosim.errors import ParameterError
+from cosim.fmi.cmodel import RealParameter
+from cosim_blocks.ccode import choice, fragment
 
 from .sources import Step
 
@@ -48,6 +50,10 @@ class TypedConstant(Block):
     def output(self, t, x, d, u):
         return (self.y,)
 
+    def c_code(self):
+        return fragment("constant", "sources.c", dims=(self.y.size,), real_parameters=(
+            RealParameter("value", tuple(self.y), self.unit or "1", f"output value(s), {self.dtype}"),))
+
 
 class TypedStep(Step):
     """Step (initial before step_time, final from it on) of data type `dtype`."""
@@ -76,6 +82,12 @@ class DataTypeConversion(Block):
     def setup(self):
         self.add_input("u", self.size, dtype=self.input_dtype)
         self.add_output("y", self.size, dtype=self.dtype)
+
+    def c_code(self):
+        code = {"float64": 0, "float32": 1, "bool": 2} | {k: 3 + i for i, k in enumerate(
+            ("int", "int8", "uint8", "int16", "uint16", "uint32", "int64", "uint64"))}
+        return fragment("data_type_conversion", "logic.c", dims=(self.size, code[self.dtype]),
+                        integer_parameters=(choice(self, "rounding", {k: i for i, k in enumerate(_ROUNDING)}),))
 
     def output(self, t, x, d, u):
         v = np.asarray(u[0], dtype=float)
@@ -113,6 +125,13 @@ class Compare(Block):
     def _operands(self, u):
         return (u[0], u[1]) if self.threshold is None else (u[0], self.c)
 
+    def c_code(self):
+        threshold = () if self.threshold is None else (
+            RealParameter("threshold", tuple(float(v) for v in self.c), "1", "compare u with this constant"),)
+        return fragment("compare", "logic.c", "zero_crossings", n_zero_crossings=self.size,
+                        dims=(self.size, list(_COMPARE).index(self.op), int(self.threshold is not None)),
+                        real_parameters=threshold)
+
     def output(self, t, x, d, u):
         a, b = self._operands(u)
         return (_COMPARE[self.op](a, b).astype(float),)
@@ -137,6 +156,10 @@ class Logic(Block):
         for k in range(n):
             self.add_input(f"u{k + 1}", self.size, dtype="bool")
         self.add_output("y", self.size, dtype="bool")
+
+    def c_code(self):
+        ops = ("and", "or", "xor", "not")
+        return fragment("logic", "logic.c", dims=(self.size, len(self.inputs), ops.index(self.op)))
 
     def output(self, t, x, d, u):
         b = [np.asarray(v) != 0 for v in u]

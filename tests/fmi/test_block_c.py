@@ -15,6 +15,7 @@ import cosim_blocks.robot
 from cosim.fmi.export import model_h
 from cosim_blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
 from cosim_blocks.discrete import DiscretePID, UnitDelay, ZeroOrderHold
+from cosim_blocks.logic import Compare, DataTypeConversion, Logic, TypedConstant, TypedStep
 from cosim_blocks.math import Demux, Gain, Mux, Product, Saturation, Sum
 from cosim_blocks.robot.controller import JointController
 from cosim_blocks.robot.kinematics import ForwardKinematics
@@ -71,6 +72,17 @@ CASES = {
     "FlexibleRobot-consistent": lambda: FlexibleRobot("robot", motor_form="consistent", friction="viscous",
                                                       scales={"K2": 0.5}),
     "FlexibleRobot-coulomb": lambda: FlexibleRobot("robot", friction="coulomb"),
+    "TypedConstant": lambda: TypedConstant("c", value=[True, False], dtype="bool"),
+    "TypedStep": lambda: TypedStep("s", step_time=0.5, initial=[1, -2], final=[3, 4], dtype="int8"),
+    **{f"DataTypeConversion-{dtype}-{rounding}": (lambda dtype=dtype, rounding=rounding: DataTypeConversion(
+        "c", dtype=dtype, rounding=rounding, size=4))
+       for dtype, rounding in (("int", "round"), ("int8", "floor"), ("uint8", "ceil"), ("int16", "fix"),
+                               ("uint64", "nearest_even"), ("bool", "round"), ("float32", "round"),
+                               ("float64", "round"))},
+    **{f"Compare-{op}": (lambda op=op: Compare("c", op=op, size=3)) for op in ("<", "<=", "==", "!=", ">=", ">")},
+    "Compare-threshold": lambda: Compare("c", op=">=", threshold=[0.5, -0.5, 1.0], size=3),
+    **{f"Logic-{op}": (lambda op=op: Logic("l", op=op, n=1 if op == "not" else 3, size=2))
+       for op in ("and", "or", "xor", "not")},
 }
 
 
@@ -142,6 +154,13 @@ class Fragment:
 
 
 def _inputs(block, rng):
+    if isinstance(block, Logic):
+        return [rng.integers(0, 2, p.size).astype(float) for p in block.inputs]
+    if isinstance(block, DataTypeConversion):     # halves (rounding ties) and beyond int8's range
+        return [np.array([2.5, -3.5, 200.7, -1e3]) * rng.choice([1.0, -1.0])]
+    if isinstance(block, Compare) and block.threshold is None:
+        a = rng.integers(-1, 2, block.size).astype(float)
+        return [a, np.where(rng.random(block.size) < 0.5, a, a + 1.0)]   # ties for == and <=
     if isinstance(block, (JointController, ReferenceGenerator, ForwardKinematics)):
         return [rng.uniform(-1.0, 1.0, p.size) for p in block.inputs]
     if isinstance(block, FlexibleRobot):
@@ -193,8 +212,8 @@ def test_fragment_matches_the_python_block(library, case):
                                        err_msg=f"{case} derivatives at t={t}")
         if block.n_zero_crossings:
             z = frag.call("zero_crossings", code.n_zero_crossings, t, x, d, flat_u)
-            if isinstance(block, FlexibleRobot):   # the C model's modes: slipping motors' speeds
-                np.testing.assert_allclose(z, x[9:12], rtol=RTOL)
+            if isinstance(block, FlexibleRobot):   # the C model's slipping motors: slip qmd + STICK_SPEED
+                np.testing.assert_allclose(z, np.array(_modes(block, x)) * x[9:12] + 1e-6, rtol=RTOL)
             else:
                 np.testing.assert_allclose(z, block.zero_crossings(t, x, d, u), rtol=RTOL, atol=ATOL)
         if "update" in code.functions:
