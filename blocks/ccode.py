@@ -22,11 +22,16 @@ TUNABLE = frozenset({"k", "value", "initial", "final", "slope", "amplitude", "fr
 
 
 def real(block, key: str, values=None, name: str | None = None, doc: str | None = None) -> RealParameter:
-    """The block parameter `key` as an FMU parameter (values default to the block's)."""
+    """The block parameter `key` as an FMU parameter (values default to the block's); an
+    infinite limit becomes the largest double (+-1.8e308), which FMU start values can hold."""
     spec = block.params[key]
-    values = getattr(block, key) if values is None else values
-    return RealParameter(name or key, tuple(float(v) for v in np.atleast_1d(np.asarray(values, dtype=float)).ravel()),
-                         spec.unit or "1", spec.doc if doc is None else doc, tunable=key in TUNABLE)
+    values = np.atleast_1d(np.asarray(getattr(block, key) if values is None else values, dtype=float)).ravel()
+    huge = np.finfo(float).max
+    doc = spec.doc if doc is None else doc
+    if np.any(np.isinf(values)):
+        doc = (doc + " " if doc else "") + "(+-1.8e308: no limit)"
+    return RealParameter(name or key, tuple(float(v) for v in np.clip(values, -huge, huge)),
+                         spec.unit or "1", doc, tunable=key in TUNABLE)
 
 
 def choice(block, key: str, codes: dict) -> IntegerParameter:

@@ -332,3 +332,48 @@ def test_output_dependencies_follow_the_feedthrough_of_the_chosen_blocks(fmus):
     assert deps["refgen.qm_ref[1]"] == set()      # a state output of the reference generator
     # tau: the feed-forward from qa_ref and the error from qm; qm_ref comes from a state
     assert deps["controller.tau[1]"] == {f"controller.{p}[{j}]" for p in ("qa_ref", "qm") for j in (1, 2, 3)}
+
+
+LOGIC_DIAGRAM = """
+connections = ["wave.y -> positive.u", "positive.y -> real.u", "real.y -> time_up.u"]
+log = ["positive.y", "time_up.y"]
+
+[simulation]
+t_end = 2.0
+rtol = 1e-9
+atol = 1e-12
+output_interval = 0.01
+
+[blocks.wave]
+type = "Sine"
+frequency = 1.3
+
+[blocks.positive]
+type = "Compare"
+op = ">"
+threshold = 0.0
+
+[blocks.real]
+type = "DataTypeConversion"
+input_dtype = "bool"
+dtype = "float64"
+
+[blocks.time_up]
+type = "Integrator"
+"""
+
+
+def test_typed_blocks_compose_with_their_crossings_as_event_indicators(tmp_path):
+    """Time spent with sin > 0, counted through Compare (an event indicator) and a conversion."""
+    path = tmp_path / "logic.toml"
+    path.write_text(LOGIC_DIAGRAM)
+    diagram = cosim.load(str(path))
+    fmu = str(export_blocks(diagram, None, tmp_path / "logic.fmu", interface="me"))
+    assert validate_fmu(fmu) == []
+    assert fmpy.read_model_description(fmu).numberOfEventIndicators == 1
+    result = fmpy.simulate_fmu(fmu, stop_time=2.0, output_interval=0.01, relative_tolerance=1e-9,
+                               record_events=False)
+    native = diagram.simulate()
+    np.testing.assert_array_equal(result["positive.y"], native["positive.y"])
+    assert result["time_up.y"][-1] == pytest.approx(1.5 / 1.3, abs=1e-7)   # 2.6 periods, positive half of each
+    assert np.max(np.abs(result["time_up.y"] - native["time_up.y"])) < 1e-7
