@@ -30,8 +30,9 @@ def real(block, key: str, values=None, name: str | None = None, doc: str | None 
     doc = spec.doc if doc is None else doc
     if np.any(np.isinf(values)):
         doc = (doc + " " if doc else "") + "(+-1.8e308: no limit)"
+    unit = spec.unit or getattr(block, getattr(spec, "unit_param", None) or "", "") or "1"  # a unit parameter's
     return RealParameter(name or key, tuple(float(v) for v in np.clip(values, -huge, huge)),
-                         spec.unit or "1", doc, tunable=key in TUNABLE)
+                         unit, doc, tunable=key in TUNABLE)
 
 
 def choice(block, key: str, codes: dict) -> IntegerParameter:
