@@ -11,7 +11,7 @@ import os
 import sys
 
 # sub-packages that add commands with `register(subparsers)`; each imports only argparse at top
-PLUGINS = ("cosim.fmi.cli", "cosim.hil.cli", "cosim.identify.cli")
+PLUGINS = ("cosim.fmi.cli", "cosim.hil.cli", "cosim.identify.cli", "cosim.ssp.cli")
 
 
 def main(argv=None):

@@ -39,6 +39,13 @@ SIM_KEYS = {"t_end": float, "solver": str, "rtol": float, "atol": float, "max_st
 def load(path, overrides=None):
     """Load a diagram file; overrides map 'block.param' (or 'sub/inner.param') to values."""
     path = os.fspath(path)
+    if path.lower().endswith((".ssp", ".ssd")):         # an SSP archive (cosim.ssp)
+        from .ssp.importer import load_ssp
+        overrides = dict(overrides or {})
+        diagram = load_ssp(path, overrides)
+        if overrides:
+            raise DiagramError(f"{path}: --set {sorted(overrides)[0]}: no such component in the SSP")
+        return diagram
     try:
         with open(path, "rb") as fh:
             raw = fh.read()
@@ -134,6 +141,8 @@ def _block(name, spec, path, lines, overrides, stack, prefix, subsystems, loc):
         raise DiagramError(loc.at(f"blocks.{name}", None) + f"block '{name}' needs a 'type' "
                            f"(see `cosim blocks`)")
     full = prefix + name
+    if type_name == "SSP" or (type_name == "Subsystem" and str(spec.get("file", "")).lower().endswith(".ssp")):
+        return _ssp_subsystem(name, spec, path, overrides, full, loc)
     if type_name == "Subsystem":
         return _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc)
     try:
@@ -206,6 +215,32 @@ def _subsystem(name, spec, path, lines, overrides, stack, full, subsystems, loc)
     except CosimError as exc:       # an inline subsystem's messages already name this file
         message = str(exc).removeprefix(f"{path}: ")
         raise DiagramError(where + message) from None
+
+
+def _ssp_subsystem(name, spec, path, overrides, full, loc):
+    """A block `type = "SSP"` (or a Subsystem whose file is an .ssp): the archive's system,
+    its connectors the ports; `set` gives FMU options and start values ("comp.name")."""
+    from .ssp.importer import load_ssp
+    where = loc.at(f"blocks.{name}", None)
+    settings = spec.pop("set", {})
+    _expect(settings, dict, loc, f"blocks.{name}", "set")
+    file = spec.pop("file", None)
+    if not isinstance(file, str) or spec:
+        key = sorted(spec)[0] if spec else "file"
+        raise DiagramError(where + f"SSP block '{name}': " + (f"unknown key '{key}' (it takes 'file' "
+                           f"and 'set')" if spec else "needs 'file', the .ssp archive"))
+    for key, value in settings.items():
+        overrides.setdefault(full + "/" + key, value)
+    sub_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), file))
+    try:
+        inner = load_ssp(sub_path, overrides, prefix=full + "/", top=False)
+    except CosimError as exc:
+        raise DiagramError(where + f"SSP block '{name}': {exc}") from None
+    leftover = sorted(k for k in overrides if k.startswith(full + "/"))
+    if leftover:
+        raise DiagramError(where + f"SSP block '{name}': {leftover[0][len(full) + 1:]}: no such "
+                           f"component in the SSP")
+    return Subsystem(name, inner)
 
 
 def _expect(value, kind, loc, table, key):

@@ -1,0 +1,106 @@
+"""A Diagram as an SSP 1.0 archive: each top-level block (a Subsystem: its blocks) or named
+group of blocks becomes one native FMU under resources/, wired by SystemStructure.ssd
+connections between scalar connectors (with types and units); the FMUs' parameter values go
+to resources/<component>.ssv; the default experiment holds t_end and the master step (as
+libcosim's OSP annotation)."""
+import tempfile
+from pathlib import Path
+
+import fmpy
+
+from cosim.fmi import export as fmu_export
+from cosim.fmi.export import ExportError
+
+from .model import Binding, Component, Connection, Connector, Parameter, Ssd, System
+from .write import ssv_xml, write_ssp
+
+_TYPES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer",
+          "Boolean": "Boolean"}
+
+
+def export_ssp(diagram, out, groups=None, step=1e-3, fmi=2):
+    """Write the archive `out` (a Path is returned); groups: {component name: [block names]}
+    ("sub/inner" inside subsystems), the other top-level blocks are one component each."""
+    flat = diagram.check()
+    members = _components(diagram, flat, dict(groups or {}))
+    owner = {block: name for name, blocks in members.items() for block in blocks}
+    files, components, variables = {}, [], {}
+    with tempfile.TemporaryDirectory(prefix="cosim_ssp_export_") as tmp:
+        for name, blocks in members.items():
+            fmu = _export(diagram, name, blocks, Path(tmp) / f"{name}.fmu", fmi)
+            md = fmpy.read_model_description(str(fmu))
+            component = Component(name, f"resources/{name}.fmu")
+            component.connectors = [Connector(v.name, v.causality, _TYPES.get(v.type, v.type),
+                                              v.unit if _TYPES.get(v.type) == "Real" else None)
+                                    for v in md.modelVariables if v.causality in ("input", "output")]
+            parameters = [Parameter(v.name, _TYPES[v.type], _typed(v), v.unit)
+                          for v in md.modelVariables
+                          if v.causality == "parameter" and v.type in _TYPES and v.start is not None]
+            if parameters:
+                files[f"resources/{name}.ssv"] = ssv_xml(name, parameters)
+                component.bindings = [Binding(parameters, source=f"resources/{name}.ssv")]
+            files[component.source] = fmu.read_bytes()
+            variables[name] = {v.name for v in md.modelVariables}
+            components.append(component)
+        connections = []
+        for (dst, dport, di), (src, sport, si) in flat.wires.items():
+            end = _variable(variables[owner[dst]], members[owner[dst]], dst, dport, di, flat, "input")
+            if end is None:
+                continue                            # a wire inside one FMU
+            start = _variable(variables[owner[src]], members[owner[src]], src, sport, si, flat, "output")
+            if start is None:
+                raise ExportError(f"component '{owner[src]}' has no output for '{src}.{sport}"
+                                  f"[{si + 1}]', which drives '{dst}.{dport}[{di + 1}]'")
+            connections.append(Connection(owner[src], start, owner[dst], end))
+        system = System(diagram.name, elements=components, connections=connections)
+        ssd = Ssd(diagram.name, system, 0.0, float(diagram.settings.t_end), step)
+        return write_ssp(out, ssd, files)
+
+
+def _components(diagram, flat, groups):
+    """{component name: [flat block names]}: the groups, then each remaining top-level block."""
+    members, taken = {}, {}
+    for name, blocks in groups.items():
+        if not name.isidentifier():
+            raise ExportError(f"group name '{name}' is not an identifier")
+        for block in blocks:
+            if block not in flat.blocks and not any(b.startswith(block + "/") for b in flat.blocks):
+                raise ExportError(f"group '{name}': no block '{block}' in the diagram")
+            if block in taken:
+                raise ExportError(f"block '{block}' is in groups '{taken[block]}' and '{name}'")
+            taken[block] = name
+        members[name] = [b for b in flat.blocks if b in blocks or any(b.startswith(g + "/") for g in blocks)]
+    for top in diagram.blocks:
+        rest = [b for b in flat.blocks if (b == top or b.startswith(top + "/")) and b not in
+                {m for ms in members.values() for m in ms}]
+        if rest:
+            if top in members:
+                raise ExportError(f"group name '{top}' is also the name of a block outside it")
+            members[top] = rest
+    return members
+
+
+def _export(diagram, name, blocks, out, fmi):
+    """One FMU of these flat blocks: the block's own C model, or a composed model of several."""
+    if len(blocks) == 1 and blocks[0] == name:
+        block = fmu_export.find_block(diagram, name)
+        return fmu_export.export_fmu(fmu_export.block_c_model(block, name), out, fmi, "both")
+    export_blocks = getattr(fmu_export, "export_blocks", None)
+    if export_blocks is None:
+        raise ExportError(f"component '{name}' ({', '.join(blocks)}): exporting several blocks as "
+                          f"one FMU needs cosim.fmi.export.export_blocks, which this build lacks")
+    return Path(export_blocks(diagram, blocks, out, fmi=str(fmi), interface="both"))
+
+
+def _variable(variables, blocks, block, port, index, flat, causality):
+    """The FMU variable (of a component's `variables`) of one element of a port, or None."""
+    size = (flat.blocks[block].input(port) if causality == "input" else flat.blocks[block].output_port(port)).size
+    names = ([f"{port}[{index + 1}]"] + ([port] if size == 1 else [])) if blocks == [block] else []
+    names += [f"{block}.{port}[{index + 1}]"] + ([f"{block}.{port}"] if size == 1 else [])
+    return next((n for n in names if n in variables), None)
+
+
+def _typed(variable):
+    kind = _TYPES[variable.type]
+    text = variable.start
+    return float(text) if kind == "Real" else (text in ("true", "1", True)) if kind == "Boolean" else int(text)

@@ -1,0 +1,220 @@
+"""An SSP archive as a Diagram: FMU components become FMU blocks, nested systems Subsystem
+blocks (their connectors the subsystem's ports), connections wires (units and types checked
+when the diagram is checked), and parameter bindings the FMUs' start values.
+
+Parameter bindings follow SSP 1.0: within one element later bindings win, and a binding of
+an enclosing system (hierarchical names `element.variable`) wins over the element's own; a
+name that matches no variable is ignored, as the standard says (with a warning).  A system
+connector `x[2]` becomes the port `x_2_` (cosim.fmi.variables.port_name)."""
+import logging
+
+import fmpy
+
+from cosim import units
+from cosim.diagram import Diagram, Subsystem
+from cosim.errors import CosimError, UnitError
+from cosim.fmi import variables as fmivars
+from cosim.fmi.block import FMU
+
+from .model import SSPError, System
+from .read import open_ssp
+
+log = logging.getLogger("cosim")
+INTERFACES = {"any": "auto", "ModelExchange": "me", "CoSimulation": "cs"}
+BLOCK_OPTIONS = ("interface", "step", "logging")     # FMU block parameters `--set comp.X` sets
+_FMI_TYPES = {"Float64": "Real", "Float32": "Real", "Boolean": "Boolean", "String": "String",
+              "Enumeration": "Integer"}
+
+
+def load_ssp(path, overrides=None, prefix="", top=True):
+    """The Diagram of an .ssp archive (or an .ssd beside its resources).
+
+    overrides {"comp.name": value} (blocks of nested systems "sys/comp.name", each after
+    `prefix`) set an FMU block option (interface, step, logging) or a start value, and are
+    removed from the dict once used; top: take the default experiment as the settings."""
+    ssd, _, keeper = open_ssp(path)
+    where = f"{path}: SystemStructure.ssd" if str(path).lower().endswith(".ssp") else str(path)
+    builder = _Builder(where, ssd.step, overrides if overrides is not None else {})
+    diagram = builder.system(ssd.system, prefix, {})
+    diagram.name = ssd.name or ssd.system.name
+    diagram.ssp_files = keeper          # the extracted FMUs live as long as the diagram
+    if top and ssd.stop_time is not None:
+        start = ssd.start_time or 0.0
+        if start != 0.0:
+            raise SSPError(f"{where}: DefaultExperiment startTime = {start:g} s is not supported "
+                           f"(cosim starts at t = 0)")
+        diagram.settings.t_end = ssd.stop_time
+    return diagram
+
+
+class _Builder:
+    def __init__(self, where, step, overrides):
+        self.where, self.step, self.overrides = where, step, overrides
+
+    def system(self, system, full, inherited):
+        """The Diagram of a System; full: the name prefix of its blocks ("" or "a/b/")."""
+        values = {}
+        for binding in system.bindings:
+            values.update(binding.values())
+        values.update(inherited)                   # an enclosing system's bindings win
+        diagram = Diagram(system.name, self.where)
+        names = {e.name for e in system.elements}
+        for name in sorted({k.partition(".")[0] for k in values} - names):
+            log.warning("%s: system '%s': parameter binding for '%s' matches no element (ignored)",
+                        self.where, system.name, name)
+        ports = {}                                 # element name -> {connector name: ref}
+        for element in system.elements:
+            if "." in element.name or "/" in element.name:
+                raise SSPError(f"{self.where}: element '{element.name}' of system "
+                               f"'{system.name}': names with '.' or '/' are not supported")
+            own = {k[len(element.name) + 1:]: v for k, v in values.items()
+                   if k.startswith(element.name + ".")}
+            if isinstance(element, System):
+                block = Subsystem(element.name, self.system(element, f"{full}{element.name}/", own))
+                ports[element.name] = self._system_ports(element, block)
+            else:
+                block, ports[element.name] = self.component(element, full, own)
+            diagram.add(block)
+        own_ports = {c.name: c for c in system.connectors}
+        inports, outports = {}, {}
+        for c in system.connections:
+            label = f"{self.where}: system '{system.name}': connection {c}: "
+            start = self._end(c.start_element, c.start_connector, system, own_ports, ports, label)
+            end = self._end(c.end_element, c.end_connector, system, own_ports, ports, label)
+            (s_kind, s_ref, s_own), (e_kind, e_ref, e_own) = start, end
+            if "parameter" in s_kind.lower() or "parameter" in e_kind.lower():
+                raise SSPError(label + "parameter connections are not supported")
+            if s_own and e_own:
+                raise SSPError(label + "a connection between two connectors of the system itself "
+                                       "is not supported")
+            if s_own or e_own:
+                (kind, name, ref), (other_kind, _, _) = ((s_kind, c.start_connector, e_ref), end) \
+                    if s_own else ((e_kind, c.end_connector, s_ref), start)
+                if kind != other_kind:
+                    raise SSPError(label + f"a system {kind} connector must connect to an element's "
+                                           f"{kind}, not to its {other_kind}")
+                port = fmivars.port_name(name)
+                if kind == "input":
+                    inports.setdefault(port, []).append(ref)
+                elif port in outports:
+                    raise SSPError(label + f"system output '{name}' has two drivers")
+                else:
+                    outports[port] = ref
+                continue
+            if {s_kind, e_kind} != {"input", "output"}:
+                raise SSPError(label + f"connects a {s_kind} to a {e_kind} (an output must drive "
+                                       f"an input)")
+            src, dst = (s_ref, e_ref) if s_kind == "output" else (e_ref, s_ref)
+            diagram.connect(src, dst, label)
+        for port, targets in inports.items():
+            diagram.inport(port, *targets)
+        for port, source in outports.items():
+            diagram.outport(port, source)
+        return diagram
+
+    def _end(self, element, connector, system, own_ports, ports, label):
+        """(kind, reference, is the system's own connector) of one end of a connection."""
+        if element is None:
+            found = own_ports.get(connector)
+            if found is None:
+                raise SSPError(label + f"system '{system.name}' has no connector '{connector}'")
+            return found.kind, None, True
+        if element not in ports:
+            raise SSPError(label + f"no element '{element}' in system '{system.name}'")
+        found = ports[element].get(connector)
+        if found is None:
+            raise SSPError(label + f"element '{element}' has no connector '{connector}' "
+                                   f"(declared: {', '.join(ports[element]) or 'none'})")
+        return found[0], found[1], False
+
+    def _system_ports(self, system, block):
+        """{connector: (kind, ref)} of a nested system's connectors, checked against its ports."""
+        out = {}
+        for c in system.connectors:
+            if c.kind not in ("input", "output"):
+                continue
+            port_name = fmivars.port_name(c.name)
+            try:
+                port = block.input(port_name) if c.kind == "input" else block.output_port(port_name)
+            except KeyError:
+                raise SSPError(f"{self.where}: system '{system.name}': {c.kind} connector "
+                               f"'{c.name}' is connected to nothing inside") from None
+            _check_unit(c, port.unit, f"{self.where}: system '{system.name}': connector '{c.name}'")
+            out[c.name] = (c.kind, f"{block.name}.{port_name}")
+        return out
+
+    def component(self, component, full, inherited):
+        """(FMU block, {connector: (kind, ref)}) of an FMU component."""
+        name = component.name
+        what = f"{self.where}: component '{full}{name}'"
+        values = {}
+        for binding in component.bindings:
+            values.update(binding.values())
+        values.update(inherited)
+        variables = _variables(component.source)
+        start = {}
+        for key, p in values.items():
+            if key not in variables:
+                log.warning("%s: parameter '%s' matches no variable of the FMU (ignored)", what, key)
+                continue
+            unit = fmivars.unit_of(variables[key])
+            start[key] = {"value": p.value, "unit": p.unit} if p.unit and unit and p.unit != unit \
+                else p.value
+        options = {"interface": INTERFACES[component.implementation],
+                   "step": self.step if self.step else 0.0}
+        for key in [k for k in self.overrides if k.startswith(f"{full}{name}.")]:
+            rest = key[len(full) + len(name) + 1:]
+            (options if rest in BLOCK_OPTIONS else start)[rest] = self.overrides.pop(key)
+        try:
+            block = FMU(name, path=component.source, start=start, **options)
+        except CosimError as exc:
+            raise SSPError(f"{what}: {exc}") from None
+        ports = {}
+        specs = {"input": block.input_specs, "output": block.output_specs}
+        for c in component.connectors:
+            variable = variables.get(c.name)
+            if variable is None:
+                raise SSPError(f"{what}: connector '{c.name}' names no variable of the FMU")
+            label = f"{what}: connector '{c.name}'"
+            if c.kind in ("input", "output", "parameter", "calculatedParameter") \
+                    and variable.causality != c.kind:
+                raise SSPError(f"{label} is an {c.kind} but the FMU's variable is a "
+                               f"{variable.causality}")
+            fmi_type = _FMI_TYPES.get(variable.type, "Integer" if variable.type.startswith(("Int", "UInt"))
+                                      else variable.type)
+            if c.type is not None and c.type != fmi_type:
+                raise SSPError(f"{label} is declared {c.type} but the FMU's variable is "
+                               f"{variable.type}")
+            _check_unit(c, fmivars.unit_of(variable), label)
+            if c.kind in specs:
+                ports[c.name] = (c.kind, _reference(name, specs[c.kind], c.name))
+        return block, ports
+
+
+def _variables(path):
+    """{name: model variable} of an FMU ({} if fmpy cannot read it: the FMU block says why)."""
+    try:
+        return {v.name: v for v in fmpy.read_model_description(path, validate=False).modelVariables}
+    except Exception:
+        return {}
+
+
+def _reference(block, specs, variable):
+    for spec in specs:
+        for i, v in enumerate(spec.variables):
+            if v.name == variable:
+                return f"{block}.{spec.name}" + (f"[{i + 1}]" if spec.size > 1 else "")
+    raise SSPError(f"component '{block}': variable '{variable}' is not a port of the FMU")
+
+
+def _check_unit(connector, unit, label):
+    declared = connector.unit
+    if not declared or not unit or declared == unit:
+        return
+    try:
+        same = units.same(declared, unit)
+    except UnitError:
+        same = False
+    if not same:
+        raise SSPError(f"{label} is declared in '{declared}' but the FMU gives '{unit}'")
+

@@ -1,0 +1,222 @@
+"""Read an SSP 1.0 archive (.ssp) or a SystemStructure.ssd beside its resources into
+cosim.ssp.model objects.  Every file is validated against the SSP schemas first; features
+cosim does not simulate (signal dictionaries, parameter mappings that transform values,
+connection transformations, components that are not FMUs, ...) are refused by name."""
+import os
+import tempfile
+import zipfile
+from urllib.parse import urlparse
+
+from lxml import etree
+
+from .model import (FMU_TYPE, NS, OSP_ANNOTATION, PARAMETER_SET_TYPE, TYPES, Binding, Component,
+                    Connection, Connector, Parameter, Ssd, SSPError, System, validate)
+
+TRANSFORMATIONS = ("LinearTransformation", "BooleanMappingTransformation",
+                   "IntegerMappingTransformation", "EnumerationMappingTransformation")
+
+
+def open_ssp(path):
+    """(Ssd, directory the sources resolve against, keeper): an .ssp is extracted to a temporary
+    directory that lives as long as `keeper`; an .ssd is read in place (keeper None)."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise SSPError(f"{path}: SSP file not found")
+    if path.lower().endswith(".ssd"):
+        return read_ssd(path, path), os.path.dirname(os.path.abspath(path)), None
+    if not zipfile.is_zipfile(path):
+        raise SSPError(f"{path}: not an SSP archive (not a zip file)")
+    keeper = tempfile.TemporaryDirectory(prefix="cosim_ssp_")
+    with zipfile.ZipFile(path) as archive:
+        if "SystemStructure.ssd" not in archive.namelist():
+            keeper.cleanup()
+            raise SSPError(f"{path}: not an SSP archive (no SystemStructure.ssd in it)")
+        archive.extractall(keeper.name)          # extractall drops absolute and '..' parts
+    ssd_path = os.path.join(keeper.name, "SystemStructure.ssd")
+    return read_ssd(ssd_path, f"{path}: SystemStructure.ssd"), keeper.name, keeper
+
+
+def read_ssd(ssd_path, where):
+    """The Ssd of a SystemStructure.ssd file; `where` names it in messages."""
+    root = _parse(ssd_path, where)
+    validate(root, "SystemStructureDescription.xsd", where)
+    base = os.path.dirname(os.path.abspath(ssd_path))
+    reader = _Reader(base, where)
+    ssd = Ssd(root.get("name"), reader.system(root.find("ssd:System", NS), ""))
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    if experiment is not None:
+        ssd.start_time = _float(experiment.get("startTime"))
+        ssd.stop_time = _float(experiment.get("stopTime"))
+        for algorithm in experiment.iterfind(
+                f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:Algorithm/"
+                "osp:FixedStepAlgorithm", NS):
+            ssd.step = _float(algorithm.get("baseStepSize"))
+    return ssd
+
+
+def read_ssv(ssv_path, where):
+    """The parameters of an .ssv file."""
+    root = _parse(ssv_path, where)
+    validate(root, "SystemStructureParameterValues.xsd", where)
+    return _parameter_set(root, where)
+
+
+def _parse(path, where):
+    try:
+        return etree.parse(path).getroot()
+    except OSError:
+        raise SSPError(f"{where}: file not found") from None
+    except etree.XMLSyntaxError as exc:
+        raise SSPError(f"{where}: not valid XML ({exc})") from None
+
+
+def _float(text):
+    return None if text is None else float(text)
+
+
+def _local(element):
+    return etree.QName(element).localname
+
+
+def _parameter_set(root, where):
+    out = []
+    for p in root.iterfind("ssv:Parameters/ssv:Parameter", NS):
+        name = p.get("name")
+        value = next(iter(p.iterchildren("{%s}*" % NS["ssv"])), None)
+        kind = _local(value)
+        if kind not in TYPES:
+            raise SSPError(f"{where}: parameter '{name}': type {kind} is not supported "
+                           f"(Real, Integer, Boolean and String are)")
+        text = value.get("value")
+        typed = {"Real": float, "Integer": int, "Boolean": lambda s: s in ("true", "1"),
+                 "String": str}[kind](text)
+        out.append(Parameter(name, kind, typed, value.get("unit")))
+    return out
+
+
+class _Reader:
+    def __init__(self, base, where):
+        self.base, self.where = base, where
+
+    def _at(self, element, what):
+        return f"{self.where}:{element.sourceline}: {what}"
+
+    def source(self, element, attribute, what):
+        """Absolute path of a relative source URI (SSP requires them inside an archive)."""
+        uri = element.get(attribute)
+        parsed = urlparse(uri)
+        if parsed.scheme or parsed.netloc or parsed.fragment or uri.startswith("/"):
+            raise SSPError(self._at(element, f"{what}: source '{uri}' is not supported "
+                                             f"(only relative paths inside the SSP are)"))
+        return os.path.normpath(os.path.join(self.base, parsed.path))
+
+    def system(self, element, path):
+        name = element.get("name")
+        full = path + name
+        what = f"system '{full}'"
+        for kind in ("SignalDictionaries", "Elements/ssd:SignalDictionaryReference"):
+            found = element.find(f"ssd:{kind}", NS)
+            if found is not None:
+                raise SSPError(self._at(found, f"{what}: signal dictionaries are not supported "
+                                               f"(found {_local(found)})"))
+        system = System(name, self.connectors(element, what), bindings=self.bindings(element, what))
+        elements = element.find("ssd:Elements", NS)
+        for child in (elements if elements is not None else ()):
+            if not isinstance(child.tag, str):
+                continue
+            if _local(child) == "System":
+                system.elements.append(self.system(child, full + "."))
+            else:
+                system.elements.append(self.component(child, full + "."))
+        for c in element.iterfind("ssd:Connections/ssd:Connection", NS):
+            connection = Connection(c.get("startElement"), c.get("startConnector"),
+                                    c.get("endElement"), c.get("endConnector"))
+            for t in c:
+                if isinstance(t.tag, str) and _local(t) in TRANSFORMATIONS:
+                    raise SSPError(self._at(c, f"{what}: connection {connection}: "
+                                               f"{_local(t)} is not supported"))
+            system.connections.append(connection)
+        return system
+
+    def component(self, element, path):
+        name = element.get("name")
+        what = f"component '{path}{name}'"
+        kind = element.get("type", FMU_TYPE)
+        if kind != FMU_TYPE:
+            raise SSPError(self._at(element, f"{what}: type '{kind}' is not supported (only FMU "
+                                             f"components, {FMU_TYPE})"))
+        return Component(name, self.source(element, "source", what),
+                         element.get("implementation", "any"), self.connectors(element, what),
+                         self.bindings(element, what))
+
+    def connectors(self, element, what):
+        out = []
+        for c in element.iterfind("ssd:Connectors/ssd:Connector", NS):
+            name, kind = c.get("name"), c.get("kind")
+            if kind == "inout":
+                raise SSPError(self._at(c, f"{what}: connector '{name}': kind inout is not "
+                                           f"supported"))
+            type_element = next((t for t in c if isinstance(t.tag, str)
+                                 and etree.QName(t).namespace == NS["ssc"]), None)
+            kind_of_type = None if type_element is None else _local(type_element)
+            if kind_of_type is not None and kind_of_type not in TYPES:
+                raise SSPError(self._at(c, f"{what}: connector '{name}': type {kind_of_type} is "
+                                           f"not supported (Real, Integer, Boolean, String are)"))
+            unit = type_element.get("unit") if kind_of_type == "Real" else None
+            out.append(Connector(name, kind, kind_of_type, unit))
+        return out
+
+    def bindings(self, element, what):
+        out = []
+        for b in element.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            kind = b.get("type", PARAMETER_SET_TYPE)
+            if kind != PARAMETER_SET_TYPE:
+                raise SSPError(self._at(b, f"{what}: parameter binding of type '{kind}' is not "
+                                           f"supported ({PARAMETER_SET_TYPE} is)"))
+            if b.get("sourceBase", "SSD") != "SSD":
+                raise SSPError(self._at(b, f"{what}: parameter binding with sourceBase="
+                                           f"'{b.get('sourceBase')}' is not supported"))
+            if b.get("source") is not None:
+                path = self.source(b, "source", what)
+                label = f"{self.where} -> {os.path.relpath(path, self.base)}"
+                parameters = read_ssv(path, label)
+            else:
+                inline = b.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+                if inline is None:
+                    raise SSPError(self._at(b, f"{what}: parameter binding without a source or "
+                                               f"an inline ssv:ParameterSet"))
+                validate(etree.ElementTree(_copy(inline)).getroot(),
+                         "SystemStructureParameterValues.xsd", self.where)
+                parameters = _parameter_set(inline, self.where)
+            out.append(Binding(parameters, b.get("prefix", ""), self.renames(b, what)))
+        return out
+
+    def renames(self, binding, what):
+        mapping = binding.find("ssd:ParameterMapping", NS)
+        if mapping is None:
+            return {}
+        if mapping.get("source") is not None:
+            path = self.source(mapping, "source", what)
+            label = f"{self.where} -> {os.path.relpath(path, self.base)}"
+            root = _parse(path, label)
+            validate(root, "SystemStructureParameterMapping.xsd", label)
+        else:
+            root = mapping.find("ssm:ParameterMapping", NS)
+            label = self.where
+            if root is None:
+                return {}
+        renames = {}
+        for entry in root.iterfind("ssm:MappingEntry", NS):
+            for t in entry:
+                if isinstance(t.tag, str) and _local(t) in TRANSFORMATIONS:
+                    raise SSPError(f"{label}:{entry.sourceline}: {what}: parameter mapping "
+                                   f"'{entry.get('source')}' -> '{entry.get('target')}': "
+                                   f"{_local(t)} is not supported (only renaming entries are)")
+            renames[entry.get("source")] = entry.get("target")
+        return renames
+
+
+def _copy(element):
+    """A standalone copy of an inline element (validated as the root of its own file)."""
+    return etree.fromstring(etree.tostring(element))
+
