@@ -81,14 +81,15 @@ def _components(diagram, flat, groups):
 
 
 def _export(diagram, name, blocks, out, fmi):
-    """One FMU of these flat blocks: the block's own C model, or a composed model of several."""
-    if len(blocks) == 1 and blocks[0] == name:
-        block = fmu_export.find_block(diagram, name)
+    """One FMU of these flat blocks: a block's own C model (its variables `port[i]`), else the
+    blocks composed into one model (cosim.fmi.export.export_blocks, variables `block.port[i]`)."""
+    block = fmu_export.find_block(diagram, name) if blocks == [name] else None
+    if getattr(block, "c_model", None) is not None:
         return fmu_export.export_fmu(fmu_export.block_c_model(block, name), out, fmi, "both")
     export_blocks = getattr(fmu_export, "export_blocks", None)
     if export_blocks is None:
-        raise ExportError(f"component '{name}' ({', '.join(blocks)}): exporting several blocks as "
-                          f"one FMU needs cosim.fmi.export.export_blocks, which this build lacks")
+        raise ExportError(f"component '{name}' ({', '.join(blocks)}): cannot be exported: it gives no "
+                          f"C code of itself and this build has no composed export (export_blocks)")
     return Path(export_blocks(diagram, blocks, out, fmi=str(fmi), interface="both"))
 
 

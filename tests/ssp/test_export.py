@@ -122,18 +122,10 @@ def test_export_ssp_command(tmp_path, capsys, fmus):
 
 def test_a_block_without_c_code_is_refused_by_name(tmp_path, capsys):
     diagram = tmp_path / "d.toml"
-    diagram.write_text('connections = ["step.y -> gain.u"]\n[blocks.step]\ntype = "Step"\n'
-                       '[blocks.gain]\ntype = "Gain"\nk = 2.0\n')
+    diagram.write_text('connections = ["step.y -> f.u"]\n[blocks.step]\ntype = "Step"\n'
+                       '[blocks.f]\ntype = "Function"\nfunction = "numpy:tanh"\n')
     assert main(["export-ssp", str(diagram), "--out", str(tmp_path / "x.ssp")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "\n" not in err and "'step'" in err and "C code" in err, err
+    assert err.startswith("error: ") and "\n" not in err and "'f'" in err and "C code" in err, err
     assert not (tmp_path / "x.ssp").exists()
 
-
-def test_a_group_needs_the_composed_export(tmp_path, capsys):
-    """Groups of several blocks are one composed FMU (cosim.fmi.export.export_blocks)."""
-    from cosim.fmi import export
-    if hasattr(export, "export_blocks"):
-        pytest.skip("covered by test_group_export (export_blocks is present)")
-    with pytest.raises(cosim.CosimError, match="export_blocks"):
-        export_ssp(loop_diagram(), tmp_path / "x.ssp", {"loop": ["pd", "robot"]})
