@@ -17,6 +17,11 @@
     file = "pid_subsystem.toml"         # relative to this file
     set = {"pid.kp" = 2.0}              # overrides of inner parameters
 
+    [blocks.plant]                      # an SSP archive as one block (cosim.ssp): its
+    type = "SSP"                        # root connectors are the ports; `set` takes FMU
+    file = "plant.ssp"                  # options and start values ("robot.m2"); `load`
+                                        # also reads an .ssp as a whole diagram
+
 A subsystem file (or inline table) adds `inputs = {e = ["pid.e"]}` and
 `outputs = {u = "pid.y"}`. Values are literals, `{value, unit}` tables, or
 plain arithmetic strings such as "2*pi/3" (parsed, never evaluated).

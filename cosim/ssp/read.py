@@ -42,7 +42,7 @@ def read_ssd(ssd_path, where):
     validate(root, "SystemStructureDescription.xsd", where)
     base = os.path.dirname(os.path.abspath(ssd_path))
     reader = _Reader(base, where)
-    ssd = Ssd(root.get("name"), reader.system(root.find("ssd:System", NS), ""))
+    ssd = Ssd(root.get("name"), reader.system(root.find("ssd:System", NS), None))
     experiment = root.find("ssd:DefaultExperiment", NS)
     if experiment is not None:
         ssd.start_time = _float(experiment.get("startTime"))
@@ -111,8 +111,10 @@ class _Reader:
         return os.path.normpath(os.path.join(self.base, parsed.path))
 
     def system(self, element, path):
+        """path: the dotted names of the enclosing systems, None for the root system."""
         name = element.get("name")
-        full = path + name
+        full = name if path is None else path + name
+        inner = "" if path is None else full + "."
         what = f"system '{full}'"
         for kind in ("SignalDictionaries", "Elements/ssd:SignalDictionaryReference"):
             found = element.find(f"ssd:{kind}", NS)
@@ -125,9 +127,9 @@ class _Reader:
             if not isinstance(child.tag, str):
                 continue
             if _local(child) == "System":
-                system.elements.append(self.system(child, full + "."))
+                system.elements.append(self.system(child, inner))
             else:
-                system.elements.append(self.component(child, full + "."))
+                system.elements.append(self.component(child, inner))
         for c in element.iterfind("ssd:Connections/ssd:Connection", NS):
             connection = Connection(c.get("startElement"), c.get("startConnector"),
                                     c.get("endElement"), c.get("endConnector"))

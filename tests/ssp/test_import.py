@@ -207,10 +207,10 @@ def _replace(text, old, new):
         '<ssm:ParameterMapping version="1.0"><ssm:MappingEntry source="gain1" target="P[1]">'
         '<ssc:LinearTransformation factor="2"/></ssm:MappingEntry></ssm:ParameterMapping></ssd:ParameterMapping>'
         '</ssd:ParameterBinding></ssd:ParameterBindings>')),
-     ("component 'root.pd'", "'gain1' -> 'P[1]'", "LinearTransformation is not supported")),
+     ("component 'pd'", "'gain1' -> 'P[1]'", "LinearTransformation is not supported")),
     ("nested ssp component", lambda s: _replace(s, 'source="resources/pd.fmu"',
                                                 'source="resources/pd.fmu" type="application/x-ssp-package"'),
-     ("component 'root.pd'", "application/x-ssp-package", "not supported")),
+     ("component 'pd'", "application/x-ssp-package", "not supported")),
     ("schema", lambda s: _replace(s, '<ssd:System name="root">', '<ssd:System>'),
      ("does not follow the SSP 1.0 schema", "name")),
     ("unit of a connector", lambda s: _replace(s, '<ssd:Connector name="qm[1]" kind="input"><ssc:Real unit="rad"/>',
