@@ -230,3 +230,19 @@ def test_unsupported_features_and_bad_wiring_are_refused_by_name(fmus, tmp_path,
     ssd = edit(flat_ssd())
     path = archive(tmp_path / "bad.ssp", ssd, fmus, {"resources/gains.ssv": GAINS})
     _refused(path, capsys, *needles)
+
+
+def test_names_of_a_shared_set_that_match_no_variable_are_ignored_with_a_warning(runs, caplog):
+    with caplog.at_level("WARNING", logger="cosim"):
+        cosim.load(runs[3])
+    ignored = [r.getMessage() for r in caplog.records if "matches no variable" in r.getMessage()]
+    assert any("component 'pd'" in m and "'m3'" in m for m in ignored)           # the robot's, in shared.ssv
+    assert any("component 'plant/robot'" in m and "'D[3]'" in m for m in ignored)  # the pd's
+
+
+def test_an_unpacked_ssd_runs_like_its_archive(runs, tmp_path):
+    _, _, default, _, flat = runs
+    with zipfile.ZipFile(flat) as z:
+        z.extractall(tmp_path)
+    result = cosim.load(tmp_path / "SystemStructure.ssd").simulate()
+    np.testing.assert_array_equal(result["robot.qa[2]"], default["robot.qa[2]"])
