@@ -11,11 +11,9 @@ import fmpy
 from cosim.fmi import export as fmu_export
 from cosim.fmi.export import ExportError
 
-from .model import Binding, Component, Connection, Connector, Parameter, Ssd, System
+from .model import Binding, Component, Connection, Connector, Parameter, Ssd, System, ssp_type
 from .write import ssv_xml, write_ssp
 
-_TYPES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer",
-          "Boolean": "Boolean"}
 
 
 def export_ssp(diagram, out, groups=None, step=1e-3, fmi=2):
@@ -30,12 +28,12 @@ def export_ssp(diagram, out, groups=None, step=1e-3, fmi=2):
             fmu = _export(diagram, name, blocks, Path(tmp) / f"{name}.fmu", fmi)
             md = fmpy.read_model_description(str(fmu))
             component = Component(name, f"resources/{name}.fmu")
-            component.connectors = [Connector(v.name, v.causality, _TYPES.get(v.type, v.type),
-                                              v.unit if _TYPES.get(v.type) == "Real" else None)
+            component.connectors = [Connector(v.name, v.causality, ssp_type(v.type),
+                                              v.unit if ssp_type(v.type) == "Real" else None)
                                     for v in md.modelVariables if v.causality in ("input", "output")]
-            parameters = [Parameter(v.name, _TYPES[v.type], _typed(v), v.unit)
-                          for v in md.modelVariables
-                          if v.causality == "parameter" and v.type in _TYPES and v.start is not None]
+            parameters = [Parameter(v.name, ssp_type(v.type), _typed(v), v.unit)
+                          for v in md.modelVariables if v.causality == "parameter"
+                          and ssp_type(v.type) in ("Real", "Integer", "Boolean") and v.start is not None]
             if parameters:
                 files[f"resources/{name}.ssv"] = ssv_xml(name, parameters)
                 component.bindings = [Binding(parameters, source=f"resources/{name}.ssv")]
@@ -102,6 +100,6 @@ def _variable(variables, blocks, block, port, index, flat, causality):
 
 
 def _typed(variable):
-    kind = _TYPES[variable.type]
+    kind = ssp_type(variable.type)
     text = variable.start
     return float(text) if kind == "Real" else (text in ("true", "1", True)) if kind == "Boolean" else int(text)

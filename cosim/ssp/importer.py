@@ -16,14 +16,12 @@ from cosim.errors import CosimError, UnitError
 from cosim.fmi import variables as fmivars
 from cosim.fmi.block import FMU
 
-from .model import SSPError, System
+from .model import SSPError, System, ssp_type
 from .read import open_ssp
 
 log = logging.getLogger("cosim")
 INTERFACES = {"any": "auto", "ModelExchange": "me", "CoSimulation": "cs"}
 BLOCK_OPTIONS = ("interface", "step", "logging")     # FMU block parameters `--set comp.X` sets
-_FMI_TYPES = {"Float64": "Real", "Float32": "Real", "Boolean": "Boolean", "String": "String",
-              "Enumeration": "Integer"}
 
 
 def load_ssp(path, overrides=None, prefix="", top=True):
@@ -180,9 +178,7 @@ class _Builder:
                     and variable.causality != c.kind:
                 raise SSPError(f"{label} is an {c.kind} but the FMU's variable is a "
                                f"{variable.causality}")
-            fmi_type = _FMI_TYPES.get(variable.type, "Integer" if variable.type.startswith(("Int", "UInt"))
-                                      else variable.type)
-            if c.type is not None and c.type != fmi_type:
+            if c.type is not None and c.type != ssp_type(variable.type):
                 raise SSPError(f"{label} is declared {c.type} but the FMU's variable is "
                                f"{variable.type}")
             _check_unit(c, fmivars.unit_of(variable), label)

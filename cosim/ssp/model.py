@@ -20,6 +20,15 @@ OSP_ANNOTATION = "com.opensimulationplatform"     # libcosim's step size (osp:Fi
 TYPES = ("Real", "Integer", "Boolean", "String")  # connector and parameter types cosim handles
 
 
+def ssp_type(fmi_type):
+    """The SSP type (Real, Integer, Boolean, String) of an FMI 2/3 variable type, else None."""
+    if fmi_type in ("Real", "Float64", "Float32"):
+        return "Real"
+    if fmi_type == "Enumeration" or fmi_type.startswith(("Int", "UInt")):
+        return "Integer"
+    return fmi_type if fmi_type in ("Boolean", "String") else None
+
+
 class SSPError(CosimError):
     """An SSP archive cosim cannot read or write (one line naming the file and element)."""
 
