@@ -16,7 +16,7 @@ from cosim.errors import CosimError, UnitError
 from cosim.fmi import variables as fmivars
 from cosim.fmi.block import FMU
 
-from .model import SSPError, System, ssp_type
+from .model import NESTED_TYPES, SSPError, System, ssp_type
 from .read import open_ssp
 
 log = logging.getLogger("cosim")
@@ -24,16 +24,17 @@ INTERFACES = {"any": "auto", "ModelExchange": "me", "CoSimulation": "cs"}
 BLOCK_OPTIONS = ("interface", "step", "logging")     # FMU block parameters `--set comp.X` sets
 
 
-def load_ssp(path, overrides=None, prefix="", top=True):
+def load_ssp(path, overrides=None, prefix="", top=True, inherited=None):
     """The Diagram of an .ssp archive (or an .ssd beside its resources).
 
     overrides {"comp.name": value} (blocks of nested systems "sys/comp.name", each after
     `prefix`) set an FMU block option (interface, step, logging) or a start value, and are
-    removed from the dict once used; top: take the default experiment as the settings."""
+    removed from the dict once used; top: take the default experiment as the settings;
+    inherited: {name: Parameter} of an enclosing SSP's bindings (they win over its own)."""
     ssd, _, keeper = open_ssp(path)
     where = f"{path}: SystemStructure.ssd" if str(path).lower().endswith(".ssp") else str(path)
     builder = _Builder(where, ssd.step, overrides if overrides is not None else {})
-    diagram = builder.system(ssd.system, prefix, {})
+    diagram = builder.system(ssd.system, prefix, inherited or {})
     diagram.name = ssd.name or ssd.system.name
     diagram.ssp_files = keeper          # the extracted FMUs live as long as the diagram
     if top and ssd.stop_time is not None:
@@ -69,6 +70,9 @@ class _Builder:
                    if k.startswith(element.name + ".")}
             if isinstance(element, System):
                 block = Subsystem(element.name, self.system(element, f"{full}{element.name}/", own))
+                ports[element.name] = self._system_ports(element, block)
+            elif element.type in NESTED_TYPES:
+                block = self.nested(element, full, own)
                 ports[element.name] = self._system_ports(element, block)
             else:
                 block, ports[element.name] = self.component(element, full, own)
@@ -140,6 +144,19 @@ class _Builder:
             _check_unit(c, port.unit, f"{self.where}: system '{system.name}': connector '{c.name}'")
             out[c.name] = (c.kind, f"{block.name}.{port_name}")
         return out
+
+    def nested(self, component, full, inherited):
+        """A component that is another SSP or SSD: its root system as a Subsystem; the
+        component's bindings come after (and win over) that system's own."""
+        values = {}
+        for binding in component.bindings:
+            values.update(binding.values())
+        values.update(inherited)
+        try:
+            inner = load_ssp(component.source, self.overrides, f"{full}{component.name}/", False, values)
+        except CosimError as exc:
+            raise SSPError(f"{self.where}: component '{full}{component.name}': {exc}") from None
+        return Subsystem(component.name, inner)
 
     def component(self, component, full, inherited):
         """(FMU block, {connector: (kind, ref)}) of an FMU component."""

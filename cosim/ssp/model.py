@@ -15,6 +15,7 @@ NS = {
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+NESTED_TYPES = ("application/x-ssp-package", "application/x-ssp-definition")   # .ssp, .ssd
 PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
 OSP_ANNOTATION = "com.opensimulationplatform"     # libcosim's step size (osp:FixedStepAlgorithm)
 TYPES = ("Real", "Integer", "Boolean", "String")  # connector and parameter types cosim handles
@@ -69,12 +70,14 @@ class Binding:
 
 @dataclass
 class Component:
-    """An FMU component; implementation any, ModelExchange or CoSimulation."""
+    """A component: an FMU (implementation any, ModelExchange or CoSimulation), or another
+    SSP (.ssp) or SSD (.ssd) whose root system it instantiates (type one of NESTED_TYPES)."""
     name: str
     source: str
     implementation: str = "any"
     connectors: list[Connector] = field(default_factory=list)
     bindings: list[Binding] = field(default_factory=list)
+    type: str = FMU_TYPE
 
 
 @dataclass

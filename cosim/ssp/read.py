@@ -9,7 +9,7 @@ from urllib.parse import urlparse
 
 from lxml import etree
 
-from .model import (FMU_TYPE, NS, OSP_ANNOTATION, PARAMETER_SET_TYPE, TYPES, Binding, Component,
+from .model import (FMU_TYPE, NESTED_TYPES, NS, OSP_ANNOTATION, PARAMETER_SET_TYPE, TYPES, Binding, Component,
                     Connection, Connector, Parameter, Ssd, SSPError, System, validate)
 
 TRANSFORMATIONS = ("LinearTransformation", "BooleanMappingTransformation",
@@ -144,12 +144,12 @@ class _Reader:
         name = element.get("name")
         what = f"component '{path}{name}'"
         kind = element.get("type", FMU_TYPE)
-        if kind != FMU_TYPE:
-            raise SSPError(self._at(element, f"{what}: type '{kind}' is not supported (only FMU "
-                                             f"components, {FMU_TYPE})"))
+        if kind != FMU_TYPE and kind not in NESTED_TYPES:
+            raise SSPError(self._at(element, f"{what}: type '{kind}' is not supported (FMUs, "
+                                             f"{FMU_TYPE}, and {', '.join(NESTED_TYPES)} are)"))
         return Component(name, self.source(element, "source", what),
                          element.get("implementation", "any"), self.connectors(element, what),
-                         self.bindings(element, what))
+                         self.bindings(element, what), kind)
 
     def connectors(self, element, what):
         out = []

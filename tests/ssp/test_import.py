@@ -151,15 +151,22 @@ def test_cosim_run_takes_an_ssp_file(runs, tmp_path, capsys):
     assert header[0] == "time" and "robot.qa[3]" in header and "pd.tau[1]" in header
 
 
-def test_an_ssp_block_and_a_subsystem_file_in_a_diagram(fmus, tmp_path):
-    """The plant system alone as an archive whose root connectors are the block's ports."""
-    plant_ports = [(f"torque{j}", "input", "N.m") for j in J] + [(f"angle{j}", "output", "rad") for j in J]
+def plant_ssd():
+    """The robot alone in a system whose root connectors torque1.., angle1.., speed1.. are its ports."""
+    plant_ports = [(f"torque{j}", "input", "N.m") for j in J] + [(f"angle{j}", "output", "rad") for j in J] + \
+        [(f"speed{j}", "output", "rad/s") for j in J]
     wires = "".join(connection(None, f"torque{j}", "robot", f"tau[{j}]") for j in J) + \
-        "".join(connection("robot", f"qm[{j}]", None, f"angle{j}") for j in J)
-    ssd = (HEAD.format(name="plant") + f'<ssd:System name="plant">{connectors(plant_ports)}<ssd:Elements>'
-           f'<ssd:Component name="robot" source="resources/robot.fmu">{connectors(ROBOT_PORTS)}</ssd:Component>'
-           f"</ssd:Elements><ssd:Connections>{wires}</ssd:Connections></ssd:System>" + TAIL)
-    archive(tmp_path / "plant.ssp", ssd, {"robot": fmus["robot"]})
+        "".join(connection("robot", f"qm[{j}]", None, f"angle{j}") for j in J) + \
+        "".join(connection("robot", f"qmd[{j}]", None, f"speed{j}") for j in J)
+    return (HEAD.format(name="plant") + f'<ssd:System name="plant">{connectors(plant_ports)}<ssd:Elements>'
+            f'<ssd:Component name="robot" source="resources/robot.fmu">{connectors(ROBOT_PORTS)}'
+            '<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>' + ssv("own", {"m2": 9.0}) +
+            '</ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>'
+            f"</ssd:Component></ssd:Elements><ssd:Connections>{wires}</ssd:Connections></ssd:System>" + TAIL)
+
+
+def test_an_ssp_block_and_a_subsystem_file_in_a_diagram(fmus, tmp_path):
+    archive(tmp_path / "plant.ssp", plant_ssd(), {"robot": fmus["robot"]})
     tau = [0.05, 0.3, -0.05]
     for kind in ('type = "SSP"', 'type = "Subsystem"'):
         (tmp_path / "d.toml").write_text(
@@ -208,9 +215,9 @@ def _replace(text, old, new):
         '<ssc:LinearTransformation factor="2"/></ssm:MappingEntry></ssm:ParameterMapping></ssd:ParameterMapping>'
         '</ssd:ParameterBinding></ssd:ParameterBindings>')),
      ("component 'pd'", "'gain1' -> 'P[1]'", "LinearTransformation is not supported")),
-    ("nested ssp component", lambda s: _replace(s, 'source="resources/pd.fmu"',
-                                                'source="resources/pd.fmu" type="application/x-ssp-package"'),
-     ("component 'pd'", "application/x-ssp-package", "not supported")),
+    ("component type", lambda s: _replace(s, 'source="resources/pd.fmu"',
+                                          'source="resources/pd.fmu" type="application/x-modelica"'),
+     ("component 'pd'", "application/x-modelica", "not supported")),
     ("schema", lambda s: _replace(s, '<ssd:System name="root">', '<ssd:System>'),
      ("does not follow the SSP 1.0 schema", "name")),
     ("unit of a connector", lambda s: _replace(s, '<ssd:Connector name="qm[1]" kind="input"><ssc:Real unit="rad"/>',
@@ -246,3 +253,27 @@ def test_an_unpacked_ssd_runs_like_its_archive(runs, tmp_path):
         z.extractall(tmp_path)
     result = cosim.load(tmp_path / "SystemStructure.ssd").simulate()
     np.testing.assert_array_equal(result["robot.qa[2]"], default["robot.qa[2]"])
+
+
+def test_a_component_that_is_another_ssp(fmus, tmp_path):
+    """plant.ssp inside the archive as a component (application/x-ssp-package) wired to the pd;
+    the component's binding (m2) wins over the inner archive's own (9 kg)."""
+    inner = archive(tmp_path / "plant.ssp", plant_ssd(), {"robot": fmus["robot"]})
+    ports = [(f"torque{j}", "input", "N.m") for j in J] + [(f"angle{j}", "output", "rad") for j in J] + \
+        [(f"speed{j}", "output", None) for j in J]
+    wires = "".join(connection("plant", f"angle{j}", "pd", f"qm[{j}]") for j in J) + \
+        "".join(connection("plant", f"speed{j}", "pd", f"qmd[{j}]") for j in J) + \
+        "".join(connection("pd", f"tau[{j}]", "plant", f"torque{j}") for j in J)
+    ssd = (HEAD.format(name="outer") + '<ssd:System name="root"><ssd:Elements>'
+           '<ssd:Component name="plant" source="resources/plant.ssp" type="application/x-ssp-package">'
+           f'{connectors(ports)}<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+           + ssv("m2", {"robot.m2": M2}) + '</ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>'
+           f'</ssd:Component><ssd:Component name="pd" source="resources/pd.fmu">{connectors(PD_PORTS)}'
+           f'</ssd:Component></ssd:Elements><ssd:Connections>{wires}</ssd:Connections></ssd:System>' + TAIL)
+    outer = archive(tmp_path / "outer.ssp", ssd, {"pd": fmus["pd"]})
+    with zipfile.ZipFile(outer, "a") as z:
+        z.write(inner, "resources/plant.ssp")
+    result = cosim.load(outer).simulate()
+    same = cosim.load(archive(tmp_path / "flat.ssp", flat_ssd(), fmus), {"robot.m2": M2}).simulate()
+    for j in J:
+        np.testing.assert_allclose(result[f"plant/robot.qa[{j}]"], same[f"robot.qa[{j}]"], rtol=0, atol=1e-12)
