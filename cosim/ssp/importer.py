@@ -110,6 +110,8 @@ class _Builder:
             diagram.connect(src, dst, label)
         for port, targets in inports.items():
             diagram.inport(port, *targets)
+        _hold_start_values(diagram, {str(c.dst) for c in diagram.connections} |
+                           {t for targets in inports.values() for t in targets})
         for port, source in outports.items():
             diagram.outport(port, source)
         return diagram
@@ -202,6 +204,25 @@ class _Builder:
             if c.kind in specs:
                 ports[c.name] = (c.kind, _reference(name, specs[c.kind], c.name))
         return block, ports
+
+
+def _hold_start_values(diagram, driven):
+    """An FMU input left unconnected keeps its start value (as SSP allows): a Constant block
+    `<component>_<port>_start` drives those of its elements."""
+    from cosim.registry import resolve
+    for block in [b for b in diagram.blocks.values() if isinstance(b, FMU)]:
+        start = {v.name: value for v, value in block.start_values}
+        for spec in [s for s in block.input_specs if s.dtype == "float64"]:
+            free = [(i, v) for i, v in enumerate(spec.variables)
+                    if _reference(block.name, [spec], v.name) not in driven]
+            if not free:
+                continue
+            values = [float(start.get(v.name, v.start or 0.0)) for _, v in free]
+            name = f"{block.name}_{spec.name}_start"
+            diagram.add(resolve("Constant")(name, value=values, **({"unit": spec.unit} if spec.unit else {})))
+            for k, (_, v) in enumerate(free):
+                diagram.connect(f"{name}.y[{k + 1}]" if len(free) > 1 else f"{name}.y",
+                                _reference(block.name, [spec], v.name))
 
 
 def _variables(path):

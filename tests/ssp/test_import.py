@@ -277,3 +277,16 @@ def test_a_component_that_is_another_ssp(fmus, tmp_path):
     same = cosim.load(archive(tmp_path / "flat.ssp", flat_ssd(), fmus), {"robot.m2": M2}).simulate()
     for j in J:
         np.testing.assert_allclose(result[f"plant/robot.qa[{j}]"], same[f"robot.qa[{j}]"], rtol=0, atol=1e-12)
+
+
+def test_an_unconnected_fmu_input_keeps_its_start_value(fmus, tmp_path):
+    """pd.qmd left unconnected (start 0) gives the torques of the full loop with D = 0."""
+    flat = flat_ssd()
+    for j in J:
+        flat = _replace(flat, connection("robot", f"qmd[{j}]", "pd", f"qmd[{j}]"), "")
+    open_loop = cosim.load(archive(tmp_path / "open.ssp", flat, fmus))
+    assert list(open_loop.blocks["pd_qmd_start"].value) == [0.0, 0.0, 0.0]
+    result = open_loop.simulate()
+    no_d = cosim.load(archive(tmp_path / "full.ssp", flat_ssd(), fmus), {f"pd.D[{j}]": 0.0 for j in J}).simulate()
+    for j in J:
+        np.testing.assert_allclose(result[f"robot.qa[{j}]"], no_d[f"robot.qa[{j}]"], rtol=0, atol=1e-12)
