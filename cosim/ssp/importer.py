@@ -1,6 +1,7 @@
-"""An SSP archive as a Diagram: FMU components become FMU blocks, nested systems Subsystem
-blocks (their connectors the subsystem's ports), connections wires (units and types checked
-when the diagram is checked), and parameter bindings the FMUs' start values.
+"""An SSP archive as a Diagram: FMU components become FMU blocks, nested systems and
+components that are another SSP/SSD Subsystem blocks (their connectors the subsystem's
+ports), connections wires (units and types checked when the diagram is checked), parameter
+bindings the FMUs' start values; an unconnected FMU input is held at its start value.
 
 Parameter bindings follow SSP 1.0: within one element later bindings win, and a binding of
 an enclosing system (hierarchical names `element.variable`) wins over the element's own; a
