@@ -18,7 +18,7 @@ from cosim.block import Discrete
 from cosim.diagram import Subsystem, _resolve_source, _resolve_targets
 
 from .cmodel import CBlock, CModel, DefaultExperiment, IntegerParameter, RealParameter, Signal, scalar_names
-from .export import ExportError
+from .errors import ExportError
 
 MODEL_FILE = "diagram_model.c"
 

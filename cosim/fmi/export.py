@@ -28,16 +28,13 @@ import cosim_fmus
 from cosim import __version__, units
 from cosim.errors import CosimError, UnitError
 from cosim.fmi.cmodel import C_FUNCTIONS, CModel, scalar_names
+from cosim.fmi.errors import ExportError
 
 TEMPLATES = Path(cosim_fmus.__file__).resolve().parent / "templates"
 TEMPLATE_SOURCES = ("instance.c", "solver.c")
 TEMPLATE_HEADERS = ("instance.h", "solver.h")
 INTERFACES = ("me", "cs", "both")
 GENERATION_TOOL = f"cosim {__version__} export-fmu"
-
-
-class ExportError(CosimError):
-    """An FMU could not be exported (one line naming the model and the cause)."""
 
 
 # ---------------------------------------------------------------- units
