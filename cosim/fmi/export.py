@@ -26,7 +26,7 @@ from xml.sax.saxutils import quoteattr
 
 import cosim_fmus
 from cosim import __version__, units
-from cosim.errors import CosimError, UnitError
+from cosim.errors import UnitError
 from cosim.fmi.cmodel import C_FUNCTIONS, CModel, scalar_names
 from cosim.fmi.errors import ExportError
 
