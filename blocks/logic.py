@@ -1,5 +1,6 @@
-"""Typed signals: integer and Boolean sources, type conversion, relational and logical
-blocks (Simulink's Data Type Conversion, Relational Operator, Logical Operator).
+"""Typed signals: type conversion, relational and logical blocks (Simulink's Data Type
+Conversion, Relational Operator, Logical Operator); the typed sources are Constant and Step
+with a `dtype` (blocks/sources.py).
 
 Every value travels as a float64 number; a port's dtype ("float64", "float32", "int",
 "int8".."uint64", "bool") says what it holds, and the diagram refuses a wire between
@@ -7,10 +8,9 @@ different dtypes.  Integers are whole numbers in the dtype's range, Booleans 0 o
 """
 import numpy as np
 
-from cosim.block import Block, Constant as ConstantTime, Param
+from cosim.block import Block, Param
 from cosim.errors import ParameterError
-
-from .sources import Step
+from cosim_blocks.ccode import choice, fragment, real
 
 DTYPES = ("float64", "float32", "int", "int8", "uint8", "int16", "uint16", "uint32", "int64",
           "uint64", "bool")
@@ -33,34 +33,6 @@ def typed(values, dtype, where):
     if dtype == "float32":
         v = v.astype(np.float32).astype(float)
     return v
-
-
-class TypedConstant(Block):
-    """y = value, of data type `dtype` (true/false for bool)."""
-    params = {"value": Param(0.0, kind="any", doc="output value(s): numbers or true/false"),
-              "dtype": DTYPE, "unit": Param("", kind="str", doc="unit ('' = any)")}
-
-    def setup(self):
-        self.y = typed(self.value, self.dtype, f"block '{self.name}' (TypedConstant), parameter 'value'")
-        self.add_output("y", self.y.size, self.unit or None, dtype=self.dtype)
-        self.sample_time = ConstantTime()
-
-    def output(self, t, x, d, u):
-        return (self.y,)
-
-
-class TypedStep(Step):
-    """Step (initial before step_time, final from it on) of data type `dtype`."""
-    params = Step.params | {"initial": Param(0.0, kind="any", doc="value before the step"),
-                            "final": Param(1.0, kind="any", doc="value from the step on"),
-                            "dtype": DTYPE}
-
-    def setup(self):
-        where = f"block '{self.name}' (TypedStep), parameter"
-        self.initial = typed(self.initial, self.dtype, f"{where} 'initial'")
-        self.final = typed(self.final, self.dtype, f"{where} 'final'")
-        super().setup()
-        self.outputs[0].dtype = self.dtype
 
 
 class DataTypeConversion(Block):
@@ -86,6 +58,11 @@ class DataTypeConversion(Block):
         if self.dtype == "float32":
             return (v.astype(np.float32).astype(float),)
         return (v.copy(),)
+
+    def c_code(self):
+        return fragment("conversion", "logic.c", dims=(self.size,), integer_parameters=(
+            choice(self, "dtype", {k: i for i, k in enumerate(DTYPES)}),
+            choice(self, "rounding", {k: i for i, k in enumerate(_ROUNDING)})))
 
 
 _COMPARE = {"<": np.less, "<=": np.less_equal, "==": np.equal, "!=": np.not_equal,
@@ -121,6 +98,12 @@ class Compare(Block):
         a, b = self._operands(u)
         return np.asarray(a, dtype=float) - b
 
+    def c_code(self):
+        threshold = () if self.threshold is None else (real(self, "threshold", self.c),)
+        return fragment("compare", "logic.c", "zero_crossings", dims=(self.size, int(bool(threshold))),
+                        real_parameters=threshold, n_zero_crossings=self.size,
+                        integer_parameters=(choice(self, "op", {k: i for i, k in enumerate(_COMPARE)}),))
+
 
 class Logic(Block):
     """y = and/or/xor of the inputs u1..un (bool), or not u1 (one input)."""
@@ -146,3 +129,7 @@ class Logic(Block):
             fn = {"and": np.logical_and, "or": np.logical_or, "xor": np.logical_xor}[self.op]
             y = fn.reduce(b)
         return (y.astype(float),)
+
+    def c_code(self):
+        return fragment("logic", "logic.c", dims=(self.size, len(self.inputs)), integer_parameters=(
+            choice(self, "op", {k: i for i, k in enumerate(("and", "or", "xor", "not"))}),))

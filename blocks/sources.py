@@ -1,4 +1,5 @@
-"""Source blocks: Constant, Step, Ramp, Sine, FromTable (time tables, like From Workspace)."""
+"""Source blocks: Constant, Step, Ramp, Sine, FromTable (time tables, like From Workspace).
+Constant and Step have a `dtype` (blocks/logic.py): float64, float32, int, int8..uint64, bool."""
 import numpy as np
 from numba import njit
 
@@ -6,6 +7,7 @@ from cosim.block import Block, Constant as ConstantTime, Kernel, Param
 from cosim.errors import ParameterError
 from cosim.fmi.cmodel import RealParameter
 from cosim_blocks.ccode import fragment, real
+from cosim_blocks.logic import DTYPE, typed
 
 UNIT = Param("", kind="str", doc="unit of the output ('' = any)")
 
@@ -14,13 +16,24 @@ def _unit(block):
     return block.unit or None
 
 
+def _numbers(values, keys):
+    """values with scalar true/false of `keys` as 1.0/0.0 for a bool dtype (lists of them
+    pass as real parameters already)."""
+    if values.get("dtype") != "bool":
+        return values
+    return values | {k: float(values[k]) for k in keys if isinstance(values.get(k), (bool, np.bool_))}
+
+
 class Constant(Block):
-    """y = value."""
-    params = {"value": Param(0.0, doc="output value(s)", unit_param="unit"), "unit": UNIT}
+    """y = value, of data type `dtype` (true/false for bool)."""
+    params = {"value": Param(0.0, doc="output value(s)", unit_param="unit"), "unit": UNIT, "dtype": DTYPE}
+
+    def __init__(self, name, **values):
+        super().__init__(name, **_numbers(values, ("value",)))
 
     def setup(self):
-        self.y = np.atleast_1d(self.value).astype(float)
-        self.add_output("y", self.y.size, _unit(self))
+        self.y = typed(self.value, self.dtype, f"block '{self.name}' (Constant), parameter 'value'")
+        self.add_output("y", self.y.size, _unit(self), dtype=self.dtype)
         self.sample_time = ConstantTime()
 
     def output(self, t, x, d, u):
@@ -38,14 +51,21 @@ def _step_out(t, x, d, u, p, y):
 
 
 class Step(Block):
-    """y = initial for t < step_time, final from step_time on (s); integration stops there."""
+    """y = initial for t < step_time, final from step_time on (s), of data type `dtype`;
+    integration stops there."""
     params = {"step_time": Param(0.0, "s", "time of the step"),
               "initial": Param(0.0, doc="value before the step", unit_param="unit"),
-              "final": Param(1.0, doc="value from the step on", unit_param="unit"), "unit": UNIT}
+              "final": Param(1.0, doc="value from the step on", unit_param="unit"), "unit": UNIT,
+              "dtype": DTYPE}
+
+    def __init__(self, name, **values):
+        super().__init__(name, **_numbers(values, ("initial", "final")))
 
     def setup(self):
-        a, b = np.broadcast_arrays(np.atleast_1d(self.initial), np.atleast_1d(self.final))
-        self.add_output("y", a.size, _unit(self))
+        where = f"block '{self.name}' (Step), parameter"
+        a, b = np.broadcast_arrays(typed(self.initial, self.dtype, f"{where} 'initial'"),
+                                   typed(self.final, self.dtype, f"{where} 'final'"))
+        self.add_output("y", a.size, _unit(self), dtype=self.dtype)
         self.p = np.concatenate([[self.step_time], a, b]).astype(float)
 
     def next_time_event(self, t):

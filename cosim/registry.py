@@ -50,8 +50,6 @@ BUILTIN = {
     "JointController": "cosim_blocks.robot.controller:JointController",
     "ForwardKinematics": "cosim_blocks.robot.kinematics:ForwardKinematics",
     "TrajectoryPlanner": "cosim_blocks.robot.planner:TrajectoryPlanner",
-    "TypedConstant": "cosim_blocks.logic:TypedConstant",
-    "TypedStep": "cosim_blocks.logic:TypedStep",
     "DataTypeConversion": "cosim_blocks.logic:DataTypeConversion",
     "Compare": "cosim_blocks.logic:Compare",
     "Logic": "cosim_blocks.logic:Logic",

@@ -1,12 +1,12 @@
-"""Typed sources, DataTypeConversion, Compare and Logic in diagrams."""
+"""Typed sources (Constant and Step with a dtype), DataTypeConversion, Compare and Logic in diagrams."""
 import numpy as np
 import pytest
 
 from cosim.diagram import Diagram
 from cosim.errors import DiagramError, ParameterError
 from cosim.registry import resolve
-from cosim_blocks.logic import Compare, DataTypeConversion, Logic, TypedConstant, TypedStep
-from cosim_blocks.sources import Sine
+from cosim_blocks.logic import Compare, DataTypeConversion, Logic
+from cosim_blocks.sources import Constant, Sine, Step
 
 
 def _y(block, *u):
@@ -44,15 +44,27 @@ def test_logic(op, expected):
 
 
 def test_typed_sources_check_their_values():
-    assert TypedConstant("c", value=[True, False], dtype="bool").outputs[0].dtype == "bool"
+    assert Constant("c", value=[True, False], dtype="bool").outputs[0].dtype == "bool"
     with pytest.raises(ParameterError, match="a int signal holds whole numbers"):
-        TypedConstant("c", value=1.5, dtype="int")
+        Constant("c", value=1.5, dtype="int")
     with pytest.raises(ParameterError, match="'final': a uint8 signal holds whole numbers in \\[0, 255\\]"):
-        TypedStep("s", final=256, dtype="uint8")
+        Step("s", final=256, dtype="uint8")
     with pytest.raises(ParameterError, match="needs at least 2 inputs"):
         Logic("l", op="and", n=1)
-    for name in ("TypedConstant", "TypedStep", "DataTypeConversion", "Compare", "Logic"):
+    for name in ("DataTypeConversion", "Compare", "Logic"):
         assert resolve(name).__name__ == name
+
+
+def test_constant_and_step_take_a_dtype_and_keep_float64_by_default():
+    assert Constant("c", value=True, dtype="bool").y.tolist() == [1.0]
+    with pytest.raises(ParameterError, match="parameter 'value': must be a number"):
+        Constant("c", value=True)
+    step = Step("s", step_time=1.0, initial=False, final=True, dtype="bool")
+    assert step.outputs[0].dtype == "bool" and step.p.tolist() == [1.0, 0.0, 1.0]
+    assert Step("s", final=0.1, dtype="float32").p[-1] == float(np.float32(0.1))
+    plain = Step("s", final=0.1)
+    assert plain.outputs[0].dtype == "float64" and plain.kernel() is not None and plain.p[-1] == 0.1
+    assert Constant("c", value=[1.5, 2.0]).outputs[0].dtype == "float64"
 
 
 def test_a_float_wired_to_an_int_port_names_the_conversion_block():
@@ -70,7 +82,7 @@ def test_a_comparison_switches_exactly_where_its_inputs_cross():
     d = Diagram("logic")
     d.add(Sine("s", amplitude=1.0, frequency=1.0))
     d.add(Compare("c", op=">", threshold=0.5))
-    d.add(TypedStep("k", step_time=0.5, initial=0, final=3, dtype="int"))
+    d.add(Step("k", step_time=0.5, initial=0, final=3, dtype="int"))
     d.add(DataTypeConversion("b", input_dtype="int", dtype="bool"))
     d.add(Logic("l", op="or"))
     d.connect("s.y", "c.u")

@@ -15,6 +15,7 @@ import cosim_blocks.robot
 from cosim.fmi.export import model_h
 from cosim_blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
 from cosim_blocks.discrete import DiscretePID, UnitDelay, ZeroOrderHold
+from cosim_blocks.logic import Compare, DataTypeConversion, Logic
 from cosim_blocks.math import Demux, Gain, Mux, Product, Saturation, Sum
 from cosim_blocks.robot.controller import JointController
 from cosim_blocks.robot.kinematics import ForwardKinematics
@@ -30,6 +31,22 @@ TIMES = (0.0, 0.3, 0.7, 1.6)
 CASES = {
     "Constant": lambda: Constant("c", value=[1.5, -2.0]),
     "Step": lambda: Step("s", step_time=0.5, initial=[0.0, 1.0], final=[2.0, -3.0]),
+    "Constant-int": lambda: Constant("c", value=[3, -2], dtype="int"),
+    "Constant-bool": lambda: Constant("c", value=True, dtype="bool"),
+    "Step-uint8": lambda: Step("s", step_time=0.5, initial=[0, 7], final=[255, 3], dtype="uint8"),
+    "Step-bool": lambda: Step("s", step_time=0.5, initial=False, final=True, dtype="bool"),
+    "Step-float32": lambda: Step("s", step_time=0.5, initial=0.3, final=0.1, dtype="float32"),
+    **{f"DataTypeConversion-int16-{r}": (lambda r=r: DataTypeConversion("c", dtype="int16", rounding=r, size=8))
+       for r in ("round", "floor", "ceil", "fix", "nearest_even")},
+    **{f"DataTypeConversion-{t}": (lambda t=t: DataTypeConversion("c", dtype=t, input_dtype="float64", size=8))
+       for t in ("int", "int8", "uint8", "uint16", "uint32", "int64", "uint64", "bool", "float32", "float64")},
+    "DataTypeConversion-int-to-float": lambda: DataTypeConversion("c", dtype="float64", input_dtype="int", size=8),
+    **{f"Compare-{name}": (lambda op=op: Compare("c", op=op, size=8)) for name, op in
+       (("lt", "<"), ("le", "<="), ("eq", "=="), ("ne", "!="), ("ge", ">="), ("gt", ">"))},
+    **{f"Compare-threshold-{name}": (lambda op=op: Compare("c", op=op, threshold=[0.5, 1.0, -1.0, 0.0] * 2, size=8))
+       for name, op in (("lt", "<"), ("eq", "=="), ("ge", ">="))},
+    **{f"Logic-{op}": (lambda op=op: Logic("l", op=op, n=3, size=8)) for op in ("and", "or", "xor")},
+    "Logic-not": lambda: Logic("l", op="not", size=8),
     "Ramp": lambda: Ramp("r", slope=[2.0, -1.0], start_time=0.2, initial=0.5),
     "Sine": lambda: Sine("s", amplitude=[1.0, 2.0], frequency=[0.7, 3.0], phase=[0.1, 1.0], bias=[0.0, -1.0]),
     "FromTable-linear": lambda: FromTable("f", time=[0.0, 0.5, 1.0, 1.5], values=[[0, 1], [1, 3], [4, 2], [2, 2]]),
@@ -146,6 +163,9 @@ def _inputs(block, rng):
         return [rng.uniform(-1.0, 1.0, p.size) for p in block.inputs]
     if isinstance(block, FlexibleRobot):
         return [rng.uniform(-3.0, 3.0, 3)]
+    if isinstance(block, (DataTypeConversion, Compare, Logic)):   # halves, zeros, ties, beyond the ranges
+        values = (-2.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.5, 0.1, 300.0, -4e4, 7e4, 5e9, -1e19, 1e20)
+        return [rng.choice(values, p.size) for p in block.inputs]
     return [rng.uniform(-2.0, 2.0, p.size) + (3.0 if isinstance(block, Product) else 0.0) for p in block.inputs]
 
 

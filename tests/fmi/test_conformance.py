@@ -12,7 +12,6 @@ import pytest
 from cosim.diagram import Diagram
 from cosim.fmi.block import FMU
 from cosim.result import Result
-from cosim_blocks.logic import TypedStep
 from cosim_blocks.sources import Constant, Step
 from tests.fmi.cfmu import Var, build, fmpy_rows
 
@@ -220,8 +219,8 @@ def test_discrete_inputs_are_set_in_event_mode(fmi, interface, tmp_path):
     path = build(tmp_path, f"Switch{fmi}", fmi, SWITCH_C, SWITCH_VARS)
     d = Diagram("switch")
     d.add(FMU("s", path=path, interface=interface, step=0.25))
-    d.add(TypedStep("n", step_time=1.0, initial=2, final=5, dtype="int"))
-    d.add(TypedStep("on", step_time=2.0, initial=False, final=True, dtype="bool"))
+    d.add(Step("n", step_time=1.0, initial=2, final=5, dtype="int"))
+    d.add(Step("on", step_time=2.0, initial=False, final=True, dtype="bool"))
     d.connect("n.y", "s.n")
     d.connect("on.y", "s.on")
     r = d.simulate(t_end=3.0, output_interval=0.25, rtol=1e-10, atol=1e-12)
