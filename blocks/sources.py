@@ -1,5 +1,7 @@
 """Source blocks: Constant, Step, Ramp, Sine, FromTable (time tables, like From Workspace).
 Constant and Step have a `dtype` (blocks/logic.py): float64, float32, int, int8..uint64, bool."""
+import dataclasses
+
 import numpy as np
 from numba import njit
 
@@ -24,6 +26,14 @@ def _numbers(values, keys):
     return values | {k: float(values[k]) for k in keys if isinstance(values.get(k), (bool, np.bool_))}
 
 
+def _fixed_unless_float(block, parameters):
+    """A source's FMU parameters: as they are for a float dtype, fixed for an integer or bool
+    one (a tuned value could leave the dtype's whole numbers)."""
+    if block.dtype in ("float64", "float32"):
+        return parameters
+    return tuple(dataclasses.replace(q, tunable=False) for q in parameters)
+
+
 class Constant(Block):
     """y = value, of data type `dtype` (true/false for bool)."""
     params = {"value": Param(0.0, doc="output value(s)", unit_param="unit"), "unit": UNIT, "dtype": DTYPE}
@@ -40,7 +50,8 @@ class Constant(Block):
         return (self.y,)
 
     def c_code(self):
-        return fragment("constant", "sources.c", dims=(self.y.size,), real_parameters=(real(self, "value", self.y),))
+        return fragment("constant", "sources.c", dims=(self.y.size,), real_parameters=_fixed_unless_float(
+            self, (real(self, "value", self.y),)))
 
 
 @njit(cache=True)
@@ -76,8 +87,8 @@ class Step(Block):
 
     def c_code(self):
         n = self.outputs[0].size
-        return fragment("step", "sources.c", "next_event", dims=(n,), real_parameters=(
-            real(self, "step_time"), real(self, "initial", self.p[1:1 + n]), real(self, "final", self.p[1 + n:])))
+        return fragment("step", "sources.c", "next_event", dims=(n,), real_parameters=_fixed_unless_float(self, (
+            real(self, "step_time"), real(self, "initial", self.p[1:1 + n]), real(self, "final", self.p[1 + n:]))))
 
 
 @njit(cache=True)

@@ -236,6 +236,14 @@ def test_fragment_start_values_match(library, case):
     np.testing.assert_allclose(d0, block.d0[:code.n_discrete], rtol=RTOL, atol=ATOL)
 
 
+def test_typed_sources_values_are_fixed_fmu_parameters():
+    """A tuned value could leave an integer or bool dtype's whole numbers: fixed; floats stay tunable."""
+    assert not any(q.tunable for q in CASES["Step-uint8"]().c_code().real_parameters)
+    assert not CASES["Constant-bool"]().c_code().real_parameters[0].tunable
+    assert CASES["Constant"]().c_code().real_parameters[0].tunable
+    assert [q.tunable for q in CASES["Step-float32"]().c_code().real_parameters] == [False, True, True]
+
+
 def test_integrator_event_clips_into_the_limits_as_on_event(library):
     block = CASES["Integrator"]()
     x, d, u = np.array([0.7, -1.3]), np.zeros(0), [np.array([1.0, -1.0])]
