@@ -1,79 +1,80 @@
-/* Typed-signal blocks (blocks/logic.py): DataTypeConversion, Compare, Logic (TypedConstant and
-   TypedStep use the Constant and Step fragments). Every value is a double; Booleans are 0 or 1.
-   See block.h. */
+/* Typed signals (blocks/logic.py): DataTypeConversion, Compare, Logic; values are doubles
+   (integers whole numbers, Booleans 0 or 1). The typed Constant and Step are the sources'
+   fragments (sources.c). See block.h. */
 #include <math.h>
 
 #include "block.h"
 
-/* output dtype codes of DataTypeConversion (n[1]) and their ranges */
-enum { TO_FLOAT64, TO_FLOAT32, TO_BOOL, TO_INT, TO_INT8, TO_UINT8, TO_INT16, TO_UINT16, TO_UINT32, TO_INT64,
-       TO_UINT64 };
-static const double RANGE[][2] = {
-    {0, 0}, {0, 0}, {0, 1}, {-2147483648.0, 2147483647.0}, {-128.0, 127.0}, {0.0, 255.0},
-    {-32768.0, 32767.0}, {0.0, 65535.0}, {0.0, 4294967295.0}, {-9223372036854775808.0, 9223372036854775807.0},
-    {0.0, 18446744073709551615.0}};
+/* the ranges of the integer dtypes, by their index in logic.DTYPES (float64, float32, int,
+   int8, uint8, int16, uint16, uint32, int64, uint64, bool) */
+static const double LOWEST[] = {0.0, 0.0, -2147483648.0, -128.0, 0.0, -32768.0, 0.0, 0.0,
+                                -9223372036854775808.0, 0.0, 0.0};
+static const double HIGHEST[] = {0.0, 0.0, 2147483647.0, 127.0, 255.0, 32767.0, 65535.0, 4294967295.0,
+                                 9223372036854775807.0, 18446744073709551615.0, 1.0};
 
-/* rounding codes (ip[0]): 0 round (half away from zero), 1 floor, 2 ceil, 3 fix, 4 nearest even */
-static double round_by(int rounding, double v) {
-    switch (rounding) {
+static double rounded(double v, int mode) {   /* round (half away from zero), floor, ceil, fix, nearest_even */
+    switch (mode) {
     case 0: return v >= 0.0 ? floor(v + 0.5) : ceil(v - 0.5);
     case 1: return floor(v);
     case 2: return ceil(v);
     case 3: return trunc(v);
-    default: return nearbyint(v);
+    default: return rint(v);
     }
 }
 
-/* DataTypeConversion: n = [size, output dtype code]; ip = [rounding] */
-void data_type_conversion_outputs(BLOCK_ARGS, double *y) {
+/* DataTypeConversion: n = [width]; ip = [dtype (index in DTYPES), rounding] */
+void conversion_outputs(BLOCK_ARGS, double *y) {
     (void)p; (void)t; (void)x; (void)d;
+    int dtype = ip[0];
     for (int i = 0; i < n[0]; i++) {
         double v = u[i];
-        switch (n[1]) {
-        case TO_FLOAT64: y[i] = v; break;
-        case TO_FLOAT32: y[i] = (double)(float)v; break;
-        case TO_BOOL: y[i] = v != 0.0; break;
-        default: y[i] = fmin(fmax(round_by(ip[0], v), RANGE[n[1]][0]), RANGE[n[1]][1]);
+        if (dtype == 10) y[i] = v != 0.0;
+        else if (dtype >= 2) {
+            double r = rounded(v, ip[1]);
+            y[i] = r < LOWEST[dtype] ? LOWEST[dtype] : (r > HIGHEST[dtype] ? HIGHEST[dtype] : r);
         }
+        else if (dtype == 1) y[i] = (double)(float)v;
+        else y[i] = v;
     }
 }
 
-/* Compare: n = [size, op (0 <, 1 <=, 2 ==, 3 !=, 4 >=, 5 >), with threshold]; p = threshold
-   (size) when n[2]; indicators u1 - u2 */
+/* Compare: n = [width, 1: against p = threshold (width), 0: u = [u1, u2]];
+   ip = [op: <, <=, ==, !=, >=, >] */
 void compare_outputs(BLOCK_ARGS, double *y) {
-    (void)ip; (void)t; (void)x; (void)d;
-    for (int i = 0; i < n[0]; i++) {
-        double a = u[i], b = n[2] ? p[i] : u[n[0] + i];
-        int r = 0;
-        switch (n[1]) {
-        case 0: r = a < b; break;
-        case 1: r = a <= b; break;
-        case 2: r = a == b; break;
-        case 3: r = a != b; break;
-        case 4: r = a >= b; break;
-        default: r = a > b;
+    (void)t; (void)x; (void)d;
+    int w = n[0];
+    const double *b = n[1] ? p : u + w;
+    for (int i = 0; i < w; i++) {
+        double a = u[i], c = b[i];
+        switch (ip[0]) {
+        case 0: y[i] = a < c; break;
+        case 1: y[i] = a <= c; break;
+        case 2: y[i] = a == c; break;
+        case 3: y[i] = a != c; break;
+        case 4: y[i] = a >= c; break;
+        default: y[i] = a > c;
         }
-        y[i] = r;
     }
 }
 
 void compare_zero_crossings(BLOCK_ARGS, double *z) {
     (void)ip; (void)t; (void)x; (void)d;
-    for (int i = 0; i < n[0]; i++) z[i] = u[i] - (n[2] ? p[i] : u[n[0] + i]);
+    int w = n[0];
+    const double *b = n[1] ? p : u + w;
+    for (int i = 0; i < w; i++) z[i] = u[i] - b[i];
 }
 
-/* Logic: n = [size, inputs, op (0 and, 1 or, 2 xor, 3 not)] */
+/* Logic: n = [width, inputs]; ip = [op: and, or, xor, not]; u = [u1, ..., un] */
 void logic_outputs(BLOCK_ARGS, double *y) {
-    (void)p; (void)ip; (void)t; (void)x; (void)d;
+    (void)p; (void)t; (void)x; (void)d;
     int w = n[0];
     for (int i = 0; i < w; i++) {
-        int count = 0;
-        for (int j = 0; j < n[1]; j++) count += u[j * w + i] != 0.0;
-        switch (n[2]) {
-        case 0: y[i] = count == n[1]; break;
-        case 1: y[i] = count > 0; break;
-        case 2: y[i] = count % 2; break;
-        default: y[i] = count == 0;
+        int r = u[i] != 0.0;
+        if (ip[0] == 3) r = !r;
+        for (int k = 1; k < n[1]; k++) {
+            int b = u[k * w + i] != 0.0;
+            r = ip[0] == 0 ? (r && b) : (ip[0] == 1 ? (r || b) : (r != b));
         }
+        y[i] = r;
     }
 }

@@ -15,7 +15,7 @@ import cosim_blocks.robot
 from cosim.fmi.export import model_h
 from cosim_blocks.continuous import PID, Derivative, Integrator, StateSpace, TransferFunction
 from cosim_blocks.discrete import DiscretePID, UnitDelay, ZeroOrderHold
-from cosim_blocks.logic import Compare, DataTypeConversion, Logic, TypedConstant, TypedStep
+from cosim_blocks.logic import Compare, DataTypeConversion, Logic
 from cosim_blocks.math import Demux, Gain, Mux, Product, Saturation, Sum
 from cosim_blocks.robot.controller import JointController
 from cosim_blocks.robot.kinematics import ForwardKinematics
@@ -31,6 +31,22 @@ TIMES = (0.0, 0.3, 0.7, 1.6)
 CASES = {
     "Constant": lambda: Constant("c", value=[1.5, -2.0]),
     "Step": lambda: Step("s", step_time=0.5, initial=[0.0, 1.0], final=[2.0, -3.0]),
+    "Constant-int": lambda: Constant("c", value=[3, -2], dtype="int"),
+    "Constant-bool": lambda: Constant("c", value=True, dtype="bool"),
+    "Step-uint8": lambda: Step("s", step_time=0.5, initial=[0, 7], final=[255, 3], dtype="uint8"),
+    "Step-bool": lambda: Step("s", step_time=0.5, initial=False, final=True, dtype="bool"),
+    "Step-float32": lambda: Step("s", step_time=0.5, initial=0.3, final=0.1, dtype="float32"),
+    **{f"DataTypeConversion-int16-{r}": (lambda r=r: DataTypeConversion("c", dtype="int16", rounding=r, size=8))
+       for r in ("round", "floor", "ceil", "fix", "nearest_even")},
+    **{f"DataTypeConversion-{t}": (lambda t=t: DataTypeConversion("c", dtype=t, input_dtype="float64", size=8))
+       for t in ("int", "int8", "uint8", "uint16", "uint32", "int64", "uint64", "bool", "float32", "float64")},
+    "DataTypeConversion-int-to-float": lambda: DataTypeConversion("c", dtype="float64", input_dtype="int", size=8),
+    **{f"Compare-{name}": (lambda op=op: Compare("c", op=op, size=8)) for name, op in
+       (("lt", "<"), ("le", "<="), ("eq", "=="), ("ne", "!="), ("ge", ">="), ("gt", ">"))},
+    **{f"Compare-threshold-{name}": (lambda op=op: Compare("c", op=op, threshold=[0.5, 1.0, -1.0, 0.0] * 2, size=8))
+       for name, op in (("lt", "<"), ("eq", "=="), ("ge", ">="))},
+    **{f"Logic-{op}": (lambda op=op: Logic("l", op=op, n=3, size=8)) for op in ("and", "or", "xor")},
+    "Logic-not": lambda: Logic("l", op="not", size=8),
     "Ramp": lambda: Ramp("r", slope=[2.0, -1.0], start_time=0.2, initial=0.5),
     "Sine": lambda: Sine("s", amplitude=[1.0, 2.0], frequency=[0.7, 3.0], phase=[0.1, 1.0], bias=[0.0, -1.0]),
     "FromTable-linear": lambda: FromTable("f", time=[0.0, 0.5, 1.0, 1.5], values=[[0, 1], [1, 3], [4, 2], [2, 2]]),
@@ -72,17 +88,6 @@ CASES = {
     "FlexibleRobot-consistent": lambda: FlexibleRobot("robot", motor_form="consistent", friction="viscous",
                                                       scales={"K2": 0.5}),
     "FlexibleRobot-coulomb": lambda: FlexibleRobot("robot", friction="coulomb"),
-    "TypedConstant": lambda: TypedConstant("c", value=[True, False], dtype="bool"),
-    "TypedStep": lambda: TypedStep("s", step_time=0.5, initial=[1, -2], final=[3, 4], dtype="int8"),
-    **{f"DataTypeConversion-{dtype}-{rounding}": (lambda dtype=dtype, rounding=rounding: DataTypeConversion(
-        "c", dtype=dtype, rounding=rounding, size=4))
-       for dtype, rounding in (("int", "round"), ("int8", "floor"), ("uint8", "ceil"), ("int16", "fix"),
-                               ("uint64", "nearest_even"), ("bool", "round"), ("float32", "round"),
-                               ("float64", "round"))},
-    **{f"Compare-{op}": (lambda op=op: Compare("c", op=op, size=3)) for op in ("<", "<=", "==", "!=", ">=", ">")},
-    "Compare-threshold": lambda: Compare("c", op=">=", threshold=[0.5, -0.5, 1.0], size=3),
-    **{f"Logic-{op}": (lambda op=op: Logic("l", op=op, n=1 if op == "not" else 3, size=2))
-       for op in ("and", "or", "xor", "not")},
 }
 
 
@@ -154,17 +159,13 @@ class Fragment:
 
 
 def _inputs(block, rng):
-    if isinstance(block, Logic):
-        return [rng.integers(0, 2, p.size).astype(float) for p in block.inputs]
-    if isinstance(block, DataTypeConversion):     # halves (rounding ties) and beyond int8's range
-        return [np.array([2.5, -3.5, 200.7, -1e3]) * rng.choice([1.0, -1.0])]
-    if isinstance(block, Compare) and block.threshold is None:
-        a = rng.integers(-1, 2, block.size).astype(float)
-        return [a, np.where(rng.random(block.size) < 0.5, a, a + 1.0)]   # ties for == and <=
     if isinstance(block, (JointController, ReferenceGenerator, ForwardKinematics)):
         return [rng.uniform(-1.0, 1.0, p.size) for p in block.inputs]
     if isinstance(block, FlexibleRobot):
         return [rng.uniform(-3.0, 3.0, 3)]
+    if isinstance(block, (DataTypeConversion, Compare, Logic)):   # halves, zeros, ties, beyond the ranges
+        values = (-2.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.5, 0.1, 300.0, -4e4, 7e4, 5e9, -1e19, 1e20)
+        return [rng.choice(values, p.size) for p in block.inputs]
     return [rng.uniform(-2.0, 2.0, p.size) + (3.0 if isinstance(block, Product) else 0.0) for p in block.inputs]
 
 
@@ -212,8 +213,8 @@ def test_fragment_matches_the_python_block(library, case):
                                        err_msg=f"{case} derivatives at t={t}")
         if block.n_zero_crossings:
             z = frag.call("zero_crossings", code.n_zero_crossings, t, x, d, flat_u)
-            if isinstance(block, FlexibleRobot):   # the C model's slipping motors: slip qmd + STICK_SPEED
-                np.testing.assert_allclose(z, np.array(_modes(block, x)) * x[9:12] + 1e-6, rtol=RTOL)
+            if isinstance(block, FlexibleRobot):   # the C model's modes: slipping motors' speeds
+                np.testing.assert_allclose(z, x[9:12], rtol=RTOL)
             else:
                 np.testing.assert_allclose(z, block.zero_crossings(t, x, d, u), rtol=RTOL, atol=ATOL)
         if "update" in code.functions:
@@ -233,6 +234,14 @@ def test_fragment_start_values_match(library, case):
     x0, d0 = Fragment(library, block).initial(block.n_states, code.n_discrete)
     np.testing.assert_allclose(x0, block.x0, rtol=RTOL, atol=ATOL)
     np.testing.assert_allclose(d0, block.d0[:code.n_discrete], rtol=RTOL, atol=ATOL)
+
+
+def test_typed_sources_values_are_fixed_fmu_parameters():
+    """A tuned value could leave an integer or bool dtype's whole numbers: fixed; floats stay tunable."""
+    assert not any(q.tunable for q in CASES["Step-uint8"]().c_code().real_parameters)
+    assert not CASES["Constant-bool"]().c_code().real_parameters[0].tunable
+    assert CASES["Constant"]().c_code().real_parameters[0].tunable
+    assert [q.tunable for q in CASES["Step-float32"]().c_code().real_parameters] == [False, True, True]
 
 
 def test_integrator_event_clips_into_the_limits_as_on_event(library):
