@@ -78,7 +78,7 @@ def _parser():
     check.add_argument("diagram", help="the diagram file (TOML)")
     check.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
                        help="override a parameter (a TOML value)")
-    _allow_import_option(check)
+    allow_import_option(check)
     check.set_defaults(handler=_check)
 
     blocks = sub.add_parser("blocks", help="list every block type with its ports and parameters")
@@ -120,10 +120,10 @@ def _simulation_options(p):
     p.add_argument("--output-interval", type=float, help="record on this time grid (s)")
     p.add_argument("--generic", action="store_true", help="do not fuse the plan with numba")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no notes")
-    _allow_import_option(p)
+    allow_import_option(p)
 
 
-def _allow_import_option(p):
+def allow_import_option(p):
     p.add_argument("--allow-import", action="append", default=[], metavar="MODULE",
                    help="let type strings 'MODULE.sub:Class' import block classes from MODULE")
 

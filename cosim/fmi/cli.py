@@ -23,6 +23,8 @@ def register(subparsers):
                    help="Model Exchange, Co-Simulation or both in one FMU (default both)")
     p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
                    help="override a parameter before exporting (a TOML value)")
+    from cosim.cli import allow_import_option
+    allow_import_option(p)
     p.set_defaults(handler=_export_fmu)
 
 
@@ -34,7 +36,7 @@ def _export_fmu(args):
     from cosim.diagram import Subsystem
     from cosim.fmi.export import ExportError, block_c_model, export_blocks, export_fmu, find_block
 
-    diagram = cosim.load(args.diagram, parse_sets(args.set))
+    diagram = cosim.load(args.diagram, parse_sets(args.set), allow_import=args.allow_import)
     kinds = {"me": "Model Exchange", "cs": "Co-Simulation", "both": "Model Exchange and Co-Simulation"}
     stem = os.path.splitext(os.path.basename(args.diagram))[0]
     if args.block:

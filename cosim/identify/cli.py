@@ -28,6 +28,8 @@ def register(subparsers):
     linearize.add_argument("--out", metavar="F.npz", help="write A, B, C, D and the signal names")
     linearize.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
                            help="override a parameter before linearizing")
+    from cosim.cli import allow_import_option
+    allow_import_option(linearize)
     linearize.set_defaults(handler=_linearize)
 
     tune = subparsers.add_parser(
@@ -74,7 +76,7 @@ def _linearize(args):
     from cosim.loader import load
     from cosim.identify.linearize import bode_pairs, linearize_diagram
 
-    diagram = load(args.diagram, parse_sets(args.set))
+    diagram = load(args.diagram, parse_sets(args.set), allow_import=args.allow_import)
     sys = linearize_diagram(diagram, args.input, args.output, open_loop=args.open)
     inputs, outputs = [_typed(n) for n in sys.input_labels], [_typed(n) for n in sys.output_labels]
     print(f"{sys.nstates} states, {sys.ninputs} inputs ({', '.join(inputs)}), "

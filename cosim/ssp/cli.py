@@ -16,6 +16,8 @@ def register(subparsers):
                    help="master step for co-simulation, in the OSP annotation (s, default 0.001)")
     p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
                    help="override a parameter before exporting (a TOML value)")
+    from cosim.cli import allow_import_option
+    allow_import_option(p)
     p.set_defaults(handler=_export_ssp)
 
 
@@ -35,7 +37,7 @@ def _export_ssp(args):
         groups[name.strip()] = [b.strip() for b in blocks.split(",") if b.strip()]
     if not args.step > 0:
         raise CosimError(f"--step must be > 0, got {args.step}")
-    diagram = cosim.load(args.diagram, parse_sets(args.set))
+    diagram = cosim.load(args.diagram, parse_sets(args.set), allow_import=args.allow_import)
     out = args.out or os.path.splitext(os.path.basename(args.diagram))[0] + ".ssp"
     try:
         path = export_ssp(diagram, out, groups, step=args.step)

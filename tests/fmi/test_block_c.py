@@ -82,6 +82,7 @@ CASES = {
                                                         torque_limit=1.0, overrides={"L2": 0.3}),
     "JointController-none": lambda: JointController("c", I=1.0, anti_windup="none"),
     "ForwardKinematics": lambda: ForwardKinematics("fk", lengths=[0.2, 0.3, 0.1]),
+    "OperatorReference": lambda: _operator_with_a_plan(),
     "TrajectoryPlanner-joint": lambda: TrajectoryPlanner("tp", mode="joint", q_target=[0.5, 0.8, -0.4], N=50),
     "TrajectoryPlanner-line": lambda: TrajectoryPlanner("tp", N=40, interpolation="linear"),
     "FlexibleRobot-seed": lambda: FlexibleRobot("robot", qa0=[0.1, 0.5, -0.2]),
@@ -186,6 +187,19 @@ def _discrete(block, rng):
     return d
 
 
+def _operator_with_a_plan():
+    """The console's set-point block holding a joint move planned from q0."""
+    from cosim_blocks.robot.console.reference import OperatorReference
+    from cosim_blocks.robot.trajectory import joint_move
+    block = OperatorReference("op", q0=[0.1, 0.9, -1.2], capacity=60)
+    plan = joint_move(block.q0, [0.4, 1.1, -1.0], n=50)
+    block._kernel.params[:] = block.plan_params(plan.time + 0.2, plan.q, plan.p)
+    return block
+
+
+ROBOT_STICK_SPEED = 1e-6     # rad/s, fmus/robot/robot_model.c's STICK_SPEED
+
+
 def _modes(block, x):
     """The C plant's slip modes for the Python block's slipping motors (speed signs)."""
     if isinstance(block, FlexibleRobot):
@@ -213,8 +227,9 @@ def test_fragment_matches_the_python_block(library, case):
                                        err_msg=f"{case} derivatives at t={t}")
         if block.n_zero_crossings:
             z = frag.call("zero_crossings", code.n_zero_crossings, t, x, d, flat_u)
-            if isinstance(block, FlexibleRobot):   # the C model's modes: slipping motors' speeds
-                np.testing.assert_allclose(z, x[9:12], rtol=RTOL)
+            if isinstance(block, FlexibleRobot):   # the C model's slipping motors: slip qmd + STICK_SPEED
+                slip = np.array(_modes(block, x), dtype=float)
+                np.testing.assert_allclose(z, slip * x[9:12] + ROBOT_STICK_SPEED, rtol=RTOL)
             else:
                 np.testing.assert_allclose(z, block.zero_crossings(t, x, d, u), rtol=RTOL, atol=ATOL)
         if "update" in code.functions:

@@ -89,7 +89,7 @@ def _counter_diagram(path, interface, **params):
 def test_time_events_without_states_are_handled(counters, fmi, grid):
     """Item 1: the diagram has no continuous state; each time event is still an event."""
     d = _counter_diagram(counters[fmi], "me")
-    r = d.simulate(t_end=3.5, output_interval=grid or 0.0)
+    r = d.simulate(t_end=3.5, output_interval=grid or None)
     assert r["c.count"][-1] == 3
     ref = fmpy.simulate_fmu(counters[fmi], fmi_type="ModelExchange", stop_time=3.5,
                             output_interval=0.25, input=np.array([(0.0, 1.5), (3.5, 1.5)],
@@ -128,7 +128,7 @@ def test_termination_asked_by_the_fmu_ends_the_run_normally(counters, fmi, inter
     d = _counter_diagram(counters[fmi], interface, start={"period": 0.75, "stop_at": 2},
                          **({"step": 0.4} if interface == "cs" else {}))
     with caplog.at_level("WARNING", logger="cosim"):
-        r = d.simulate(t_end=5.0, output_interval=0.4 if interface == "me" else 0.0)
+        r = d.simulate(t_end=5.0, output_interval=0.4 if interface == "me" else None)
     assert any("the FMU ended the simulation at t = 1.5 s" in m for m in caplog.messages)
     assert r.info["terminated"] == {"block": "c", "t": pytest.approx(1.5)}
     assert r.time[-1] == pytest.approx(1.5) and r["c.count"][-1] == (2 if interface == "cs" else 1)

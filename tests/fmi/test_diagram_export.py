@@ -291,7 +291,7 @@ def test_cli_refuses_by_name_in_one_line(tmp_path, capsys, args, message):
     path = tmp_path / "function.toml"
     path.write_text(FUNCTION_DIAGRAM)
     out = tmp_path / "x.fmu"
-    assert cli.main(["export-fmu", str(path), *args, "--out", str(out)]) == 2
+    assert cli.main(["export-fmu", str(path), *args, "--out", str(out), "--allow-import", "math"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and err.count("\n") == 1
     assert not out.exists()

@@ -11,7 +11,7 @@ import numpy as np
 
 from cosim.block import Block, Kernel, Param
 from cosim_blocks.robot.kinematics import LINK_LENGTHS, forward_kinematics
-from cosim_blocks.sources import spline_output, spline_params
+from cosim_blocks.sources import spline_output, spline_params, table_c_code
 
 
 class OperatorReference(Block):
@@ -46,6 +46,12 @@ class OperatorReference(Block):
 
     def kernel(self):
         return Kernel(output=spline_output, params=self._params)
+
+    def c_code(self):
+        """The plan it holds now, as FromTable's cubic-spline fragment (an exported FMU keeps it)."""
+        p = self._kernel.params
+        m = int(p[0])
+        return table_c_code(self, p[:1 + m + (m - 1) * 4 * 6 + 6], True, 0)
 
 
 def _size(capacity):
