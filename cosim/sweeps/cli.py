@@ -11,7 +11,7 @@ def register(subparsers):
                     "OUT/runs.parquet, OUT/runs.csv and OUT/sweep.png; a rerun into the same OUT skips "
                     "the runs already done. Parameter paths: block.param, block.param[i] (1-based), "
                     "block.param.key (a key of a table parameter such as robot.scales.m2).")
-    p.add_argument("diagram")
+    p.add_argument("diagram", help="the diagram file (TOML) to run for every case")
     p.add_argument("--grid", action="append", default=[], metavar="PATH=[V1, V2, ...]",
                    help="a grid axis, values as a TOML list (repeat: the axes multiply)")
     p.add_argument("--cases", metavar="FILE", help="a table of cases: CSV (a header of paths) or TOML "
