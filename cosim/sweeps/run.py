@@ -104,8 +104,9 @@ class Pool:
     """Where runs execute: this process ("sync"), a new LocalCluster ("local") or a scheduler's
     address; a context manager that closes what it started. Reused, it keeps the workers warm."""
 
-    def __init__(self, scheduler="local", workers=None):
+    def __init__(self, scheduler="local", workers=None, idle_limit=120.0):
         self.scheduler, self.workers, self.cluster, self.client = scheduler, workers, None, None
+        self.idle_limit = idle_limit          # s without any worker before the pending runs fail
         if scheduler not in ("sync", "local") and "://" not in str(scheduler):
             raise CosimError(f"--scheduler {scheduler!r}: give local, sync or an address tcp://HOST:PORT")
 
@@ -149,12 +150,11 @@ class Pool:
                 yield run_batch(path, digest, [run], options, measure, signals)[0]
             return
         yield from _on_dask(self.client, path, digest, runs, batch or batch_size(len(runs), self.n_workers),
-                            options, measure, signals)
+                            options, measure, signals, self.idle_limit)
 
 
-def _on_dask(client, path, digest, runs, size, options, measure, signals):
+def _on_dask(client, path, digest, runs, size, options, measure, signals, idle_limit):
     from distributed import as_completed
-    from distributed.scheduler import KilledWorker
 
     pending, suspects, alone = {}, [], set()   # suspects: runs of a batch whose worker died, run one at a time
 
@@ -164,6 +164,17 @@ def _on_dask(client, path, digest, runs, size, options, measure, signals):
         return future
 
     queue = as_completed([submit(runs[i:i + size]) for i in range(0, len(runs), size)])
+    watchdog = _Watchdog(client, pending, idle_limit)
+    try:
+        yield from _rows_of(queue, pending, suspects, alone, submit, watchdog)
+    finally:
+        watchdog.stop()
+
+
+def _rows_of(queue, pending, suspects, alone, submit, watchdog):
+    from concurrent.futures import CancelledError
+    from distributed.scheduler import KilledWorker
+
     for future in queue:
         group = pending.pop(future.key)
         try:
@@ -175,6 +186,9 @@ def _on_dask(client, path, digest, runs, size, options, measure, signals):
             else:
                 rows = [dict(run_id=group[0]["run_id"], params=group[0]["params"], wall_s=float("nan"),
                              status="failed: the run crashed its worker (retried, crashed every time)")]
+        except CancelledError:
+            rows = [dict(run_id=r["run_id"], params=r["params"], wall_s=float("nan"),
+                         status=f"failed: no Dask worker for {watchdog.limit:g} s") for r in group]
         except Exception as exc:
             rows = [dict(run_id=r["run_id"], params=r["params"], wall_s=float("nan"),
                          status=f"failed on the cluster: {type(exc).__name__}: {exc}".splitlines()[0])
@@ -186,3 +200,32 @@ def _on_dask(client, path, digest, runs, size, options, measure, signals):
             alone.add(suspect.key)
             queue.add(suspect)
         yield from rows
+
+
+class _Watchdog:
+    """Cancels the pending tasks when the cluster has had no worker for ``limit`` s (a worker
+    that died and was not replaced), so that a sweep ends instead of waiting for ever."""
+
+    def __init__(self, client, pending, limit, every=1.0):
+        import threading
+        self.client, self.pending, self.limit = client, pending, limit
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._watch, args=(every,), daemon=True)
+        self.thread.start()
+
+    def _watch(self, every):
+        seen = time.monotonic()
+        while not self.done.wait(every):
+            try:
+                if self.client.scheduler_info().get("workers"):
+                    seen = time.monotonic()
+                    continue
+            except Exception:           # the scheduler is gone too: the same outcome
+                pass
+            if time.monotonic() - seen > self.limit:
+                from distributed import Future
+                self.client.cancel([Future(key, self.client) for key in list(self.pending)])
+                seen = time.monotonic()
+
+    def stop(self):
+        self.done.set()

@@ -77,7 +77,7 @@ def dask_cluster(tmp_path):
                 if time.monotonic() > deadline or scheduler.poll() is not None:
                     raise
                 time.sleep(0.5)
-        yield address
+        yield address, worker
     finally:
         for process in (worker, scheduler):
             process.terminate()
@@ -92,7 +92,8 @@ def dask_cluster(tmp_path):
 
 def test_a_sweep_on_a_separately_started_scheduler_and_worker(dask_cluster, tmp_path, capsys):
     from cosim.cli import main
-    code = main(["sweep", MSD, "--grid", "pid.kp=[10, 40]", "--grid", "pid.kd=[2, 8]", "--scheduler", dask_cluster,
+    address, worker = dask_cluster
+    code = main(["sweep", MSD, "--grid", "pid.kp=[10, 40]", "--grid", "pid.kd=[2, 8]", "--scheduler", address,
                  "--out", str(tmp_path / "out")])
     assert code == 0 and "4 runs: 4 ok, 0 failed" in capsys.readouterr().out
     sync = cosim.sweep(MSD, grid=GRID, scheduler="sync", progress=False)
@@ -100,6 +101,12 @@ def test_a_sweep_on_a_separately_started_scheduler_and_worker(dask_cluster, tmp_
     table = pyarrow.parquet.read_table(tmp_path / "out" / "runs.parquet").to_pylist()
     assert [r["joints.overshoot_pct[1]"] for r in table] == pytest.approx(
         [r["joints.overshoot_pct[1]"] for r in sync.rows])
+    # the worker goes away and none replaces it: the pending runs fail after the idle limit
+    worker.terminate()
+    worker.wait(timeout=30)
+    with Pool(address, idle_limit=2.0) as pool:
+        rows = cosim.sweep(MSD, grid={"pid.kp": [11.0, 12.0]}, scheduler=pool, progress=False).rows
+    assert [r["status"] for r in rows] == ["failed: no Dask worker for 2 s"] * 2
 
 
 def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys):
