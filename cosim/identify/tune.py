@@ -323,8 +323,6 @@ def tune_diagram(paths, params, requirements=Requirements(), max_evaluations=150
         def told(count, cost):
             bar.set_postfix_str(f"cost {cost:.4g}", refresh=False)
             bar.update(count - bar.n)
-            if bar.disable and count % 10 == 0:
-                log(f"round {count}: best cost {cost:.4g}")
         try:
             return search(evaluate, start, requirements, max_evaluations=max_evaluations, step=step, progress=told)
         finally:

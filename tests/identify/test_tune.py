@@ -201,3 +201,15 @@ def test_tune_writes_any_top_level_parameter(tmp_path):
     assert diagram.blocks["pid"].param_values["kp"] == 12.5 and diagram.blocks["pid"].param_values["kd"] == 3.25
     with pytest.raises(cosim.CosimError, match="top-level"):
         tune.write_tuned("tests/sweeps/msd.toml", target, ["pid.kp[1]"], [[1.0]])
+
+
+def test_tune_and_sweep_draw_progress_only_when_asked_or_on_a_terminal(capsys):
+    from cosim.sweeps import sweep
+    kwargs = dict(max_evaluations=3, scheduler="sync", log=lambda text: None)
+    tune.tune_diagram("tests/sweeps/msd.toml", ["pid.kp"], progress=True, **kwargs)
+    assert "round/s" in capsys.readouterr().err
+    tune.tune_diagram("tests/sweeps/msd.toml", ["pid.kp"], **kwargs)           # stderr is no terminal here
+    sweep("tests/sweeps/msd.toml", grid={"pid.kp": [10.0, 20.0]}, scheduler="sync")
+    assert capsys.readouterr().err == ""
+    sweep("tests/sweeps/msd.toml", grid={"pid.kp": [10.0, 20.0]}, scheduler="sync", progress=True)
+    assert "sweep: " in capsys.readouterr().err
