@@ -213,3 +213,16 @@ def test_tune_and_sweep_draw_progress_only_when_asked_or_on_a_terminal(capsys):
     assert capsys.readouterr().err == ""
     sweep("tests/sweeps/msd.toml", grid={"pid.kp": [10.0, 20.0]}, scheduler="sync", progress=True)
     assert "sweep: " in capsys.readouterr().err
+
+
+def test_tune_command_with_parameters_and_scenarios(tmp_path, capsys):
+    from cosim.cli import main
+    spec = tmp_path / "springs.toml"
+    spec.write_text(SCENARIOS)
+    out = tmp_path / "msd_tuned.toml"
+    code = main(["tune", "tests/sweeps/msd.toml", "--param", "pid.kp", "--param", "pid.kd", "--scenarios", str(spec),
+                 "--evaluations", "3", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code in (0, 1) and "on every scenario" in text and "pid.kp = [" in text
+    assert "msd joints joint 1: overshoot" in text and "(worst at " in text
+    assert out.read_text().startswith("# Tuned by `cosim tune` from ")
