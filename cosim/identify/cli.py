@@ -234,7 +234,7 @@ def _tune(args):
     scope = " on every scenario" if args.scenarios else ""
     print(f"tuned values ({result.evaluations} rounds), {verdict} overshoot <= {args.overshoot:g} % "
           f"and stationary error <= {args.stationary_error:g} %{scope}:")
-    print("  " + tune.values_text(params, result.gains).replace("; ", "\n  "))
+    print("  " + tune.values_text(params, result.gains, load(args.diagram[0])).replace("; ", "\n  "))
     print(tune.figures_text(result.figures))
     note = "\n".join([f"worst figures{scope} ({args.scenarios or 'the diagram as written'}):"]
                      + [line.split(" (worst at")[0] for line in tune.figures_text(result.figures).splitlines()])

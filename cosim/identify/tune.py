@@ -237,11 +237,6 @@ def value_overrides(paths, values):
             for k, path in enumerate(paths)}
 
 
-def gain_overrides(block, gains, names=GAIN_NAMES):
-    """--set style overrides {'block.P': [P1, P2, P3], ...} for a gain matrix (rows elements)."""
-    return value_overrides(gain_paths(block, names), gains)
-
-
 def worst_rows(label, rows):
     """Figures per step metric and element, the worst over the sweep's ok runs.
 
@@ -359,9 +354,14 @@ def write_tuned(source, target, params, values, note=""):
         fh.write(header + "\n" + tomli_w.dumps(data))
 
 
-def values_text(params, values):
-    """'controller.P = [..], ...' with 6 significant digits."""
-    return "; ".join(f"{p} = {np.array2string(np.asarray(values)[:, k], precision=6, separator=', ')}"
+def values_text(params, values, diagram=None):
+    """'controller.P = [..] N.m/rad; ...' with 6 significant digits (units from ``diagram``'s blocks)."""
+    def unit(path):
+        block, _, name = path.partition(".")
+        spec = getattr(diagram, "blocks", {}).get(block)
+        param = type(spec).params.get(name.split("[")[0]) if spec is not None else None
+        return f" {param.unit}" if param is not None and param.unit else ""
+    return "; ".join(f"{p} = {np.array2string(np.asarray(values)[:, k], precision=6, separator=', ')}{unit(p)}"
                      for k, p in enumerate(params))
 
 

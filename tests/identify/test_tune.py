@@ -162,6 +162,7 @@ def test_tune_command_runs_a_short_search_and_writes_the_diagram(tmp_path, capsy
     text = capsys.readouterr().out
     assert code in (0, 1)
     assert "joint_step_noff joints joint 2: overshoot" in text and "controller.P = [" in text
+    assert "] N.m/rad" in text and "] N.m.s/rad" in text
     assert out.exists()
 
 
