@@ -58,8 +58,8 @@ def sweep_report(quick, log, runs=None, monte_carlo=None):
     warm = space.sample({"robot.scales.m2": "uniform(0.75, 1.25)"}, 4, seed=2)
     log(f"sweep benchmark: {n} joint-step runs (load average {load[0]:.2f})")
     _plain(warm)
-    plain = _plain(joint_runs)
-    log(f"  plain loop {plain:.3g} s")
+    plain_before = _plain(joint_runs)
+    log(f"  plain loop {plain_before:.3g} s")
     sync = _swept(joint_runs, "sync")
     log(f"  sweep, sync {sync:.3g} s")
     walls, memory = {}, {}
@@ -76,7 +76,11 @@ def sweep_report(quick, log, runs=None, monte_carlo=None):
                 mc = cosim.sweep(LINE, runs=mc_runs, scheduler=pool, progress=False)
                 mc_wall = time.perf_counter() - start
                 log(f"  Monte Carlo {n_mc} line moves {mc_wall:.3g} s")
-    rows = [["plain loop: load + simulate, one process", f"{plain:.3g}", f"{n / plain:.4g}", "-", "-"],
+    plain_after = _plain(joint_runs)                     # the load drifts: the plain loop before and after
+    plain = (plain_before + plain_after) / 2
+    log(f"  plain loop again {plain_after:.3g} s")
+    rows = [["plain loop: load + simulate, one process (mean of before and after)", f"{plain:.3g}",
+             f"{n / plain:.4g}", f"before {plain_before:.3g} s, after {plain_after:.3g} s", "-"],
             ["sweep, scheduler sync (this process)", f"{sync:.3g}", f"{n / sync:.4g}",
              f"{(sync - plain) / n * 1e3:.3g} ms ({(sync - plain) / plain * 100:+.1f} %)", "-"],
             ["sweep, LocalCluster 1 worker", f"{walls[1]:.3g}", f"{n / walls[1]:.4g}",
