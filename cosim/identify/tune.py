@@ -237,11 +237,6 @@ def value_overrides(paths, values):
             for k, path in enumerate(paths)}
 
 
-def gain_overrides(block, gains, names=GAIN_NAMES):
-    """--set style overrides {'block.P': [P1, P2, P3], ...} for a gain matrix (rows elements)."""
-    return value_overrides(gain_paths(block, names), gains)
-
-
 def worst_rows(label, rows):
     """Figures per step metric and element, the worst over the sweep's ok runs.
 
@@ -323,8 +318,6 @@ def tune_diagram(paths, params, requirements=Requirements(), max_evaluations=150
         def told(count, cost):
             bar.set_postfix_str(f"cost {cost:.4g}", refresh=False)
             bar.update(count - bar.n)
-            if bar.disable and count % 10 == 0:
-                log(f"round {count}: best cost {cost:.4g}")
         try:
             return search(evaluate, start, requirements, max_evaluations=max_evaluations, step=step, progress=told)
         finally:
@@ -361,9 +354,14 @@ def write_tuned(source, target, params, values, note=""):
         fh.write(header + "\n" + tomli_w.dumps(data))
 
 
-def values_text(params, values):
-    """'controller.P = [..], ...' with 6 significant digits."""
-    return "; ".join(f"{p} = {np.array2string(np.asarray(values)[:, k], precision=6, separator=', ')}"
+def values_text(params, values, diagram=None):
+    """'controller.P = [..] N.m/rad; ...' with 6 significant digits (units from ``diagram``'s blocks)."""
+    def unit(path):
+        block, _, name = path.partition(".")
+        spec = getattr(diagram, "blocks", {}).get(block)
+        param = type(spec).params.get(name.split("[")[0]) if spec is not None else None
+        return f" {param.unit}" if param is not None and param.unit else ""
+    return "; ".join(f"{p} = {np.array2string(np.asarray(values)[:, k], precision=6, separator=', ')}{unit(p)}"
                      for k, p in enumerate(params))
 
 

@@ -162,6 +162,7 @@ def test_tune_command_runs_a_short_search_and_writes_the_diagram(tmp_path, capsy
     text = capsys.readouterr().out
     assert code in (0, 1)
     assert "joint_step_noff joints joint 2: overshoot" in text and "controller.P = [" in text
+    assert "] N.m/rad" in text and "] N.m.s/rad" in text
     assert out.exists()
 
 
@@ -201,3 +202,28 @@ def test_tune_writes_any_top_level_parameter(tmp_path):
     assert diagram.blocks["pid"].param_values["kp"] == 12.5 and diagram.blocks["pid"].param_values["kd"] == 3.25
     with pytest.raises(cosim.CosimError, match="top-level"):
         tune.write_tuned("tests/sweeps/msd.toml", target, ["pid.kp[1]"], [[1.0]])
+
+
+def test_tune_and_sweep_draw_progress_only_when_asked_or_on_a_terminal(capsys):
+    from cosim.sweeps import sweep
+    kwargs = dict(max_evaluations=3, scheduler="sync", log=lambda text: None)
+    tune.tune_diagram("tests/sweeps/msd.toml", ["pid.kp"], progress=True, **kwargs)
+    assert "round/s" in capsys.readouterr().err
+    tune.tune_diagram("tests/sweeps/msd.toml", ["pid.kp"], **kwargs)           # stderr is no terminal here
+    sweep("tests/sweeps/msd.toml", grid={"pid.kp": [10.0, 20.0]}, scheduler="sync")
+    assert capsys.readouterr().err == ""
+    sweep("tests/sweeps/msd.toml", grid={"pid.kp": [10.0, 20.0]}, scheduler="sync", progress=True)
+    assert "sweep: " in capsys.readouterr().err
+
+
+def test_tune_command_with_parameters_and_scenarios(tmp_path, capsys):
+    from cosim.cli import main
+    spec = tmp_path / "springs.toml"
+    spec.write_text(SCENARIOS)
+    out = tmp_path / "msd_tuned.toml"
+    code = main(["tune", "tests/sweeps/msd.toml", "--param", "pid.kp", "--param", "pid.kd", "--scenarios", str(spec),
+                 "--evaluations", "3", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code in (0, 1) and "on every scenario" in text and "pid.kp = [" in text
+    assert "msd joints joint 1: overshoot" in text and "(worst at " in text
+    assert out.read_text().startswith("# Tuned by `cosim tune` from ")
