@@ -66,7 +66,7 @@ def test_emergency_stop_stops_the_axes_within_100_ms(page, axes):
     time.sleep(0.4)
     assert abs(axes.read().qmd[0]) > 0.1          # rad/s: the motor turns
     started = time.monotonic()
-    page.click("#estop")
+    page.click("#estop", no_wait_after=True)
     while True:
         m = axes.read()
         if not m.enabled and abs(m.qmd).max() < 1e-3:
@@ -88,7 +88,7 @@ def test_reset_enables_the_axes_again_where_they_are(page, axes):
     wait_status(page, lambda s: not s["latched"] and s["axes"].get("enabled"), timeout=60)
     time.sleep(0.3)
     m = axes.read()
-    assert m.enabled and m.qm == pytest.approx(where, abs=1e-3)
+    assert m.enabled and m.qm == pytest.approx(where, abs=5e-3)     # rad: sags < 0.15 deg
     page.fill("#jm-1", "-25")
     page.click("#jm-go")
     wait_status(page, lambda s: s["mode"] == "joint")

@@ -98,8 +98,10 @@ class RobotConsole:
         from cosim_blocks.robot.axes.client import AxesClient
         host, port = self.hil
         self.axes = AxesClient(host, port, timeout=0.5)
+        self.estop_line = AxesClient(host, port, timeout=0.5)   # the e-stop's own connection
         try:
             self.axes.connect()
+            self.estop_line.connect()
         except (OSError, ValueError) as exc:
             raise CosimError(f"console: cannot reach the axes at {host}:{port}: {exc}") from None
         self._monitor = threading.Thread(target=self._poll_axes, daemon=True,
@@ -121,9 +123,9 @@ class RobotConsole:
 
     def _stop_axes(self):
         """Stop the axes and put their brakes on, in one command (the map's reset: stop, then
-        brakes): later set-points are refused by the axes themselves."""
-        with self._axes_lock:
-            self.axes.reset()
+        brakes): later set-points are refused by the axes themselves. On a connection of its
+        own, so that it never waits for the status poll."""
+        self.estop_line.reset()
 
     # -- commands from the page ----------------------------------------------------------
     def command(self, cmd):
@@ -214,6 +216,7 @@ class RobotConsole:
             self.session.stop()
         if self.axes is not None:
             self.axes.close()
+            self.estop_line.close()
 
 
 def serve(console, host="127.0.0.1", port=8080, token=None):
