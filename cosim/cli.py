@@ -71,6 +71,9 @@ def _parser():
                      help="print the diagram's [metrics] as a table with units")
     run.add_argument("--metrics-json", action="store_true",
                      help="print the diagram's [metrics] as JSON (for programs)")
+    run.add_argument("--coupling", metavar="SCHEME|TABLE",
+                     help="override [simulation] coupling of Co-Simulation FMUs (a TOML value: "
+                          "implicit, or '{scheme = \"implicit\", iteration = \"newton\"}')")
     _simulation_options(run)
     run.set_defaults(handler=_run)
 
@@ -130,25 +133,29 @@ def _allow_import_option(p):
 
 def parse_sets(items):
     """--set block.param=value items -> {"block.param": value}; values are TOML literals."""
-    import tomllib
     from .errors import CosimError
-    from .loader import MAX_FILE_BYTES, MAX_NESTING
     out = {}
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or "." not in key:
             raise CosimError(f"--set {item[:60]!r}: write BLOCK.PARAM=VALUE")
-        if len(text) > MAX_FILE_BYTES:
-            raise CosimError(f"--set {key}: a value of {len(text)} characters")
-        try:
-            value = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = text
-        except RecursionError:
-            raise CosimError(f"--set {key}: the value nests more than {MAX_NESTING} "
-                             f"levels") from None
-        out[key.strip()] = value
+        out[key.strip()] = _toml_value(f"--set {key}", text)
     return out
+
+
+def _toml_value(option, text):
+    """A TOML literal (a bare word that is none: the string itself); CosimError naming option."""
+    import tomllib
+    from .errors import CosimError
+    from .loader import MAX_FILE_BYTES, MAX_NESTING
+    if len(text) > MAX_FILE_BYTES:
+        raise CosimError(f"{option}: a value of {len(text)} characters")
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+    except RecursionError:
+        raise CosimError(f"{option}: the value nests more than {MAX_NESTING} levels") from None
 
 
 def load_with_options(args):
@@ -165,6 +172,9 @@ def load_with_options(args):
         problem = value is not None and setting_error(key, value)
         if problem:      # the rules of the [simulation] table, before anything runs
             raise CosimError(f"--{key.replace('_', '-')}: {problem}")
+    if getattr(args, "coupling", None) is not None:
+        from .fmi.coupling import parse
+        diagram.settings.coupling = parse(_toml_value("--coupling", args.coupling), "--coupling: ")
     if args.generic:
         options["fast"] = False
     return diagram, options

@@ -70,7 +70,13 @@ def test_run_vector_columns_with_set_and_t_end(tmp_path):
     (["check", os.path.join(BROKEN, "algebraic_loop.toml")], ["algebraic loop"]),
     (["run", "no_such_diagram.toml"], ["no_such_diagram.toml: diagram file not found"]),
     (["run", EXAMPLE, "--set", "pid.kq=1"], ["--set pid.kq", "no parameter 'kq'"]),
-], ids=["unit mismatch", "algebraic loop", "missing file", "bad --set"])
+    (["run", EXAMPLE, "--coupling", "implict"], ["--coupling", "explicit, implicit", "'implict'"]),
+    (["run", EXAMPLE, "--coupling", '{scheme = "implicit", iterations = 3}'],
+     ["--coupling", "unknown coupling setting 'iterations'"]),
+    (["run", EXAMPLE, "--coupling", "{max_iterations = 0}"], ["--coupling", "max_iterations", ">= 1"]),
+    (["run", EXAMPLE, "--coupling", "[1, 2]"], ["--coupling", "a scheme name"]),
+], ids=["unit mismatch", "algebraic loop", "missing file", "bad --set", "bad --coupling scheme",
+        "bad --coupling key", "bad --coupling number", "bad --coupling type"])
 def test_user_errors_exit_2_with_one_line(args, words):
     proc = cosim(*args, "--quiet") if args[0] == "run" else cosim(*args)
     assert proc.returncode == 2
