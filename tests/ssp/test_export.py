@@ -11,6 +11,7 @@ from lxml import etree
 
 import cosim
 from cosim.cli import main
+from cosim.result import Result
 from cosim.ssp.exporter import export_ssp
 from cosim.ssp.model import NS, schema
 
@@ -129,3 +130,22 @@ def test_a_block_without_c_code_is_refused_by_name(tmp_path, capsys):
     assert err.startswith("error: ") and "\n" not in err and "'f'" in err and "C code" in err, err
     assert not (tmp_path / "x.ssp").exists()
 
+
+
+def test_cosim_run_coupling_overrides_the_diagram_file(tmp_path, fmus, native):
+    diagram = tmp_path / "loop.toml"
+    diagram.write_text('connections = ["robot.qm -> pd.qm", "robot.qmd -> pd.qmd", "pd.tau -> robot.tau"]\n'
+                       f'[simulation]\nt_end = {T_END}\noutput_interval = {STEP}\ncoupling = "explicit"\n'
+                       f'[blocks.pd]\ntype = "FMU"\npath = "{fmus["pd"]}"\ninterface = "cs"\nstep = {STEP}\n'
+                       f'[blocks.robot]\ntype = "FMU"\npath = "{fmus["robot"]}"\ninterface = "cs"\nstep = {STEP}\n')
+    out = tmp_path / "run.csv"
+    assert main(["run", str(diagram), "--coupling", '{scheme = "implicit", iteration = "newton"}',
+                 "--out", str(out), "--quiet"]) == 0
+    result = Result.from_csv(out)
+    implicit = cosim.load(diagram).simulate(coupling={"scheme": "implicit", "iteration": "newton"})
+    explicit = cosim.load(diagram).simulate()
+    assert "implicit" in implicit.info["coupling"] and "implicit" not in explicit.info["coupling"]
+    for j in J:
+        np.testing.assert_allclose(result[f"robot.qa[{j}]"], implicit[f"robot.qa[{j}]"], rtol=0, atol=1e-9)
+        assert np.max(np.abs(result[f"robot.qa[{j}]"] - explicit[f"robot.qa[{j}]"])) > 1e-6
+        assert np.max(np.abs(result[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"])) < CS_TOLERANCE

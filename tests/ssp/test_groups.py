@@ -3,7 +3,9 @@ planner, reference generator and controller as one composed FMU 'ctrl' beside th
 the forward kinematics: as Model Exchange in cosim it is the native diagram (1e-5 rad); as
 co-simulation at 1 ms in cosim, fmpy.ssp and libcosim it stays within 0.05 rad of it during
 the step transient (measured 0.021, 0.006, 0.033 rad on the three joints: the saturated torque
-reaches the plant one step late; 0.0031 rad at 0.1 ms) and ends where it does."""
+reaches the plant one step late; 0.0031 rad at 0.1 ms) and ends where it does; `cosim run
+--coupling` puts the Co-Simulation master on it: within 1e-2 rad (explicit Gauss-Seidel with
+linear extrapolation 3.8e-3, 4.4e-3, 8.0e-3 rad; implicit 3.8e-3, 4.5e-3, 8.7e-3 rad)."""
 import zipfile
 from pathlib import Path
 
@@ -12,6 +14,8 @@ import pytest
 from lxml import etree
 
 import cosim
+from cosim.cli import main
+from cosim.result import Result
 from cosim.ssp.exporter import export_ssp
 from cosim.ssp.model import schema
 
@@ -19,6 +23,7 @@ DIAGRAM = Path(__file__).resolve().parents[2] / "diagrams" / "joint_step_ff.toml
 T_END = 0.5
 J = (1, 2, 3)
 CS_TOLERANCE = 0.05
+MASTER_TOLERANCE = 1e-2     # rad, the master at 1 ms (the hold: 0.033)
 
 
 @pytest.fixture(scope="module")
@@ -74,3 +79,15 @@ def test_three_co_simulation_masters_near_the_native_diagram(archive, native):
         assert np.max(np.abs(rows[f"robot.qa[{j}]"] - reference[1:])) < CS_TOLERANCE
         assert np.max(np.abs(theirs[:, j - 1] - reference[50::50])) < CS_TOLERANCE
         assert abs(theirs[-1, j - 1] - ours[f"robot.qa[{j}]"][-1]) < 1e-3
+
+
+@pytest.mark.parametrize("coupling", ['{scheme = "explicit", order = "gauss-seidel", extrapolation = "linear"}',
+                                      '{scheme = "implicit", iteration = "newton"}'], ids=["explicit", "implicit"])
+def test_cosim_run_couples_the_archive_with_the_master(archive, native, tmp_path, coupling):
+    out = tmp_path / "run.csv"
+    assert main(["run", archive, "--coupling", coupling, "--out", str(out), "--rtol", "1e-6", "--atol", "1e-8",
+                 "--output-interval", "1e-3", "--quiet"]) == 0
+    result = Result.from_csv(out)
+    np.testing.assert_allclose(result.time, native.time, rtol=0, atol=1e-12)
+    for j in J:
+        assert np.max(np.abs(result[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"])) < MASTER_TOLERANCE
