@@ -349,8 +349,8 @@ class MasterRun(Run):
     def whole_segments(self, method):
         return False        # the recorded rows must see the driven FMU outputs
 
-    def _left_limited(self, t_stop):
-        t_left, rhs, jac = super()._left_limited(t_stop)
+    def _left_limited(self, t_stop, structure=None):
+        t_left, rhs, jac = super()._left_limited(t_stop, structure)
         drive, S = self.drive, self.plan.S
 
         def driven_rhs(t, x):
