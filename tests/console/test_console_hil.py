@@ -65,14 +65,19 @@ def test_emergency_stop_stops_the_axes_within_100_ms(page, axes):
     wait_status(page, lambda s: s["mode"] == "joint")
     time.sleep(0.4)
     assert abs(axes.read().qmd[0]) > 0.1          # rad/s: the motor turns
+    # from the click as the page receives it (wall clock, shared with this process) to the
+    # first measurement of the emulator that shows the axes braked and still
+    page.evaluate("document.getElementById('estop').addEventListener('click', () => {"
+                  " window.estopAt = performance.timeOrigin + performance.now(); }, {capture: true})")
     started = time.monotonic()
     page.click("#estop", no_wait_after=True)
     while True:
         m = axes.read()
         if not m.enabled and abs(m.qmd).max() < 1e-3:
+            stopped = time.time()
             break
         assert time.monotonic() - started < 2.0, "the axes did not stop"
-    latency = time.monotonic() - started
+    latency = stopped - page.evaluate("window.estopAt") / 1e3
     print(f"emergency stop: the emulator reported the axes stopped after {1e3 * latency:.1f} ms")
     assert latency <= ESTOP_TARGET_S
     wait_status(page, lambda s: s["latched"])
