@@ -3,6 +3,11 @@ cost per block per call against bdsim and python-control."""
 import contextlib
 import importlib.util
 import io
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -213,6 +218,45 @@ def chain_rows(sizes, repeats, log, quick=False):
     return rows
 
 
+# -- loading: a chain of N Gain blocks in one file -------------------------------------------
+LOAD_BUDGET_S = 120.0     # a file whose load, check and plan take longer ends the series
+
+
+def chain_file(n, path):
+    """A diagram file: an Integrator fed back through a chain of n Gain blocks."""
+    lines = ['name = "chain"', "connections = [", '  "x.y -> g1.u",']
+    lines += [f'  "g{i}.y -> g{i + 1}.u",' for i in range(1, n)]
+    lines += [f'  "g{n}.y -> x.u",', "]", 'log = ["x.y"]', "", "[blocks.x]",
+              'type = "Integrator"', "x0 = 1.0"]
+    for i in range(1, n + 1):
+        lines += [f"[blocks.g{i}]", 'type = "Gain"', f"k = {-1.0 if i == n else 1.0}"]
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return os.path.getsize(path)
+
+
+def load_rows(sizes, log):
+    """(blocks, file MB, load s, check s, plan s, peak MB) per chain length, each in a fresh
+    process (`load_probe`)."""
+    rows = []
+    probe = os.path.join(os.path.dirname(os.path.abspath(__file__)), "load_probe.py")
+    with tempfile.TemporaryDirectory(prefix="cosim-load-") as tmp:
+        for n in sizes:
+            path = os.path.join(tmp, f"chain{n}.toml")
+            size = chain_file(n, path)
+            proc = subprocess.run([sys.executable, probe, path], capture_output=True, text=True,
+                                  cwd=impl_engine.ROOT)
+            if proc.returncode != 0:
+                raise RuntimeError(f"load probe failed at n = {n}: {proc.stderr.strip()[-300:]}")
+            data = json.loads(proc.stdout.strip().splitlines()[-1])
+            rows.append((n + 1, size / 1e6, data["load"], data["check"], data["plan"],
+                         data["peak_mb"]))
+            log(f"  load {n + 1} blocks: {data}")
+            if data["load"] + data["check"] + data["plan"] > LOAD_BUDGET_S:
+                break
+    return rows
+
+
 def scaling_report(table_rows, experiments_, quick, log):
     """The three scaling sections as (title, header, rows, notes) tuples."""
     sections = []
@@ -245,6 +289,16 @@ def scaling_report(table_rows, experiments_, quick, log):
                           for lab, c, s, w, n, a in rows], []))
     except Missing as exc:
         sections.append(("Time against independent robots in one diagram", [], [], [f"skipped: {exc}"]))
+    lengths = (100, 1000) if quick else (1000, 10000, 100000)
+    rows = load_rows(lengths, log)
+    per_block = [(lo + ch + pl) / n * 1e6 for n, _, lo, ch, pl, _ in rows]
+    sections.append(("Loading, checking and planning a chain of N Gain blocks from one file",
+                     ["blocks", "file (MB)", "load (s)", "check (s)", "plan (s)",
+                      "peak memory (MB)", "us per block"],
+                     [[str(n), f"{mb:.3g}", f"{lo:.3g}", f"{ch:.3g}", f"{pl:.3g}", f"{pk:.0f}",
+                       f"{u:.3g}"] for (n, mb, lo, ch, pl, pk), u in zip(rows, per_block)],
+                     ["each size in a fresh process (import not counted); plan = the generic "
+                      "plan (fast=False); linear scaling: constant us per block"]))
     sizes = (1, 10) if quick else (1, 10, 100, 300)
     rows = chain_rows(sizes, 1 if quick else 3, log, quick)
     sections.append((f"Cost per block per call: x' = -x through a chain of N Gain blocks "

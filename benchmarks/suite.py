@@ -12,12 +12,15 @@ import traceback
 
 import numpy as np
 
-from . import baseline_numpy, experiments, impl_engine
+from . import baseline_lambdify, baseline_numpy, experiments, impl_engine
 from .impl_engine import Missing
 from .timing import Row, measure
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-BASELINE = "(b) numpy + scipy RK45"
+BASELINE = "(b) numpy + scipy RK45, M C G lambdified"
+PLAIN = "(b') numpy + scipy RK45, M C G in plain Python"
+LIMIT = "(l) hand-compiled limit: one numba loop, analytic Jacobian, LSODA"
+LIMIT_PAIRS = 15              # interleaved runs of the engine and the limit for their ratio
 AGREEMENT_DEG = 0.01          # issue 6: agree with the tight solution to 0.01 deg
 QUICK_T_END = 0.2             # s simulated per experiment in the smoke mode
 
@@ -35,6 +38,11 @@ def _need(module, extra):
 
 
 def _baseline(exp):
+    baseline_lambdify.lambdified()          # sympy's derivation and lambdify: setup, not timed
+    return lambda: baseline_lambdify.simulate(exp)
+
+
+def _plain(exp):
     return lambda: baseline_numpy.simulate(exp)
 
 
@@ -67,8 +75,8 @@ def _fmu(exp):
     return run
 
 
-PEERS = [(BASELINE, _baseline), ("(c) python-control", _control), ("(d) bdsim", _bdsim),
-         ("(d) pathsim", _pathsim), ("(e) plant FMU in fmpy", _fmu)]
+PEERS = [(BASELINE, _baseline), (PLAIN, _plain), ("(c) python-control", _control),
+         ("(d) bdsim", _bdsim), ("(d) pathsim", _pathsim), ("(e) plant FMU in fmpy", _fmu)]
 
 
 def experiment_list(quick, log=lambda message: None):
@@ -160,7 +168,30 @@ def _engine_rows(exp, reference, repeats, quick, log):
     _count(best, exp, diagram, solver=best.solver)
     best.note = (best.note + f" fastest of {', '.join(candidates)}").strip()
     rows.append(best)
+    rows.append(_limit_row(exp, diagram, default, reference, repeats, log))
     return rows
+
+
+def _limit_row(exp, diagram, default, reference, repeats, log):
+    """(l) the hand-compiled limit, and the engine's default run against it, interleaved in
+    this process (the ratio of the medians of LIMIT_PAIRS pairs goes into both notes)."""
+    from . import limit_numba
+    row = _row(LIMIT, exp, limit_numba.runner, reference, repeats, log)
+    if row.wall is None or default.wall is None:
+        return row
+    limit, engine = limit_numba.runner(exp), impl_engine.runner(exp, diagram)
+    pairs = [[], []]
+    for _ in range(LIMIT_PAIRS if repeats > 1 else 1):
+        for times, run in zip(pairs, (limit, engine)):
+            t0 = time.perf_counter()
+            run()
+            times.append(time.perf_counter() - t0)
+    ratio = statistics.median(pairs[1]) / statistics.median(pairs[0])
+    row.note = (f"solver LSODA; engine default / limit = {ratio:.2f} (medians of "
+                f"{len(pairs[0])} interleaved pairs; target 1.2)")
+    default.note = (default.note + f"; {ratio:.2f} x the limit (l)").strip()
+    log(f"  engine / limit: {ratio:.3g}")
+    return row
 
 
 def compile_times(exp, log):

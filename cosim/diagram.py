@@ -156,15 +156,15 @@ def _port_of(diagram, ref, kind, where=None):
     """(block, port) that `ref` names in `diagram`, kind "input" or "output"; DiagramError
     prefixed with `where` if there is none (given for a wire, whose error also lists the
     blocks; else the diagram's file, for a subsystem's interface)."""
-    known = _known(diagram) if where is not None else ""
-    where = diagram._where() if where is None else where
     block = diagram.blocks.get(ref.block)
     if block is None:
+        known = _known(diagram) if where is not None else ""
+        where = diagram._where() if where is None else where
         raise DiagramError(where + f"unknown block '{ref.block}' in '{ref}'" + known)
     try:
         return block, (block.input(ref.port) if kind == "input" else block.output_port(ref.port))
     except KeyError as exc:
-        raise DiagramError(where + exc.args[0]) from None
+        raise DiagramError((diagram._where() if where is None else where) + exc.args[0]) from None
 
 
 @dataclass

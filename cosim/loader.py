@@ -224,6 +224,7 @@ class _Locator:
 
     def __init__(self, path, lines, table):
         self.path, self.lines, self.table = path, lines, table
+        self._quoted = None
 
     def at(self, table, key):
         full = ".".join(t for t in (self.table, table) if t)
@@ -247,7 +248,17 @@ class _Locator:
 
     def line_of_text(self, text):
         if text:
+            if self._quoted is None:         # strings in quotes, indexed once: linear in the file
+                self._quoted = {}
+                for i, line in enumerate(self.lines):
+                    for double, single in _QUOTED.findall(line):
+                        self._quoted.setdefault(double or single, i + 1)
+            if text in self._quoted:
+                return f"{self.path}:{self._quoted[text]}: "
             for i, line in enumerate(self.lines):
                 if text in line:
                     return f"{self.path}:{i + 1}: "
         return f"{self.path}: "
+
+
+_QUOTED = re.compile(r'"([^"\\]*)"|\'([^\']*)\'')

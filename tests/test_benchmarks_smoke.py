@@ -34,7 +34,8 @@ def test_quick_mode_runs_and_agrees(tmp_path):
     rows = _table_rows(text)
     ran = [r for r in rows if r["median wall (s)"] != "-"]
     names = {r["implementation"] for r in ran}
-    assert "(b) numpy + scipy RK45" in names and "(c) python-control" in names
+    assert {"(b) numpy + scipy RK45, M C G lambdified", "(c) python-control",
+            "(l) hand-compiled limit: one numba loop, analytic Jacobian, LSODA"} <= names
     for r in ran:
         assert float(r["final qa vs reference (deg)"]) <= AGREEMENT_DEG, r
         assert int(r["rhs calls"]) > 0, r

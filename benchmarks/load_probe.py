@@ -1,0 +1,25 @@
+"""Load, check and plan one diagram file in a fresh process: prints JSON (times in s, peak
+resident memory in MB). Used by the scaling report: `python load_probe.py FILE`."""
+import json
+import resource
+import sys
+import time
+
+
+def main(path):
+    t0 = time.perf_counter()
+    from cosim.loader import load
+    t1 = time.perf_counter()
+    diagram = load(path)
+    t2 = time.perf_counter()
+    diagram.check()
+    t3 = time.perf_counter()
+    plan = diagram.compile(fast=False)
+    t4 = time.perf_counter()
+    print(json.dumps({"import": t1 - t0, "load": t2 - t1, "check": t3 - t2, "plan": t4 - t3,
+                      "blocks": len(plan.entries),
+                      "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
