@@ -41,6 +41,13 @@ def main(argv=None):
                              f"warm caches: {wall:.3g} s median of 3 (target 1.5 s)")
             except Exception as exc:
                 extra.append(f"`cosim run diagrams/joint_step_noff.toml`: {exc}")
+        path = os.path.join(suite.impl_engine.ROOT, "diagrams", "joint_step_ff.toml")
+        try:
+            cold, warm = suite.cli_cold_warm(path)
+            extra.append(f"`cosim run diagrams/joint_step_ff.toml --quiet` as a whole process: "
+                         f"{cold:.3g} s cold (empty caches), {warm:.3g} s warm (targets 4 s, 1 s)")
+        except Exception as exc:
+            extra.append(f"`cosim run diagrams/joint_step_ff.toml`: {exc}")
     sections = [] if args.no_scaling else scaling_report(rows, exps, args.quick, log)
     extra.append(f"speed-up over (b) = (b)'s median wall time / this one's; real-time factor = "
                  f"simulated s / wall s; reference: (b)'s equations with Radau at rtol 1e-8; "

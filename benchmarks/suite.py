@@ -132,7 +132,7 @@ def _count(row, exp, diagram, **options):
     """Fill the engine row's rhs count and solver; Jacobians go to the note."""
     row.n_rhs, n_jac, row.solver = impl_engine.count_rhs(exp, diagram, **options)
     if n_jac:
-        row.note = (row.note + f" +{n_jac} Jacobians (n+1 rhs each, in numba)").strip()
+        row.note = (row.note + f" +{n_jac} exact Jacobians (chained block partials, in numba)").strip()
 
 
 def _engine_rows(exp, reference, repeats, quick, log):
@@ -227,6 +227,23 @@ def cli_wall(path, repeats=3):
         if proc.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-300:]}")
     return statistics.median(times)
+
+
+def cli_cold_warm(path):
+    """(cold, warm) wall time (s) of `python -m cosim run PATH --quiet` as a whole process:
+    first with empty private caches, then again with them filled."""
+    with tempfile.TemporaryDirectory(prefix="cosim-cli-") as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "numba"),
+                   COSIM_CACHE=os.path.join(tmp, "cosim"))
+        cmd = [sys.executable, "-m", "cosim", "run", str(path), "--quiet"]
+        out = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, cwd=impl_engine.ROOT, env=env)
+            out.append(time.perf_counter() - t0)
+            if proc.returncode != 0:
+                raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-300:]}")
+        return tuple(out)
 
 
 def run_table(quick, repeats, log):

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-BUDGET_S = 240           # generous: the quick mode takes ~40 s on 2 busy cores
+BUDGET_S = 400           # generous: the quick mode takes ~60 s on 2 idle cores (sympy lambdify included)
 AGREEMENT_DEG = 0.01
 
 
