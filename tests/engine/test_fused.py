@@ -80,3 +80,11 @@ def test_implicit_solvers_with_the_fused_jacobian_agree_with_generic(solver):
     fused = cosim.load(EXAMPLE).simulate(3.0, fast=True, **options)
     generic = cosim.load(EXAMPLE).simulate(3.0, fast=False, **options)
     np.testing.assert_allclose(fused.data, generic.data, rtol=1e-5, atol=1e-8)
+
+
+def test_large_diagrams_take_the_generic_path_unless_fast_is_asked(monkeypatch):
+    from cosim import plan as plan_module
+    monkeypatch.setattr(plan_module, "FUSED_MAX_BLOCKS", 3)
+    diagram = every_kernel_block()
+    assert diagram.compile().fused is None
+    assert diagram.compile(fast=True).fused is not None
