@@ -194,6 +194,7 @@ def chain_tools(quick=False):
 
 
 CHAIN_BUDGET_S = 10.0     # a tool whose run takes longer stops growing its chain there
+FUSED_CHAIN_MAX = 100     # the fused plan's numba compile grows faster than the chain
 
 
 def chain_rows(sizes, repeats, log, quick=False):
@@ -204,6 +205,8 @@ def chain_rows(sizes, repeats, log, quick=False):
     for name, make in chain_tools(quick):
         per_call = {}
         for n in sizes:
+            if name.startswith("engine fused") and n > FUSED_CHAIN_MAX:
+                break
             run, count = make(n)
             _, wall, _, _ = measure(run, repeats, compiles=name.startswith("engine"))
             calls = count()
