@@ -45,6 +45,13 @@ def main(argv=None):
                              f"warm caches: {wall:.3g} s median of 3 (target 1.5 s)")
             except Exception as exc:
                 extra.append(f"`cosim run diagrams/joint_step_noff.toml`: {exc}")
+        path = os.path.join(suite.impl_engine.ROOT, "diagrams", "joint_step_ff.toml")
+        try:
+            cold, warm = suite.cli_cold_warm(path)
+            extra.append(f"`cosim run diagrams/joint_step_ff.toml --quiet` as a whole process: "
+                         f"{cold:.3g} s cold (empty caches), {warm:.3g} s warm (targets 4 s, 1 s)")
+        except Exception as exc:
+            extra.append(f"`cosim run diagrams/joint_step_ff.toml`: {exc}")
     sections = [] if args.no_scaling else scaling_report(rows, exps, args.quick, log)
     if not args.no_sweep:
         from .sweep import sweep_report

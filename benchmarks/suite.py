@@ -12,12 +12,15 @@ import traceback
 
 import numpy as np
 
-from . import baseline_numpy, experiments, impl_engine
+from . import baseline_lambdify, baseline_numpy, experiments, impl_engine
 from .impl_engine import Missing
 from .timing import Row, measure
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-BASELINE = "(b) numpy + scipy RK45"
+BASELINE = "(b) numpy + scipy RK45, M C G lambdified"
+PLAIN = "(b') numpy + scipy RK45, M C G in plain Python"
+LIMIT = "(l) hand-compiled limit: one numba loop, analytic Jacobian, LSODA"
+LIMIT_PAIRS = 15              # interleaved runs of the engine and the limit for their ratio
 AGREEMENT_DEG = 0.01          # issue 6: agree with the tight solution to 0.01 deg
 QUICK_T_END = 0.2             # s simulated per experiment in the smoke mode
 
@@ -35,6 +38,11 @@ def _need(module, extra):
 
 
 def _baseline(exp):
+    baseline_lambdify.lambdified()          # sympy's derivation and lambdify: setup, not timed
+    return lambda: baseline_lambdify.simulate(exp)
+
+
+def _plain(exp):
     return lambda: baseline_numpy.simulate(exp)
 
 
@@ -67,8 +75,8 @@ def _fmu(exp):
     return run
 
 
-PEERS = [(BASELINE, _baseline), ("(c) python-control", _control), ("(d) bdsim", _bdsim),
-         ("(d) pathsim", _pathsim), ("(e) plant FMU in fmpy", _fmu)]
+PEERS = [(BASELINE, _baseline), (PLAIN, _plain), ("(c) python-control", _control),
+         ("(d) bdsim", _bdsim), ("(d) pathsim", _pathsim), ("(e) plant FMU in fmpy", _fmu)]
 
 
 def experiment_list(quick, log=lambda message: None):
@@ -124,7 +132,7 @@ def _count(row, exp, diagram, **options):
     """Fill the engine row's rhs count and solver; Jacobians go to the note."""
     row.n_rhs, n_jac, row.solver = impl_engine.count_rhs(exp, diagram, **options)
     if n_jac:
-        row.note = (row.note + f" +{n_jac} Jacobians (n+1 rhs each, in numba)").strip()
+        row.note = (row.note + f" +{n_jac} exact Jacobians (chained block partials, in numba)").strip()
 
 
 def _engine_rows(exp, reference, repeats, quick, log):
@@ -160,7 +168,30 @@ def _engine_rows(exp, reference, repeats, quick, log):
     _count(best, exp, diagram, solver=best.solver)
     best.note = (best.note + f" fastest of {', '.join(candidates)}").strip()
     rows.append(best)
+    rows.append(_limit_row(exp, diagram, default, reference, repeats, log))
     return rows
+
+
+def _limit_row(exp, diagram, default, reference, repeats, log):
+    """(l) the hand-compiled limit, and the engine's default run against it, interleaved in
+    this process (the ratio of the medians of LIMIT_PAIRS pairs goes into both notes)."""
+    from . import limit_numba
+    row = _row(LIMIT, exp, limit_numba.runner, reference, repeats, log)
+    if row.wall is None or default.wall is None:
+        return row
+    limit, engine = limit_numba.runner(exp), impl_engine.runner(exp, diagram)
+    pairs = [[], []]
+    for _ in range(LIMIT_PAIRS if repeats > 1 else 1):
+        for times, run in zip(pairs, (limit, engine)):
+            t0 = time.perf_counter()
+            run()
+            times.append(time.perf_counter() - t0)
+    ratio = statistics.median(pairs[1]) / statistics.median(pairs[0])
+    row.note = (f"solver LSODA; engine default / limit = {ratio:.2f} (medians of "
+                f"{len(pairs[0])} interleaved pairs; target 1.2)")
+    default.note = (default.note + f"; {ratio:.2f} x the limit (l)").strip()
+    log(f"  engine / limit: {ratio:.3g}")
+    return row
 
 
 def compile_times(exp, log):
@@ -196,6 +227,23 @@ def cli_wall(path, repeats=3):
         if proc.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-300:]}")
     return statistics.median(times)
+
+
+def cli_cold_warm(path):
+    """(cold, warm) wall time (s) of `python -m cosim run PATH --quiet` as a whole process:
+    first with empty private caches, then again with them filled."""
+    with tempfile.TemporaryDirectory(prefix="cosim-cli-") as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "numba"),
+                   COSIM_CACHE=os.path.join(tmp, "cosim"))
+        cmd = [sys.executable, "-m", "cosim", "run", str(path), "--quiet"]
+        out = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, cwd=impl_engine.ROOT, env=env)
+            out.append(time.perf_counter() - t0)
+            if proc.returncode != 0:
+                raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-300:]}")
+        return tuple(out)
 
 
 def run_table(quick, repeats, log):
