@@ -125,11 +125,10 @@ def test_a_block_without_c_code_is_refused_by_name(tmp_path, capsys):
     diagram = tmp_path / "d.toml"
     diagram.write_text('connections = ["step.y -> f.u"]\n[blocks.step]\ntype = "Step"\n'
                        '[blocks.f]\ntype = "Function"\nfunction = "numpy:tanh"\n')
-    assert main(["export-ssp", str(diagram), "--out", str(tmp_path / "x.ssp")]) == 2
+    assert main(["export-ssp", str(diagram), "--out", str(tmp_path / "x.ssp"), "--allow-import", "numpy"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "\n" not in err and "'f'" in err and "C code" in err, err
     assert not (tmp_path / "x.ssp").exists()
-
 
 
 def test_cosim_run_coupling_overrides_the_diagram_file(tmp_path, fmus, native):
