@@ -101,13 +101,6 @@ def linearize_block(block, outputs=None, t=0.0, x=None, d=None, u=None, analytic
                       outputs=[f"{p.name}[{i + 1}]" for p in ports for i in range(p.size)])
 
 
-def linearize_robot_block(block, analytic=True):
-    """Transitional, for cosim/identify/tune.py until it tunes any block (issue 16): the
-    block's motor angles qm against its inputs, friction slipping. The robot's own
-    version is cosim_blocks.robot.linear.linearize_robot_block."""
-    return linearize_block(block, ["qm"], d=np.zeros(block.d0.size), analytic=analytic)
-
-
 def pid_transfer(P, I, D, filter_time=0.0):
     """PID controller P + I/s + D s/(filter_time s + 1) as a control.TransferFunction (N.m per rad).
 

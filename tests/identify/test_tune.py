@@ -127,7 +127,8 @@ def test_tuned_diagrams_differ_from_their_sources_only_in_the_gains(tuned):
 def test_tuned_gains_are_the_same_in_both_diagrams_and_stable_with_margins_on_the_linearization():
     # robustness itself is checked on the nonlinear plant over the scenario set (tests/sweeps/test_workspace.py)
     import cosim
-    from cosim.identify.linearize import closed_loop_poles, joint_margins, linearize_robot_block
+    from cosim.identify.linearize import closed_loop_poles, joint_margins
+    from cosim_blocks.robot.linear import linearize_robot_block
     gains = [tune.diagram_gains(cosim.load(path), "controller") for path in sorted(TUNED)]
     np.testing.assert_array_equal(gains[0], gains[1])
     for path in sorted(TUNED):
