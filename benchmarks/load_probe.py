@@ -1,7 +1,6 @@
 """Load, check and plan one diagram file in a fresh process: prints JSON (times in s, peak
 resident memory in MB). Used by the scaling report: `python load_probe.py FILE`."""
 import json
-import resource
 import sys
 import time
 
@@ -18,7 +17,17 @@ def main(path):
     t4 = time.perf_counter()
     print(json.dumps({"import": t1 - t0, "load": t2 - t1, "check": t3 - t2, "plan": t4 - t3,
                       "blocks": len(plan.entries),
-                      "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+                      "peak_mb": _peak_mb()}))
+
+
+def _peak_mb():
+    """Peak resident memory of this process since its exec (VmHWM; ru_maxrss would count the
+    parent that forked it)."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
 
 
 if __name__ == "__main__":

@@ -89,24 +89,13 @@ def _engine_chain(n, fast):
     d.connect(src, "x.u")
     d.log("x.y")
     plan = d.compile(fast=fast)
-    calls = [0]
-    inner = plan.rhs
-
-    def counting(t, x):
-        calls[0] += 1
-        return inner(t, x)
 
     def run():
         from cosim.simulate import simulate
         return simulate(d, t_end=CHAIN_T_END, plan=plan, solver="RK45", rtol=CHAIN_RTOL, atol=1e-9)
 
     def count():
-        plan.rhs, calls[0] = counting, 0
-        try:
-            run()
-        finally:
-            plan.rhs = inner
-        return calls[0]
+        return run().info["rhs_evaluations"]
     return run, count
 
 
