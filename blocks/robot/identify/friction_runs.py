@@ -70,9 +70,10 @@ def progress_bar(stream=None):
     stream = sys.stderr if stream is None else stream
     bar = tqdm(total=0, desc="friction runs", unit="run", file=stream, disable=not stream.isatty())
 
-    def progress(done, total):
+    def progress(done, total):          # a run takes seconds: draw every one
         bar.total = total
         bar.update(done - bar.n)
+        bar.refresh()
 
     progress.close = bar.close
     return progress
