@@ -79,9 +79,7 @@ def _parser():
 
     check = sub.add_parser("check", help="validate a diagram; print its blocks and wires with units")
     check.add_argument("diagram", help="the diagram file (TOML)")
-    check.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
-                       help="override a parameter (a TOML value)")
-    allow_import_option(check)
+    diagram_options(check, "override a parameter (a TOML value)")
     check.set_defaults(handler=_check)
 
     blocks = sub.add_parser("blocks", help="list every block type with its ports and parameters")
@@ -123,6 +121,12 @@ def _simulation_options(p):
     p.add_argument("--output-interval", type=float, help="record on this time grid (s)")
     p.add_argument("--generic", action="store_true", help="do not fuse the plan with numba")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no notes")
+    allow_import_option(p)
+
+
+def diagram_options(p, set_help):
+    """--set and --allow-import: the options of a command that loads a diagram file."""
+    p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE", help=set_help)
     allow_import_option(p)
 
 

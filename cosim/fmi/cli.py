@@ -21,10 +21,8 @@ def register(subparsers):
     p.add_argument("--fmi", choices=("2", "3"), default="2", help="FMI version (default 2)")
     p.add_argument("--interface", choices=("me", "cs", "both"), default="both",
                    help="Model Exchange, Co-Simulation or both in one FMU (default both)")
-    p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
-                   help="override a parameter before exporting (a TOML value)")
-    from cosim.cli import allow_import_option
-    allow_import_option(p)
+    from cosim.cli import diagram_options
+    diagram_options(p, "override a parameter before exporting (a TOML value)")
     p.set_defaults(handler=_export_fmu)
 
 

@@ -26,10 +26,8 @@ def register(subparsers):
                            help="with --open: gain and phase margins of each loop (input i to output i)")
     linearize.add_argument("--bode", metavar="F.png", help="Bode plot of input i to output i")
     linearize.add_argument("--out", metavar="F.npz", help="write A, B, C, D and the signal names")
-    linearize.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
-                           help="override a parameter before linearizing")
-    from cosim.cli import allow_import_option
-    allow_import_option(linearize)
+    from cosim.cli import diagram_options
+    diagram_options(linearize, "override a parameter before linearizing")
     linearize.set_defaults(handler=_linearize)
 
     tune = subparsers.add_parser(

@@ -14,10 +14,8 @@ def register(subparsers):
                    help="export these blocks together as one FMU named NAME (repeatable)")
     p.add_argument("--step", type=float, default=1e-3,
                    help="master step for co-simulation, in the OSP annotation (s, default 0.001)")
-    p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
-                   help="override a parameter before exporting (a TOML value)")
-    from cosim.cli import allow_import_option
-    allow_import_option(p)
+    from cosim.cli import diagram_options
+    diagram_options(p, "override a parameter before exporting (a TOML value)")
     p.set_defaults(handler=_export_ssp)
 
 
