@@ -82,7 +82,8 @@ def _controller_jacobian(t, x, d, u, p, A):
             draw[j, 6 + k] = ff[j, k]
     for j in range(3):
         inside = 1.0 if -lim <= raw[j] <= lim else 0.0
-        A[j, :] = inside * draw[j, :]
+        for c in range(A.shape[1]):     # a loop, not a row slice: no shape-error path to compile
+            A[j, c] = inside * draw[j, c]
         A[6 + j, 3 + j] = -nf
         A[6 + j, 9 + j] = nf
         A[6 + j, 12 + j] = -nf
@@ -93,7 +94,8 @@ def _controller_jacobian(t, x, d, u, p, A):
             A[3 + j, 9 + j] = p[_I + j]
             A[3 + j, 12 + j] = -p[_I + j]
         if p[_AW] == 2.0:
-            A[3 + j, :] += p[_KB] * (inside - 1.0) * draw[j, :]
+            for c in range(A.shape[1]):
+                A[3 + j, c] += p[_KB] * (inside - 1.0) * draw[j, c]
 
 
 class JointController(Block):

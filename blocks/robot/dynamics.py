@@ -124,7 +124,15 @@ def plant_derivatives(x, tau, p, motor_form, friction_model, stick_mode, dx):
         dx[6 + j] = x[9 + j]
         dx[9 + j] = qmdd
     solve3(M, rhs, qadd)
-    dx[3:6] = qadd
+    for j in range(3):          # a loop, not dx[3:6] = qadd: numba compiles no shape-error path
+        dx[3 + j] = qadd[j]
+
+
+@njit(cache=True)
+def _set_rows3(J, k, out):
+    """J[3:6, k] = out, as a loop (numba then compiles no shape-error path)."""
+    for i in range(3):
+        J[3 + i, k] = out[i]
 
 
 @njit(cache=True)
@@ -157,21 +165,21 @@ def plant_jacobian(x, tau, p, motor_form, friction_model, stick_mode, J):
             column[i] = -dC_dqa[3 * i + k] - dG[3 * i + k] - dMq
         column[k] -= p[_K + k]
         solve3(M, column, out)
-        J[3:6, k] = out
+        _set_rows3(J, k, out)
         # d qadd / d qad_k
         for i in range(3):
             column[i] = -dC_dqad[3 * i + k]
         column[k] -= p[_D + k]
         solve3(M, column, out)
-        J[3:6, 3 + k] = out
+        _set_rows3(J, 3 + k, out)
         # d qadd / d qm_k and d qmd_k (only row k of r depends on them)
         column[:] = 0.0
         column[k] = p[_K + k] * n
         solve3(M, column, out)
-        J[3:6, 6 + k] = out
+        _set_rows3(J, 6 + k, out)
         column[k] = p[_D + k] * n
         solve3(M, column, out)
-        J[3:6, 9 + k] = out
+        _set_rows3(J, 9 + k, out)
         if not (friction_model == FRICTION_COULOMB and stick_mode[k] != 0.0):
             gain = _motor_gain(p, motor_form, k)
             J[9 + k, k] = gain * p[_K + k]
@@ -279,8 +287,9 @@ def refgen_jacobian(w, qa_ref, alpha, p, A):
         A[j, 6 + j] = 1.0 / p[_N + j]                      # qm_ref = z / n
         A[3 + j, j], A[3 + j, 9 + j] = -1.0 / alpha, 1.0 / alpha         # qad_ref
         A[6 + j, j], A[6 + j, 3 + j], A[6 + j, 9 + j] = -1.0 / a2, -1.0 / alpha, 1.0 / a2
-        A[9 + j, :] = A[3 + j, :]                           # w1' = qad_ref
-        A[12 + j, :] = A[6 + j, :]                          # w2' = qadd_ref
+        for c in range(A.shape[1]):     # loops, not row slices: no shape-error path to compile
+            A[9 + j, c] = A[3 + j, c]                       # w1' = qad_ref
+            A[12 + j, c] = A[6 + j, c]                      # w2' = qadd_ref
     for j in range(3):
         D = p[_D + j]
         for l in range(3):

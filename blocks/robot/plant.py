@@ -34,7 +34,8 @@ _A = PARAM_INDEX["a1"]
 
 @njit(cache=True)
 def _plant_output(t, x, d, u, p, y):
-    y[:] = x
+    for i in range(12):         # a loop, not y[:] = x: numba compiles no shape-error path
+        y[i] = x[i]
 
 
 @njit(cache=True)
