@@ -13,7 +13,8 @@ import sys
 # sub-packages that add commands with `register(subparsers)`; each imports only argparse at top.
 # Applications add theirs through the entry-point group `cosim.commands` (the robot's
 # `identify` and `hil-emulator`: pyproject.toml), found by commands().
-PLUGINS = ("cosim.fmi.cli", "cosim.identify.cli", "cosim.sweeps.cli", "cosim.ssp.cli")
+PLUGINS = ("cosim.fmi.cli", "cosim.identify.cli", "cosim.sweeps.cli", "cosim.ssp.cli",
+           "cosim.precompile")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -14,8 +14,6 @@ from .diagram import flatten
 from .errors import DiagramError
 
 CONT, DISC, CONST = 0, 1, 2
-FUSED_MAX_BLOCKS = 200     # larger diagrams take the generic path unless fast=True is asked:
-                           # numba's compile time grows faster than the diagram
 
 
 @dataclass(eq=False)
@@ -104,10 +102,7 @@ class Plan:
             self.state_owner[e.xs] = e.name
         self.drive = None         # callable(t, S) writing signals driven from outside (a master)
         self.fused = None
-        use_fast = diagram.settings.fast if fast is None else fast
-        if use_fast and fast is None and len(self.cont) > FUSED_MAX_BLOCKS:
-            use_fast = False
-        if use_fast and self.cont:
+        if (diagram.settings.fast if fast is None else fast) and self.cont:
             from .fused import build_fused
             self.fused = build_fused(self)
 

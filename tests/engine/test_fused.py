@@ -82,9 +82,25 @@ def test_implicit_solvers_with_the_fused_jacobian_agree_with_generic(solver):
     np.testing.assert_allclose(fused.data, generic.data, rtol=1e-5, atol=1e-8)
 
 
-def test_large_diagrams_take_the_generic_path_unless_fast_is_asked(monkeypatch):
-    from cosim import plan as plan_module
-    monkeypatch.setattr(plan_module, "FUSED_MAX_BLOCKS", 3)
-    diagram = every_kernel_block()
-    assert diagram.compile().fused is None
-    assert diagram.compile(fast=True).fused is not None
+def test_a_thousand_block_chain_is_fused_like_any_diagram():
+    """No size limit: a plan compiles nothing (the kernels are shared), so 1000 Gains in a
+    loop through an integrator fuse and give the generic path's x' = -x."""
+    d = cosim.Diagram("chain")
+    d.add(Integrator("x", x0=1.0))
+    prev = "x.y"
+    for i in range(1000):
+        d.add(Gain(f"g{i}", k=-1.0 if i == 0 else 1.0))
+        d.connect(prev, f"g{i}.u")
+        prev = f"g{i}.y"
+    d.connect(prev, "x.u")
+    d.log("x.y")
+    plan = d.compile()
+    assert plan.fused is not None
+    np.testing.assert_allclose(plan.jacobian(0.0, plan.x0), [[-1.0]])
+    options = dict(solver="RK45", rtol=1e-6, atol=1e-9, output_interval=0.5)
+    fused = d.simulate(2.0, plan=plan, **options)
+    generic = d.simulate(2.0, fast=False, **options)
+    np.testing.assert_allclose(fused["x.y"], generic["x.y"], rtol=1e-12)
+    np.testing.assert_allclose(fused["x.y"], np.exp(-fused.time), rtol=1e-5)
+
+
