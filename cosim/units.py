@@ -45,7 +45,7 @@ _TOKEN = re.compile(r"\s*(?:([A-Za-z_]+)([+-]?\d+)?|(1)(?![\d.])|([./()]))")
 @lru_cache(maxsize=1)
 def registry():
     """The pint registry, with the angle as a base dimension (loaded on first use; its parsed
-    definitions are cached on disk beside numba's)."""
+    definitions are cached on disk in cosim's cache)."""
     import os
 
     import pint
@@ -75,7 +75,60 @@ def registry():
 
 @lru_cache(maxsize=4096)
 def info(unit):
-    """(scale, dimension, offset) of a unit string: SI value = scale * value + offset."""
+    """(scale, dimension, offset) of a unit string: SI value = scale * value + offset.
+
+    Units resolved once are remembered on disk (`_known`), so a later process needs pint
+    (about 0.4 s to import and load) only for a unit it has not seen."""
+    hit = _known().get(unit) if isinstance(unit, str) else None
+    if hit is not None:
+        return float(hit[0]), tuple(hit[1]), float(hit[2])
+    found = _resolve(unit)
+    _remember(unit, found)
+    return found
+
+
+def _known_path():
+    """The file of remembered units: named by pint's version and this module's source."""
+    import hashlib
+    import os
+    from importlib.metadata import version
+
+    from ._cache import cache_root
+    with open(__file__, "rb") as fh:
+        digest = hashlib.sha1(fh.read()).hexdigest()[:12]
+    return os.path.join(cache_root(), f"units-pint-{version('pint')}-{digest}.json")
+
+
+@lru_cache(maxsize=1)
+def _known():
+    import json
+    try:
+        with open(_known_path()) as fh:
+            known = json.load(fh)
+        return known if isinstance(known, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _remember(unit, found):
+    """Add a resolved unit to the file (written whole and replaced; a lost race loses only
+    a unit to resolve again)."""
+    import json
+    import os
+    known = _known()
+    known[unit] = [found[0], list(found[1]), found[2]]
+    path = _known_path()
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "w") as fh:
+            json.dump(known, fh)
+        os.replace(tmp, path)
+    except OSError:               # no writable cache: remembered in this process only
+        pass
+
+
+def _resolve(unit):
     if not isinstance(unit, str) or not unit.strip():
         raise UnitError(f"{unit!r} is not a unit string")
     if len(unit) > MAX_LENGTH:

@@ -1,5 +1,8 @@
 """Unit strings: parsing, comparison, conversion (with hypothesis round trips)."""
 import math
+import os
+import subprocess
+import sys
 
 import pytest
 from hypothesis import given, strategies as st
@@ -108,3 +111,15 @@ def test_arithmetic_rejects_anything_else(text):
 def test_arithmetic_errors_are_value_errors_and_quick(text, reason):
     with pytest.raises(ValueError, match=reason):
         expr.evaluate(text)
+
+
+def test_a_resolved_unit_is_remembered_so_a_later_process_needs_no_pint(tmp_path):
+    script = ("import sys, cosim.units as u; print(u.info('N.m/rad'), u.info('kPa'), "
+              "'pint' in sys.modules)")
+    env = dict(os.environ, COSIM_CACHE=str(tmp_path))
+    runs = [subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                           text=True, timeout=120, check=True).stdout.split(") ") for _ in range(2)]
+    first, second = runs
+    assert first[-1].strip() == "True" and second[-1].strip() == "False"
+    assert first[:-1] == second[:-1]                      # the same scales and dimensions
+    assert units.info("kPa") == (1000.0, (-1, 1, -2, 0, 0, 0, 0, 0), 0.0)
