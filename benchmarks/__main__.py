@@ -47,9 +47,12 @@ def main(argv=None):
                 extra.append(f"`cosim run diagrams/joint_step_noff.toml`: {exc}")
         path = os.path.join(suite.impl_engine.ROOT, "diagrams", "joint_step_ff.toml")
         try:
-            cold, warm = suite.cli_cold_warm(path)
+            t = suite.cli_cold_warm(path)
             extra.append(f"`cosim run diagrams/joint_step_ff.toml --quiet` as a whole process: "
-                         f"{cold:.3g} s cold (empty caches), {warm:.3g} s warm (targets 4 s, 1 s)")
+                         f"{t['cold']:.3g} s cold (empty caches); after `cosim precompile` "
+                         f"({t['precompile']:.3g} s, once after installing) the first run takes "
+                         f"{t['after precompile']:.3g} s; {t['warm']:.3g} s warm (targets: "
+                         f"first run 4 s, warm 1 s)")
         except Exception as exc:
             extra.append(f"`cosim run diagrams/joint_step_ff.toml`: {exc}")
     sections = [] if args.no_scaling else scaling_report(rows, exps, args.quick, log)

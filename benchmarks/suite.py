@@ -230,20 +230,27 @@ def cli_wall(path, repeats=3):
 
 
 def cli_cold_warm(path):
-    """(cold, warm) wall time (s) of `python -m cosim run PATH --quiet` as a whole process:
-    first with empty private caches, then again with them filled."""
+    """Wall times (s) of `python -m cosim run PATH --quiet` as a whole process, each set of
+    caches private: {"cold": empty caches, "precompile": `cosim precompile` into other empty
+    caches, "after precompile": the first run then, "warm": a run with every cache filled}."""
+    cmd = [sys.executable, "-m", "cosim", "run", str(path), "--quiet"]
+
+    def timed(args, env):
+        t0 = time.perf_counter()
+        proc = subprocess.run(args, capture_output=True, text=True, cwd=impl_engine.ROOT, env=env)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{' '.join(args)} failed: {proc.stderr.strip()[-300:]}")
+        return time.perf_counter() - t0
+    out = {}
     with tempfile.TemporaryDirectory(prefix="cosim-cli-") as tmp:
-        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "numba"),
-                   COSIM_CACHE=os.path.join(tmp, "cosim"))
-        cmd = [sys.executable, "-m", "cosim", "run", str(path), "--quiet"]
-        out = []
-        for _ in range(2):
-            t0 = time.perf_counter()
-            proc = subprocess.run(cmd, capture_output=True, text=True, cwd=impl_engine.ROOT, env=env)
-            out.append(time.perf_counter() - t0)
-            if proc.returncode != 0:
-                raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-300:]}")
-        return tuple(out)
+        env = dict(os.environ, COSIM_CACHE=os.path.join(tmp, "cold"))
+        env.pop("NUMBA_CACHE_DIR", None)
+        out["cold"] = timed(cmd, env)
+        out["warm"] = timed(cmd, env)
+        env["COSIM_CACHE"] = os.path.join(tmp, "precompiled")
+        out["precompile"] = timed([sys.executable, "-m", "cosim", "precompile"], env)
+        out["after precompile"] = timed(cmd, env)
+    return out
 
 
 def run_table(quick, repeats, log):

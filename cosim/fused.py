@@ -12,43 +12,45 @@ from . import program as pg
 
 
 class Fused:
-    """The program of one plan, with its parameter and work buffers bound.
+    """The program of one plan and its buffer B = [d | S | P | W]: the plan's discrete states
+    and signals (the plan's d and S are views of B), the kernels' parameters and the gathered
+    inputs.
 
     band = (ml, mu): lower and upper bandwidth of the Jacobian's structure (states of
     blocks that do not interact never meet); pattern = (rows, cols) of its structural
-    non-zeros."""
+    non-zeros; param_slices: block name -> its slice of P."""
 
-    def __init__(self, prog, params, work, band, pattern, param_slices):
-        self.prog = prog
-        self.P = params
-        self.W = work
+    def __init__(self, prog, buffer, sizes, band, pattern, param_slices):
+        nd, ns, n_p = sizes
+        self.prog, self.B, self.n = prog, buffer, int(prog[0, pg.N_STATES])
+        self.d, self.S, self.P = buffer[:nd], buffer[nd:nd + ns], buffer[nd + ns:nd + ns + n_p]
         self.band = band
         self.pattern = pattern
-        self.param_slices = param_slices    # block name -> its slice of P
+        self.param_slices = param_slices
 
-    def outputs(self, t, x, d, S):
-        pg.outputs(t, x, self.prog, d, S, self.P, self.W)
+    def outputs(self, t, x):
+        pg.outputs(t, x, self.prog, self.B)
 
-    def rhs(self, t, x, d, S):
-        return pg.rhs(t, x, self.prog, d, S, self.P, self.W)
+    def rhs(self, t, x):
+        return pg.rhs_into(t, x, self.prog, self.B, np.empty(self.n))
 
-    def warm_up(self, x, d, S, index):
-        """Nothing to compile per plan: the interpreter loads on its first call."""
-
-    def bound(self, d, S, banded=False):
+    def bound(self, banded=False):
         """(rhs, jacobian, extra args) for the solvers' inner loop: call as
-        rhs(t, x, t_left, *args), time held at t_left from there on (a left limit); banded:
-        the Jacobian in LAPACK's band storage, J[i - j + mu, j], (ml, mu) = band."""
-        return pg.rhs_left, pg.jacobian_left, (self.prog, d, S, self.P, self.W, banded)
+        rhs(t, x, t_left, *args), time held at t_left from there on (a left limit). Both fill
+        and return buffers of args (copy what must be kept); banded: the Jacobian in
+        LAPACK's band storage, J[i - j + mu, j], (ml, mu) = band."""
+        rows = sum(self.band) + 1 if banded else self.n
+        return pg.rhs_left, pg.jacobian_left, (self.prog, self.B, np.empty(self.n),
+                                               np.zeros((rows, self.n)), banded)
 
-    def jacobian(self, t, x, d, S):
+    def jacobian(self, t, x):
         """The exact d(rhs)/dx (n x n), chained from the blocks' partials."""
-        return pg.jacobian(t, x, self.prog, d, S, self.P, self.W, False)
+        return pg.jacobian_into(t, x, self.prog, self.B, np.zeros((self.n, self.n)), False)
 
-    def output_rows(self, times, X, d, S, index):
+    def output_rows(self, times, X, index):
         """S[index] after the outputs at each (times[k], X[k]): a (len(times), len(index)) array."""
-        return pg.output_rows(np.ascontiguousarray(times), np.ascontiguousarray(X), self.prog, d, S,
-                              self.P, self.W, index)
+        return pg.output_rows(np.ascontiguousarray(times), np.ascontiguousarray(X), self.prog,
+                              self.B, index + self.d.size)
 
 
 def build_fused(plan):
@@ -61,23 +63,24 @@ def build_fused(plan):
             return None
     if any(e not in cont for e in plan.stateful) or any(e.only is not None for e in plan.order):
         return None
-    p_parts, p_off, w_off, p_slices = [], 0, 0, {}
+    params = [np.asarray(e.block._kernel.params, dtype=float).ravel() for e in cont]
+    nd, ns, n_p = plan.d.size, plan.S.size, sum(p.size for p in params)
+    base = _Base(nd, nd + ns, nd + ns + n_p)
+    p_off, w_off, p_slices = 0, 0, {}
     structure = _structure(cont)
     needed = structure[4]
     sections = {pg.OUTPUTS: [], pg.STATE_OUTPUTS: [], pg.DERIVATIVES: []}
     calls = {}
-    for i, e in enumerate(cont):
+    for i, (e, p) in enumerate(zip(cont, params)):
         k = e.block._kernel
-        params = np.asarray(k.params, dtype=float).ravel()
-        p_slices[e.name] = slice(p_off, p_off + params.size)
-        p_parts.append(params)
-        u_ref, gather, w_off = _inputs(e, w_off)
-        operands = [e.xs.start, e.xs.stop, e.ds.start, e.ds.stop, *u_ref, p_off,
-                    p_off + params.size]
-        p_off += params.size
+        p_slices[e.name] = slice(p_off, p_off + p.size)
+        u_ref, gather, w_off = _inputs(e, w_off, base)
+        operands = [e.xs.start, e.xs.stop, e.ds.start, e.ds.stop, *u_ref, base.P + p_off,
+                    base.P + p_off + p.size]
+        p_off += p.size
         calls[e.name] = (operands, gather)
         if e.block.outputs:
-            y0, y1 = e.out_slices[0].start, e.out_slices[-1].stop
+            y0, y1 = e.out_slices[0].start + base.S, e.out_slices[-1].stop + base.S
             call = gather + [[pg.OUT, kernels.address(k.output), *operands, y0, y1]]
             sections[pg.OUTPUTS] += call
             if i in needed:
@@ -88,8 +91,18 @@ def build_fused(plan):
     jac_rows, scratch, band, pattern = _jacobian(plan, structure, calls)
     sections[pg.JACOBIAN] = jac_rows
     prog = _table(sections, plan.n_states, scratch, band)
-    params = np.concatenate(p_parts) if p_parts else np.zeros(0)
-    return Fused(prog, params, np.zeros(max(w_off, 1)), band, pattern, p_slices)
+    buffer = np.zeros(base.W + w_off)
+    buffer[:nd], buffer[nd:nd + ns] = plan.d, plan.S
+    if params:
+        buffer[base.P:base.W] = np.concatenate(params)
+    return Fused(prog, buffer, (nd, ns, n_p), band, pattern, p_slices)
+
+
+class _Base:
+    """Where d, S, P and W start in the buffer (d at 0)."""
+
+    def __init__(self, S, P, W):
+        self.S, self.P, self.W = S, P, W
 
 
 def _table(sections, n_states, scratch, band):
@@ -243,20 +256,20 @@ def _gather_rows(idx, owner, active):
     return out
 
 
-def _inputs(e, w_off):
-    """([in W?, start, stop] of a block's concatenated inputs, the COPY rows gathering them
-    into W, the next free offset of W)."""
+def _inputs(e, w_off, base):
+    """([start, stop] in the buffer of a block's concatenated inputs, the COPY rows
+    gathering them into W, the next free offset of W)."""
     views = e.in_views
     if not views:
-        return [1, 0, 0], [], w_off
+        return [base.W, base.W], [], w_off
     idx = np.concatenate([np.arange(v.start, v.stop) if isinstance(v, slice) else v for v in views])
     if idx.size and np.all(np.diff(idx) == 1):
-        return [0, int(idx[0]), int(idx[-1]) + 1], [], w_off
+        return [base.S + int(idx[0]), base.S + int(idx[-1]) + 1], [], w_off
     rows, j = [], 0
     while j < idx.size:          # copy runs of consecutive indices
         k = j
         while k + 1 < idx.size and idx[k + 1] == idx[k] + 1:
             k += 1
-        rows.append([pg.COPY, w_off + j, int(idx[j]), k - j + 1])
+        rows.append([pg.COPY, base.W + w_off + j, base.S + int(idx[j]), k - j + 1])
         j = k + 1
-    return [1, w_off, w_off + idx.size], rows, w_off + idx.size
+    return [base.W + w_off, base.W + w_off + idx.size], rows, w_off + idx.size

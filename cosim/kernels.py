@@ -11,6 +11,7 @@ import functools
 import hashlib
 import importlib.util
 import inspect
+import logging
 import os
 import sys
 
@@ -20,6 +21,8 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ._cache import cache_root
+
+log = logging.getLogger("cosim")
 
 _P = types.CPointer(types.float64)
 # (t, x, nx, d, nd, u, nu, p, np, out, n_out): outputs, derivatives
@@ -70,6 +73,8 @@ def _entry(module, name, digest, matrix):
     stem = f"cosim_kernel_{hashlib.sha1((text + digest).encode()).hexdigest()[:16]}"
     path = os.path.join(kernel_dir(), stem + ".py")
     if not os.path.exists(path):
+        log.info("compiling the kernel %s.%s with numba (once: cached in %s)", module, name,
+                 cache_root())
         tmp = f"{path}.{os.getpid()}.tmp"
         with open(tmp, "w") as fh:
             fh.write(text)

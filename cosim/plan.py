@@ -105,6 +105,8 @@ class Plan:
         if (diagram.settings.fast if fast is None else fast) and self.cont:
             from .fused import build_fused
             self.fused = build_fused(self)
+            if self.fused is not None:      # the program's buffer holds d and S
+                self.d, self.S = self.fused.d, self.fused.S
 
     def initial_state(self):
         """The blocks' x0 as they are now (after initialize(), which may set them), flat."""
@@ -119,7 +121,7 @@ class Plan:
         if self.drive is not None:
             self.drive(t, self.S)
         if self.fused is not None:
-            self.fused.outputs(t, x, self.d, self.S)
+            self.fused.outputs(t, x)
             return
         S, d = self.S, self.d
         for e in self.cont:
@@ -130,7 +132,7 @@ class Plan:
         if self.fused is not None:
             if self.drive is not None:
                 self.drive(t, self.S)
-            return self.fused.rhs(t, x, self.d, self.S)
+            return self.fused.rhs(t, x)
         self.continuous_outputs(t, x)
         dx = np.empty(self.n_states)
         S, d = self.S, self.d
@@ -140,7 +142,7 @@ class Plan:
 
     def jacobian(self, t, x):
         """The exact d(rhs)/dx of the fused plan, chained from the blocks' partials."""
-        return self.fused.jacobian(t, x, self.d, self.S)
+        return self.fused.jacobian(t, x)
 
     def zero_crossings(self, t, x):
         """All zero-crossing values at (t, x)."""

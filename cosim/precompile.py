@@ -59,10 +59,10 @@ def compile_interpreter():
                      ("integrator.y", "gain.u")):
         d.connect(src, dst)
     plan = Plan(d, fast=True)
-    plan.fused.outputs(0.0, plan.x0, plan.d, plan.S)
+    plan.fused.outputs(0.0, plan.x0)
     plan.rhs(0.0, plan.x0)
     plan.jacobian(0.0, plan.x0)
-    rhs, jac, args = plan.fused.bound(plan.d, plan.S, banded=True)
+    rhs, jac, args = plan.fused.bound(banded=True)
     rhs(0.0, plan.x0, 1.0, *args)
     jac(0.0, plan.x0, 1.0, *args)
     simulate(d, 1.0, plan=plan, solver="LSODA", output_interval=0.1)

@@ -1,19 +1,23 @@
 """The fused plan's interpreter: numba functions compiled once for every plan, which run a
 plan's program (a table of int64 operations) over its flat arrays.
 
-The arrays: x states, d discrete states, S signals, P kernel parameters, W gathered
-inputs; M the Jacobian's scratch (block partials, chained rows), J the Jacobian. Kernels are
-called through their C entry points (cosim.kernels), so a new plan compiles nothing.
+The arrays: x states; B the plan's buffer (its discrete states d, signals S, kernel
+parameters P and gathered inputs W, one after the other); M the Jacobian's scratch (block
+partials, chained rows); J the Jacobian. Kernels are called through their C entry points
+(cosim.kernels), so a new plan compiles nothing. The solvers' inner loop (odeint) gets
+rhs_left and jacobian_left, which fill buffers they are given (returning a new array would
+cost numba a boxing per call).
 
-A row of the program is [op, operands...]; row 0 is the header. Operands by op:
-    COPY   dst (in W), src (in S), n                       W[dst:dst+n] = S[src:src+n]
-    OUT    entry, x0, x1, d0, d1, in W?, u0, u1, p0, p1, y0, y1      a block's outputs into S
+A row of the program is [op, operands...]; row 0 is the header. Offsets are into B unless
+said. Operands by op:
+    COPY   dst, src, n                                     B[dst:dst+n] = B[src:src+n]
+    OUT    entry, x0, x1 (in x), d0, d1, u0, u1, p0, p1, y0, y1    a block's outputs
     DER    the same, y0, y1 in dx                          its derivatives
     JAC    the same, a (in M), rows, cols                  its partials A (kernel)
     DIFF   output entry, the same, a, ny, nx, derivative entry   A by forward differences
-    ROWS   dst, dst row, src, src row, n, cols             copy rows of one matrix of M into another
-    CHAIN  a, a cols, r0, r1, nx, x offset, du, nu, cols, out   out += A[r0:r1] through DU
-    PUT    f, rows, cols, r0, c0                           J[r0.., c0..] = F (dense or banded)
+    ROWS   dst, dst row, src, src row, n, cols (in M)      copy rows of one matrix into another
+    CHAIN  a, a cols, r0, r1, nx, x offset, du, nu, cols, out (in M)   out += A[r0:r1] through DU
+    PUT    f (in M), rows, cols, r0, c0                    J[r0.., c0..] = F (dense or banded)
 """
 import numpy as np
 from numba import njit
@@ -28,7 +32,7 @@ STEP = 1.49e-8                  # relative step of forward differences (sqrt of 
 
 
 @njit(cache=True)
-def _run(prog, start, stop, t, x, d, S, P, W, dx, M, J, banded):
+def _run(prog, start, stop, t, x, B, dx, M, J, banded):
     """Rows start..stop of the program (run-time bounds: one compile for every section)."""
     mu = prog[0, UPPER]
     for k in range(start, stop):
@@ -36,16 +40,15 @@ def _run(prog, start, stop, t, x, d, S, P, W, dx, M, J, banded):
         op = r[0]
         if op == COPY:
             for i in range(r[3]):
-                W[r[1] + i] = S[r[2] + i]
+                B[r[1] + i] = B[r[2] + i]
         elif op <= DIFF:
-            U = W if r[6] else S
-            xs, ds, us, ps = x[r[2]:r[3]], d[r[4]:r[5]], U[r[7]:r[8]], P[r[9]:r[10]]
+            xs, ds, us, ps = x[r[2]:r[3]], B[r[4]:r[5]], B[r[6]:r[7]], B[r[8]:r[9]]
             if op == OUT:
-                call_vector(r[1], t, xs, ds, us, ps, S[r[11]:r[12]])
+                call_vector(r[1], t, xs, ds, us, ps, B[r[10]:r[11]])
             elif op == DER:
-                call_vector(r[1], t, xs, ds, us, ps, dx[r[11]:r[12]])
+                call_vector(r[1], t, xs, ds, us, ps, dx[r[10]:r[11]])
             elif op == JAC:
-                call_matrix(r[1], t, xs, ds, us, ps, M[r[11]:r[11] + r[12] * r[13]], r[12], r[13])
+                call_matrix(r[1], t, xs, ds, us, ps, M[r[10]:r[10] + r[11] * r[12]], r[11], r[12])
             else:
                 _difference(r, t, xs, ds, us, ps, M)
         elif op == ROWS:
@@ -77,7 +80,7 @@ def _run(prog, start, stop, t, x, d, S, P, W, dx, M, J, banded):
 @njit(cache=True)
 def _difference(r, t, xs, ds, us, ps, M):
     """A = d[outputs; derivatives]/d[states, inputs] of one block, by forward differences."""
-    out_entry, a, ny, nx, der_entry = r[1], r[11], r[12], r[13], r[14]
+    out_entry, a, ny, nx, der_entry = r[1], r[10], r[11], r[12], r[13]
     nu = us.size
     cols = nx + nu
     xb, ub = xs.copy(), us.copy()
@@ -114,56 +117,54 @@ def _no(prog):
 
 
 @njit(cache=True)
-def outputs(t, x, prog, d, S, P, W):
+def outputs(t, x, prog, B):
     """Every continuous block's outputs at (t, x) into S."""
     h = prog[0]
-    _run(prog, h[OUTPUTS], h[OUTPUTS + 1], t, x, d, S, P, W, 
-         np.empty(0), np.empty(0), np.empty((0, 0)), _no(prog))
+    _run(prog, h[OUTPUTS], h[OUTPUTS + 1], t, x, B, np.empty(0), np.empty(0), np.empty((0, 0)),
+         _no(prog))
 
 
 @njit(cache=True)
-def rhs(t, x, prog, d, S, P, W):
-    """dx/dt at (t, x): the outputs the derivatives need, then the derivatives."""
+def rhs_into(t, x, prog, B, dx):
+    """dx/dt at (t, x) into dx: the outputs the derivatives need, then the derivatives."""
     h = prog[0]
-    dx = np.empty(h[N_STATES])
     none, no, no_matrix = np.empty(0), _no(prog), np.empty((0, 0))
-    _run(prog, h[STATE_OUTPUTS], h[STATE_OUTPUTS + 1], t, x, d, S, P, W, dx, none, no_matrix, no)
-    _run(prog, h[DERIVATIVES], h[DERIVATIVES + 1], t, x, d, S, P, W, dx, none, no_matrix, no)
+    _run(prog, h[STATE_OUTPUTS], h[STATE_OUTPUTS + 1], t, x, B, dx, none, no_matrix, no)
+    _run(prog, h[DERIVATIVES], h[DERIVATIVES + 1], t, x, B, dx, none, no_matrix, no)
     return dx
 
 
 @njit(cache=True)
-def jacobian(t, x, prog, d, S, P, W, banded):
-    """d(rhs)/dx at (t, x): n x n, or in LAPACK's band storage J[i - j + mu, j] (banded)."""
+def jacobian_into(t, x, prog, B, J, banded):
+    """d(rhs)/dx at (t, x) into J: n x n, or in LAPACK's band storage J[i - j + mu, j]."""
     h = prog[0]
-    n = h[N_STATES]
-    J = np.zeros((h[LOWER] + h[UPPER] + 1 if banded else n, n))
+    J.fill(0.0)
     M = np.zeros(h[SCRATCH])
     none = np.empty(0)
-    _run(prog, h[STATE_OUTPUTS], h[STATE_OUTPUTS + 1], t, x, d, S, P, W, none, M, J, banded)
-    _run(prog, h[JACOBIAN], h[JACOBIAN + 1], t, x, d, S, P, W, none, M, J, banded)
+    _run(prog, h[STATE_OUTPUTS], h[STATE_OUTPUTS + 1], t, x, B, none, M, J, banded)
+    _run(prog, h[JACOBIAN], h[JACOBIAN + 1], t, x, B, none, M, J, banded)
     return J
 
 
 @njit(cache=True)
-def rhs_left(t, x, t_left, prog, d, S, P, W, banded):
-    """rhs with time held at t_left from there on (a left limit); banded: unused (the
-    solvers pass rhs and jacobian the same arguments)."""
-    return rhs(min(t, t_left), x, prog, d, S, P, W)
+def rhs_left(t, x, t_left, prog, B, dx, J, banded):
+    """rhs_into dx with time held at t_left from there on (a left limit); the solvers pass
+    this and jacobian_left the same arguments."""
+    return rhs_into(min(t, t_left), x, prog, B, dx)
 
 
 @njit(cache=True)
-def jacobian_left(t, x, t_left, prog, d, S, P, W, banded):
-    """jacobian with time held at t_left from there on."""
-    return jacobian(min(t, t_left), x, prog, d, S, P, W, banded)
+def jacobian_left(t, x, t_left, prog, B, dx, J, banded):
+    """jacobian_into J with time held at t_left from there on."""
+    return jacobian_into(min(t, t_left), x, prog, B, J, banded)
 
 
 @njit(cache=True)
-def output_rows(times, X, prog, d, S, P, W, index):
-    """S[index] after the outputs at each (times[k], X[k]): (len(times), len(index))."""
+def output_rows(times, X, prog, B, index):
+    """B[index] after the outputs at each (times[k], X[k]): (len(times), len(index))."""
     rows = np.empty((times.size, index.size))
     for k in range(times.size):
-        outputs(times[k], X[k], prog, d, S, P, W)
+        outputs(times[k], X[k], prog, B)
         for j in range(index.size):
-            rows[k, j] = S[index[j]]
+            rows[k, j] = B[index[j]]
     return rows

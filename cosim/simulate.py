@@ -150,8 +150,6 @@ class Run:
         plan.S[:] = 0.0          # a plan run again must not start from the last run's held outputs
         started = []
         self.bar = None
-        if plan.fused is not None:      # load or compile the fused plan before the blocks start
-            plan.fused.warm_up(plan.x0, plan.d, plan.S, self.log_index)
         try:
             for e in plan.entries:
                 e.block.initialize(0.0)
@@ -275,7 +273,7 @@ class Run:
 
         Inside the interval, signals that jump at t_stop (a Step, a held table) keep their
         value from the left: the solver's last stage at t_stop must not see the new value.
-        On the fused path both call the numba functions directly, with no Python layers;
+        On the fused path both call the compiled interpreter (copies of the buffers it fills);
         structure "banded" gives the Jacobian in band storage, "sparse" as a CSC matrix."""
         plan = self.plan
         t_left = float(np.nextafter(t_stop, -np.inf))
@@ -283,11 +281,11 @@ class Run:
             def rhs(t, x):
                 return plan.rhs(t if t < t_left else t_left, x)
             return t_left, rhs, None
-        f_rhs, f_jac, args = plan.fused.bound(plan.d, plan.S, banded=structure == "banded")
+        f_rhs, f_jac, args = plan.fused.bound(banded=structure == "banded")
         args = (t_left,) + args
 
-        def rhs(t, x):
-            return f_rhs(t, x, *args)
+        def rhs(t, x):              # a new array: the solvers keep what it returns
+            return f_rhs(t, x, *args).copy()
 
         if structure == "sparse":
             rows, cols = plan.fused.pattern
@@ -298,7 +296,7 @@ class Run:
                 return sparse.csc_matrix((J[rows, cols], (rows, cols)), shape=shape)
         else:
             def jac(t, x):
-                return f_jac(t, x, *args)
+                return f_jac(t, x, *args).copy()
         return t_left, rhs, jac
 
     def structure(self, method):
@@ -326,8 +324,8 @@ class Run:
         plan = self.plan
         banded = self.structure("LSODA") == "banded"
         band = dict(zip(("ml", "mu"), self.plan.fused.band)) if banded else {}
-        if plan.fused is not None:          # odeint calls the numba functions directly
-            f_rhs, f_jac, args = plan.fused.bound(plan.d, plan.S, banded)
+        if plan.fused is not None:          # odeint calls the interpreter directly
+            f_rhs, f_jac, args = plan.fused.bound(banded)      # ODEPACK copies what they fill
             args = (float(np.nextafter(t_stop, -np.inf)),) + args
         else:
             _, f_rhs, f_jac = self._left_limited(t_stop)
@@ -359,7 +357,7 @@ class Run:
             raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite "
                                   f"before t = {t_stop:.6g} s", self.result())
         if plan.fused is not None and hi > lo:
-            rows = plan.fused.output_rows(times[1:-1], ys[1:-1], plan.d, plan.S, self.log_index)
+            rows = plan.fused.output_rows(times[1:-1], ys[1:-1], self.log_index)
             if np.all(np.isfinite(rows)):
                 self.times.extend(times[1:-1].tolist())
                 self.rows.extend(rows)
