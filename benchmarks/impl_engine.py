@@ -61,7 +61,7 @@ def count_rhs(exp, diagram=None, **options):
     """(right-hand-side calls, Jacobian calls, solver) of one run with these options (not timed),
     as the solvers report them in the result's info.
 
-    A Jacobian of the fused plan is exact: the blocks' partials chained in numba."""
+    A Jacobian of the fused plan is exact: the blocks' partials chained by its program."""
     diagram = diagram if diagram is not None else load(exp)
     options.setdefault("rtol", exp.rtol)
     options.setdefault("atol", exp.atol)

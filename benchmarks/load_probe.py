@@ -15,8 +15,12 @@ def main(path):
     t3 = time.perf_counter()
     plan = diagram.compile(fast=False)
     t4 = time.perf_counter()
+    fused = diagram.compile()          # the default: the fused program
+    t5 = time.perf_counter()
+    if fused.fused is None:
+        raise SystemExit(f"{path}: the default plan is not fused")
     print(json.dumps({"import": t1 - t0, "load": t2 - t1, "check": t3 - t2, "plan": t4 - t3,
-                      "blocks": len(plan.entries),
+                      "fused plan": t5 - t4, "blocks": len(plan.entries),
                       "peak_mb": _peak_mb()}))
 
 

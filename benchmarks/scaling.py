@@ -171,31 +171,27 @@ def _bdsim_chain(n):
     return run, count
 
 
-def chain_tools(quick=False):
-    """The tools of the chain comparison (the fused engine only in full mode: it compiles)."""
-    tools = [("engine generic (fast=False)", lambda n: _engine_chain(n, False))]
-    if not quick:
-        tools.append(("engine fused (fast=True)", lambda n: _engine_chain(n, True)))
-    tools.append(("python-control", _control_chain))
+def chain_tools():
+    """The tools of the chain comparison."""
+    tools = [("engine generic (fast=False)", lambda n: _engine_chain(n, False)),
+             ("engine fused (fast=True)", lambda n: _engine_chain(n, True)),
+             ("python-control", _control_chain)]
     if importlib.util.find_spec("bdsim") is not None:
         tools.append(("bdsim", _bdsim_chain))
     return tools
 
 
 CHAIN_BUDGET_S = 10.0     # a tool whose run takes longer stops growing its chain there
-FUSED_CHAIN_MAX = 100     # the fused plan's numba compile grows faster than the chain
 
 
-def chain_rows(sizes, repeats, log, quick=False):
+def chain_rows(sizes, repeats, log):
     """(tool, {n: us per call}, us per block per call) from a fit of call cost against n.
 
     A tool whose run at some n takes longer than CHAIN_BUDGET_S skips the larger chains."""
     rows = []
-    for name, make in chain_tools(quick):
+    for name, make in chain_tools():
         per_call = {}
         for n in sizes:
-            if name.startswith("engine fused") and n > FUSED_CHAIN_MAX:
-                break
             run, count = make(n)
             _, wall, _, _ = measure(run, repeats, compiles=name.startswith("engine"))
             calls = count()
@@ -242,9 +238,9 @@ def load_rows(sizes, log):
                 raise RuntimeError(f"load probe failed at n = {n}: {proc.stderr.strip()[-300:]}")
             data = json.loads(proc.stdout.strip().splitlines()[-1])
             rows.append((n + 1, size / 1e6, data["load"], data["check"], data["plan"],
-                         data["peak_mb"]))
+                         data["fused plan"], data["peak_mb"]))
             log(f"  load {n + 1} blocks: {data}")
-            if data["load"] + data["check"] + data["plan"] > LOAD_BUDGET_S:
+            if data["load"] + data["check"] + data["plan"] + data["fused plan"] > LOAD_BUDGET_S:
                 break
     return rows
 
@@ -283,16 +279,19 @@ def scaling_report(table_rows, experiments_, quick, log):
         sections.append(("Time against independent robots in one diagram", [], [], [f"skipped: {exc}"]))
     lengths = (100, 1000) if quick else (1000, 10000, 100000)
     rows = load_rows(lengths, log)
-    per_block = [(lo + ch + pl) / n * 1e6 for n, _, lo, ch, pl, _ in rows]
+    per_block = [(lo + ch + fu) / n * 1e6 for n, _, lo, ch, _, fu, _ in rows]
     sections.append(("Loading, checking and planning a chain of N Gain blocks from one file",
-                     ["blocks", "file (MB)", "load (s)", "check (s)", "plan (s)",
-                      "peak memory (MB)", "us per block"],
-                     [[str(n), f"{mb:.3g}", f"{lo:.3g}", f"{ch:.3g}", f"{pl:.3g}", f"{pk:.0f}",
-                       f"{u:.3g}"] for (n, mb, lo, ch, pl, pk), u in zip(rows, per_block)],
-                     ["each size in a fresh process (import not counted); plan = the generic "
-                      "plan (fast=False); linear scaling: constant us per block"]))
-    sizes = (1, 10) if quick else (1, 10, 100, 300)
-    rows = chain_rows(sizes, 1 if quick else 3, log, quick)
+                     ["blocks", "file (MB)", "load (s)", "check (s)", "generic plan (s)",
+                      "fused plan (s)", "peak memory (MB)", "us per block (load, check, fused)"],
+                     [[str(n), f"{mb:.3g}", f"{lo:.3g}", f"{ch:.3g}", f"{pl:.3g}", f"{fu:.3g}",
+                       f"{pk:.0f}", f"{u:.3g}"]
+                      for (n, mb, lo, ch, pl, fu, pk), u in zip(rows, per_block)],
+                     ["each size in a fresh process (import not counted), warm kernel caches; "
+                      "generic plan: fast=False; fused plan: the default, a program of the "
+                      "blocks' compiled kernels (nothing compiles per plan); linear scaling: "
+                      "constant us per block"]))
+    sizes = (1, 10) if quick else (1, 10, 100, 300, 1000)
+    rows = chain_rows(sizes, 1 if quick else 3, log)
     sections.append((f"Cost per block per call: x' = -x through a chain of N Gain blocks "
                      f"(RK45, rtol {CHAIN_RTOL:g}, {CHAIN_T_END:g} s)",
                      ["tool"] + [f"N={n} (us/call)" for n in sizes] + ["us per block per call"],

@@ -132,7 +132,7 @@ def _count(row, exp, diagram, **options):
     """Fill the engine row's rhs count and solver; Jacobians go to the note."""
     row.n_rhs, n_jac, row.solver = impl_engine.count_rhs(exp, diagram, **options)
     if n_jac:
-        row.note = (row.note + f" +{n_jac} exact Jacobians (chained block partials, in numba)").strip()
+        row.note = (row.note + f" +{n_jac} exact Jacobians (block partials chained by the fused program)").strip()
 
 
 def _engine_rows(exp, reference, repeats, quick, log):
