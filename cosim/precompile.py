@@ -2,14 +2,22 @@
 
 That is the interpreter of fused plans (cosim.program) and the C entry points of the
 kernels of every registered block type (cosim.kernels), each block type made with its
-default parameters, in parallel processes; all of it lands in the on-disk caches, so a
-first `cosim run` only loads. A kernel that a non-default configuration chooses (or a
-block type added later) compiles on its first use, once.
+default parameters, in parallel processes, and the units of those blocks and COMMON_UNITS
+(remembered by cosim.units, so that a run needs no pint); all of it lands in the on-disk
+caches, so a first `cosim run` only loads. A kernel that a non-default configuration
+chooses (or a block type added later) compiles on its first use, once.
 """
 import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+
+
+# units a diagram commonly writes its parameters in, beside the blocks' own
+COMMON_UNITS = ("1", "deg", "rad", "rev", "rpm", "deg/s", "rad/s", "rad/s2", "deg/s2", "s", "ms",
+                "us", "min", "h", "Hz", "m", "mm", "cm", "km", "m/s", "m/s2", "mm/s", "cm/s",
+                "km/h", "kg", "g", "kg.m2", "N", "N.m", "N.m/rad", "N.m.s/rad", "Pa", "kPa",
+                "bar", "W", "kW", "J", "V", "A", "mA", "Ohm", "K", "degC")
 
 
 def library_kernels():
@@ -72,7 +80,10 @@ def precompile(workers=None, report=print):
     """Compile the interpreter and the library's kernels (workers: processes, default: the
     machine's cores). Returns the number of kernels."""
     start = time.perf_counter()
-    refs, names, without = library_kernels()
+    refs, names, without = library_kernels()      # the blocks' units are resolved on the way
+    from . import units
+    for unit in COMMON_UNITS:
+        units.info(unit)
     workers = workers or os.cpu_count() or 1
     spawn = multiprocessing.get_context("spawn")     # fresh processes: no forked numba state
     with ProcessPoolExecutor(max_workers=workers, mp_context=spawn) as pool:

@@ -59,13 +59,13 @@ class Count(event.Listener):
         pass
 event.register("numba:compile", Count())
 cosim.load(sys.argv[1]).simulate(0.5)
-print(len(compiled))
+print(len(compiled), "pint" in sys.modules)
 """
 
 
 def test_precompile_then_a_first_run_compiles_nothing(tmp_path):
     """`cosim precompile` in an empty cache; then a new process runs a shipped diagram of
-    the robot without one numba compile."""
+    the robot without one numba compile, and without pint (its units are remembered)."""
     env = dict(os.environ, COSIM_CACHE=str(tmp_path / "cache"))
     env.pop("NUMBA_CACHE_DIR", None)
     done = subprocess.run([sys.executable, "-m", "cosim", "precompile"], env=env,
@@ -78,4 +78,4 @@ def test_precompile_then_a_first_run_compiles_nothing(tmp_path):
     run = subprocess.run([sys.executable, str(script), diagram], env=env, capture_output=True,
                          text=True, timeout=300)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.split()[-1] == "0", run.stdout
+    assert run.stdout.split()[-2:] == ["0", "False"], run.stdout
