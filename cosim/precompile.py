@@ -79,6 +79,9 @@ def compile_interpreter():
 def precompile(workers=None, report=print):
     """Compile the interpreter and the library's kernels (workers: processes, default: the
     machine's cores). Returns the number of kernels."""
+    if workers is not None and workers < 1:
+        from .errors import CosimError
+        raise CosimError(f"precompile: --workers must be at least 1, got {workers}")
     start = time.perf_counter()
     refs, names, without = library_kernels()      # the blocks' units are resolved on the way
     from . import units

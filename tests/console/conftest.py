@@ -14,7 +14,7 @@ from cosim_blocks.robot.axes.process import HOST, free_port
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-START_TIMEOUT_S = 180.0      # a cold start compiles the console diagram's fused plan
+START_TIMEOUT_S = 180.0      # a cold start compiles the console blocks' kernels
 
 
 class Console:

@@ -79,3 +79,10 @@ def test_precompile_then_a_first_run_compiles_nothing(tmp_path):
                          text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     assert run.stdout.split()[-2:] == ["0", "False"], run.stdout
+
+
+def test_precompile_refuses_no_workers():
+    done = subprocess.run([sys.executable, "-m", "cosim", "precompile", "--workers", "0"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.strip() == "error: precompile: --workers must be at least 1, got 0"
