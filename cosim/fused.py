@@ -9,6 +9,7 @@ import numpy as np
 
 from . import kernels
 from . import program as pg
+from .errors import DiagramError
 
 
 class Fused:
@@ -63,6 +64,7 @@ def build_fused(plan):
             return None
     if any(e not in cont for e in plan.stateful) or any(e.only is not None for e in plan.order):
         return None
+    entries = {e.name: _entry_points(e) for e in cont}
     params = [np.asarray(e.block._kernel.params, dtype=float).ravel() for e in cont]
     nd, ns, n_p = plan.d.size, plan.S.size, sum(p.size for p in params)
     base = _Base(nd, nd + ns, nd + ns + n_p)
@@ -72,7 +74,6 @@ def build_fused(plan):
     sections = {pg.OUTPUTS: [], pg.STATE_OUTPUTS: [], pg.DERIVATIVES: []}
     calls = {}
     for i, (e, p) in enumerate(zip(cont, params)):
-        k = e.block._kernel
         p_slices[e.name] = slice(p_off, p_off + p.size)
         u_ref, gather, w_off = _inputs(e, w_off, base)
         operands = [e.xs.start, e.xs.stop, e.ds.start, e.ds.stop, *u_ref, base.P + p_off,
@@ -81,14 +82,14 @@ def build_fused(plan):
         calls[e.name] = (operands, gather)
         if e.block.outputs:
             y0, y1 = e.out_slices[0].start + base.S, e.out_slices[-1].stop + base.S
-            call = gather + [[pg.OUT, kernels.address(k.output), *operands, y0, y1]]
+            call = gather + [[pg.OUT, entries[e.name][0], *operands, y0, y1]]
             sections[pg.OUTPUTS] += call
             if i in needed:
                 sections[pg.STATE_OUTPUTS] += call
         if e.block.n_states:
-            sections[pg.DERIVATIVES] += gather + [[pg.DER, kernels.address(k.derivative),
-                                                   *operands, e.xs.start, e.xs.stop]]
-    jac_rows, scratch, band, pattern = _jacobian(plan, structure, calls)
+            sections[pg.DERIVATIVES] += gather + [[pg.DER, entries[e.name][1], *operands,
+                                                   e.xs.start, e.xs.stop]]
+    jac_rows, scratch, band, pattern = _jacobian(plan, structure, calls, entries)
     sections[pg.JACOBIAN] = jac_rows
     prog = _table(sections, plan.n_states, scratch, band)
     buffer = np.zeros(base.W + w_off)
@@ -151,7 +152,18 @@ def _reach(start, edges):
     return seen
 
 
-def _jacobian(plan, structure, calls):
+def _entry_points(e):
+    """(output, derivative, jacobian) entry-point addresses of a block's kernel (0: none)."""
+    k = e.block._kernel
+    try:
+        return tuple(kernels.address(fn, matrix=m) if fn is not None else 0
+                     for fn, m in ((k.output, False), (k.derivative, False), (k.jacobian, True)))
+    except TypeError as exc:
+        raise DiagramError(f"block '{e.name}': {exc} (a fused plan calls module-level numba "
+                           f"kernels; fast = false runs the block without)") from None
+
+
+def _jacobian(plan, structure, calls, entries):
     """Rows of the chained Jacobian, the scratch it needs, its band (ml, mu) and structural
     pattern (rows, cols).
 
@@ -192,18 +204,17 @@ def _jacobian(plan, structure, calls):
             continue
         lo, hi = window[find(i)]
         w = hi - lo
-        b, k = e.block, e.block._kernel
+        b = e.block
         ny, nx, nu = sum(p.size for p in b.outputs), b.n_states, inputs[i].size
         xoff = e.xs.start - lo
         operands, gather = calls[e.name]
         rows += gather
         a = alloc((ny + nx) * (nx + nu))
-        if k.jacobian is not None:
-            rows.append([pg.JAC, kernels.address(k.jacobian, matrix=True), *operands, a, ny + nx,
-                         nx + nu])
+        out, der, jac = entries[e.name]
+        if jac:
+            rows.append([pg.JAC, jac, *operands, a, ny + nx, nx + nu])
         else:
-            rows.append([pg.DIFF, kernels.address(k.output) if ny else 0, *operands, a, ny, nx,
-                         kernels.address(k.derivative) if nx else 0])
+            rows.append([pg.DIFF, out if ny else 0, *operands, a, ny, nx, der if nx else 0])
         du_rows = _gather_rows(inputs[i], owner, active)
 
         def chain(r0, r1, out, early, i=i, a=a, nx=nx, nu=nu, w=w, xoff=xoff, du_rows=du_rows):

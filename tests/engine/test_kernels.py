@@ -86,3 +86,41 @@ def test_precompile_refuses_no_workers():
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     assert done.stderr.strip() == "error: precompile: --workers must be at least 1, got 0"
+
+
+def _local_kernel_block():
+    """A block whose kernel is a numba function defined inside a function."""
+    from numba import njit
+
+    import cosim
+
+    @njit
+    def out(t, x, d, u, p, y):
+        y[0] = u[0]
+
+    class Local(cosim.Block):
+        def setup(self):
+            self.add_input("u")
+            self.add_output("y")
+
+        def output(self, t, x, d, u):
+            return [u[0]]
+
+        def kernel(self):
+            return cosim.Kernel(output=out)
+    return Local
+
+
+def test_a_kernel_that_is_not_module_level_is_named_with_its_block():
+    import cosim
+    from cosim.errors import DiagramError
+    from cosim_blocks.continuous import Integrator
+    d = cosim.Diagram("local")
+    d.add(_local_kernel_block()("copy"))
+    d.add(Integrator("x", x0=1.0))
+    d.connect("x.y", "copy.u")
+    d.connect("copy.y", "x.u")
+    with pytest.raises(DiagramError, match="block 'copy': kernel .* is not a module-level "
+                                           "function .*fast = false"):
+        d.compile()
+    assert d.compile(fast=False).fused is None
