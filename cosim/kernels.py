@@ -52,6 +52,7 @@ def kernel_dir():
     return path
 
 
+@functools.lru_cache(maxsize=None)
 def address(fn, matrix=False):
     """The address of the compiled C entry point of numba kernel `fn` (compiled on first use,
     then loaded from the cache). matrix: fn writes a matrix (a Kernel.jacobian)."""
