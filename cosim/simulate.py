@@ -28,6 +28,11 @@ STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as 
 STALL_FLOOR = 1e-10    # a step or an event advancing less than this times max(1, t_end) ...
 STALL_COUNT = 10_000   # ... this many times in a row is no progress: the run stops
 SPARSE_MIN = 48        # states from which a structured (banded or sparse) Jacobian pays off
+# Newton tolerance of Radau and BDF (in units of the error tolerance): scipy tightens it to
+# sqrt(rtol) (RADAU5's default), which at rtol 1e-8 on a stiff diagram at rest asks the
+# increments to fall below the roundoff of the right-hand side, and the steps collapse;
+# 0.03 is the default's own value at rtol >= 1e-3 (the error estimate still holds the step)
+NEWTON_TOL = 0.03
 
 
 def simulate(diagram, t_end=None, progress=False, plan=None, **options):
@@ -387,6 +392,8 @@ class Run:
                 kwargs["lband"], kwargs["uband"] = plan.fused.band
         solver = (_CLASSES[method](rhs, t0, x0, t_stop, **kwargs) if plan.n_states
                   else _NoStates(t0, t_stop, self.max_step))
+        if hasattr(solver, "newton_tol"):
+            solver.newton_tol = max(solver.newton_tol, NEWTON_TOL)
         floor, small = STALL_FLOOR * max(1.0, self.t_end), 0
         try:
             while True:
@@ -452,6 +459,8 @@ class Run:
             self._tally(solver.nfev, solver.njev)
 
     def _choose_method(self, x0):
+        """The solver: auto's choice, or the one set; an explicit one on a stiff diagram
+        (the same rule as auto's, lambda t_end > STIFF_LIMIT) is refused before integrating."""
         method = self.method
         if method == "auto":
             method, lam = "RK45", 0.0
@@ -462,6 +471,12 @@ class Run:
                     log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using LSODA "
                              "(set solver to override)", lam, self.t_end)
             self.info["fastest_mode"] = lam
+        elif method not in IMPLICIT and self.plan.n_states:
+            lam, i = _fastest(self.plan, x0)
+            self.info["fastest_mode"] = lam
+            if lam * self.t_end > STIFF_LIMIT:
+                raise SimulationError(explicit_refusal(method, lam, self.t_end,
+                                                       self.plan.state_owner[i]))
         self.info["solver"] = method
         if method in IMPLICIT:
             self.info["jacobian"] = ("exact, " if self.plan.fused is not None else "") + \
@@ -491,9 +506,15 @@ def _fastest_mode(plan, x0):
     """Largest |eigenvalue| (1/s) of the Jacobian at t = 0 (the fused plan's exact one, else
     finite differences): the eigenvalues of its strongly connected blocks, which are those
     of the whole matrix, so that independent parts cost no more than each alone."""
+    return _fastest(plan, x0)[0]
+
+
+def _fastest(plan, x0):
+    """(fastest mode in 1/s, index of the state with the largest participation factor in it,
+    |right eigenvector x left eigenvector|, or None)."""
     n = plan.n_states
     if n > (4000 if plan.fused is not None else 400):
-        return 0.0
+        return 0.0, None
     if plan.fused is not None:
         J = plan.jacobian(0.0, x0)
     else:
@@ -506,18 +527,54 @@ def _fastest_mode(plan, x0):
             J[:, j] = (plan.rhs(0.0, xp) - f0) / step
         plan.rhs(0.0, x0)
     if not np.all(np.isfinite(J)):
-        return 0.0
+        return 0.0, None
     if n <= 64:
-        return float(np.max(np.abs(np.linalg.eigvals(J))))
-    count, label = csgraph.connected_components(sparse.csr_matrix(J), directed=True,
-                                                connection="strong")
-    fastest = 0.0
+        count, label = 1, np.zeros(n, dtype=int)
+    else:
+        count, label = csgraph.connected_components(sparse.csr_matrix(J), directed=True,
+                                                    connection="strong")
+    fastest, where = 0.0, None
     for k in range(count):
         part = np.flatnonzero(label == k)
         if len(part) > 1000:                # eigenvalues cost O(n^3)
-            return 0.0
-        fastest = max(fastest, float(np.max(np.abs(np.linalg.eigvals(J[np.ix_(part, part)])))))
-    return fastest
+            return 0.0, None
+        values, vectors = np.linalg.eig(J[np.ix_(part, part)])
+        i = int(np.argmax(np.abs(values)))
+        if abs(values[i]) > fastest:
+            try:
+                share = np.abs(vectors[:, i] * np.linalg.inv(vectors)[i, :])
+            except np.linalg.LinAlgError:     # defective: the right eigenvector alone
+                share = np.abs(vectors[:, i])
+            fastest, where = float(abs(values[i])), int(part[np.argmax(share)])
+    return fastest, where
+
+
+def stability_limit(method):
+    """Stability interval of an explicit method on the negative real axis: a step h is
+    stable for a mode lambda only while h |lambda| stays below it (3.31 for RK45, 2.51 for
+    RK23, 6.39 for DOP853), from scipy's Butcher tableau."""
+    cls = _CLASSES[method]
+    s = cls.n_stages
+    A = np.zeros((s, s))
+    A[:, :cls.A.shape[1]] = cls.A[:s]
+
+    def growth(r):            # |R(-r)| - 1, R(z) = 1 + z b (I - z A)^-1 1
+        return abs(1.0 - r * cls.B @ np.linalg.solve(np.eye(s) + r * A, np.ones(s))) - 1.0
+    r = 0.01
+    while growth(r + 0.01) <= 0.0:
+        r += 0.01
+    return optimize.brentq(growth, r, r + 0.01)
+
+
+def explicit_refusal(method, lam, t_end, block):
+    """Why an explicit method is refused on a diagram with fastest mode lam (1/s, mostly in
+    `block`) over t_end (s): the steps its stability limit alone forces, what to use instead."""
+    steps = lam * t_end / stability_limit(method)
+    return (f"solver {method} on a stiff diagram (fastest mode {lam:.3g} 1/s in block "
+            f"'{block}' over {t_end:g} s: "
+            f"at least {steps:.2g} steps at the stability limit of {method}, "
+            f"{steps * _CLASSES[method].n_stages:.2g} right-hand sides): use LSODA, BDF or Radau, "
+            f"or solver = \"auto\"")
 
 
 def _crossed(z_old, z_new):

@@ -168,11 +168,33 @@ def test_a_chattering_block_stops_the_run_with_its_name():
         d.simulate(t_end=1.0, solver="RK45")
 
 
-def test_a_stiff_block_under_an_explicit_solver_stops_with_its_name():
+class LateStiff(Block):
+    """dx/dt = -k (x - 1) with k = 1e13 1/s from t = 0.5 s on (0 before): stiff only later."""
+
+    def setup(self):
+        self.add_output("y", feedthrough=False)
+        self.add_states(1, [0.0])
+
+    def output(self, t, x, d, u):
+        return (x.copy(),)
+
+    def derivative(self, t, x, d, u):
+        return -(1e13 if t > 0.5 else 0.0) * (x - 1.0)
+
+
+def test_a_stiff_block_under_an_explicit_solver_is_refused_with_its_name():
     d = cosim.Diagram("stiff")
     d.add(Step("u"))
     d.add(StateSpace("fast", A=[[-1e13]], B=[[1e13]], C=[[1.0]], D=[[0.0]]))
     d.connect("u.y", "fast.u")
+    with pytest.raises(SimulationError, match=r"solver RK45 on a stiff diagram \(fastest mode "
+                                              r"1e\+13 1/s in block 'fast'"):
+        d.simulate(t_end=1.0, solver="RK45", fast=False)
+
+
+def test_a_block_that_turns_stiff_under_an_explicit_solver_stops_with_its_name():
+    d = cosim.Diagram("late")
+    d.add(LateStiff("fast"))
     with pytest.raises(SimulationError, match=r"no progress .* steps in a row below .*"
                                               r"block 'fast'"):
         d.simulate(t_end=1.0, solver="RK45", fast=False)
