@@ -157,7 +157,7 @@ def matrix(paths, rtols, solvers, log):
     from .report import machine
     load_before = os.getloadavg()
     started = time.perf_counter()
-    lines, refusals, worst, bad, floor = [], {}, {s: (0.0, "") for s in solvers}, [], []
+    lines, refusals, worst, bad, floor = [], {}, {s: (0.0, "") for s in solvers}, [], {}
     for path in paths:
         name = os.path.relpath(path, ROOT)
         if path.endswith("_fmu.toml") and not os.path.exists(FMU):
@@ -166,7 +166,6 @@ def matrix(paths, rtols, solvers, log):
             continue
         log(f"{name}")
         settings, cells = diagram_cells(path, rtols, solvers, log)
-        header = ["rtol", "atol"] + list(solvers)
         body = []
         for rtol in rtols:
             r, atol = tolerances(settings, rtol)
@@ -174,19 +173,20 @@ def matrix(paths, rtols, solvers, log):
             for s in solvers:
                 c = cells[r, s]
                 if c["status"] == "refused":
-                    refusals.setdefault((name, s), c["message"])
+                    refusals.setdefault(s, {}).setdefault(os.path.basename(name), c["message"])
                 elif c["status"] in ("finished", "slow"):
                     worst[s] = max(worst[s], (c["ratio"], f"{name} rtol {rtol:g}"))
                     if c["status"] == "finished" and c["ratio"] > FACTOR:
-                        floor.append(f"{os.path.basename(name)} {rtol:g} {s} "
-                                     f"{c['wall'] * 1e3:.3g} ms")
+                        key = (os.path.basename(name), s)
+                        ratio, wall = floor.get(key, (0.0, 0.0))
+                        floor[key] = (max(ratio, c["ratio"]), max(wall, c["wall"]))
                 if c["status"] in ("slow", "failed", "timed out"):
                     bad.append(f"{name}, rtol {rtol:g}, {s}: {c['status']} "
                                f"{c.get('message', '')}".strip())
         from .report import table
         lines += [f"## {name}", "", f"t_end {settings.t_end:g} s, the diagram's own settings: "
                   f"solver {settings.solver}, rtol {settings.rtol:g}, atol {settings.atol:g}", ""]
-        lines += table(header, body) + [""]
+        lines += table(["rtol", "atol"] + list(solvers), body) + [""]
     load_after = os.getloadavg()
     head = ["# Solver matrix (issue 15, item 5)", ""] + machine() + [
         f"- load average (1, 5, 15 min) before: {', '.join(f'{v:.2f}' for v in load_before)}; "
@@ -196,16 +196,19 @@ def matrix(paths, rtols, solvers, log):
         f"minimum of up to 5 runs when one takes under {REPEAT_BELOW_S:g} s), and its ratio to "
         f"the best solver's time at that rtol; the bound is {FACTOR:g} x the best time, at least "
         f"{FLOOR_S:g} s (a run is killed when it exceeds the bound from the best time so far: "
-        f"**timed out**; one that ends above the bound: **too slow**); atol keeps the diagram's atol/rtol ratio at an rtol "
-        f"tighter than the diagram's",
+        f"**timed out**; one that ends above the bound: **too slow**); atol keeps the "
+        f"diagram's atol/rtol ratio at an rtol tighter than the diagram's (see the docstring)",
         "- refused = the engine refuses before integrating (an explicit solver on a stiff "
         "diagram: its stability limit alone would force the steps in the message)", "",
         "## Summary", ""]
-    head += [f"- worst ratio to the best: " + "; ".join(
+    head += ["- worst ratio to the best: " + "; ".join(
         f"{s} {r:.3g}x ({where})" if where else f"{s} -" for s, (r, where) in worst.items())]
-    head += [f"- refused: {name} with {s}: `{msg}`" for (name, s), msg in refusals.items()]
-    head += [f"- over {FACTOR:g}x the best but under the {FLOOR_S:g} s floor: "
-             + ("; ".join(floor) if floor else "none")]
+    for s, where in refusals.items():
+        head += [f"- {s} refused at every rtol on {', '.join(where)}; e.g. "
+                 f"`{next(iter(where.values()))}`"]
+    head += [f"- over {FACTOR:g}x the best but under the {FLOOR_S:g} s floor (worst ratio, "
+             f"longest run): " + ("; ".join(f"{n} {s} {r:.3g}x, {w * 1e3:.3g} ms" for (n, s), (r, w)
+                                            in floor.items()) if floor else "none")]
     head += [f"- NOT within max({FACTOR:g} x the best, {FLOOR_S:g} s): {b}" for b in bad] or [
         f"- every other run finished within max({FACTOR:g} x the best, {FLOOR_S:g} s)"]
     return "\n".join(head + [""] + lines) + "\n"
