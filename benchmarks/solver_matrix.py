@@ -204,7 +204,7 @@ def matrix(paths, rtols, solvers, log):
     head += ["- worst ratio to the best: " + "; ".join(
         f"{s} {r:.3g}x ({where})" if where else f"{s} -" for s, (r, where) in worst.items())]
     for s, where in refusals.items():
-        head += [f"- {s} refused at every rtol on {', '.join(where)}; e.g. "
+        head += [f"- {s} refused on {', '.join(where)}; e.g. "
                  f"`{next(iter(where.values()))}`"]
     head += [f"- over {FACTOR:g}x the best but under the {FLOOR_S:g} s floor (worst ratio, "
              f"longest run): " + ("; ".join(f"{n} {s} {r:.3g}x, {w * 1e3:.3g} ms" for (n, s), (r, w)

@@ -472,9 +472,9 @@ class Run:
                              "(set solver to override)", lam, self.t_end)
             self.info["fastest_mode"] = lam
         elif method not in IMPLICIT and self.plan.n_states:
-            lam, i = _fastest(self.plan, x0)
-            self.info["fastest_mode"] = lam
+            lam = self.info["fastest_mode"] = _fastest_mode(self.plan, x0)
             if lam * self.t_end > STIFF_LIMIT:
+                i = _fastest(self.plan, x0, owner=True)[1]
                 raise SimulationError(explicit_refusal(method, lam, self.t_end,
                                                        self.plan.state_owner[i]))
         self.info["solver"] = method
@@ -509,9 +509,9 @@ def _fastest_mode(plan, x0):
     return _fastest(plan, x0)[0]
 
 
-def _fastest(plan, x0):
-    """(fastest mode in 1/s, index of the state with the largest participation factor in it,
-    |right eigenvector x left eigenvector|, or None)."""
+def _fastest(plan, x0, owner=False):
+    """(fastest mode in 1/s, None); with owner, the index of the state with the largest
+    participation factor in it (|right x left eigenvector|) in place of None."""
     n = plan.n_states
     if n > (4000 if plan.fused is not None else 400):
         return 0.0, None
@@ -538,6 +538,9 @@ def _fastest(plan, x0):
         part = np.flatnonzero(label == k)
         if len(part) > 1000:                # eigenvalues cost O(n^3)
             return 0.0, None
+        if not owner:
+            fastest = max(fastest, float(np.max(np.abs(np.linalg.eigvals(J[np.ix_(part, part)])))))
+            continue
         values, vectors = np.linalg.eig(J[np.ix_(part, part)])
         i = int(np.argmax(np.abs(values)))
         if abs(values[i]) > fastest:
