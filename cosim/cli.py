@@ -120,6 +120,8 @@ def _simulation_options(p):
     p.add_argument("--max-step", type=float, help="largest solver step (s)")
     p.add_argument("--output-interval", type=float, help="record on this time grid (s)")
     p.add_argument("--generic", action="store_true", help="do not fuse the plan with numba")
+    p.add_argument("--force-solver", action="store_true",
+                   help="run an explicit --solver even on a stiff diagram (refused otherwise)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no notes")
     allow_import_option(p)
 
@@ -181,6 +183,8 @@ def load_with_options(args):
         diagram.settings.coupling = parse(_toml_value("--coupling", args.coupling), "--coupling: ")
     if args.generic:
         options["fast"] = False
+    if getattr(args, "force_solver", False):
+        options["force_solver"] = True
     return diagram, options
 
 

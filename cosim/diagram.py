@@ -48,6 +48,7 @@ class Settings:
     max_step: float = float("inf")
     output_interval: float | None = None
     fast: bool = True          # use the fused numba plan when every continuous block has a kernel
+    force_solver: bool = False  # run the solver set even where the engine refuses it (stiff)
     coupling: object = None    # Co-Simulation coupling (cosim.fmi.coupling.Coupling; None: hold)
 
 
@@ -62,6 +63,8 @@ def setting_error(key, value):
     import math
     if key == "solver":
         return None if value in SOLVERS else f"unknown solver '{value}' (one of {', '.join(SOLVERS)})"
+    if key == "force_solver":
+        return None if isinstance(value, bool) else f"'force_solver' must be true or false, got {value!r}"
     if key == "fast" or value is None:        # None: the default (no output grid)
         return None
     if key == "max_step":

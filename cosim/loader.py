@@ -5,7 +5,8 @@
     log = ["robot.qa", "controller.tau[1]"]
     unused = ["robot.qad"]              # outputs left unconnected on purpose (no warning)
 
-    [simulation]                        # t_end, solver, rtol, atol, max_step, output_interval, fast
+    [simulation]                        # t_end, solver, rtol, atol, max_step, output_interval, fast,
+                                        # force_solver
     t_end = 5.0
 
     [blocks.step]                       # one table per block: type + parameters
@@ -48,7 +49,7 @@ MAX_SUBSYSTEM_DEPTH = 32
 TOP_KEYS = {"name", "description", "simulation", "blocks", "connections", "log", "unused",
             "subsystems", "inputs", "outputs", "metrics", "figures"}
 SIM_KEYS = {"t_end": float, "solver": str, "rtol": float, "atol": float, "max_step": float,
-            "output_interval": float, "fast": bool}
+            "output_interval": float, "fast": bool, "force_solver": bool}
 
 
 def load(path, overrides=None, allow_import=()):

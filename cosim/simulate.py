@@ -37,19 +37,21 @@ NEWTON_TOL = 0.03
 
 def simulate(diagram, t_end=None, progress=False, plan=None, **options):
     """Simulate a Diagram; options: solver, rtol, atol, max_step, output_interval, fast,
-    coupling (of Co-Simulation FMUs: a scheme name, a table or a cosim.fmi.coupling.Coupling)."""
+    coupling (of Co-Simulation FMUs: a scheme name, a table or a cosim.fmi.coupling.Coupling),
+    force_solver (True: an explicit solver runs on a stiff diagram instead of being refused)."""
     settings = diagram.settings
     unknown = set(options) - {"solver", "rtol", "atol", "max_step", "output_interval", "fast",
-                              "coupling"}
+                              "coupling", "force_solver"}
     if unknown:
         raise CosimError(f"unknown simulation option '{sorted(unknown)[0]}'")
     fast = options.pop("fast", None)
     coupling = options.pop("coupling", settings.coupling)
     opts = {k: options.get(k, getattr(settings, k)) for k in
-            ("solver", "rtol", "atol", "max_step", "output_interval")}
+            ("solver", "rtol", "atol", "max_step", "output_interval", "force_solver")}
     t_end = settings.t_end if t_end is None else t_end
     for key, value in (("t_end", t_end), *opts.items()):
-        if key != "solver" and value is not None and not isinstance(value, numbers.Real):
+        if key not in ("solver", "force_solver") and value is not None and not isinstance(
+                value, numbers.Real):
             raise CosimError(f"'{key}' must be a number, got {value!r}")
         problem = setting_error(key, value)
         if problem:
@@ -89,8 +91,10 @@ def _check_sample_times(plan, t_end):
 class Run:
     """One simulation of a plan from t = 0 to t_end."""
 
-    def __init__(self, plan, t_end, solver, rtol, atol, max_step, output_interval, progress):
+    def __init__(self, plan, t_end, solver, rtol, atol, max_step, output_interval, progress,
+                 force_solver=False):
         self.plan, self.t_end = plan, t_end
+        self.force_solver = force_solver
         self.rtol, self.atol = rtol, atol
         self.max_step = max_step if max_step and max_step > 0 else np.inf
         self.grid = None
@@ -460,7 +464,8 @@ class Run:
 
     def _choose_method(self, x0):
         """The solver: auto's choice, or the one set; an explicit one on a stiff diagram
-        (the same rule as auto's, lambda t_end > STIFF_LIMIT) is refused before integrating."""
+        (the same rule as auto's, lambda t_end > STIFF_LIMIT) is refused before integrating
+        unless force_solver is set."""
         method = self.method
         if method == "auto":
             method, lam = "RK45", 0.0
@@ -471,7 +476,7 @@ class Run:
                     log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using LSODA "
                              "(set solver to override)", lam, self.t_end)
             self.info["fastest_mode"] = lam
-        elif method not in IMPLICIT and self.plan.n_states:
+        elif method not in IMPLICIT and self.plan.n_states and not self.force_solver:
             lam = self.info["fastest_mode"] = _fastest_mode(self.plan, x0)
             if lam * self.t_end > STIFF_LIMIT:
                 i = _fastest(self.plan, x0, owner=True)[1]
@@ -577,7 +582,7 @@ def explicit_refusal(method, lam, t_end, block):
             f"'{block}' over {t_end:g} s: "
             f"at least {steps:.2g} steps at the stability limit of {method}, "
             f"{steps * _CLASSES[method].n_stages:.2g} right-hand sides): use LSODA, BDF or Radau, "
-            f"or solver = \"auto\"")
+            f"or solver = \"auto\" (force_solver = true runs it anyway)")
 
 
 def _crossed(z_old, z_new):

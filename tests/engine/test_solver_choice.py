@@ -46,7 +46,8 @@ def test_an_explicit_solver_on_a_stiff_diagram_is_refused_in_one_line(line, solv
     message = str(info.value)
     assert message.startswith(f"solver {solver} on a stiff diagram (fastest mode 1e+04 1/s in "
                               f"block 'refgen' over 4.5 s: at least ")
-    assert message.endswith("use LSODA, BDF or Radau, or solver = \"auto\"")
+    assert message.endswith("use LSODA, BDF or Radau, or solver = \"auto\" (force_solver = true "
+                            "runs it anyway)")
     assert "\n" not in message and info.value.partial is None        # before integrating
 
 
@@ -57,6 +58,25 @@ def test_the_refusal_on_the_command_line_is_error_exit_2():
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: solver RK45 on a stiff diagram")
     assert "results until" not in lines[0]                    # nothing was computed to keep
+
+
+def test_force_solver_runs_it_anyway(line, tmp_path):
+    """The override, in Python, in the [simulation] table and on the command line; its value
+    must be a bool."""
+    r = line.simulate(t_end=0.05, solver="RK45", force_solver=True)
+    assert r.info["solver"] == "RK45" and r.time[-1] == pytest.approx(0.05)
+    forced = tmp_path / "forced.toml"
+    forced.write_text(open(LINE).read().replace('solver = "auto"', 'solver = "RK23"\n'
+                                                'force_solver = true\nt_end = 0.05', 1)
+                      .replace("t_end = 4.5\n", "", 1))
+    assert cosim.load(forced).simulate().info["solver"] == "RK23"
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", LINE, "--solver", "DOP853",
+                           "--force-solver", "--t-end", "0.05", "--quiet", "--out",
+                           str(tmp_path / "out.csv")], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    with pytest.raises(cosim.CosimError, match="'force_solver' must be true or false, got 'yes'"):
+        line.simulate(force_solver="yes")
 
 
 def test_a_refused_run_would_take_over_20_times_the_work_of_lsoda(line):
