@@ -236,9 +236,10 @@ class Run:
                 t_stop = min(t_stop, e.block.next_time_event(t))
             if plan.n_states == 0 and not (plan.n_zero_crossings or self.step_hooks):
                 t, event = t_stop, False
-            elif self.whole_segments(method):
-                (t, x), event = self._integrate_segment(t, x, t_stop), False
-            else:
+            elif (segment := self.whole_segments(method) and
+                  self._integrate_segment(t, x, t_stop)):
+                (t, x), event = segment, False
+            else:       # stepped here; also a whole segment that went not finite: where and why
                 t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last,
                                                               bar)
             if not event:
@@ -329,7 +330,8 @@ class Run:
             self.info[key] = self.info.get(key, 0) + int(n)
 
     def _integrate_segment(self, t0, x0, t_stop):
-        """Integrate t0 -> t_stop with odeint (LSODA, stepping in Fortran); record the grid."""
+        """Integrate t0 -> t_stop with odeint (LSODA, stepping in Fortran); record the grid.
+        None, with nothing recorded, when the states went not finite on the way."""
         plan = self.plan
         banded = self.structure("LSODA") == "banded"
         band = dict(zip(("ml", "mu"), self.plan.fused.band)) if banded else {}
@@ -362,9 +364,7 @@ class Run:
             raise SimulationError(f"solver LSODA failed at t = {t_fail:.6g} s: {info['message']}"
                                   f"{_culprit(plan, t_fail, ys[-1])}", self.result())
         if not np.all(np.isfinite(ys)):
-            i = int(np.flatnonzero(~np.isfinite(ys).all(axis=0))[0])
-            raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite "
-                                  f"before t = {t_stop:.6g} s", self.result())
+            return None
         if plan.fused is not None and hi > lo:
             rows = plan.fused.output_rows(times[1:-1], ys[1:-1], self.log_index)
             if np.all(np.isfinite(rows)):
@@ -399,7 +399,7 @@ class Run:
         floor, small = STALL_FLOOR * max(1.0, self.t_end), 0
         try:
             while True:
-                t_old = solver.t
+                t_old, x_old = solver.t, solver.y
                 message = solver.step()
                 if solver.status == "failed":
                     raise SimulationError(f"solver {method} failed at t = {solver.t:.6g} s: "
@@ -409,7 +409,8 @@ class Run:
                 if not np.all(np.isfinite(x_new)):
                     i = int(np.flatnonzero(~np.isfinite(x_new))[0])
                     raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite "
-                                          f"at t = {t_new:.6g} s", self.result())
+                                          f"at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
+                                          self.result())
                 h = t_new - t_old
                 if h < floor:
                     small += 1
@@ -462,15 +463,18 @@ class Run:
 
     def _choose_method(self, x0):
         """The solver: auto's choice, or the one set; an explicit one on a stiff diagram
-        (the same rule as auto's, lambda t_end > STIFF_LIMIT) is refused before integrating
-        unless force_solver is set."""
+        (lambda t_end > STIFF_LIMIT) is refused before integrating unless force_solver is set.
+
+        auto is LSODA, which switches between Adams (non-stiff) and BDF (stiff) steps itself
+        and runs in ODEPACK's own loop: on every shipped diagram it was the fastest solver or
+        within 3.5 times of it (benchmarks/solver_matrix.md), where RK45, stepped in Python,
+        took up to 32 times as long on a non-stiff one (the console's)."""
         method = self.method
         if method == "auto":
-            method, lam = "RK45", 0.0
+            method, lam = "LSODA", 0.0
             if self.plan.n_states:
                 lam = _fastest_mode(self.plan, x0)
                 if lam * self.t_end > STIFF_LIMIT:
-                    method = "LSODA"
                     log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using LSODA "
                              "(set solver to override)", lam, self.t_end)
             self.info["fastest_mode"] = lam

@@ -17,6 +17,7 @@ Offset units (`degC`, `degF`) stand alone; a value in them converts with its off
 """
 import math
 import re
+import threading
 from functools import lru_cache
 
 from .errors import UnitError
@@ -42,8 +43,18 @@ DIMENSIONS = ("[length]", "[mass]", "[time]", "[current]", "[temperature]", "[an
 _TOKEN = re.compile(r"\s*(?:([A-Za-z_]+)([+-]?\d+)?|(1)(?![\d.])|([./()]))")
 
 
-@lru_cache(maxsize=1)
 def registry():
+    """The pint registry (one per process, also when threads ask for it at once: quantities
+    of two registries cannot meet)."""
+    with _REGISTRY_LOCK:
+        return _registry()
+
+
+_REGISTRY_LOCK = threading.Lock()
+
+
+@lru_cache(maxsize=1)
+def _registry():
     """The pint registry, with the angle as a base dimension (loaded on first use; its parsed
     definitions are cached on disk in cosim's cache)."""
     import os
