@@ -24,7 +24,8 @@ log = logging.getLogger("cosim")
 _CLASSES = {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.DOP853,
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
 IMPLICIT = ("Radau", "BDF", "LSODA")
-STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff
+STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff ...
+STIFF_RATIO = 500      # ... when its fastest mode is also this many times its slowest
 STALL_FLOOR = 1e-10    # a step or an event advancing less than this times max(1, t_end) ...
 STALL_COUNT = 10_000   # ... this many times in a row is no progress: the run stops
 SPARSE_MIN = 48        # states from which a structured (banded or sparse) Jacobian pays off
@@ -461,9 +462,16 @@ class Run:
         finally:
             self._tally(solver.nfev, solver.njev)
 
+    def _stiff(self, lam, x0):
+        """Stiff: the fastest mode lam (1/s) is fast over the run (lam t_end > STIFF_LIMIT)
+        and against the slowest mode the run must follow (STIFF_RATIO)."""
+        return (lam * self.t_end > STIFF_LIMIT
+                and _stiffness_ratio(self.plan, x0, self.t_end) > STIFF_RATIO)
+
     def _choose_method(self, x0):
         """The solver: auto's choice, or the one set; an explicit one on a stiff diagram
-        (lambda t_end > STIFF_LIMIT) is refused before integrating unless force_solver is set.
+        (`_stiff`: a long run of a non-stiff diagram is not stiff) is refused before
+        integrating unless force_solver is set.
 
         auto is LSODA, which switches between Adams (non-stiff) and BDF (stiff) steps itself
         and runs in ODEPACK's own loop: on every shipped diagram it was the fastest solver or
@@ -474,13 +482,13 @@ class Run:
             method, lam = "LSODA", 0.0
             if self.plan.n_states:
                 lam = _fastest_mode(self.plan, x0)
-                if lam * self.t_end > STIFF_LIMIT:
+                if self._stiff(lam, x0):
                     log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using LSODA "
                              "(set solver to override)", lam, self.t_end)
             self.info["fastest_mode"] = lam
         elif method not in IMPLICIT and self.plan.n_states and not self.force_solver:
             lam = self.info["fastest_mode"] = _fastest_mode(self.plan, x0)
-            if lam * self.t_end > STIFF_LIMIT:
+            if self._stiff(lam, x0):
                 i = _fastest(self.plan, x0, owner=True)[1]
                 raise SimulationError(explicit_refusal(method, lam, self.t_end,
                                                        self.plan.state_owner[i]))
@@ -516,12 +524,12 @@ def _fastest_mode(plan, x0):
     return _fastest(plan, x0)[0]
 
 
-def _fastest(plan, x0, owner=False):
-    """(fastest mode in 1/s, None); with owner, the index of the state with the largest
-    participation factor in it (|right x left eigenvector|) in place of None."""
+def _start_jacobian(plan, x0):
+    """d(rhs)/dx at t = 0 (the fused plan's exact one, else finite differences) and its
+    strongly connected parts (index arrays), or None when it is too large or not finite."""
     n = plan.n_states
     if n > (4000 if plan.fused is not None else 400):
-        return 0.0, None
+        return None
     if plan.fused is not None:
         J = plan.jacobian(0.0, x0)
     else:
@@ -534,17 +542,26 @@ def _fastest(plan, x0, owner=False):
             J[:, j] = (plan.rhs(0.0, xp) - f0) / step
         plan.rhs(0.0, x0)
     if not np.all(np.isfinite(J)):
-        return 0.0, None
+        return None
     if n <= 64:
-        count, label = 1, np.zeros(n, dtype=int)
-    else:
-        count, label = csgraph.connected_components(sparse.csr_matrix(J), directed=True,
-                                                    connection="strong")
+        return J, [np.arange(n)]
+    count, label = csgraph.connected_components(sparse.csr_matrix(J), directed=True,
+                                                connection="strong")
+    parts = [np.flatnonzero(label == k) for k in range(count)]
+    if max(len(part) for part in parts) > 1000:      # eigenvalues cost O(n^3)
+        return None
+    return J, parts
+
+
+def _fastest(plan, x0, owner=False):
+    """(fastest mode in 1/s, None); with owner, the index of the state with the largest
+    participation factor in it (|right x left eigenvector|) in place of None."""
+    start = _start_jacobian(plan, x0)
+    if start is None:
+        return 0.0, None
+    J, parts = start
     fastest, where = 0.0, None
-    for k in range(count):
-        part = np.flatnonzero(label == k)
-        if len(part) > 1000:                # eigenvalues cost O(n^3)
-            return 0.0, None
+    for part in parts:
         if not owner:
             fastest = max(fastest, float(np.max(np.abs(np.linalg.eigvals(J[np.ix_(part, part)])))))
             continue
@@ -557,6 +574,22 @@ def _fastest(plan, x0, owner=False):
                 share = np.abs(vectors[:, i])
             fastest, where = float(abs(values[i])), int(part[np.argmax(share)])
     return fastest, where
+
+
+def _stiffness_ratio(plan, x0, t_end):
+    """The fastest mode at t = 0 over the slowest that the run must follow: the slowest of
+    the other moving modes (|eigenvalue| above 1e-9 of the fastest), at least 1/t_end (a
+    mode alone against the run's duration); 1.0 when unknown."""
+    start = _start_jacobian(plan, x0)
+    if start is None:
+        return 1.0
+    J, parts = start
+    size = np.sort(np.concatenate([np.abs(np.linalg.eigvals(J[np.ix_(p, p)])) for p in parts]))
+    if not size.size or size[-1] <= 0.0:
+        return 1.0
+    others = size[:-1][size[:-1] > 1e-9 * size[-1]]
+    slowest = max(float(others.min()) if others.size else 0.0, 1.0 / t_end)
+    return float(size[-1]) / slowest
 
 
 def stability_limit(method):

@@ -13,6 +13,8 @@ import cosim
 from cosim import simulate as engine
 from cosim.errors import SimulationError
 from cosim.plan import Plan
+from cosim_blocks.continuous import StateSpace
+from cosim_blocks.sources import Step
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 LINE = os.path.join(ROOT, "diagrams", "trajectory_ab.toml")
@@ -137,3 +139,17 @@ def test_the_matrix_tool_runs_each_solver_in_a_worker(tmp_path):
     assert "| rtol | atol | LSODA | RK45 |" in text
     row = next(line for line in text.splitlines() if line.startswith("| 0.001 | 1e-09 | "))
     assert row.count(" ms (") == 2                   # both finished, with their ratios
+
+
+def test_a_long_run_of_a_non_stiff_diagram_is_not_stiff():
+    """Stiffness is the fastest mode against the slowest the run follows, not the duration:
+    msd_pid's modes span 172 times (an 8 h live session may run it with RK45); a lone
+    1e13 1/s mode against a 1 s run is stiff."""
+    plan = cosim.load(MSD).compile()
+    assert engine._stiffness_ratio(plan, plan.initial_state(), 28800.0) < engine.STIFF_RATIO
+    d = cosim.Diagram("lone")
+    d.add(Step("u"))
+    d.add(StateSpace("fast", A=[[-1e13]], B=[[1e13]], C=[[1.0]], D=[[0.0]]))
+    d.connect("u.y", "fast.u")
+    lone = d.compile(fast=False)
+    assert engine._stiffness_ratio(lone, lone.initial_state(), 1.0) == pytest.approx(1e13)
