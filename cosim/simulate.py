@@ -473,16 +473,14 @@ class Run:
         (`_stiff`: a long run of a non-stiff diagram is not stiff) is refused before
         integrating unless force_solver is set.
 
-        auto is LSODA, which switches between Adams (non-stiff) and BDF (stiff) steps itself
-        and runs in ODEPACK's own loop: on every shipped diagram it was the fastest solver or
-        within 3.5 times of it (benchmarks/solver_matrix.md), where RK45, stepped in Python,
-        took up to 32 times as long on a non-stiff one (the console's)."""
+        auto is LSODA on a stiff diagram, else RK45."""
         method = self.method
         if method == "auto":
-            method, lam = "LSODA", 0.0
+            method, lam = "RK45", 0.0
             if self.plan.n_states:
                 lam = _fastest_mode(self.plan, x0)
                 if self._stiff(lam, x0):
+                    method = "LSODA"
                     log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using LSODA "
                              "(set solver to override)", lam, self.t_end)
             self.info["fastest_mode"] = lam

@@ -29,15 +29,14 @@ def test_every_solver_is_accurate(solver):
     np.testing.assert_allclose(r["osc.y"], np.cos(2 * r.time), atol=2e-6)
 
 
-def test_auto_is_lsoda_and_notes_a_stiff_diagram():
+def test_auto_picks_a_stiff_solver_for_a_stiff_diagram():
     d = cosim.Diagram("stiff")
     d.add(StateSpace("fast", A=[[-1e5, 0.0], [0.0, -1.0]], B=[[1.0], [1.0]], C=[[1.0, 1.0]]))
     d.add(Constant("one", value=1.0))
     d.connect("one.y", "fast.u")
     r = d.simulate(1.0, fast=False)
     assert r.info["solver"] == "LSODA" and r.info["fastest_mode"] == pytest.approx(1e5, rel=1e-3)
-    slow = oscillator().simulate(1.0, fast=False)
-    assert slow.info["solver"] == "LSODA" and slow.info["fastest_mode"] == pytest.approx(2.0)
+    assert oscillator().simulate(1.0, fast=False).info["solver"] == "RK45"
 
 
 def test_max_step_bounds_the_steps():
@@ -103,10 +102,11 @@ def test_a_solver_failure_names_the_time_and_the_block_with_a_not_finite_signal(
 
 
 def test_a_segment_gone_not_finite_is_stepped_again_to_say_where():
-    """auto (LSODA in ODEPACK's loop over a whole segment) only sees the grid; the segment is
-    then stepped, so the message has the step where the state went not finite, and why."""
+    """LSODA in ODEPACK's loop over a whole segment only sees the grid; the segment is then
+    stepped, so the message has the step where the state went not finite, and why."""
     with pytest.raises(SimulationError) as info:
-        nan_diagram(["f.y", "i.y"]).simulate(1.0, output_interval=0.1, fast=False)
+        nan_diagram(["f.y", "i.y"]).simulate(1.0, output_interval=0.1, fast=False,
+                                             solver="LSODA")
     message = str(info.value)
     assert info.value.partial.info["solver"] == "LSODA"
     assert "state of block 'i' is not finite at t = 0.6" in message
