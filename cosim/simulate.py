@@ -28,6 +28,7 @@ STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as 
 STIFF_RATIO = 500      # ... when its fastest mode is also this many times its slowest
 STALL_FLOOR = 1e-10    # a step or an event advancing less than this times max(1, t_end) ...
 STALL_COUNT = 10_000   # ... this many times in a row is no progress: the run stops
+ZERO_CROSSING_STEPS = 50   # with zero crossings and no max_step: steps of at most t_end / this
 SPARSE_MIN = 48        # states from which a structured (banded or sparse) Jacobian pays off
 # Newton tolerance of Radau and BDF (in units of the error tolerance): scipy tightens it to
 # sqrt(rtol) (RADAU5's default), which at rtol 1e-8 on a stiff diagram at rest asks the
@@ -98,6 +99,10 @@ class Run:
         self.force_solver = force_solver
         self.rtol, self.atol = rtol, atol
         self.max_step = max_step if max_step and max_step > 0 else np.inf
+        if not np.isfinite(self.max_step) and plan.n_zero_crossings and plan.n_states:
+            # crossings are seen at step ends: a step over two of them misses both (LSODA
+            # stepped over a whole period of a sine); Simulink's default: a 50th of the run
+            self.max_step = t_end / ZERO_CROSSING_STEPS
         self.grid = None
         if output_interval:
             n = int(math.floor(t_end / output_interval + 1e-9))
@@ -434,6 +439,8 @@ class Run:
                         dense = solver.dense_output()
                         t_ev, fired = _locate(plan, dense, t_old, min(t_new, t_left), z_prev,
                                               crossed)
+                        # the step straddled the crossing: integrate again up to it alone
+                        dense = _up_to(method, rhs, jac, t_old, x_old, t_ev, kwargs, dense)
                         self.record_grid(t_ev, dense, inclusive=False)
                         x_ev = plan.events(t_ev, dense(t_ev), fired)
                         plan.major_step(t_ev, x_ev, [])
@@ -620,6 +627,22 @@ def explicit_refusal(method, lam, t_end, block):
 
 def _crossed(z_old, z_new):
     return ((z_old < 0) & (z_new >= 0)) | ((z_old > 0) & (z_new <= 0))
+
+
+def _up_to(method, rhs, jac, t_old, x_old, t_ev, kwargs, dense):
+    """Dense output over [t_old, t_ev] of an integration from (t_old, x_old) that ends at the
+    crossing t_ev: the stages of the step that straddled it saw the dynamics past it. The
+    straddling step's own dense output when t_ev is within rounding of t_old (or there are
+    no states)."""
+    if t_ev - t_old <= 1e-12 * max(1.0, abs(t_ev)) or not np.size(x_old):
+        return dense
+    options = {k: v for k, v in kwargs.items() if k in ("rtol", "atol", "max_step", "lband",
+                                                        "uband")}
+    if method in IMPLICIT and jac is not None:
+        options["jac"] = jac
+    sol = integrate.solve_ivp(rhs, (t_old, t_ev), x_old, method=method, dense_output=True,
+                              **options)
+    return sol.sol if sol.success else dense
 
 
 def _locate(plan, dense, t_old, t_new, z_old, crossed):

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim_blocks.continuous import StateSpace
+from cosim_blocks.continuous import Integrator, StateSpace
 from cosim_blocks.discrete import DiscretePID, ZeroOrderHold
+from cosim_blocks.logic import Compare, DataTypeConversion
 from cosim_blocks.math import Sum
-from cosim_blocks.sources import Constant
+from cosim_blocks.sources import Constant, Sine
 
 A_POLE, B_GAIN, REF = 2.0, 3.0, 1.0       # plant x' = -a x + b u (1/s, 1/s), reference
 PERIOD, KP, KI, KD, N = 0.01, 1.5, 4.0, 0.05, 50.0
@@ -92,3 +93,20 @@ def test_stateless_sampled_diagram_on_a_grid_holds_between_hits():
     np.testing.assert_allclose(result["src.y"], np.sin(2 * np.pi * t), atol=1e-12)
     hit = 0.1 * np.floor(t / 0.1 + 1e-9)
     np.testing.assert_allclose(result["zoh.y"], np.sin(2 * np.pi * hit), atol=1e-12)
+
+
+@pytest.mark.parametrize("solver", ["RK45", "LSODA", "BDF", "Radau"])
+def test_every_crossing_of_a_sine_is_seen_by_every_solver(solver):
+    """Time with sin(2 pi 1.3 t) > 0 over 2 s, integrated through Compare: 3 positive halves.
+    LSODA once stepped over a whole half-period (both crossings inside one step): with
+    crossings, steps are at most t_end / 50, and the state at a crossing comes from an
+    integration that ends there."""
+    d = cosim.Diagram("crossings")
+    d.add(Sine("wave", frequency=1.3))
+    d.add(Compare("positive", op=">", threshold=0.0))
+    d.add(DataTypeConversion("real", input_dtype="bool", dtype="float64"))
+    d.add(Integrator("time_up"))
+    for src, dst in (("wave.y", "positive.u"), ("positive.y", "real.u"), ("real.y", "time_up.u")):
+        d.connect(src, dst)
+    r = d.simulate(2.0, solver=solver, rtol=1e-9, atol=1e-12, output_interval=0.01)
+    assert r["time_up.y"][-1] == pytest.approx(1.5 / 1.3, abs=1e-7)
