@@ -469,11 +469,12 @@ class Run:
         finally:
             self._tally(solver.nfev, solver.njev)
 
-    def _stiff(self, lam, x0):
-        """Stiff: the fastest mode lam (1/s) is fast over the run (lam t_end > STIFF_LIMIT)
-        and against the slowest mode the run must follow (STIFF_RATIO)."""
-        return (lam * self.t_end > STIFF_LIMIT
-                and _stiffness_ratio(self.plan, x0, self.t_end) > STIFF_RATIO)
+    def _stiff(self, sizes):
+        """Stiff: the fastest mode (sizes: the |eigenvalues|, 1/s, sorted) is fast over the
+        run (lam t_end > STIFF_LIMIT) and against the slowest mode the run must follow
+        (STIFF_RATIO)."""
+        return (_fastest_mode(sizes) * self.t_end > STIFF_LIMIT
+                and _stiffness_ratio(sizes, self.t_end) > STIFF_RATIO)
 
     def _choose_method(self, x0):
         """The solver: auto's choice, or the one set; an explicit one on a stiff diagram
@@ -482,21 +483,19 @@ class Run:
 
         auto is LSODA on a stiff diagram, else RK45."""
         method = self.method
-        if method == "auto":
-            method, lam = "RK45", 0.0
-            if self.plan.n_states:
-                lam = _fastest_mode(self.plan, x0)
-                if self._stiff(lam, x0):
+        if method == "auto" or (method not in IMPLICIT and self.plan.n_states
+                                and not self.force_solver):
+            sizes = _mode_sizes(self.plan, x0) if self.plan.n_states else np.zeros(0)
+            lam = self.info["fastest_mode"] = _fastest_mode(sizes)
+            if method == "auto":
+                method = "RK45"
+                if self._stiff(sizes):
                     method = "LSODA"
                     log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using LSODA "
                              "(set solver to override)", lam, self.t_end)
-            self.info["fastest_mode"] = lam
-        elif method not in IMPLICIT and self.plan.n_states and not self.force_solver:
-            lam = self.info["fastest_mode"] = _fastest_mode(self.plan, x0)
-            if self._stiff(lam, x0):
-                i = _fastest(self.plan, x0, owner=True)[1]
+            elif self._stiff(sizes):
                 raise SimulationError(explicit_refusal(method, lam, self.t_end,
-                                                       self.plan.state_owner[i]))
+                                                       _fastest_owner(self.plan, x0)))
         self.info["solver"] = method
         if method in IMPLICIT:
             self.info["jacobian"] = ("exact, " if self.plan.fused is not None else "") + \
@@ -522,11 +521,20 @@ class _NoStates:
         return lambda s: self.y
 
 
-def _fastest_mode(plan, x0):
-    """Largest |eigenvalue| (1/s) of the Jacobian at t = 0 (the fused plan's exact one, else
-    finite differences): the eigenvalues of its strongly connected blocks, which are those
-    of the whole matrix, so that independent parts cost no more than each alone."""
-    return _fastest(plan, x0)[0]
+def _mode_sizes(plan, x0):
+    """|eigenvalues| (1/s) of the Jacobian at t = 0, sorted (empty when unknown): those of
+    its strongly connected blocks, which are those of the whole matrix, so that independent
+    parts cost no more than each alone."""
+    start = _start_jacobian(plan, x0)
+    if start is None:
+        return np.zeros(0)
+    J, parts = start
+    return np.sort(np.concatenate([np.abs(np.linalg.eigvals(J[np.ix_(p, p)])) for p in parts]))
+
+
+def _fastest_mode(sizes):
+    """The largest of the sorted |eigenvalues| sizes (1/s); 0.0 when there are none."""
+    return float(sizes[-1]) if sizes.size else 0.0
 
 
 def _start_jacobian(plan, x0):
@@ -558,18 +566,12 @@ def _start_jacobian(plan, x0):
     return J, parts
 
 
-def _fastest(plan, x0, owner=False):
-    """(fastest mode in 1/s, None); with owner, the index of the state with the largest
-    participation factor in it (|right x left eigenvector|) in place of None."""
-    start = _start_jacobian(plan, x0)
-    if start is None:
-        return 0.0, None
-    J, parts = start
-    fastest, where = 0.0, None
+def _fastest_owner(plan, x0):
+    """The block owning the fastest mode at t = 0: the one of the state with the largest
+    participation factor in it (|right x left eigenvector|)."""
+    J, parts = _start_jacobian(plan, x0)
+    fastest, where = 0.0, 0
     for part in parts:
-        if not owner:
-            fastest = max(fastest, float(np.max(np.abs(np.linalg.eigvals(J[np.ix_(part, part)])))))
-            continue
         values, vectors = np.linalg.eig(J[np.ix_(part, part)])
         i = int(np.argmax(np.abs(values)))
         if abs(values[i]) > fastest:
@@ -578,23 +580,18 @@ def _fastest(plan, x0, owner=False):
             except np.linalg.LinAlgError:     # defective: the right eigenvector alone
                 share = np.abs(vectors[:, i])
             fastest, where = float(abs(values[i])), int(part[np.argmax(share)])
-    return fastest, where
+    return plan.state_owner[where]
 
 
-def _stiffness_ratio(plan, x0, t_end):
-    """The fastest mode at t = 0 over the slowest that the run must follow: the slowest of
-    the other moving modes (|eigenvalue| above 1e-9 of the fastest), at least 1/t_end (a
-    mode alone against the run's duration); 1.0 when unknown."""
-    start = _start_jacobian(plan, x0)
-    if start is None:
+def _stiffness_ratio(sizes, t_end):
+    """The fastest mode (sizes: the sorted |eigenvalues|, 1/s) over the slowest that the run
+    must follow: the slowest of the other moving modes (above 1e-9 of the fastest), at least
+    1/t_end (a mode alone against the run's duration); 1.0 when unknown."""
+    if not sizes.size or sizes[-1] <= 0.0:
         return 1.0
-    J, parts = start
-    size = np.sort(np.concatenate([np.abs(np.linalg.eigvals(J[np.ix_(p, p)])) for p in parts]))
-    if not size.size or size[-1] <= 0.0:
-        return 1.0
-    others = size[:-1][size[:-1] > 1e-9 * size[-1]]
+    others = sizes[:-1][sizes[:-1] > 1e-9 * sizes[-1]]
     slowest = max(float(others.min()) if others.size else 0.0, 1.0 / t_end)
-    return float(size[-1]) / slowest
+    return float(sizes[-1]) / slowest
 
 
 def stability_limit(method):

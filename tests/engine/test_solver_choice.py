@@ -87,7 +87,7 @@ def test_a_refused_run_would_take_over_20_times_the_work_of_lsoda(line):
     than 20 times the right-hand sides and Jacobians LSODA needs for all of it."""
     plan = Plan(line)
     x0 = plan.initial_state()
-    lam = engine._fastest_mode(plan, x0)
+    lam = engine._fastest_mode(engine._mode_sizes(plan, x0))
     assert lam == pytest.approx(1e4, rel=1e-6)
     solver = integrate.RK45(plan.rhs, 0.0, x0, 0.1, rtol=1e-3, atol=1e-6)
     steps = 0
@@ -146,10 +146,12 @@ def test_a_long_run_of_a_non_stiff_diagram_is_not_stiff():
     msd_pid's modes span 172 times (an 8 h live session may run it with RK45); a lone
     1e13 1/s mode against a 1 s run is stiff."""
     plan = cosim.load(MSD).compile()
-    assert engine._stiffness_ratio(plan, plan.initial_state(), 28800.0) < engine.STIFF_RATIO
+    sizes = engine._mode_sizes(plan, plan.initial_state())
+    assert engine._stiffness_ratio(sizes, 28800.0) < engine.STIFF_RATIO
     d = cosim.Diagram("lone")
     d.add(Step("u"))
     d.add(StateSpace("fast", A=[[-1e13]], B=[[1e13]], C=[[1.0]], D=[[0.0]]))
     d.connect("u.y", "fast.u")
     lone = d.compile(fast=False)
-    assert engine._stiffness_ratio(lone, lone.initial_state(), 1.0) == pytest.approx(1e13)
+    sizes = engine._mode_sizes(lone, lone.initial_state())
+    assert engine._stiffness_ratio(sizes, 1.0) == pytest.approx(1e13)
