@@ -214,7 +214,7 @@ def _jacobian(plan, structure, calls, entries):
         if jac:
             rows.append([pg.JAC, jac, *operands, a, ny + nx, nx + nu])
         else:
-            rows.append([pg.DIFF, out if ny else 0, *operands, a, ny, nx, der if nx else 0])
+            rows.append([pg.DIFF, out, *operands, a, ny, nx, der])   # called as ny, nx ask
         du_rows = _gather_rows(inputs[i], owner, active)
 
         def chain(r0, r1, out, early, i=i, a=a, nx=nx, nu=nu, w=w, xoff=xoff, du_rows=du_rows):
@@ -248,7 +248,6 @@ def _input_indices(e):
                            for v in views]).astype(np.intp)
 
 
-
 def _gather_rows(idx, owner, active):
     """[(row in DU, driver, row in its D, n)]: the rows of the drivers' D a block's DU copies,
     in runs."""
@@ -270,11 +269,10 @@ def _gather_rows(idx, owner, active):
 def _inputs(e, w_off, base):
     """([start, stop] in the buffer of a block's concatenated inputs, the COPY rows
     gathering them into W, the next free offset of W)."""
-    views = e.in_views
-    if not views:
+    idx = _input_indices(e)
+    if not idx.size:
         return [base.W, base.W], [], w_off
-    idx = np.concatenate([np.arange(v.start, v.stop) if isinstance(v, slice) else v for v in views])
-    if idx.size and np.all(np.diff(idx) == 1):
+    if np.all(np.diff(idx) == 1):
         return [base.S + int(idx[0]), base.S + int(idx[-1]) + 1], [], w_off
     rows, j = [], 0
     while j < idx.size:          # copy runs of consecutive indices

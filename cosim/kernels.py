@@ -63,8 +63,9 @@ def address(fn, matrix=False):
                   matrix).address
 
 
-@functools.lru_cache(maxsize=None)
 def _entry(module, name, digest, matrix):
+    """The cfunc of the entry point (address() memoizes; a module once run stays in
+    sys.modules)."""
     if "." in name:
         raise TypeError(f"kernel {module}.{name} is not a module-level function")
     sig = "MATRIX" if matrix else "VECTOR"

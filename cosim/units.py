@@ -98,6 +98,7 @@ def info(unit):
     return found
 
 
+@lru_cache(maxsize=1)
 def _known_path():
     """The file of remembered units: named by pint's version and this module's source."""
     import hashlib
