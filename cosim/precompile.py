@@ -52,8 +52,9 @@ def _compile_kernel(ref):
 
 
 def compile_interpreter():
-    """Run each function of cosim.program once on a small fused plan (an integrator loop),
-    on every solver path: dense and banded Jacobians, outputs on a grid."""
+    """Run each function of cosim.program once on a small fused plan (an integrator loop):
+    outputs, rhs and Jacobian from Python, then a run in odeint's loop with outputs on a
+    grid (banded or dense Jacobians are one compile: `banded` is a run-time flag)."""
     from .diagram import Diagram
     from .plan import Plan
     from .registry import resolve
@@ -70,9 +71,6 @@ def compile_interpreter():
     plan.fused.outputs(0.0, plan.x0)
     plan.rhs(0.0, plan.x0)
     plan.jacobian(0.0, plan.x0)
-    rhs, jac, args = plan.fused.bound(banded=True)
-    rhs(0.0, plan.x0, 1.0, *args)
-    jac(0.0, plan.x0, 1.0, *args)
     simulate(d, 1.0, plan=plan, solver="LSODA", output_interval=0.1)
 
 
