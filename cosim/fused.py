@@ -30,28 +30,60 @@ class Fused:
         self.param_slices = param_slices
 
     def outputs(self, t, x):
-        pg.outputs(t, x, self.prog, self.B)
+        pg.outputs(t, _contiguous(x), self.prog, self.B)
 
     def rhs(self, t, x):
-        return pg.rhs_into(t, x, self.prog, self.B, np.empty(self.n))
+        dx = np.empty(self.n)
+        pg.rhs_into(t, _contiguous(x), self.prog, self.B, dx)
+        return dx
 
-    def bound(self, banded=False):
-        """(rhs, jacobian, extra args) for the solvers' inner loop: call as
-        rhs(t, x, t_left, *args), time held at t_left from there on (a left limit). Both fill
-        and return buffers of args (copy what must be kept); banded: the Jacobian in
-        LAPACK's band storage, J[i - j + mu, j], (ml, mu) = band."""
-        rows = sum(self.band) + 1 if banded else self.n
-        return pg.rhs_left, pg.jacobian_left, (self.prog, self.B, np.empty(self.n),
-                                               np.zeros((rows, self.n)), banded)
+    def solver_functions(self, t_left, banded=False):
+        """(rhs, jac) for the solvers' inner loop: rhs(t, x) the derivatives, jac(t, x)
+        their Jacobian, time held at t_left from there on (a left limit). Each fills and
+        returns a buffer of its own (copy what must be kept); x: C-contiguous float64;
+        banded: the Jacobian in LAPACK's band storage, J[i - j + mu, j], (ml, mu) = band."""
+        prog, B, dx = self.prog, self.B, np.empty(self.n)
+        M, J = self._scratch(), np.zeros((sum(self.band) + 1 if banded else self.n, self.n))
+        rhs_left, jacobian_left = pg.rhs_left, pg.jacobian_left
+
+        def rhs(t, x):
+            rhs_left(t, x, t_left, prog, B, dx)
+            return dx
+
+        def jac(t, x):
+            jacobian_left(t, x, t_left, prog, B, M, J, banded)
+            return J
+        return rhs, jac
 
     def jacobian(self, t, x):
         """The exact d(rhs)/dx (n x n), chained from the blocks' partials."""
-        return pg.jacobian_into(t, x, self.prog, self.B, np.zeros((self.n, self.n)), False)
+        J = np.zeros((self.n, self.n))
+        pg.jacobian_into(t, _contiguous(x), self.prog, self.B, self._scratch(), J, False)
+        return J
 
     def output_rows(self, times, X, index):
         """S[index] after the outputs at each (times[k], X[k]): a (len(times), len(index)) array."""
-        return pg.output_rows(np.ascontiguousarray(times), np.ascontiguousarray(X), self.prog,
-                              self.B, index + self.d.size)
+        rows = np.empty((len(times), len(index)))
+        pg.output_rows(_contiguous(times), _contiguous(X), self.prog, self.B,
+                       index + self.d.size, rows)
+        return rows
+
+    def values_key(self):
+        """The bytes of d, S and P: with the states, all the program's results depend on."""
+        return self.B[:self.d.size + self.S.size + self.P.size].tobytes()
+
+    def reread_parameters(self, cont):
+        """Copy the kernels' parameters of the blocks `cont` into P again."""
+        for e in cont:
+            self.P[self.param_slices[e.name]] = np.asarray(e.block._kernel.params,
+                                                           dtype=float).ravel()
+
+    def _scratch(self):
+        return np.zeros(self.prog[0, pg.SCRATCH])
+
+
+def _contiguous(a):
+    return np.ascontiguousarray(a, dtype=float)
 
 
 def build_fused(plan):

@@ -17,7 +17,6 @@ import sys
 
 from llvmlite import ir
 from numba import types
-from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ._cache import cache_root
@@ -100,40 +99,32 @@ def _source_digest(path):
         return hashlib.sha1(fh.read()).hexdigest()
 
 
-def _pointer_and_length(context, builder, arrty, value):
-    arr = cgutils.create_struct_proxy(arrty)(context, builder, value=value)
-    return [arr.data, builder.extract_value(arr.shape, 0)]
+@intrinsic
+def call_vector(typingctx, addr, t, x, nx, d, nd, u, nu, p, n_p, out, n_out):
+    """Call the VECTOR entry point at `addr`; x, d, u, p, out: addresses (int64) of float64
+    data, each followed by its length."""
+    def codegen(context, builder, signature, args):
+        return _call_entry(context, builder, args, matrix=False)
+    return types.void(addr, t, x, nx, d, nd, u, nu, p, n_p, out, n_out), codegen
 
 
 @intrinsic
-def call_vector(typingctx, addr, t, x, d, u, p, out):
-    """Call the VECTOR entry point at `addr` on contiguous 1-D float64 arrays."""
+def call_matrix(typingctx, addr, t, x, nx, d, nd, u, nu, p, n_p, out, rows, cols):
+    """Call the MATRIX entry point at `addr`: as call_vector, out a rows x cols matrix in C
+    order."""
     def codegen(context, builder, signature, args):
-        dbl, isz = ir.DoubleType(), context.get_value_type(types.intp)
-        ptr = dbl.as_pointer()
-        fn_type = ir.FunctionType(ir.VoidType(), [dbl] + [ptr, isz] * 5)
-        fn = builder.inttoptr(args[0], fn_type.as_pointer())
-        call_args = [args[1]]
-        for arrty, value in zip(signature.args[2:], args[2:]):
-            call_args += _pointer_and_length(context, builder, arrty, value)
-        builder.call(fn, call_args)
-        return context.get_dummy_value()
-    return types.void(addr, t, x, d, u, p, out), codegen
+        return _call_entry(context, builder, args, matrix=True)
+    return types.void(addr, t, x, nx, d, nd, u, nu, p, n_p, out, rows, cols), codegen
 
 
-@intrinsic
-def call_matrix(typingctx, addr, t, x, d, u, p, out, rows, cols):
-    """Call the MATRIX entry point at `addr`; out: a flat float64 array of rows * cols."""
-    def codegen(context, builder, signature, args):
-        dbl, isz = ir.DoubleType(), context.get_value_type(types.intp)
-        ptr = dbl.as_pointer()
-        fn_type = ir.FunctionType(ir.VoidType(), [dbl] + [ptr, isz] * 4 + [ptr, isz, isz])
-        fn = builder.inttoptr(args[0], fn_type.as_pointer())
-        call_args = [args[1]]
-        for arrty, value in zip(signature.args[2:6], args[2:6]):
-            call_args += _pointer_and_length(context, builder, arrty, value)
-        out = cgutils.create_struct_proxy(signature.args[6])(context, builder, value=args[6])
-        call_args += [out.data, args[7], args[8]]
-        builder.call(fn, call_args)
-        return context.get_dummy_value()
-    return types.void(addr, t, x, d, u, p, out, rows, cols), codegen
+def _call_entry(context, builder, args, matrix):
+    """The call of an entry point: args = (address, t, five addresses each followed by its
+    length; a matrix's by two)."""
+    dbl, isz = ir.DoubleType(), context.get_value_type(types.intp)
+    ptr = dbl.as_pointer()
+    params = [dbl] + [ptr, isz] * 5 + ([isz] if matrix else [])
+    fn = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), params).as_pointer())
+    call_args = [args[1]] + [builder.inttoptr(value, ptr) if kind == ptr else value
+                             for kind, value in zip(params[1:], args[2:])]
+    builder.call(fn, call_args)
+    return context.get_dummy_value()

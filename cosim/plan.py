@@ -4,6 +4,7 @@ The solver's right-hand side calls only this plan: no dict lookups, no
 validation, no allocation beyond the derivative vector per call.
 """
 import dataclasses
+import functools
 import graphlib
 from dataclasses import dataclass
 
@@ -97,16 +98,27 @@ class Plan:
         self.stateful = [e for e in self.entries if e.block.n_states > 0]
         self.discrete = [e for e in self.entries if e.kind == DISC]
         self.crossing = [e for e in self.entries if e.block.n_zero_crossings > 0]
+        self.has_constants = any(e.kind == CONST for e in self.entries)
         self.state_owner = np.empty(nx, dtype=object)
         for e in self.stateful:
             self.state_owner[e.xs] = e.name
         self.drive = None         # callable(t, S) writing signals driven from outside (a master)
+        self.memo = {}            # the solver layer's results, keyed by all they depend on
         self.fused = None
         if (diagram.settings.fast if fast is None else fast) and self.cont:
             from .fused import build_fused
             self.fused = build_fused(self)
             if self.fused is not None:      # the program's buffer holds d and S
                 self.d, self.S = self.fused.d, self.fused.S
+
+    def reread_parameters(self):
+        """Read the blocks' initial states and kernel parameters again (a block's arrays may
+        have been changed in place since the plan was built)."""
+        for e in self.entries:
+            self.x0[e.xs] = e.block.x0
+            self.d0[e.ds] = e.block.d0
+        if self.fused is not None:
+            self.fused.reread_parameters(self.cont)
 
     def initial_state(self):
         """The blocks' x0 as they are now (after initialize(), which may set them), flat."""
@@ -157,9 +169,13 @@ class Plan:
         """Outputs of every block at a major time t (discrete ones if hit), then their updates
         (update=False: the outputs only)."""
         S, d = self.S, self.d
-        for e in self.order:
-            if e.kind == CONT or (e.kind == DISC and e.root in hits) or (e.kind == CONST and first):
-                e.write(S, e.block.output(t, x[e.xs], d[e.ds], e.inputs(S)))
+        if self.fused is not None and not hits and not (first and self.has_constants):
+            self.fused.outputs(t, x)        # only the continuous blocks, all in the program
+        else:
+            for e in self.order:
+                if e.kind == CONT or (e.kind == DISC and e.root in hits) or (e.kind == CONST
+                                                                             and first):
+                    e.write(S, e.block.output(t, x[e.xs], d[e.ds], e.inputs(S)))
         for e in hits if update else ():
             d[e.ds] = e.block.update(t, x[e.xs], d[e.ds].copy(), e.inputs(S))
 
@@ -174,6 +190,31 @@ class Plan:
                 x[e.xs] = new_x
                 d[e.ds] = new_d
         return x
+
+    @functools.cached_property
+    def log_layout(self):
+        """(column names, indices into S, units) of the logged signals."""
+        flat = self.flat
+        entries = flat.logged or [(name, port.name) for name, block in flat.blocks.items()
+                                  for port in block.outputs]
+        columns, index, units = {}, [], {}
+        for entry in entries:
+            name, port_name = entry[0], entry[1]
+            port = flat.blocks[name].output_port(port_name)
+            base = f"{name}.{port_name}"
+            if port.unit:
+                units[base] = port.unit
+            elements = [entry[2]] if len(entry) >= 3 else range(port.size)
+            for i in elements:
+                col = f"{base}[{i + 1}]" if port.size > 1 else base
+                if len(entry) == 4:              # a subsystem's output, named as it was logged
+                    col = entry[3]
+                    if port.unit:
+                        units[col.rpartition("[")[0] if col.endswith("]") else col] = port.unit
+                if col not in columns:
+                    columns[col] = None
+                    index.append(self.signal_index(name, port_name, i))
+        return list(columns), np.array(index, dtype=np.intp), units
 
     def signal_index(self, name, port, element=None):
         """Index in S of an output element (0-based element) or the slice of a port."""

@@ -2,11 +2,12 @@
 plan's program (a table of int64 operations) over its flat arrays.
 
 The arrays: x states; B the plan's buffer (its discrete states d, signals S, kernel
-parameters P and gathered inputs W, one after the other); M the Jacobian's scratch (block
-partials, chained rows); J the Jacobian. Kernels are called through their C entry points
-(cosim.kernels), so a new plan compiles nothing. The solvers' inner loop (odeint) gets
-rhs_left and jacobian_left, which fill buffers they are given (returning a new array would
-cost numba a boxing per call).
+parameters P and gathered inputs W, one after the other); dx the derivatives; M the
+Jacobian's scratch (block partials, chained rows); J the Jacobian. All are C-contiguous
+float64: the program reads them through their data pointers (no views, so no reference
+counting per operation) and calls the kernels through their C entry points
+(cosim.kernels), so a new plan compiles nothing. The functions fill the arrays they are
+given and return nothing (returning an array costs numba a boxing per call).
 
 A row of the program is [op, operands...]; row 0 is the header. Offsets are into B unless
 said. Operands by op:
@@ -29,35 +30,70 @@ OUTPUTS, STATE_OUTPUTS, DERIVATIVES, JACOBIAN = 0, 2, 4, 6   # header: [start, s
 N_STATES, SCRATCH, LOWER, UPPER = 8, 9, 10, 11               # header: sizes, band (ml, mu)
 COPY, OUT, DER, JAC, DIFF, ROWS, CHAIN, PUT = range(1, 9)
 STEP = 1.49e-8                  # relative step of forward differences (sqrt of eps)
+F8 = 8                          # bytes of a float64
 
 
 @njit(cache=True)
-def _run(prog, start, stop, t, x, B, dx, M, J, banded):
-    """Rows start..stop of the program (run-time bounds: one compile for every section)."""
-    mu = prog[0, UPPER]
+def _address(a):
+    """The data pointer of a C-contiguous array (ValueError for any other layout)."""
+    if not a.flags.c_contiguous:
+        raise ValueError("the fused program takes C-contiguous arrays")
+    return np.int64(a.ctypes.data)
+
+
+@njit(cache=True)
+def _call(prog, k, t, xp, bp, out):
+    """Row k, an OUT or DER row, into the array at address out."""
+    x0, d0, u0, p0, y0 = prog[k, 2], prog[k, 4], prog[k, 6], prog[k, 8], prog[k, 10]
+    call_vector(prog[k, 1], t, xp + F8 * x0, prog[k, 3] - x0, bp + F8 * d0, prog[k, 5] - d0,
+                bp + F8 * u0, prog[k, 7] - u0, bp + F8 * p0, prog[k, 9] - p0, out + F8 * y0,
+                prog[k, 11] - y0)
+
+
+@njit(cache=True)
+def _run(prog, start, stop, t, x, B, dx):
+    """Rows start..stop (COPY, OUT, DER) of the program (run-time bounds: one compile for
+    every section)."""
+    xp, bp, fp = _address(x), _address(B), _address(dx)
     for k in range(start, stop):
-        r = prog[k]
-        op = r[0]
+        op = prog[k, 0]
         if op == COPY:
-            for i in range(r[3]):
-                B[r[1] + i] = B[r[2] + i]
-        elif op <= DIFF:
-            xs, ds, us, ps = x[r[2]:r[3]], B[r[4]:r[5]], B[r[6]:r[7]], B[r[8]:r[9]]
-            if op == OUT:
-                call_vector(r[1], t, xs, ds, us, ps, B[r[10]:r[11]])
-            elif op == DER:
-                call_vector(r[1], t, xs, ds, us, ps, dx[r[10]:r[11]])
-            elif op == JAC:
-                call_matrix(r[1], t, xs, ds, us, ps, M[r[10]:r[10] + r[11] * r[12]], r[11], r[12])
-            else:
-                _difference(r, t, xs, ds, us, ps, M)
+            dst, src = prog[k, 1], prog[k, 2]
+            for i in range(prog[k, 3]):
+                B[dst + i] = B[src + i]
+        elif op == OUT:
+            _call(prog, k, t, xp, bp, bp)
+        else:
+            _call(prog, k, t, xp, bp, fp)
+
+
+@njit(cache=True)
+def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
+    """Rows start..stop (COPY, JAC, DIFF, ROWS, CHAIN, PUT) of the program."""
+    mu = prog[0, UPPER]
+    xp, bp, mp = _address(x), _address(B), _address(M)
+    for k in range(start, stop):
+        op = prog[k, 0]
+        if op == COPY:
+            dst, src = prog[k, 1], prog[k, 2]
+            for i in range(prog[k, 3]):
+                B[dst + i] = B[src + i]
+        elif op == JAC:
+            x0, d0, u0, p0 = prog[k, 2], prog[k, 4], prog[k, 6], prog[k, 8]
+            call_matrix(prog[k, 1], t, xp + F8 * x0, prog[k, 3] - x0, bp + F8 * d0,
+                        prog[k, 5] - d0, bp + F8 * u0, prog[k, 7] - u0, bp + F8 * p0,
+                        prog[k, 9] - p0, mp + F8 * prog[k, 10], prog[k, 11], prog[k, 12])
+        elif op == DIFF:
+            _difference(prog, k, t, x, B, M)
         elif op == ROWS:
-            cols = r[6]
-            for i in range(r[5] * cols):
-                M[r[1] + r[2] * cols + i] = M[r[3] + r[4] * cols + i]
+            dst, src, cols = prog[k, 1] + prog[k, 2] * prog[k, 6], prog[k, 3] + prog[k, 4] * \
+                prog[k, 6], prog[k, 6]
+            for i in range(prog[k, 5] * cols):
+                M[dst + i] = M[src + i]
         elif op == CHAIN:
-            a, a_cols, r0, r1, nx, xoff = r[1], r[2], r[3], r[4], r[5], r[6]
-            du, nu, cols, out = r[7], r[8], r[9], r[10]
+            a, a_cols, r0, r1, nx, xoff = prog[k, 1], prog[k, 2], prog[k, 3], prog[k, 4], \
+                prog[k, 5], prog[k, 6]
+            du, nu, cols, out = prog[k, 7], prog[k, 8], prog[k, 9], prog[k, 10]
             for i in range(r1 - r0):
                 row = a + (r0 + i) * a_cols
                 for q in range(nu):
@@ -68,7 +104,7 @@ def _run(prog, start, stop, t, x, B, dx, M, J, banded):
                 for q in range(nx):
                     M[out + i * cols + xoff + q] += M[row + q]
         elif op == PUT:
-            f, rows, cols, r0, c0 = r[1], r[2], r[3], r[4], r[5]
+            f, rows, cols, r0, c0 = prog[k, 1], prog[k, 2], prog[k, 3], prog[k, 4], prog[k, 5]
             for i in range(rows):
                 for c in range(cols):
                     if banded:
@@ -78,93 +114,82 @@ def _run(prog, start, stop, t, x, B, dx, M, J, banded):
 
 
 @njit(cache=True)
-def _difference(r, t, xs, ds, us, ps, M):
-    """A = d[outputs; derivatives]/d[states, inputs] of one block, by forward differences."""
-    out_entry, a, ny, nx, der_entry = r[1], r[10], r[11], r[12], r[13]
-    nu = us.size
+def _difference(prog, k, t, x, B, M):
+    """A = d[outputs; derivatives]/d[states, inputs] of one block (row k, a DIFF row), by
+    forward differences."""
+    out_entry, a, ny, nx, der_entry = prog[k, 1], prog[k, 10], prog[k, 11], prog[k, 12], \
+        prog[k, 13]
+    xb, ub = x[prog[k, 2]:prog[k, 3]].copy(), B[prog[k, 6]:prog[k, 7]].copy()
+    d0, p0 = prog[k, 4], prog[k, 8]
+    nd, n_p, nu = prog[k, 5] - d0, prog[k, 9] - p0, ub.size
+    dp, pp = _address(B) + F8 * d0, _address(B) + F8 * p0
     cols = nx + nu
-    xb, ub = xs.copy(), us.copy()
     y0, y1, f0, f1 = np.empty(ny), np.empty(ny), np.empty(nx), np.empty(nx)
-    if ny:
-        call_vector(out_entry, t, xb, ds, ub, ps, y0)
-    if nx:
-        call_vector(der_entry, t, xb, ds, ub, ps, f0)
-    for j in range(cols):
-        if j < nx:
+    for j in range(-1, cols):
+        h = 0.0
+        if 0 <= j < nx:
             h = STEP * max(1.0, abs(xb[j]))
             xb[j] += h
-        else:
+        elif j >= nx:
             h = STEP * max(1.0, abs(ub[j - nx]))
             ub[j - nx] += h
+        xp, up = _address(xb), _address(ub)
+        y, f = (y0, f0) if j < 0 else (y1, f1)
         if ny:
-            call_vector(out_entry, t, xb, ds, ub, ps, y1)
-            for i in range(ny):
-                M[a + i * cols + j] = (y1[i] - y0[i]) / h
+            call_vector(out_entry, t, xp, nx, dp, nd, up, nu, pp, n_p, _address(y), ny)
         if nx:
-            call_vector(der_entry, t, xb, ds, ub, ps, f1)
-            for i in range(nx):
-                M[a + (ny + i) * cols + j] = (f1[i] - f0[i]) / h
+            call_vector(der_entry, t, xp, nx, dp, nd, up, nu, pp, n_p, _address(f), nx)
+        if j < 0:
+            continue
+        for i in range(ny):
+            M[a + i * cols + j] = (y1[i] - y0[i]) / h
+        for i in range(nx):
+            M[a + (ny + i) * cols + j] = (f1[i] - f0[i]) / h
         if j < nx:
-            xb[j] = xs[j]
+            xb[j] = x[prog[k, 2] + j]
         else:
-            ub[j - nx] = us[j - nx]
-
-
-@njit(cache=True)
-def _no(prog):
-    """False, as a run-time value (a literal False would compile _run once more)."""
-    return prog[0, 0] < 0
+            ub[j - nx] = B[prog[k, 6] + j - nx]
 
 
 @njit(cache=True)
 def outputs(t, x, prog, B):
     """Every continuous block's outputs at (t, x) into S."""
-    h = prog[0]
-    _run(prog, h[OUTPUTS], h[OUTPUTS + 1], t, x, B, np.empty(0), np.empty(0), np.empty((0, 0)),
-         _no(prog))
+    _run(prog, prog[0, OUTPUTS], prog[0, OUTPUTS + 1], t, x, B, B)
 
 
 @njit(cache=True)
 def rhs_into(t, x, prog, B, dx):
     """dx/dt at (t, x) into dx: the outputs the derivatives need, then the derivatives."""
-    h = prog[0]
-    none, no, no_matrix = np.empty(0), _no(prog), np.empty((0, 0))
-    _run(prog, h[STATE_OUTPUTS], h[STATE_OUTPUTS + 1], t, x, B, dx, none, no_matrix, no)
-    _run(prog, h[DERIVATIVES], h[DERIVATIVES + 1], t, x, B, dx, none, no_matrix, no)
-    return dx
+    _run(prog, prog[0, STATE_OUTPUTS], prog[0, STATE_OUTPUTS + 1], t, x, B, dx)
+    _run(prog, prog[0, DERIVATIVES], prog[0, DERIVATIVES + 1], t, x, B, dx)
 
 
 @njit(cache=True)
-def jacobian_into(t, x, prog, B, J, banded):
-    """d(rhs)/dx at (t, x) into J: n x n, or in LAPACK's band storage J[i - j + mu, j]."""
-    h = prog[0]
-    J.fill(0.0)
-    M = np.zeros(h[SCRATCH])
-    none = np.empty(0)
-    _run(prog, h[STATE_OUTPUTS], h[STATE_OUTPUTS + 1], t, x, B, none, M, J, banded)
-    _run(prog, h[JACOBIAN], h[JACOBIAN + 1], t, x, B, none, M, J, banded)
-    return J
+def jacobian_into(t, x, prog, B, M, J, banded):
+    """d(rhs)/dx at (t, x) into J: n x n, or in LAPACK's band storage J[i - j + mu, j];
+    M: the scratch (prog's header says its size)."""
+    J[:] = 0.0
+    M[:] = 0.0
+    _run(prog, prog[0, STATE_OUTPUTS], prog[0, STATE_OUTPUTS + 1], t, x, B, B)
+    _run_jacobian(prog, prog[0, JACOBIAN], prog[0, JACOBIAN + 1], t, x, B, M, J, banded)
 
 
 @njit(cache=True)
-def rhs_left(t, x, t_left, prog, B, dx, J, banded):
-    """rhs_into dx with time held at t_left from there on (a left limit); the solvers pass
-    this and jacobian_left the same arguments."""
-    return rhs_into(min(t, t_left), x, prog, B, dx)
+def rhs_left(t, x, t_left, prog, B, dx):
+    """rhs_into dx with time held at t_left from there on (a left limit)."""
+    rhs_into(min(t, t_left), x, prog, B, dx)
 
 
 @njit(cache=True)
-def jacobian_left(t, x, t_left, prog, B, dx, J, banded):
+def jacobian_left(t, x, t_left, prog, B, M, J, banded):
     """jacobian_into J with time held at t_left from there on."""
-    return jacobian_into(min(t, t_left), x, prog, B, J, banded)
+    jacobian_into(min(t, t_left), x, prog, B, M, J, banded)
 
 
 @njit(cache=True)
-def output_rows(times, X, prog, B, index):
-    """B[index] after the outputs at each (times[k], X[k]): (len(times), len(index))."""
-    rows = np.empty((times.size, index.size))
+def output_rows(times, X, prog, B, index, rows):
+    """rows[k] = B[index] after the outputs at each (times[k], X[k])."""
     for k in range(times.size):
         outputs(times[k], X[k], prog, B)
         for j in range(index.size):
             rows[k, j] = B[index[j]]
-    return rows

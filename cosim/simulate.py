@@ -14,7 +14,7 @@ from scipy import integrate, optimize, sparse
 from scipy.sparse import csgraph
 
 from .block import Block
-from .diagram import MAX_ROWS, setting_error
+from .diagram import MAX_ROWS, Subsystem, setting_error
 from .errors import CosimError, Interrupted, SimulationError, Terminate
 from .plan import Plan
 from .result import Result
@@ -63,8 +63,15 @@ def simulate(diagram, t_end=None, progress=False, plan=None, **options):
         raise CosimError(f"'output_interval' {opts['output_interval']:g} s gives "
                          f"{t_end / opts['output_interval']:.3g} rows over {t_end:g} s "
                          f"(at most {MAX_ROWS})")
-    if plan is None:
-        plan = Plan(diagram, fast=fast)
+    if plan is not None:
+        return _run(plan, t_end, coupling, progress, opts)
+    key, plan = _reusable_plan(diagram, fast)
+    result = _run(plan, t_end, coupling, progress, opts)
+    diagram._last_plan = key, plan          # after a run that ended well: the next may reuse it
+    return result
+
+
+def _run(plan, t_end, coupling, progress, opts):
     _check_sample_times(plan, t_end)
     for kind in dict.fromkeys(type(e.block) for e in plan.entries):
         master = getattr(kind, "master_run", None)       # a block type with its own master
@@ -72,6 +79,32 @@ def simulate(diagram, t_end=None, progress=False, plan=None, **options):
         if run is not None:
             return run.run()
     return Run(plan, t_end, progress=progress, **opts).run()
+
+
+def _reusable_plan(diagram, fast):
+    """(key, plan): the plan of the diagram's last run when nothing it was built from has
+    changed since (the same blocks, wires, logged signals and fast setting; the kernels'
+    parameters and initial discrete states are read again), else a new one.
+
+    The plan is taken from the diagram while it runs, so a simulation running at the same
+    time in another thread builds its own."""
+    key = (diagram.settings.fast if fast is None else fast, _structure_key(diagram))
+    last = diagram.__dict__.pop("_last_plan", None)
+    if last is None or last[0] != key:
+        return key, Plan(diagram, fast=fast)
+    plan = last[1]
+    plan.reread_parameters()
+    return key, plan
+
+
+def _structure_key(diagram):
+    """What a plan is built from: the diagram's blocks (by identity; a subsystem's inside
+    too), its wires, logged and unused outputs, inports and outports."""
+    blocks = tuple((name, id(b), _structure_key(b.diagram) if isinstance(b, Subsystem) else None)
+                   for name, b in diagram.blocks.items())
+    return (blocks, tuple(diagram.connections), tuple(diagram.logged), tuple(diagram.unused),
+            tuple((name, tuple(refs)) for name, refs in diagram.inports.items()),
+            tuple(diagram.outports.items()))
 
 
 MAX_HITS = 10**8        # sample hits of one block in a run
@@ -88,6 +121,66 @@ def _check_sample_times(plan, t_end):
         if t_end / e.period > MAX_HITS:
             raise CosimError(f"{where}: period {e.period:g} s gives {t_end / e.period:.3g} sample "
                              f"hits over {t_end:g} s (at most {MAX_HITS})")
+
+
+class Recording:
+    """The recorded rows (time, then one value per logged column), in order: single rows,
+    and blocks of rows (a segment's grid) kept as they come until the result is made."""
+
+    def __init__(self, width):
+        self.width = width
+        self._blocks, self._times, self._rows, self._count = [], [], [], 0
+
+    def __len__(self):
+        return self._count + len(self._times)
+
+    def append(self, t, row):
+        self._times.append(t)
+        self._rows.append(row)
+
+    def extend(self, times, rows):
+        """Rows (a (len(times), width) array) at these times."""
+        self._flush()
+        self._blocks.append((np.asarray(times, dtype=float), rows))
+        self._count += len(times)
+
+    def last_time(self):
+        """The time of the last row (0.0 when there is none)."""
+        if self._times:
+            return self._times[-1]
+        return float(self._blocks[-1][0][-1]) if self._blocks else 0.0
+
+    def truncate(self, n):
+        """Keep the first n rows."""
+        self._flush()
+        while self._blocks and self._count - len(self._blocks[-1][0]) >= n:
+            self._count -= len(self._blocks.pop()[0])
+        if self._count > n:
+            times, rows = self._blocks[-1]
+            keep = n - (self._count - len(times))
+            self._blocks[-1] = times[:keep], rows[:keep]
+            self._count = n
+
+    def arrays(self):
+        """(times, data): all the rows so far."""
+        self._flush()
+        if not self._blocks:
+            return np.zeros(0), np.zeros((0, self.width))
+        if len(self._blocks) == 1:
+            return self._blocks[0]
+        return tuple(np.concatenate(parts) for parts in zip(*self._blocks))
+
+    def _flush(self):
+        if self._times:
+            self._blocks.append((np.array(self._times, dtype=float),
+                                 np.array(self._rows).reshape(len(self._times), self.width)))
+            self._count += len(self._times)
+            self._times, self._rows = [], []
+
+
+def _finite(a):
+    """Whether every element of the array is finite (a sum first: one pass, no temporary)."""
+    return bool(np.isfinite(a.sum())) or bool(np.all(np.isfinite(a)))
 
 
 class Run:
@@ -111,8 +204,8 @@ class Run:
         self.grid_pos = 0
         self.progress = progress
         self.method = solver
-        self.columns, self.log_index, self.units = _log_layout(plan)
-        self.times, self.rows = [], []
+        self.columns, self.log_index, self.units = plan.log_layout
+        self.rows = Recording(len(self.columns))
         self.info = {}
         self.step_hooks = [e for e in plan.entries if e.block.wants_step_completed]
         self.time_events = [e for e in plan.entries
@@ -123,14 +216,11 @@ class Run:
         self.record_row(t, self.plan.S[self.log_index].copy())
 
     def record_row(self, t, row):
+        self.rows.append(t, row)
         if not np.all(np.isfinite(row)):
             bad = self.columns[int(np.flatnonzero(~np.isfinite(row))[0])]
-            self.times.append(t)
-            self.rows.append(row)
             raise SimulationError(f"signal '{bad}' is not finite at t = {t:.6g} s "
                                   f"(block '{bad.split('.')[0]}')", self.result())
-        self.times.append(t)
-        self.rows.append(row)
 
     def record_grid(self, t_to, x_at, inclusive):
         """Record grid points up to t_to using x_at(t) for the states there."""
@@ -153,10 +243,8 @@ class Run:
             self.grid_pos += 1
 
     def result(self):
-        info = dict(self.info)
-        return Result(np.array(self.times), self.columns,
-                      np.array(self.rows).reshape(len(self.rows), len(self.columns)),
-                      self.units, info)
+        times, data = self.rows.arrays()
+        return Result(times, self.columns, data, self.units, self.info)
 
     # -- the loop -----------------------------------------------------------------------
     def run(self):
@@ -177,7 +265,7 @@ class Run:
         except CosimError as exc:
             raise SimulationError(str(exc), self.result()) from exc
         except KeyboardInterrupt:
-            t = self.times[-1] if self.times else 0.0
+            t = self.rows.last_time()
             raise Interrupted(f"interrupted at t = {t:.6g} s", self.result()) from None
         finally:
             if self.bar is not None:
@@ -195,7 +283,7 @@ class Run:
     def _terminated(self, stop):
         """End at a block's request: a notice, and the rows up to its end time."""
         log.warning("notice: %s", stop)
-        if not self.times or self.times[-1] < stop.at - 1e-12:
+        if not len(self.rows) or self.rows.last_time() < stop.at - 1e-12:
             self.record(stop.at)
         if stop.t > stop.at + 1e-12:
             e = next(e for e in self.plan.entries if e.block is stop.block)
@@ -297,22 +385,21 @@ class Run:
             def rhs(t, x):
                 return plan.rhs(t if t < t_left else t_left, x)
             return t_left, rhs, None
-        f_rhs, f_jac, args = plan.fused.bound(banded=structure == "banded")
-        args = (t_left,) + args
+        fill_rhs, fill_jac = plan.fused.solver_functions(t_left, banded=structure == "banded")
 
         def rhs(t, x):              # a new array: the solvers keep what it returns
-            return f_rhs(t, x, *args).copy()
+            return fill_rhs(t, np.ascontiguousarray(x, dtype=float)).copy()
 
         if structure == "sparse":
             rows, cols = plan.fused.pattern
             shape = (plan.n_states, plan.n_states)
 
             def jac(t, x):
-                J = f_jac(t, x, *args)
+                J = fill_jac(t, np.ascontiguousarray(x, dtype=float))
                 return sparse.csc_matrix((J[rows, cols], (rows, cols)), shape=shape)
         else:
             def jac(t, x):
-                return f_jac(t, x, *args).copy()
+                return fill_jac(t, np.ascontiguousarray(x, dtype=float)).copy()
         return t_left, rhs, jac
 
     def structure(self, method):
@@ -341,22 +428,17 @@ class Run:
         plan = self.plan
         banded = self.structure("LSODA") == "banded"
         band = dict(zip(("ml", "mu"), self.plan.fused.band)) if banded else {}
-        if plan.fused is not None:          # odeint calls the interpreter directly
-            f_rhs, f_jac, args = plan.fused.bound(banded)      # ODEPACK copies what they fill
-            args = (float(np.nextafter(t_stop, -np.inf)),) + args
+        if plan.fused is not None:          # ODEPACK copies what these fill (C-contiguous x)
+            f_rhs, f_jac = plan.fused.solver_functions(float(np.nextafter(t_stop, -np.inf)),
+                                                       banded)
         else:
             _, f_rhs, f_jac = self._left_limited(t_stop)
-            args = ()
         g = self.grid
-        lo = self.grid_pos
-        while lo < len(g) and g[lo] <= t0 + 1e-12:
-            lo += 1
-        hi = lo
-        while hi < len(g) and g[hi] < t_stop - 1e-12:
-            hi += 1
+        lo = max(self.grid_pos, int(np.searchsorted(g, t0 + 1e-12, side="right")))
+        hi = max(lo, int(np.searchsorted(g, t_stop - 1e-12, side="left")))
         times = np.concatenate([[t0], g[lo:hi], [t_stop]])
         hmax = self.max_step if np.isfinite(self.max_step) else 0.0
-        ys, info = integrate.odeint(f_rhs, x0, times, args=args, Dfun=f_jac, tfirst=True,
+        ys, info = integrate.odeint(f_rhs, x0, times, Dfun=f_jac, tfirst=True,
                                     rtol=self.rtol, atol=self.atol, hmax=hmax, mxstep=10**7,
                                     full_output=True, tcrit=[t_stop], **band)
         self._tally(info["nfe"][-1], info["nje"][-1], info["nst"][-1])
@@ -369,13 +451,12 @@ class Run:
                     self.record(tg)
             raise SimulationError(f"solver LSODA failed at t = {t_fail:.6g} s: {info['message']}"
                                   f"{_culprit(plan, t_fail, ys[-1])}", self.result())
-        if not np.all(np.isfinite(ys)):
+        if not _finite(ys):
             return None
         if plan.fused is not None and hi > lo:
             rows = plan.fused.output_rows(times[1:-1], ys[1:-1], self.log_index)
-            if np.all(np.isfinite(rows)):
-                self.times.extend(times[1:-1].tolist())
-                self.rows.extend(rows)
+            if _finite(rows):
+                self.rows.extend(times[1:-1], rows)
             else:
                 for tg, row in zip(times[1:-1], rows):
                     self.record_row(tg, row)
@@ -524,12 +605,23 @@ class _NoStates:
 def _mode_sizes(plan, x0):
     """|eigenvalues| (1/s) of the Jacobian at t = 0, sorted (empty when unknown): those of
     its strongly connected blocks, which are those of the whole matrix, so that independent
-    parts cost no more than each alone."""
+    parts cost no more than each alone. A fused plan remembers them for the values they were
+    computed at (a run of the same plan from the same start needs no new ones)."""
+    key = ("mode sizes", x0.tobytes(), plan.fused.values_key()) if plan.fused is not None \
+        else None
+    if key is not None and key in plan.memo:
+        return plan.memo[key]
     start = _start_jacobian(plan, x0)
     if start is None:
-        return np.zeros(0)
-    J, parts = start
-    return np.sort(np.concatenate([np.abs(np.linalg.eigvals(J[np.ix_(p, p)])) for p in parts]))
+        sizes = np.zeros(0)
+    else:
+        J, parts = start
+        sizes = np.sort(np.concatenate([np.abs(np.linalg.eigvals(J[np.ix_(p, p)]))
+                                        for p in parts]))
+    if key is not None:
+        plan.memo.clear()
+        plan.memo[key] = sizes
+    return sizes
 
 
 def _fastest_mode(sizes):
@@ -693,31 +785,6 @@ def _chatter(plan, t, x):
     except Exception:
         pass
     return ""
-
-
-def _log_layout(plan):
-    """Column names, indices into S and units of the logged signals."""
-    flat = plan.flat
-    entries = flat.logged or [(name, port.name) for name, block in flat.blocks.items()
-                              for port in block.outputs]
-    columns, index, units = [], [], {}
-    for entry in entries:
-        name, port_name = entry[0], entry[1]
-        port = flat.blocks[name].output_port(port_name)
-        base = f"{name}.{port_name}"
-        if port.unit:
-            units[base] = port.unit
-        elements = [entry[2]] if len(entry) >= 3 else range(port.size)
-        for i in elements:
-            col = f"{base}[{i + 1}]" if port.size > 1 else base
-            if len(entry) == 4:              # a subsystem's output, named as it was logged
-                col = entry[3]
-                if port.unit:
-                    units[col.rpartition("[")[0] if col.endswith("]") else col] = port.unit
-            if col not in columns:
-                columns.append(col)
-                index.append(plan.signal_index(name, port_name, i))
-    return columns, np.array(index, dtype=np.intp), units
 
 
 def _progress(total):

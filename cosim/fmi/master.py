@@ -242,7 +242,7 @@ class MasterRun(Run):
     # -- engine state ----------------------------------------------------------------------
     def snapshot(self, t, x):
         p = self.plan
-        return (t, x.copy(), p.d.copy(), p.S.copy(), dict(self.hit_count), len(self.times),
+        return (t, x.copy(), p.d.copy(), p.S.copy(), dict(self.hit_count), len(self.rows),
                 self.grid_pos, None if self.z_prev is None else self.z_prev.copy(), self.h_last)
 
     def restore(self, snap):
@@ -250,7 +250,7 @@ class MasterRun(Run):
         self.plan.d[:] = d
         self.plan.S[:] = S
         self.hit_count = dict(hits)
-        del self.times[n:], self.rows[n:]
+        self.rows.truncate(n)
         self.grid_pos = grid_pos
         self.z_prev = None if z_prev is None else z_prev.copy()
         self.h_last = h_last

@@ -140,8 +140,8 @@ def test_independent_parts_give_a_band_and_the_solvers_use_it(monkeypatch):
     x = rng.standard_normal(plan.n_states)
     J = plan.jacobian(0.1, x)
     f = plan.fused
-    _, jac_banded, args = f.bound(banded=True)
-    band = jac_banded(0.1, x, 1.0, *args)
+    _, jac_banded = f.solver_functions(1.0, banded=True)
+    band = jac_banded(0.1, x)
     assert band.shape == (ml + mu + 1, plan.n_states)
     for i in range(plan.n_states):
         for j in range(max(0, i - ml), min(plan.n_states, i + mu + 1)):
