@@ -58,8 +58,8 @@ def runner(exp, diagram=None, **options):
 
 
 def count_rhs(exp, diagram=None, **options):
-    """(right-hand-side calls, Jacobian calls, solver) of one run with these options (not timed),
-    as the solvers report them in the result's info.
+    """(right-hand-side calls, Jacobian calls, solver, steps) of one run with these options (not
+    timed), as the solvers report them in the result's info.
 
     A Jacobian of the fused plan is exact: the blocks' partials chained by its program."""
     diagram = diagram if diagram is not None else load(exp)
@@ -67,7 +67,7 @@ def count_rhs(exp, diagram=None, **options):
     options.setdefault("atol", exp.atol)
     result = diagram.simulate(t_end=exp.t_end, **options)
     return (result.info.get("rhs_evaluations", 0), result.info.get("jacobian_evaluations", 0),
-            result.info.get("solver"))
+            result.info.get("solver"), result.info.get("steps", 0))
 
 
 def _driver(diagram, block, port):

@@ -133,7 +133,8 @@ def reference_params(exp):
 
 
 def runner(exp):
-    """A callable: one run of the limit at the experiment's tolerances; returns (qa, rhs calls)."""
+    """A callable: one run of the limit at the experiment's tolerances; returns (qa, rhs calls);
+    its steps() gives the solver steps of the last run."""
     ref, corners = reference_params(exp)
     g = np.concatenate([exp.kp, exp.ki, exp.kd, [exp.derivative_filter, exp.tau_limit,
                                                   float(exp.feedforward), exp.alpha]])
@@ -146,8 +147,10 @@ def runner(exp):
     loop_rhs(0.0, X0, 1.0, ref, g, p, forms)               # load (or compile) before timing
     loop_jacobian(0.0, X0, 1.0, ref, g, p, forms)
 
+    last = {"steps": 0}
+
     def run():
-        t0, X, calls = 0.0, X0, 0
+        t0, X, calls, steps = 0.0, X0, 0, 0
         for t_stop in stops:
             times = np.concatenate([[t0], grid[(grid > t0 + 1e-12) & (grid < t_stop - 1e-12)],
                                     [t_stop]])
@@ -158,6 +161,9 @@ def runner(exp):
             if info["message"] != "Integration successful.":
                 raise RuntimeError(f"limit: LSODA failed: {info['message']}")
             calls += int(info["nfe"][-1])
+            steps += int(info["nst"][-1])
             t0, X = t_stop, ys[-1]
+        last["steps"] = steps
         return X[0:3].copy(), calls
+    run.steps = lambda: last["steps"]        # of the last run
     return run

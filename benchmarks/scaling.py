@@ -33,7 +33,7 @@ def duration_rows(exp, factors, solvers, log):
     for label, options in solvers:
         for factor in factors:
             longer = exp.scaled(factor)
-            n_rhs, n_jac, solver = impl_engine.count_rhs(longer, diagram, **options)  # warms up too
+            n_rhs, n_jac, solver, _ = impl_engine.count_rhs(longer, diagram, **options)  # warms up too
             _, wall, _, _ = measure(impl_engine.runner(longer, diagram, **options), 0)
             rows.append((f"{label} ({solver})", factor, longer.t_end, wall, _calls(n_rhs, n_jac)))
             log(f"  duration x{factor:g}, {label}: {wall:.4g} s, {_calls(n_rhs, n_jac)} rhs")
@@ -64,7 +64,7 @@ def robots_rows(exp, counts, solvers, reference, log):
 
             def run(options=options):
                 return diagram.simulate(t_end=exp.t_end, **options)
-            n_rhs, n_jac, solver = impl_engine.count_rhs(exp, diagram, **options)  # warms up too
+            n_rhs, n_jac, solver, _ = impl_engine.count_rhs(exp, diagram, **options)  # warms up too
             _, wall, _, result = measure(run, 0)
             worst = max(float(np.max(np.abs(np.rad2deg(result[f"r{i}/robot.qa"][-1] - reference))))
                         for i in range(1, count + 1))

@@ -20,7 +20,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 BASELINE = "(b) numpy + scipy RK45, M C G lambdified"
 PLAIN = "(b') numpy + scipy RK45, M C G in plain Python"
 LIMIT = "(l) hand-compiled limit: one numba loop, analytic Jacobian, LSODA"
-LIMIT_PAIRS = 15              # interleaved runs of the engine and the limit for their ratio
+LIMIT_PAIRS = 9               # interleaved runs of the engine and the limit at each tolerance
+LIMIT_TOLERANCES = 16         # tolerances rtol (1 + k TOLERANCE_STEP) of their ratio
+TOLERANCE_STEP = 1e-6
 AGREEMENT_DEG = 0.01          # issue 6: agree with the tight solution to 0.01 deg
 QUICK_T_END = 0.2             # s simulated per experiment in the smoke mode
 
@@ -130,7 +132,7 @@ def _brief(row):
 
 def _count(row, exp, diagram, **options):
     """Fill the engine row's rhs count and solver; Jacobians go to the note."""
-    row.n_rhs, n_jac, row.solver = impl_engine.count_rhs(exp, diagram, **options)
+    row.n_rhs, n_jac, row.solver, _ = impl_engine.count_rhs(exp, diagram, **options)
     if n_jac:
         row.note = (row.note + f" +{n_jac} exact Jacobians (block partials chained by the fused program)").strip()
 
@@ -174,23 +176,43 @@ def _engine_rows(exp, reference, repeats, quick, log):
 
 def _limit_row(exp, diagram, default, reference, repeats, log):
     """(l) the hand-compiled limit, and the engine's default run against it, interleaved in
-    this process (the ratio of the medians of LIMIT_PAIRS pairs goes into both notes)."""
+    this process; the ratio goes into both notes.
+
+    LSODA's step count on these experiments swings by up to 40 % (joint step 550 to 1035
+    steps) under a relative change of rtol by 1e-6, for the limit and the engine alike: a
+    single tolerance compares two draws of that chance. So the ratio is taken over
+    LIMIT_TOLERANCES tolerances rtol (1 + k 1e-6), the same for both: the sum of the
+    medians of LIMIT_PAIRS interleaved pairs at each. The ratio at rtol itself is given too."""
     from . import limit_numba
     row = _row(LIMIT, exp, limit_numba.runner, reference, repeats, log)
     if row.wall is None or default.wall is None:
         return row
-    limit, engine = limit_numba.runner(exp), impl_engine.runner(exp, diagram)
-    pairs = [[], []]
-    for _ in range(LIMIT_PAIRS if repeats > 1 else 1):
-        for times, run in zip(pairs, (limit, engine)):
-            t0 = time.perf_counter()
-            run()
-            times.append(time.perf_counter() - t0)
-    ratio = statistics.median(pairs[1]) / statistics.median(pairs[0])
-    row.note = (f"solver LSODA; engine default / limit = {ratio:.2f} (medians of "
-                f"{len(pairs[0])} interleaved pairs; target 1.2)")
-    default.note = (default.note + f"; {ratio:.2f} x the limit (l)").strip()
-    log(f"  engine / limit: {ratio:.3g}")
+    pairs = LIMIT_PAIRS if repeats > 1 else 1
+    sums, steps, single = [0.0, 0.0], [0, 0], None
+    for k in range(LIMIT_TOLERANCES if repeats > 1 else 1):
+        trial = dataclasses.replace(exp, rtol=exp.rtol * (1.0 + k * TOLERANCE_STEP))
+        runs = (limit_numba.runner(trial), impl_engine.runner(trial, diagram))
+        times = [[], []]
+        for _ in range(pairs):
+            for spent, run in zip(times, runs):
+                t0 = time.perf_counter()
+                run()
+                spent.append(time.perf_counter() - t0)
+        medians = [statistics.median(t) for t in times]
+        for i in (0, 1):
+            sums[i] += medians[i]
+        steps[0] += runs[0].steps()
+        steps[1] += impl_engine.count_rhs(trial, diagram)[3]
+        if k == 0:
+            single = medians[1] / medians[0]
+    ratio = sums[1] / sums[0]
+    n = LIMIT_TOLERANCES if repeats > 1 else 1
+    row.note = (f"solver LSODA; engine default / limit = {ratio:.2f} over {n} tolerances "
+                f"rtol (1 + k {TOLERANCE_STEP:g}), k < {n} (steps in all: engine {steps[1]}, limit "
+                f"{steps[0]}; sums of the medians of {pairs} interleaved pairs each; target 1.2); "
+                f"{single:.2f} at rtol itself")
+    default.note = (default.note + f"; {ratio:.2f} x the limit (l) over {n} tolerances").strip()
+    log(f"  engine / limit: {ratio:.3g} over {n} tolerances ({single:.3g} at rtol itself)")
     return row
 
 

@@ -42,17 +42,19 @@ class Fused:
         their Jacobian, time held at t_left from there on (a left limit). Each fills and
         returns a buffer of its own (copy what must be kept); x: C-contiguous float64;
         banded: the Jacobian in LAPACK's band storage, J[i - j + mu, j], (ml, mu) = band."""
-        prog, B, dx = self.prog, self.B, np.empty(self.n)
+        dx = np.empty(self.n)
         M, J = self._scratch(), np.zeros((sum(self.band) + 1 if banded else self.n, self.n))
+        ctx = pg.context(self.prog, self.B, dx, M, J, banded, t_left)
         rhs_left, jacobian_left = pg.rhs_left, pg.jacobian_left
+        arrays = (self.prog, self.B, dx, M, J)          # alive while the context is
 
         def rhs(t, x):
-            rhs_left(t, x, t_left, prog, B, dx)
-            return dx
+            rhs_left(t, x, ctx)
+            return arrays[2]
 
         def jac(t, x):
-            jacobian_left(t, x, t_left, prog, B, M, J, banded)
-            return J
+            jacobian_left(t, x, ctx)
+            return arrays[4]
         return rhs, jac
 
     def jacobian(self, t, x):
@@ -229,7 +231,7 @@ def _jacobian(plan, structure, calls, entries):
     def alloc(size):
         scratch[0] += size
         return scratch[0] - size
-    rows, pass2, D = [], [], {}
+    rows, pass2, D, span = [], [], {}, {}
     ml, mu, p_rows, p_cols = 0, 0, [], []
     for i, e in enumerate(cont):
         if i not in active:
@@ -250,13 +252,20 @@ def _jacobian(plan, structure, calls, entries):
         du_rows = _gather_rows(inputs[i], owner, active)
 
         def chain(r0, r1, out, early, i=i, a=a, nx=nx, nu=nu, w=w, xoff=xoff, du_rows=du_rows):
-            du = alloc(nu * w)
-            ops = [[pg.ROWS, du, row, D[j], r, n, w] for row, j, r, n in du_rows
-                   if not early or j < i]              # later drivers: no feedthrough
-            return ops + [[pg.CHAIN, a, nx + nu, r0, r1, nx, xoff, du, nu, w, out]]
+            """Rows for out (r1 - r0 rows of w) = A[r0:r1] through the states and the
+            drivers' D (later drivers: no feedthrough), and the columns it can fill."""
+            ops = [[pg.STATES, a, nx + nu, r0, r1, nx, xoff, w, out]] if nx else []
+            cols = [(xoff, xoff + nx)] if nx else []
+            for row, j, r, n in du_rows:
+                if not early or j < i:
+                    ops.append([pg.CHAIN, a, nx + nu, r0, r1, nx + row, n, D[j] + r * w, w, out,
+                                *span[j]])
+                    cols.append(span[j])
+            return ops, (min(c[0] for c in cols), max(c[1] for c in cols)) if cols else (0, 0)
         if i in feeds:
             D[i] = alloc(ny * w)
-            rows += chain(0, ny, D[i], early=True)
+            ops, span[i] = chain(0, ny, D[i], early=True)
+            rows += ops
         if nx:              # after every block's D is known
             f = alloc(nx * w)
             pass2.append((chain, ny, ny + nx, f, [pg.PUT, f, nx, w, e.xs.start, lo]))
@@ -268,7 +277,7 @@ def _jacobian(plan, structure, calls, entries):
     pattern = ((np.concatenate(p_rows), np.concatenate(p_cols)) if p_rows
                else (np.zeros(0, int),) * 2)
     for chain, r0, r1, f, put in pass2:
-        rows += chain(r0, r1, f, early=False) + [put]
+        rows += chain(r0, r1, f, early=False)[0] + [put]
     return rows, scratch[0], (ml, mu), pattern
 
 
@@ -281,8 +290,8 @@ def _input_indices(e):
 
 
 def _gather_rows(idx, owner, active):
-    """[(row in DU, driver, row in its D, n)]: the rows of the drivers' D a block's DU copies,
-    in runs."""
+    """[(input row, driver, row in its D, n)]: the runs of a block's input elements that
+    active drivers' outputs give (each through n rows of the driver's D)."""
     out, k = [], 0
     while k < idx.size:
         src = owner.get(int(idx[k]))

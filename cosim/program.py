@@ -16,19 +16,21 @@ said. Operands by op:
     DER    the same, y0, y1 in dx                          its derivatives
     JAC    the same, a (in M), rows, cols                  its partials A (kernel)
     DIFF   output entry, the same, a, ny, nx, derivative entry   A by forward differences
-    ROWS   dst, dst row, src, src row, n, cols (in M)      copy rows of one matrix into another
-    CHAIN  a, a cols, r0, r1, nx, x offset, du, nu, cols, out (in M)   out += A[r0:r1] through DU
+    STATES a, a cols, r0, r1, nx, x offset, cols, out (in M)   out[:, x offset..] += A[r0:r1, :nx]
+    CHAIN  a, a cols, r0, r1, c0, n, src, cols, out, lo, hi (in M)
+                 out += A[r0:r1, c0:c0+n] D, D the n rows of cols at src (non-zero in lo:hi)
     PUT    f (in M), rows, cols, r0, c0                    J[r0.., c0..] = F (dense or banded)
 """
 import numpy as np
-from numba import njit
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 from .kernels import call_matrix, call_vector
 
 WIDTH = 16                      # operands per row
 OUTPUTS, STATE_OUTPUTS, DERIVATIVES, JACOBIAN = 0, 2, 4, 6   # header: [start, stop) of sections
 N_STATES, SCRATCH, LOWER, UPPER = 8, 9, 10, 11               # header: sizes, band (ml, mu)
-COPY, OUT, DER, JAC, DIFF, ROWS, CHAIN, PUT = range(1, 9)
+COPY, OUT, DER, JAC, DIFF, STATES, CHAIN, PUT = range(1, 9)
 STEP = 1.49e-8                  # relative step of forward differences (sqrt of eps)
 F8 = 8                          # bytes of a float64
 
@@ -69,7 +71,7 @@ def _run(prog, start, stop, t, x, B, dx):
 
 @njit(cache=True)
 def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
-    """Rows start..stop (COPY, JAC, DIFF, ROWS, CHAIN, PUT) of the program."""
+    """Rows start..stop (COPY, JAC, DIFF, STATES, CHAIN, PUT) of the program."""
     mu = prog[0, UPPER]
     xp, bp, mp = _address(x), _address(B), _address(M)
     for k in range(start, stop):
@@ -85,24 +87,25 @@ def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
                         prog[k, 9] - p0, mp + F8 * prog[k, 10], prog[k, 11], prog[k, 12])
         elif op == DIFF:
             _difference(prog, k, t, x, B, M)
-        elif op == ROWS:
-            dst, src, cols = prog[k, 1] + prog[k, 2] * prog[k, 6], prog[k, 3] + prog[k, 4] * \
-                prog[k, 6], prog[k, 6]
-            for i in range(prog[k, 5] * cols):
-                M[dst + i] = M[src + i]
-        elif op == CHAIN:
-            a, a_cols, r0, r1, nx, xoff = prog[k, 1], prog[k, 2], prog[k, 3], prog[k, 4], \
-                prog[k, 5], prog[k, 6]
-            du, nu, cols, out = prog[k, 7], prog[k, 8], prog[k, 9], prog[k, 10]
+        elif op == STATES:
+            a, a_cols, r0, r1, nx, xoff, cols, out = prog[k, 1], prog[k, 2], prog[k, 3], \
+                prog[k, 4], prog[k, 5], prog[k, 6], prog[k, 7], prog[k, 8]
             for i in range(r1 - r0):
-                row = a + (r0 + i) * a_cols
-                for q in range(nu):
-                    v = M[row + nx + q]
-                    if v != 0.0:
-                        for c in range(cols):
-                            M[out + i * cols + c] += v * M[du + q * cols + c]
+                row, dst = a + (r0 + i) * a_cols, out + i * cols + xoff
                 for q in range(nx):
-                    M[out + i * cols + xoff + q] += M[row + q]
+                    M[dst + q] += M[row + q]
+        elif op == CHAIN:
+            a, a_cols, r0, r1, c0, n, src = prog[k, 1], prog[k, 2], prog[k, 3], prog[k, 4], \
+                prog[k, 5], prog[k, 6], prog[k, 7]
+            cols, out, lo, hi = prog[k, 8], prog[k, 9], prog[k, 10], prog[k, 11]
+            for i in range(r1 - r0):
+                row, dst = a + (r0 + i) * a_cols + c0, out + i * cols
+                for q in range(n):
+                    v = M[row + q]
+                    if v != 0.0:
+                        d = src + q * cols
+                        for c in range(lo, hi):
+                            M[dst + c] += v * M[d + c]
         elif op == PUT:
             f, rows, cols, r0, c0 = prog[k, 1], prog[k, 2], prog[k, 3], prog[k, 4], prog[k, 5]
             for i in range(rows):
@@ -174,16 +177,60 @@ def jacobian_into(t, x, prog, B, M, J, banded):
     _run_jacobian(prog, prog[0, JACOBIAN], prog[0, JACOBIAN + 1], t, x, B, M, J, banded)
 
 
+# The solvers' callbacks take (t, x, context): a context is an int64 array of the addresses
+# and sizes of the arrays they use, and the left limit of time (its float64 bits), so that
+# numba unboxes three arguments per call, not eight (each costs about 0.09 us).
+PROG, PROG_ROWS, BUFFER, BUFFER_SIZE, DX, SCRATCH_AT, JAC_AT, JAC_ROWS, BANDED, T_LEFT = range(10)
+
+
+def context(prog, B, dx, M, J, banded, t_left):
+    """The context of rhs_left and jacobian_left over these arrays (the caller keeps them
+    alive while it is used)."""
+    for a in (prog, B, dx, M, J):
+        assert a.flags.c_contiguous
+    ctx = np.zeros(T_LEFT + 1, dtype=np.int64)
+    ctx[:T_LEFT] = (prog.ctypes.data, prog.shape[0], B.ctypes.data, B.size, dx.ctypes.data,
+                    M.ctypes.data, J.ctypes.data, J.shape[0], int(banded))
+    ctx[T_LEFT] = np.float64(t_left).view(np.int64)
+    return ctx
+
+
+@intrinsic
+def _float_pointer(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return types.CPointer(types.float64)(addr), codegen
+
+
+@intrinsic
+def _int_pointer(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return types.CPointer(types.int64)(addr), codegen
+
+
 @njit(cache=True)
-def rhs_left(t, x, t_left, prog, B, dx):
-    """rhs_into dx with time held at t_left from there on (a left limit)."""
+def _arrays(ctx):
+    """(prog, B, t_left) of a context."""
+    prog = carray(_int_pointer(ctx[PROG]), (ctx[PROG_ROWS], WIDTH))
+    return prog, carray(_float_pointer(ctx[BUFFER]), ctx[BUFFER_SIZE]), ctx.view(np.float64)[T_LEFT]
+
+
+@njit(cache=True)
+def rhs_left(t, x, ctx):
+    """rhs_into the context's dx with time held at its t_left from there on (a left limit)."""
+    prog, B, t_left = _arrays(ctx)
+    dx = carray(_float_pointer(ctx[DX]), prog[0, N_STATES])
     rhs_into(min(t, t_left), x, prog, B, dx)
 
 
 @njit(cache=True)
-def jacobian_left(t, x, t_left, prog, B, M, J, banded):
-    """jacobian_into J with time held at t_left from there on."""
-    jacobian_into(min(t, t_left), x, prog, B, M, J, banded)
+def jacobian_left(t, x, ctx):
+    """jacobian_into the context's J with time held at its t_left from there on."""
+    prog, B, t_left = _arrays(ctx)
+    M = carray(_float_pointer(ctx[SCRATCH_AT]), prog[0, SCRATCH])
+    J = carray(_float_pointer(ctx[JAC_AT]), (ctx[JAC_ROWS], prog[0, N_STATES]))
+    jacobian_into(min(t, t_left), x, prog, B, M, J, ctx[BANDED] != 0)
 
 
 @njit(cache=True)
