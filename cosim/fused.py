@@ -28,6 +28,7 @@ class Fused:
         self.band = band
         self.pattern = pattern
         self.param_slices = param_slices
+        self.params_version = 0         # counts the changes of P
 
     def outputs(self, t, x):
         pg.outputs(t, _contiguous(x), self.prog, self.B)
@@ -71,14 +72,19 @@ class Fused:
         return rows
 
     def values_key(self):
-        """The bytes of d, S and P: with the states, all the program's results depend on."""
-        return self.B[:self.d.size + self.S.size + self.P.size].tobytes()
+        """What, with the states, all the program's results depend on: the bytes of d and S,
+        and the version of P."""
+        return self.B[:self.d.size + self.S.size].tobytes(), self.params_version
 
     def reread_parameters(self, cont):
-        """Copy the kernels' parameters of the blocks `cont` into P again."""
+        """Copy the kernels' parameters of the blocks `cont` into P again (a new
+        params_version when they changed)."""
         for e in cont:
-            self.P[self.param_slices[e.name]] = np.asarray(e.block._kernel.params,
-                                                           dtype=float).ravel()
+            new = np.asarray(e.block._kernel.params, dtype=float).ravel()
+            held = self.P[self.param_slices[e.name]]
+            if not np.array_equal(held, new):
+                held[:] = new
+                self.params_version += 1
 
     def _scratch(self):
         return np.zeros(self.prog[0, pg.SCRATCH])

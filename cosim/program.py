@@ -22,7 +22,9 @@ said. Operands by op:
     PUT    f (in M), rows, cols, r0, c0                    J[r0.., c0..] = F (dense or banded)
 """
 import numpy as np
+from llvmlite import ir
 from numba import carray, njit, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from .kernels import call_matrix, call_vector
@@ -33,6 +35,56 @@ N_STATES, SCRATCH, LOWER, UPPER = 8, 9, 10, 11               # header: sizes, ba
 COPY, OUT, DER, JAC, DIFF, STATES, CHAIN, PUT = range(1, 9)
 STEP = 1.49e-8                  # relative step of forward differences (sqrt of eps)
 F8 = 8                          # bytes of a float64
+
+
+@intrinsic
+def _copy(typingctx, dst, src, n):
+    """Copy n float64 from address src to address dst (memcpy; they must not overlap)."""
+    def codegen(context, builder, signature, args):
+        ptr = ir.DoubleType().as_pointer()
+        cgutils.raw_memcpy(builder, builder.inttoptr(args[0], ptr),
+                           builder.inttoptr(args[1], ptr), args[2], F8)
+        return context.get_dummy_value()
+    return types.void(dst, src, n), codegen
+
+
+@intrinsic
+def _zero(typingctx, dst, n):
+    """Set n float64 at address dst to 0.0 (memset)."""
+    def codegen(context, builder, signature, args):
+        size = builder.mul(args[1], ir.Constant(args[1].type, F8))
+        cgutils.memset(builder, builder.inttoptr(args[0], cgutils.voidptr_t), size, 0)
+        return context.get_dummy_value()
+    return types.void(dst, n), codegen
+
+
+@intrinsic
+def _axpy(typingctx, a, src, dst, n):
+    """dst[i] += a * src[i] for i < n, over float64 at addresses src and dst (a loop that
+    LLVM vectorizes; numba's indexing of one array at two offsets did not)."""
+    def codegen(context, builder, signature, args):
+        ptr = ir.DoubleType().as_pointer()
+        v, x, y = args[0], builder.inttoptr(args[1], ptr), builder.inttoptr(args[2], ptr)
+        with cgutils.for_range(builder, args[3]) as loop:
+            at = builder.gep(y, [loop.index])
+            builder.store(builder.fadd(builder.load(at), builder.fmul(
+                v, builder.load(builder.gep(x, [loop.index])))), at)
+        return context.get_dummy_value()
+    return types.void(a, src, dst, n), codegen
+
+
+@intrinsic
+def _float_pointer(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return types.CPointer(types.float64)(addr), codegen
+
+
+@intrinsic
+def _int_pointer(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return types.CPointer(types.int64)(addr), codegen
 
 
 @njit(cache=True)
@@ -60,9 +112,7 @@ def _run(prog, start, stop, t, x, B, dx):
     for k in range(start, stop):
         op = prog[k, 0]
         if op == COPY:
-            dst, src = prog[k, 1], prog[k, 2]
-            for i in range(prog[k, 3]):
-                B[dst + i] = B[src + i]
+            _copy(bp + F8 * prog[k, 1], bp + F8 * prog[k, 2], prog[k, 3])
         elif op == OUT:
             _call(prog, k, t, xp, bp, bp)
         else:
@@ -72,14 +122,12 @@ def _run(prog, start, stop, t, x, B, dx):
 @njit(cache=True)
 def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
     """Rows start..stop (COPY, JAC, DIFF, STATES, CHAIN, PUT) of the program."""
-    mu = prog[0, UPPER]
-    xp, bp, mp = _address(x), _address(B), _address(M)
+    mu, width = prog[0, UPPER], J.shape[1]
+    xp, bp, mp, jp = _address(x), _address(B), _address(M), _address(J)
     for k in range(start, stop):
         op = prog[k, 0]
         if op == COPY:
-            dst, src = prog[k, 1], prog[k, 2]
-            for i in range(prog[k, 3]):
-                B[dst + i] = B[src + i]
+            _copy(bp + F8 * prog[k, 1], bp + F8 * prog[k, 2], prog[k, 3])
         elif op == JAC:
             x0, d0, u0, p0 = prog[k, 2], prog[k, 4], prog[k, 6], prog[k, 8]
             call_matrix(prog[k, 1], t, xp + F8 * x0, prog[k, 3] - x0, bp + F8 * d0,
@@ -91,29 +139,27 @@ def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
             a, a_cols, r0, r1, nx, xoff, cols, out = prog[k, 1], prog[k, 2], prog[k, 3], \
                 prog[k, 4], prog[k, 5], prog[k, 6], prog[k, 7], prog[k, 8]
             for i in range(r1 - r0):
-                row, dst = a + (r0 + i) * a_cols, out + i * cols + xoff
-                for q in range(nx):
-                    M[dst + q] += M[row + q]
+                _axpy(1.0, mp + F8 * (a + (r0 + i) * a_cols), mp + F8 * (out + i * cols + xoff),
+                      nx)
         elif op == CHAIN:
             a, a_cols, r0, r1, c0, n, src = prog[k, 1], prog[k, 2], prog[k, 3], prog[k, 4], \
                 prog[k, 5], prog[k, 6], prog[k, 7]
             cols, out, lo, hi = prog[k, 8], prog[k, 9], prog[k, 10], prog[k, 11]
             for i in range(r1 - r0):
-                row, dst = a + (r0 + i) * a_cols + c0, out + i * cols
+                row, dst = a + (r0 + i) * a_cols + c0, mp + F8 * (out + i * cols + lo)
                 for q in range(n):
                     v = M[row + q]
                     if v != 0.0:
-                        d = src + q * cols
-                        for c in range(lo, hi):
-                            M[dst + c] += v * M[d + c]
+                        _axpy(v, mp + F8 * (src + q * cols + lo), dst, hi - lo)
         elif op == PUT:
             f, rows, cols, r0, c0 = prog[k, 1], prog[k, 2], prog[k, 3], prog[k, 4], prog[k, 5]
             for i in range(rows):
-                for c in range(cols):
-                    if banded:
-                        J[r0 + i - c0 - c + mu, c0 + c] = M[f + i * cols + c]
-                    else:
-                        J[r0 + i, c0 + c] = M[f + i * cols + c]
+                src = f + i * cols
+                if banded:
+                    for c in range(cols):
+                        J[r0 + i - c0 - c + mu, c0 + c] = M[src + c]
+                else:
+                    _copy(jp + F8 * ((r0 + i) * width + c0), mp + F8 * src, cols)
 
 
 @njit(cache=True)
@@ -171,8 +217,8 @@ def rhs_into(t, x, prog, B, dx):
 def jacobian_into(t, x, prog, B, M, J, banded):
     """d(rhs)/dx at (t, x) into J: n x n, or in LAPACK's band storage J[i - j + mu, j];
     M: the scratch (prog's header says its size)."""
-    J[:] = 0.0
-    M[:] = 0.0
+    _zero(_address(J), J.size)
+    _zero(_address(M), M.size)
     _run(prog, prog[0, STATE_OUTPUTS], prog[0, STATE_OUTPUTS + 1], t, x, B, B)
     _run_jacobian(prog, prog[0, JACOBIAN], prog[0, JACOBIAN + 1], t, x, B, M, J, banded)
 
@@ -184,29 +230,21 @@ PROG, PROG_ROWS, BUFFER, BUFFER_SIZE, DX, SCRATCH_AT, JAC_AT, JAC_ROWS, BANDED, 
 
 
 def context(prog, B, dx, M, J, banded, t_left):
-    """The context of rhs_left and jacobian_left over these arrays (the caller keeps them
-    alive while it is used)."""
-    for a in (prog, B, dx, M, J):
-        assert a.flags.c_contiguous
-    ctx = np.zeros(T_LEFT + 1, dtype=np.int64)
-    ctx[:T_LEFT] = (prog.ctypes.data, prog.shape[0], B.ctypes.data, B.size, dx.ctypes.data,
-                    M.ctypes.data, J.ctypes.data, J.shape[0], int(banded))
-    ctx[T_LEFT] = np.float64(t_left).view(np.int64)
+    """The context of rhs_left and jacobian_left over these arrays (C-contiguous; the caller
+    keeps them alive while it is used)."""
+    ctx = np.empty(T_LEFT + 1, dtype=np.int64)
+    _fill_context(ctx, prog, B, dx, M, J, banded, t_left)
     return ctx
 
 
-@intrinsic
-def _float_pointer(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return types.CPointer(types.float64)(addr), codegen
-
-
-@intrinsic
-def _int_pointer(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return types.CPointer(types.int64)(addr), codegen
+@njit(cache=True)
+def _fill_context(ctx, prog, B, dx, M, J, banded, t_left):
+    ctx[PROG], ctx[PROG_ROWS] = _address(prog), prog.shape[0]
+    ctx[BUFFER], ctx[BUFFER_SIZE] = _address(B), B.size
+    ctx[DX], ctx[SCRATCH_AT], ctx[JAC_AT], ctx[JAC_ROWS] = _address(dx), _address(M), \
+        _address(J), J.shape[0]
+    ctx[BANDED] = 1 if banded else 0
+    ctx.view(np.float64)[T_LEFT] = t_left
 
 
 @njit(cache=True)

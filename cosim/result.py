@@ -33,8 +33,11 @@ class Result:
         return self.data[:, cols]
 
     def _port_columns(self, port):
+        """The columns port[1], port[2], ... (as _ELEMENT splits them)."""
+        start = len(port) + 1
         return [i for i, c in enumerate(self.columns)
-                if (m := _ELEMENT.match(c)) and m.group(1) == port]
+                if c.startswith(port) and c[start - 1:start] == "[" and c.endswith("]")
+                and c[start:-1].isdigit()]
 
     def ports(self):
         """Logged port names (without element indices), in column order."""

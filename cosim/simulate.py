@@ -380,7 +380,7 @@ class Run:
         On the fused path both call the compiled interpreter (copies of the buffers it fills);
         structure "banded" gives the Jacobian in band storage, "sparse" as a CSC matrix."""
         plan = self.plan
-        t_left = float(np.nextafter(t_stop, -np.inf))
+        t_left = math.nextafter(t_stop, -math.inf)
         if plan.fused is None:
             def rhs(t, x):
                 return plan.rhs(t if t < t_left else t_left, x)
@@ -429,7 +429,7 @@ class Run:
         banded = self.structure("LSODA") == "banded"
         band = dict(zip(("ml", "mu"), self.plan.fused.band)) if banded else {}
         if plan.fused is not None:          # ODEPACK copies what these fill (C-contiguous x)
-            f_rhs, f_jac = plan.fused.solver_functions(float(np.nextafter(t_stop, -np.inf)),
+            f_rhs, f_jac = plan.fused.solver_functions(math.nextafter(t_stop, -math.inf),
                                                        banded)
         else:
             _, f_rhs, f_jac = self._left_limited(t_stop)

@@ -193,7 +193,7 @@ class LiveSession:
         fused = self.plan.fused
         k = entry.block._kernel
         if fused is not None and k is not None and entry.name in fused.param_slices:
-            fused.P[fused.param_slices[entry.name]] = np.asarray(k.params, dtype=float).ravel()
+            fused.reread_parameters([entry])
 
     def _entry(self, block):
         for e in self.plan.entries:
