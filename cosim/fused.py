@@ -78,13 +78,16 @@ class Fused:
 
     def reread_parameters(self, cont):
         """Copy the kernels' parameters of the blocks `cont` into P again (a new
-        params_version when they changed)."""
+        params_version when they changed); False when a block's number of them changed."""
         for e in cont:
-            new = np.asarray(e.block._kernel.params, dtype=float).ravel()
+            new = np.asarray(e.block._kernel.params, dtype=float)
             held = self.P[self.param_slices[e.name]]
-            if not np.array_equal(held, new):
-                held[:] = new
+            if new.size != held.size:
+                return False
+            if not (held == new.ravel()).all():
+                held[:] = new.ravel()
                 self.params_version += 1
+        return True
 
     def _scratch(self):
         return np.zeros(self.prog[0, pg.SCRATCH])

@@ -99,6 +99,7 @@ class Plan:
         self.discrete = [e for e in self.entries if e.kind == DISC]
         self.crossing = [e for e in self.entries if e.block.n_zero_crossings > 0]
         self.has_constants = any(e.kind == CONST for e in self.entries)
+        self.with_discrete = [e for e in self.entries if e.ds.stop > e.ds.start]
         self.state_owner = np.empty(nx, dtype=object)
         for e in self.stateful:
             self.state_owner[e.xs] = e.name
@@ -112,13 +113,14 @@ class Plan:
                 self.d, self.S = self.fused.d, self.fused.S
 
     def reread_parameters(self):
-        """Read the blocks' initial states and kernel parameters again (a block's arrays may
-        have been changed in place since the plan was built)."""
-        for e in self.entries:
-            self.x0[e.xs] = e.block.x0
+        """Read the blocks' initial discrete states and kernel parameters again (a block's
+        arrays may have been changed in place since the plan was built; the continuous
+        states are read at each start). False when a size changed: the plan no longer fits."""
+        for e in self.with_discrete:
+            if e.block.d0.size != e.ds.stop - e.ds.start:
+                return False
             self.d0[e.ds] = e.block.d0
-        if self.fused is not None:
-            self.fused.reread_parameters(self.cont)
+        return self.fused is None or self.fused.reread_parameters(self.cont)
 
     def initial_state(self):
         """The blocks' x0 as they are now (after initialize(), which may set them), flat."""

@@ -90,11 +90,9 @@ def _reusable_plan(diagram, fast):
     time in another thread builds its own."""
     key = (diagram.settings.fast if fast is None else fast, _structure_key(diagram))
     last = diagram.__dict__.pop("_last_plan", None)
-    if last is None or last[0] != key:
+    if last is None or last[0] != key or not last[1].reread_parameters():
         return key, Plan(diagram, fast=fast)
-    plan = last[1]
-    plan.reread_parameters()
-    return key, plan
+    return key, last[1]
 
 
 def _structure_key(diagram):

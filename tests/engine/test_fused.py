@@ -104,3 +104,13 @@ def test_a_thousand_block_chain_is_fused_like_any_diagram():
     np.testing.assert_allclose(fused["x.y"], np.exp(-fused.time), rtol=1e-5)
 
 
+
+
+def test_the_program_refuses_arrays_that_are_not_contiguous():
+    from cosim import program
+    plan = every_kernel_block().compile(fast=True)
+    f = plan.fused
+    strided = np.zeros(2 * plan.n_states)[::2]
+    with pytest.raises(ValueError, match="C-contiguous"):
+        program.rhs_into(0.0, strided, f.prog, f.B, np.empty(plan.n_states))
+    np.testing.assert_array_equal(f.rhs(0.0, strided), f.rhs(0.0, np.zeros(plan.n_states)))

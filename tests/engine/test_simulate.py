@@ -198,3 +198,57 @@ def test_a_plan_run_twice_gives_the_same_result():
 def test_an_output_grid_that_does_not_divide_t_end_ends_at_t_end():
     r = oscillator().simulate(0.25, output_interval=0.1, fast=False)
     np.testing.assert_allclose(r.time, [0.0, 0.1, 0.2, 0.25])
+
+
+def test_a_diagram_run_again_reuses_its_plan_and_rereads_the_parameters():
+    d = oscillator()
+    first = d.simulate(1.0, output_interval=0.1)
+    plan = d._last_plan[1]
+    again = d.simulate(1.0, output_interval=0.1)
+    assert d._last_plan[1] is plan                     # nothing changed: the same plan
+    np.testing.assert_array_equal(first.data, again.data)
+    c = slice(3 + 4 + 2, 3 + 4 + 2 + 2)       # [n, m, q, A (2 x 2), B (2 x 1), C (1 x 2), D]
+    d.blocks["osc"]._kernel.params[c] *= 2.0          # changed in place: read again
+    doubled = d.simulate(1.0, output_interval=0.1)
+    assert d._last_plan[1] is plan and plan.fused.params_version == 1
+    np.testing.assert_allclose(doubled["osc.y"], 2.0 * first["osc.y"])
+
+
+def test_a_changed_diagram_or_a_failed_run_gets_a_new_plan():
+    d = oscillator()
+    d.simulate(0.5)
+    plan = d._last_plan[1]
+    d.add(Gain("g", k=2.0))
+    d.connect("osc.y", "g.u")
+    d.log("g.y")
+    r = d.simulate(0.5)
+    assert d._last_plan[1] is not plan and "g.y" in r
+    d.blocks["g"] = Gain("g", k=3.0)                   # a block replaced: a new plan
+    plan = d._last_plan[1]
+    np.testing.assert_allclose(d.simulate(0.5)["g.y"], 1.5 * r["g.y"])
+    assert d._last_plan[1] is not plan
+    bad = cosim.Diagram("nan")
+    bad.add(Constant("one", value=1.0))
+    bad.add(Function("f", function=functions.not_finite_after_half_second))
+    bad.connect("one.y", "f.u")
+    with pytest.raises(SimulationError):
+        bad.simulate(1.0, output_interval=0.1)
+    assert "_last_plan" not in bad.__dict__             # not kept after a failure
+
+
+def test_recording_keeps_rows_and_blocks_in_order_and_truncates():
+    from cosim.simulate import Recording
+    rec = Recording(2)
+    rec.append(0.0, np.array([1.0, 2.0]))
+    rec.extend(np.array([0.1, 0.2, 0.3]), np.arange(6.0).reshape(3, 2))
+    rec.append(0.4, np.array([9.0, 9.0]))
+    assert len(rec) == 5 and rec.last_time() == 0.4
+    times, data = rec.arrays()
+    np.testing.assert_array_equal(times, [0.0, 0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_array_equal(data[:, 0], [1.0, 0.0, 2.0, 4.0, 9.0])
+    rec.truncate(3)
+    times, data = rec.arrays()
+    np.testing.assert_array_equal(times, [0.0, 0.1, 0.2])
+    assert len(rec) == 3 and rec.last_time() == 0.2
+    rec.truncate(0)
+    assert len(rec) == 0 and rec.arrays()[1].shape == (0, 2)
