@@ -122,7 +122,10 @@ def build_fused(plan):
         operands = [e.xs.start, e.xs.stop, e.ds.start, e.ds.stop, *u_ref, base.P + p_off,
                     base.P + p_off + p.size]
         p_off += p.size
-        calls[e.name] = (operands, gather)
+        # the state outputs gather a block's inputs before its derivative or partials need
+        # them (a block with states or between states is needed for the derivatives)
+        again = [] if e.block.outputs else gather
+        calls[e.name] = (operands, again)
         if e.block.outputs:
             y0, y1 = e.out_slices[0].start + base.S, e.out_slices[-1].stop + base.S
             call = gather + [[pg.OUT, entries[e.name][0], *operands, y0, y1]]
@@ -130,8 +133,8 @@ def build_fused(plan):
             if i in needed:
                 sections[pg.STATE_OUTPUTS] += call
         if e.block.n_states:
-            sections[pg.DERIVATIVES] += gather + [[pg.DER, entries[e.name][1], *operands,
-                                                   e.xs.start, e.xs.stop]]
+            sections[pg.DERIVATIVES] += again + [[pg.DER, entries[e.name][1], *operands,
+                                                  e.xs.start, e.xs.stop]]
     jac_rows, scratch, band, pattern = _jacobian(plan, structure, calls, entries)
     sections[pg.JACOBIAN] = jac_rows
     prog = _table(sections, plan.n_states, scratch, band)
