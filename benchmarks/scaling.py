@@ -19,6 +19,7 @@ from .timing import measure
 
 CHAIN_T_END = 10.0        # s of x' = -x through the gain chain
 CHAIN_RTOL = 1e-3
+REPEATS = 5               # timed runs (median) per duration and robot count; quick mode: 1
 
 
 def _calls(n_rhs, n_jac):
@@ -26,7 +27,7 @@ def _calls(n_rhs, n_jac):
 
 
 # -- duration -----------------------------------------------------------------------------
-def duration_rows(exp, factors, solvers, log):
+def duration_rows(exp, factors, solvers, log, repeats=REPEATS):
     """(label, factor, t_end, wall, n_rhs) of the engine at each duration factor."""
     diagram = impl_engine.load(exp)
     rows = []
@@ -34,7 +35,7 @@ def duration_rows(exp, factors, solvers, log):
         for factor in factors:
             longer = exp.scaled(factor)
             n_rhs, n_jac, solver, _ = impl_engine.count_rhs(longer, diagram, **options)  # warms up too
-            _, wall, _, _ = measure(impl_engine.runner(longer, diagram, **options), 0)
+            _, wall, _, _ = measure(impl_engine.runner(longer, diagram, **options), repeats)
             rows.append((f"{label} ({solver})", factor, longer.t_end, wall, _calls(n_rhs, n_jac)))
             log(f"  duration x{factor:g}, {label}: {wall:.4g} s, {_calls(n_rhs, n_jac)} rhs")
     return rows
@@ -53,7 +54,7 @@ def robots_diagram(exp, count):
     return top
 
 
-def robots_rows(exp, counts, solvers, reference, log):
+def robots_rows(exp, counts, solvers, reference, log, repeats=REPEATS):
     """(label, robots, states, wall, n_rhs, worst disagreement (deg)) per robot count."""
     rows = []
     for count in counts:
@@ -65,7 +66,7 @@ def robots_rows(exp, counts, solvers, reference, log):
             def run(options=options):
                 return diagram.simulate(t_end=exp.t_end, **options)
             n_rhs, n_jac, solver, _ = impl_engine.count_rhs(exp, diagram, **options)  # warms up too
-            _, wall, _, result = measure(run, 0)
+            _, wall, _, result = measure(run, repeats)
             worst = max(float(np.max(np.abs(np.rad2deg(result[f"r{i}/robot.qa"][-1] - reference))))
                         for i in range(1, count + 1))
             rows.append((f"{label} ({solver})", count, n_states, wall, _calls(n_rhs, n_jac), worst))
@@ -258,23 +259,25 @@ def scaling_report(table_rows, experiments_, quick, log):
     counts = (1, 2) if quick else (1, 4, 16)
     t0 = time.perf_counter()
     try:
-        rows = duration_rows(joint, factors, solvers, log)
+        rows = duration_rows(joint, factors, solvers, log, 1 if quick else REPEATS)
         sections.append(("Time against simulated duration (engine, joint step)",
                          ["settings", "duration", "simulated (s)", "wall (s)", "rhs calls",
                           "wall per simulated s"],
                          [[lab, f"{f:g}x", f"{t:g}", f"{w:.4g}", n, f"{w / t:.3g}"]
-                          for lab, f, t, w, n in rows], []))
+                          for lab, f, t, w, n in rows],
+                         [f"wall: the median of {1 if quick else REPEATS} runs after a warm-up"]))
     except Missing as exc:
         sections.append(("Time against simulated duration", [], [], [f"skipped: {exc}"]))
     try:
         from .baseline_numpy import reference_solution
         reference = reference_solution(joint)
-        rows = robots_rows(joint, counts, solvers, reference, log)
+        rows = robots_rows(joint, counts, solvers, reference, log, 1 if quick else REPEATS)
         sections.append(("Time against independent robots in one diagram (engine, joint step)",
                          ["settings", "robots", "states", "wall (s)", "rhs calls",
                           "wall per robot (s)", "worst agreement (deg)"],
                          [[lab, str(c), str(s), f"{w:.4g}", n, f"{w / c:.4g}", f"{a:.2g}"]
-                          for lab, c, s, w, n, a in rows], []))
+                          for lab, c, s, w, n, a in rows],
+                         [f"wall: the median of {1 if quick else REPEATS} runs after a warm-up"]))
     except Missing as exc:
         sections.append(("Time against independent robots in one diagram", [], [], [f"skipped: {exc}"]))
     lengths = (100, 1000) if quick else (1000, 10000, 100000)

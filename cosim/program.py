@@ -22,69 +22,16 @@ said. Operands by op:
     PUT    f (in M), rows, cols, r0, c0                    J[r0.., c0..] = F (dense or banded)
 """
 import numpy as np
-from llvmlite import ir
-from numba import carray, njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from numba import carray, njit
 
 from .kernels import call_matrix, call_vector
+from .pointers import F8, axpy, copy_floats, float_pointer, int_pointer, zero_floats
 
 WIDTH = 16                      # operands per row
 OUTPUTS, STATE_OUTPUTS, DERIVATIVES, JACOBIAN = 0, 2, 4, 6   # header: [start, stop) of sections
 N_STATES, SCRATCH, LOWER, UPPER = 8, 9, 10, 11               # header: sizes, band (ml, mu)
 COPY, OUT, DER, JAC, DIFF, STATES, CHAIN, PUT = range(1, 9)
 STEP = 1.49e-8                  # relative step of forward differences (sqrt of eps)
-F8 = 8                          # bytes of a float64
-
-
-@intrinsic
-def _copy(typingctx, dst, src, n):
-    """Copy n float64 from address src to address dst (memcpy; they must not overlap)."""
-    def codegen(context, builder, signature, args):
-        ptr = ir.DoubleType().as_pointer()
-        cgutils.raw_memcpy(builder, builder.inttoptr(args[0], ptr),
-                           builder.inttoptr(args[1], ptr), args[2], F8)
-        return context.get_dummy_value()
-    return types.void(dst, src, n), codegen
-
-
-@intrinsic
-def _zero(typingctx, dst, n):
-    """Set n float64 at address dst to 0.0 (memset)."""
-    def codegen(context, builder, signature, args):
-        size = builder.mul(args[1], ir.Constant(args[1].type, F8))
-        cgutils.memset(builder, builder.inttoptr(args[0], cgutils.voidptr_t), size, 0)
-        return context.get_dummy_value()
-    return types.void(dst, n), codegen
-
-
-@intrinsic
-def _axpy(typingctx, a, src, dst, n):
-    """dst[i] += a * src[i] for i < n, over float64 at addresses src and dst (a loop that
-    LLVM vectorizes; numba's indexing of one array at two offsets did not)."""
-    def codegen(context, builder, signature, args):
-        ptr = ir.DoubleType().as_pointer()
-        v, x, y = args[0], builder.inttoptr(args[1], ptr), builder.inttoptr(args[2], ptr)
-        with cgutils.for_range(builder, args[3]) as loop:
-            at = builder.gep(y, [loop.index])
-            builder.store(builder.fadd(builder.load(at), builder.fmul(
-                v, builder.load(builder.gep(x, [loop.index])))), at)
-        return context.get_dummy_value()
-    return types.void(a, src, dst, n), codegen
-
-
-@intrinsic
-def _float_pointer(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return types.CPointer(types.float64)(addr), codegen
-
-
-@intrinsic
-def _int_pointer(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return types.CPointer(types.int64)(addr), codegen
 
 
 @njit(cache=True)
@@ -112,7 +59,7 @@ def _run(prog, start, stop, t, x, B, dx):
     for k in range(start, stop):
         op = prog[k, 0]
         if op == COPY:
-            _copy(bp + F8 * prog[k, 1], bp + F8 * prog[k, 2], prog[k, 3])
+            copy_floats(bp + F8 * prog[k, 1], bp + F8 * prog[k, 2], prog[k, 3])
         elif op == OUT:
             _call(prog, k, t, xp, bp, bp)
         else:
@@ -127,7 +74,7 @@ def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
     for k in range(start, stop):
         op = prog[k, 0]
         if op == COPY:
-            _copy(bp + F8 * prog[k, 1], bp + F8 * prog[k, 2], prog[k, 3])
+            copy_floats(bp + F8 * prog[k, 1], bp + F8 * prog[k, 2], prog[k, 3])
         elif op == JAC:
             x0, d0, u0, p0 = prog[k, 2], prog[k, 4], prog[k, 6], prog[k, 8]
             call_matrix(prog[k, 1], t, xp + F8 * x0, prog[k, 3] - x0, bp + F8 * d0,
@@ -139,7 +86,7 @@ def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
             a, a_cols, r0, r1, nx, xoff, cols, out = prog[k, 1], prog[k, 2], prog[k, 3], \
                 prog[k, 4], prog[k, 5], prog[k, 6], prog[k, 7], prog[k, 8]
             for i in range(r1 - r0):
-                _axpy(1.0, mp + F8 * (a + (r0 + i) * a_cols), mp + F8 * (out + i * cols + xoff),
+                axpy(1.0, mp + F8 * (a + (r0 + i) * a_cols), mp + F8 * (out + i * cols + xoff),
                       nx)
         elif op == CHAIN:
             a, a_cols, r0, r1, c0, n, src = prog[k, 1], prog[k, 2], prog[k, 3], prog[k, 4], \
@@ -150,7 +97,7 @@ def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
                 for q in range(n):
                     v = M[row + q]
                     if v != 0.0:
-                        _axpy(v, mp + F8 * (src + q * cols + lo), dst, hi - lo)
+                        axpy(v, mp + F8 * (src + q * cols + lo), dst, hi - lo)
         elif op == PUT:
             f, rows, cols, r0, c0 = prog[k, 1], prog[k, 2], prog[k, 3], prog[k, 4], prog[k, 5]
             for i in range(rows):
@@ -159,7 +106,7 @@ def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
                     for c in range(cols):
                         J[r0 + i - c0 - c + mu, c0 + c] = M[src + c]
                 else:
-                    _copy(jp + F8 * ((r0 + i) * width + c0), mp + F8 * src, cols)
+                    copy_floats(jp + F8 * ((r0 + i) * width + c0), mp + F8 * src, cols)
 
 
 @njit(cache=True)
@@ -217,8 +164,8 @@ def rhs_into(t, x, prog, B, dx):
 def jacobian_into(t, x, prog, B, M, J, banded):
     """d(rhs)/dx at (t, x) into J: n x n, or in LAPACK's band storage J[i - j + mu, j];
     M: the scratch (prog's header says its size)."""
-    _zero(_address(J), J.size)
-    _zero(_address(M), M.size)
+    zero_floats(_address(J), J.size)
+    zero_floats(_address(M), M.size)
     _run(prog, prog[0, STATE_OUTPUTS], prog[0, STATE_OUTPUTS + 1], t, x, B, B)
     _run_jacobian(prog, prog[0, JACOBIAN], prog[0, JACOBIAN + 1], t, x, B, M, J, banded)
 
@@ -250,15 +197,15 @@ def _fill_context(ctx, prog, B, dx, M, J, banded, t_left):
 @njit(cache=True)
 def _arrays(ctx):
     """(prog, B, t_left) of a context."""
-    prog = carray(_int_pointer(ctx[PROG]), (ctx[PROG_ROWS], WIDTH))
-    return prog, carray(_float_pointer(ctx[BUFFER]), ctx[BUFFER_SIZE]), ctx.view(np.float64)[T_LEFT]
+    prog = carray(int_pointer(ctx[PROG]), (ctx[PROG_ROWS], WIDTH))
+    return prog, carray(float_pointer(ctx[BUFFER]), ctx[BUFFER_SIZE]), ctx.view(np.float64)[T_LEFT]
 
 
 @njit(cache=True)
 def rhs_left(t, x, ctx):
     """rhs_into the context's dx with time held at its t_left from there on (a left limit)."""
     prog, B, t_left = _arrays(ctx)
-    dx = carray(_float_pointer(ctx[DX]), prog[0, N_STATES])
+    dx = carray(float_pointer(ctx[DX]), prog[0, N_STATES])
     rhs_into(min(t, t_left), x, prog, B, dx)
 
 
@@ -266,8 +213,8 @@ def rhs_left(t, x, ctx):
 def jacobian_left(t, x, ctx):
     """jacobian_into the context's J with time held at its t_left from there on."""
     prog, B, t_left = _arrays(ctx)
-    M = carray(_float_pointer(ctx[SCRATCH_AT]), prog[0, SCRATCH])
-    J = carray(_float_pointer(ctx[JAC_AT]), (ctx[JAC_ROWS], prog[0, N_STATES]))
+    M = carray(float_pointer(ctx[SCRATCH_AT]), prog[0, SCRATCH])
+    J = carray(float_pointer(ctx[JAC_AT]), (ctx[JAC_ROWS], prog[0, N_STATES]))
     jacobian_into(min(t, t_left), x, prog, B, M, J, ctx[BANDED] != 0)
 
 

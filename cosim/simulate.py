@@ -96,12 +96,16 @@ def _reusable_plan(diagram, fast):
 
 
 def _structure_key(diagram):
-    """What a plan is built from: the diagram's blocks (by identity; a subsystem's inside
-    too), its wires, logged and unused outputs, inports and outports."""
-    blocks = tuple((name, id(b), _structure_key(b.diagram) if isinstance(b, Subsystem) else None)
+    """What a plan is built from: the diagram's blocks (each by identity, with its kernel,
+    sample time, states and port sizes; a subsystem's inside too), its wires, logged and
+    unused outputs, inports and outports."""
+    blocks = tuple((name, id(b), id(b._kernel), b.sample_time, b.n_states,
+                    tuple(p.size for p in b.inputs), tuple(p.size for p in b.outputs),
+                    _structure_key(b.diagram) if isinstance(b, Subsystem) else None)
                    for name, b in diagram.blocks.items())
-    return (blocks, tuple(diagram.connections), tuple(diagram.logged), tuple(diagram.unused),
-            tuple((name, tuple(refs)) for name, refs in diagram.inports.items()),
+    return (blocks, tuple((c.src, c.dst) for c in diagram.connections), tuple(diagram.logged),
+            tuple(diagram.unused), tuple((name, tuple(refs)) for name, refs in
+                                         diagram.inports.items()),
             tuple(diagram.outports.items()))
 
 

@@ -252,3 +252,15 @@ def test_recording_keeps_rows_and_blocks_in_order_and_truncates():
     assert len(rec) == 3 and rec.last_time() == 0.2
     rec.truncate(0)
     assert len(rec) == 0 and rec.arrays()[1].shape == (0, 2)
+
+
+def test_a_wire_changed_in_place_gets_a_new_plan():
+    d = cosim.Diagram()
+    d.add(Constant("one", value=1.0))
+    d.add(Constant("two", value=2.0))
+    d.add(Integrator("i"))
+    d.connect("one.y", "i.u")
+    d.log("i.y")
+    assert d.simulate(1.0)["i.y"][-1] == pytest.approx(1.0)
+    d.connections[0].src = cosim.diagram.Ref.parse("two.y")      # the same Connection object
+    assert d.simulate(1.0)["i.y"][-1] == pytest.approx(2.0)
