@@ -47,10 +47,23 @@ def test_the_page_drives_the_axes(page, axes):
     wait_status(page, lambda s: s["mode"] == "joint")
     s = settled(page)
     assert s["qa_deg"] == pytest.approx([-20.0, 70.0, -110.0], abs=0.5)
-    m = axes.read()
-    assert m.enabled and 0.5 * m.qm == pytest.approx(
-        [s / 57.29577951308232 for s in s["qa_deg"]], abs=2e-3)
+    m, shown = shown_with_the_axes(page, axes)
+    assert m.enabled and 0.5 * m.qm == pytest.approx(shown, abs=2e-3)
     shot(page, "hil")
+
+
+def shown_with_the_axes(page, axes, within=2e-3, timeout=5.0):
+    """(the axes' measurement, the arm angles the page shows, rad) once the two agree within
+    `within`: in position the arm still settles, and the page shows the axes' state of up to
+    one refresh (50 ms) before the measurement."""
+    deadline = time.monotonic() + timeout
+    while True:
+        m = axes.read()
+        shown = [deg / 57.29577951308232 for deg in status(page)["qa_deg"]]
+        if max(abs(0.5 * q - a) for q, a in zip(m.qm, shown)) <= within \
+                or time.monotonic() > deadline:
+            return m, shown
+        time.sleep(0.05)
 
 
 def test_gains_of_the_axes_are_not_reachable(page):
