@@ -187,9 +187,9 @@ def _limit_row(exp, diagram, default, reference, repeats, log):
     row = _row(LIMIT, exp, limit_numba.runner, reference, repeats, log)
     if row.wall is None or default.wall is None:
         return row
-    pairs = LIMIT_PAIRS if repeats > 1 else 1
+    pairs, n = (LIMIT_PAIRS, LIMIT_TOLERANCES) if repeats > 1 else (1, 1)
     sums, steps, single = [0.0, 0.0], [0, 0], None
-    for k in range(LIMIT_TOLERANCES if repeats > 1 else 1):
+    for k in range(n):
         trial = dataclasses.replace(exp, rtol=exp.rtol * (1.0 + k * TOLERANCE_STEP))
         runs = (limit_numba.runner(trial), impl_engine.runner(trial, diagram))
         times = [[], []]
@@ -206,7 +206,6 @@ def _limit_row(exp, diagram, default, reference, repeats, log):
         if k == 0:
             single = medians[1] / medians[0]
     ratio = sums[1] / sums[0]
-    n = LIMIT_TOLERANCES if repeats > 1 else 1
     row.note = (f"solver LSODA; engine default / limit = {ratio:.2f} over {n} tolerances "
                 f"rtol (1 + k {TOLERANCE_STEP:g}), k < {n} (steps in all: engine {steps[1]}, limit "
                 f"{steps[0]}; sums of the medians of {pairs} interleaved pairs each; target 1.2); "

@@ -47,15 +47,15 @@ class Fused:
         M, J = self._scratch(), np.zeros((sum(self.band) + 1 if banded else self.n, self.n))
         ctx = pg.context(self.prog, self.B, dx, M, J, banded, t_left)
         rhs_left, jacobian_left = pg.rhs_left, pg.jacobian_left
-        arrays = (self.prog, self.B, dx, M, J)          # alive while the context is
 
         def rhs(t, x):
             rhs_left(t, x, ctx)
-            return arrays[2]
+            return dx
 
         def jac(t, x):
             jacobian_left(t, x, ctx)
-            return arrays[4]
+            return J
+        rhs.held = jac.held = (self.prog, self.B, M)    # the context's arrays, alive with it
         return rhs, jac
 
     def jacobian(self, t, x):

@@ -104,7 +104,7 @@ class Plan:
         for e in self.stateful:
             self.state_owner[e.xs] = e.name
         self.drive = None         # callable(t, S) writing signals driven from outside (a master)
-        self.memo = {}            # the solver layer's results, keyed by all they depend on
+        self.modes = None         # (key, sizes) of the solver's last stiffness estimate
         self.fused = None
         if (diagram.settings.fast if fast is None else fast) and self.cont:
             from .fused import build_fused

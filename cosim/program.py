@@ -43,12 +43,18 @@ def _address(a):
 
 
 @njit(cache=True)
-def _call(prog, k, t, xp, bp, out):
-    """Row k, an OUT or DER row, into the array at address out."""
-    x0, d0, u0, p0, y0 = prog[k, 2], prog[k, 4], prog[k, 6], prog[k, 8], prog[k, 10]
-    call_vector(prog[k, 1], t, xp + F8 * x0, prog[k, 3] - x0, bp + F8 * d0, prog[k, 5] - d0,
-                bp + F8 * u0, prog[k, 7] - u0, bp + F8 * p0, prog[k, 9] - p0, out + F8 * y0,
-                prog[k, 11] - y0)
+def _call(prog, k, t, xp, bp, out, matrix=False):
+    """Row k's kernel on its states, discrete states, inputs and parameters: an OUT or DER
+    row into the array at address out, or (matrix) a JAC row's partials into it."""
+    x0, d0, u0, p0 = prog[k, 2], prog[k, 4], prog[k, 6], prog[k, 8]
+    if matrix:
+        call_matrix(prog[k, 1], t, xp + F8 * x0, prog[k, 3] - x0, bp + F8 * d0,
+                    prog[k, 5] - d0, bp + F8 * u0, prog[k, 7] - u0, bp + F8 * p0,
+                    prog[k, 9] - p0, out + F8 * prog[k, 10], prog[k, 11], prog[k, 12])
+    else:
+        call_vector(prog[k, 1], t, xp + F8 * x0, prog[k, 3] - x0, bp + F8 * d0,
+                    prog[k, 5] - d0, bp + F8 * u0, prog[k, 7] - u0, bp + F8 * p0,
+                    prog[k, 9] - p0, out + F8 * prog[k, 10], prog[k, 11] - prog[k, 10])
 
 
 @njit(cache=True)
@@ -76,10 +82,7 @@ def _run_jacobian(prog, start, stop, t, x, B, M, J, banded):
         if op == COPY:
             copy_floats(bp + F8 * prog[k, 1], bp + F8 * prog[k, 2], prog[k, 3])
         elif op == JAC:
-            x0, d0, u0, p0 = prog[k, 2], prog[k, 4], prog[k, 6], prog[k, 8]
-            call_matrix(prog[k, 1], t, xp + F8 * x0, prog[k, 3] - x0, bp + F8 * d0,
-                        prog[k, 5] - d0, bp + F8 * u0, prog[k, 7] - u0, bp + F8 * p0,
-                        prog[k, 9] - p0, mp + F8 * prog[k, 10], prog[k, 11], prog[k, 12])
+            _call(prog, k, t, xp, bp, mp, True)
         elif op == DIFF:
             _difference(prog, k, t, x, B, M)
         elif op == STATES:
@@ -118,7 +121,8 @@ def _difference(prog, k, t, x, B, M):
     xb, ub = x[prog[k, 2]:prog[k, 3]].copy(), B[prog[k, 6]:prog[k, 7]].copy()
     d0, p0 = prog[k, 4], prog[k, 8]
     nd, n_p, nu = prog[k, 5] - d0, prog[k, 9] - p0, ub.size
-    dp, pp = _address(B) + F8 * d0, _address(B) + F8 * p0
+    bp = _address(B)
+    dp, pp = bp + F8 * d0, bp + F8 * p0
     cols = nx + nu
     y0, y1, f0, f1 = np.empty(ny), np.empty(ny), np.empty(nx), np.empty(nx)
     for j in range(-1, cols):

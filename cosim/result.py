@@ -37,7 +37,7 @@ class Result:
         start = len(port) + 1
         return [i for i, c in enumerate(self.columns)
                 if c.startswith(port) and c[start - 1:start] == "[" and c.endswith("]")
-                and c[start:-1].isdigit()]
+                and c[start:-1].isdecimal()]
 
     def ports(self):
         """Logged port names (without element indices), in column order."""

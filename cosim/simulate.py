@@ -609,10 +609,9 @@ def _mode_sizes(plan, x0):
     its strongly connected blocks, which are those of the whole matrix, so that independent
     parts cost no more than each alone. A fused plan remembers them for the values they were
     computed at (a run of the same plan from the same start needs no new ones)."""
-    key = ("mode sizes", x0.tobytes(), plan.fused.values_key()) if plan.fused is not None \
-        else None
-    if key is not None and key in plan.memo:
-        return plan.memo[key]
+    key = (x0.tobytes(), plan.fused.values_key()) if plan.fused is not None else None
+    if key is not None and plan.modes is not None and plan.modes[0] == key:
+        return plan.modes[1]
     start = _start_jacobian(plan, x0)
     if start is None:
         sizes = np.zeros(0)
@@ -621,8 +620,7 @@ def _mode_sizes(plan, x0):
         sizes = np.sort(np.concatenate([np.abs(np.linalg.eigvals(J[np.ix_(p, p)]))
                                         for p in parts]))
     if key is not None:
-        plan.memo.clear()
-        plan.memo[key] = sizes
+        plan.modes = key, sizes
     return sizes
 
 
