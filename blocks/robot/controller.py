@@ -27,40 +27,47 @@ _NF, _FF, _LIM, _AW, _KB = NP + 9, NP + 10, NP + 11, NP + 12, NP + 13
 
 @njit(cache=True)
 def _raw_torque(x, u, p, raw):
-    """Unlimited torque per joint; u = [qa_ref(3), qm_ref(3), qm(3)]."""
-    ff = np.zeros(3)
+    """Unlimited torque per joint into raw (3); u = [qa_ref(3), qm_ref(3), qm(3)]."""
     if p[_FF] != 0.0:
-        dy.gravity_feedforward(u[0:3], p[:NP], ff)
+        dy.gravity_feedforward(u[0:3], p[:NP], raw)     # the feed-forward, then the PID on it
+    else:
+        for j in range(3):
+            raw[j] = 0.0
     for j in range(3):
         e = u[3 + j] - u[6 + j]
-        raw[j] = p[_P + j] * e + x[j] + p[_D + j] * p[_NF] * (e - x[3 + j]) + ff[j]
+        raw[j] += p[_P + j] * e + x[j] + p[_D + j] * p[_NF] * (e - x[3 + j])
 
 
 @njit(cache=True)
 def _controller_output(t, x, d, u, p, y):
-    raw = np.empty(3)
-    _raw_torque(x, u, p, raw)
+    _raw_torque(x, u, p, y)
     lim = p[_LIM]
     for j in range(3):
-        y[j] = min(max(raw[j], -lim), lim)
+        y[j] = min(max(y[j], -lim), lim)
 
 
 @njit(cache=True)
 def _controller_derivative(t, x, d, u, p, dx):
+    """The integrals' and filters' derivatives; the unlimited torque only where anti-windup
+    needs it (clamping stops only a non-zero push)."""
+    pushing = False
+    for j in range(3):
+        e = u[3 + j] - u[6 + j]
+        dx[j] = p[_I + j] * e
+        dx[3 + j] = p[_NF] * (e - x[3 + j])
+        pushing = pushing or dx[j] != 0.0
+    if p[_AW] == 0.0 or (p[_AW] == 1.0 and not pushing):
+        return
     raw = np.empty(3)
     _raw_torque(x, u, p, raw)
     lim = p[_LIM]
     for j in range(3):
-        e = u[3 + j] - u[6 + j]
-        push = p[_I + j] * e
-        dx[3 + j] = p[_NF] * (e - x[3 + j])
+        push = dx[j]
         if p[_AW] == 1.0:
             outward = (raw[j] > lim and push > 0.0) or (raw[j] < -lim and push < 0.0)
             dx[j] = 0.0 if outward else push
-        elif p[_AW] == 2.0:
-            dx[j] = push + p[_KB] * (min(max(raw[j], -lim), lim) - raw[j])
         else:
-            dx[j] = push
+            dx[j] = push + p[_KB] * (min(max(raw[j], -lim), lim) - raw[j])
 
 
 @njit(cache=True)

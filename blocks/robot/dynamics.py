@@ -214,10 +214,9 @@ def gravity_feedforward(qa_ref, p, tau):
     """Motor torques holding the arm against gravity, tau_j = n_j G_j(qa_ref) (5.6, 5.7; N.m).
 
     G_1 is identically 0, so joint 1 gets none, as in the seed."""
-    G = np.empty(3)
-    gen.gravity(qa_ref, p, G)
+    gen.gravity(qa_ref, p, tau)
     for j in range(3):
-        tau[j] = p[_N + j] * G[j]
+        tau[j] = p[_N + j] * tau[j]
 
 
 @njit(cache=True)
