@@ -29,6 +29,7 @@ class Fused:
         self.pattern = pattern
         self.param_slices = param_slices
         self.params_version = 0         # counts the changes of P
+        self._solver_arrays = {}        # banded -> (context, dx, M, J) of solver_functions
 
     def outputs(self, t, x):
         pg.outputs(t, _contiguous(x), self.prog, self.B)
@@ -40,12 +41,18 @@ class Fused:
 
     def solver_functions(self, t_left, banded=False):
         """(rhs, jac) for the solvers' inner loop: rhs(t, x) the derivatives, jac(t, x)
-        their Jacobian, time held at t_left from there on (a left limit). Each fills and
-        returns a buffer of its own (copy what must be kept); x: C-contiguous float64;
-        banded: the Jacobian in LAPACK's band storage, J[i - j + mu, j], (ml, mu) = band."""
-        dx = np.empty(self.n)
-        M, J = self._scratch(), np.zeros((sum(self.band) + 1 if banded else self.n, self.n))
-        ctx = pg.context(self.prog, self.B, dx, M, J, banded, t_left)
+        their Jacobian, time held at t_left from there on (a left limit). They fill and
+        return the plan's buffers, the same for every pair (copy what must be kept); x:
+        C-contiguous float64; banded: the Jacobian in LAPACK's band storage,
+        J[i - j + mu, j], (ml, mu) = band."""
+        if banded not in self._solver_arrays:
+            dx = np.empty(self.n)
+            M, J = self._scratch(), np.zeros((sum(self.band) + 1 if banded else self.n, self.n))
+            self._solver_arrays[banded] = pg.context(self.prog, self.B, dx, M, J, banded,
+                                                     0.0), dx, M, J
+        base, dx, M, J = self._solver_arrays[banded]
+        ctx = base.copy()
+        ctx.view(np.float64)[pg.T_LEFT] = t_left
         rhs_left, jacobian_left = pg.rhs_left, pg.jacobian_left
 
         def rhs(t, x):
@@ -64,12 +71,11 @@ class Fused:
         pg.jacobian_into(t, _contiguous(x), self.prog, self.B, self._scratch(), J, False)
         return J
 
-    def output_rows(self, times, X, index):
-        """S[index] after the outputs at each (times[k], X[k]): a (len(times), len(index)) array."""
-        rows = np.empty((len(times), len(index)))
+    def output_rows(self, times, X, index, rows):
+        """rows[k] = S[index] after the outputs at each (times[k], X[k]); rows: a C-contiguous
+        (len(times), len(index)) float64 array."""
         pg.output_rows(_contiguous(times), _contiguous(X), self.prog, self.B,
                        index + self.d.size, rows)
-        return rows
 
     def values_key(self):
         """What, with the states, all the program's results depend on: the bytes of d and S,

@@ -4,7 +4,6 @@ The solver's right-hand side calls only this plan: no dict lookups, no
 validation, no allocation beyond the derivative vector per call.
 """
 import dataclasses
-import functools
 import graphlib
 from dataclasses import dataclass
 
@@ -105,6 +104,7 @@ class Plan:
             self.state_owner[e.xs] = e.name
         self.drive = None         # callable(t, S) writing signals driven from outside (a master)
         self.modes = None         # (key, sizes) of the solver's last stiffness estimate
+        self.recorded = None      # what the solver records, found once (cosim.simulate)
         self.fused = None
         if (diagram.settings.fast if fast is None else fast) and self.cont:
             from .fused import build_fused
@@ -193,7 +193,6 @@ class Plan:
                 d[e.ds] = new_d
         return x
 
-    @functools.cached_property
     def log_layout(self):
         """(column names, indices into S, units) of the logged signals."""
         flat = self.flat

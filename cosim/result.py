@@ -7,37 +7,41 @@ import numpy as np
 _ELEMENT = re.compile(r"^(.*)\[(\d+)\]$")
 
 
+def column_lookup(columns):
+    """name -> where in the columns: a column's index, and for a port logged by elements
+    (port[1], port[2], ... as _ELEMENT splits them) the list of its columns."""
+    lookup = {}
+    for i, c in enumerate(columns):
+        m = _ELEMENT.match(c)
+        if m:
+            lookup.setdefault(m.group(1), []).append(i)
+    lookup.update((c, i) for i, c in enumerate(columns))     # a column of a port's name first
+    return lookup
+
+
 class Result:
     """Time (s) and logged signals; columns are named `block.port` or `block.port[i]`."""
 
-    def __init__(self, time, columns, data, units=None, info=None):
+    def __init__(self, time, columns, data, units=None, info=None, lookup=None):
+        """lookup: column_lookup(columns), when the caller has it already."""
         self.time = np.asarray(time, dtype=float)
         self.columns = list(columns)
         self.data = np.asarray(data, dtype=float).reshape(len(self.time), len(self.columns))
         self.units = dict(units or {})
         self.info = dict(info or {})
-        self._index = {c: i for i, c in enumerate(self.columns)}
+        self._lookup = column_lookup(self.columns) if lookup is None else lookup
 
     def __contains__(self, name):
-        return name in self._index or bool(self._port_columns(name))
+        return name in self._lookup
 
     def __getitem__(self, name):
         """`result["robot.qa[2]"]` -> (n,) array; `result["robot.qa"]` -> (n, 3) or (n,) if scalar."""
         if name == "time":
             return self.time
-        if name in self._index:
-            return self.data[:, self._index[name]]
-        cols = self._port_columns(name)
-        if not cols:
+        where = self._lookup.get(name)
+        if where is None:
             raise KeyError(f"no signal '{name}' in the result (logged: {', '.join(self.ports())})")
-        return self.data[:, cols]
-
-    def _port_columns(self, port):
-        """The columns port[1], port[2], ... (as _ELEMENT splits them)."""
-        start = len(port) + 1
-        return [i for i, c in enumerate(self.columns)
-                if c.startswith(port) and c[start - 1:start] == "[" and c.endswith("]")
-                and c[start:-1].isdecimal()]
+        return self.data[:, where]
 
     def ports(self):
         """Logged port names (without element indices), in column order."""

@@ -4,6 +4,7 @@ Integration stops at every sample hit of a discrete block, at time events and
 at zero crossings (located on the solver's dense output), handles them, and
 goes on. Signals are recorded at every solver step, or on an output grid.
 """
+import functools
 import logging
 import math
 import numbers
@@ -17,7 +18,7 @@ from .block import Block
 from .diagram import MAX_ROWS, Subsystem, setting_error
 from .errors import CosimError, Interrupted, SimulationError, Terminate
 from .plan import Plan
-from .result import Result
+from .result import Result, column_lookup
 
 log = logging.getLogger("cosim")
 
@@ -126,63 +127,70 @@ def _check_sample_times(plan, t_end):
 
 
 class Recording:
-    """The recorded rows (time, then one value per logged column), in order: single rows,
-    and blocks of rows (a segment's grid) kept as they come until the result is made."""
+    """The recorded rows (time, then one value per logged column), in order, in one buffer
+    that doubles when full (a run on an output grid sizes it for the grid: no copy)."""
 
-    def __init__(self, width):
-        self.width = width
-        self._blocks, self._times, self._rows, self._count = [], [], [], 0
+    def __init__(self, width, capacity=256):
+        self.times, self.data = np.empty(capacity), np.empty((capacity, width))
+        self._count = 0
 
     def __len__(self):
-        return self._count + len(self._times)
+        return self._count
 
     def append(self, t, row):
-        self._times.append(t)
-        self._rows.append(row)
+        if self._count == self.times.size:
+            self._grow(1)
+        self.times[self._count] = t
+        self.data[self._count] = row
+        self._count += 1
 
-    def extend(self, times, rows):
-        """Rows (a (len(times), width) array) at these times."""
-        self._flush()
-        self._blocks.append((np.asarray(times, dtype=float), rows))
-        self._count += len(times)
+    def space(self, n):
+        """(times, rows): views of n new rows at the end, counted, for the caller to fill."""
+        if self._count + n > self.times.size:
+            self._grow(n)
+        start = self._count
+        self._count += n
+        return self.times[start:self._count], self.data[start:self._count]
+
+    def _grow(self, n):
+        size = max(2 * self.times.size, self._count + n)
+        self.times = np.resize(self.times, size)
+        self.data = np.resize(self.data, (size, self.data.shape[1]))
 
     def last_time(self):
         """The time of the last row (0.0 when there is none)."""
-        if self._times:
-            return self._times[-1]
-        return float(self._blocks[-1][0][-1]) if self._blocks else 0.0
+        return float(self.times[self._count - 1]) if self._count else 0.0
 
     def truncate(self, n):
         """Keep the first n rows."""
-        self._flush()
-        while self._blocks and self._count - len(self._blocks[-1][0]) >= n:
-            self._count -= len(self._blocks.pop()[0])
-        if self._count > n:
-            times, rows = self._blocks[-1]
-            keep = n - (self._count - len(times))
-            self._blocks[-1] = times[:keep], rows[:keep]
-            self._count = n
+        self._count = min(self._count, n)
 
     def arrays(self):
-        """(times, data): all the rows so far."""
-        self._flush()
-        if not self._blocks:
-            return np.zeros(0), np.zeros((0, self.width))
-        if len(self._blocks) == 1:
-            return self._blocks[0]
-        return tuple(np.concatenate(parts) for parts in zip(*self._blocks))
+        """(times, data): all the rows so far (views of the buffer)."""
+        return self.times[:self._count], self.data[:self._count]
 
-    def _flush(self):
-        if self._times:
-            self._blocks.append((np.array(self._times, dtype=float),
-                                 np.array(self._rows).reshape(len(self._times), self.width)))
-            self._count += len(self._times)
-            self._times, self._rows = [], []
+
+@functools.lru_cache(maxsize=16)
+def _output_grid(t_end, interval):
+    """0, interval, 2 interval, ... up to t_end, and t_end (s; read-only: runs share it)."""
+    n = int(math.floor(t_end / interval + 1e-9))
+    grid = np.append(np.arange(n + 1) * interval, [t_end] if n * interval < t_end - 1e-12 else [])
+    grid.flags.writeable = False
+    return grid
+
+
+def _recorded(plan):
+    """(column names, their indices in S, units, the Result's column lookup) of the logged
+    signals, found once per plan."""
+    if plan.recorded is None:
+        columns, index, units = plan.log_layout()
+        plan.recorded = columns, index, units, column_lookup(columns)
+    return plan.recorded
 
 
 def _finite(a):
     """Whether every element of the array is finite (a sum first: one pass, no temporary)."""
-    return bool(np.isfinite(a.sum())) or bool(np.all(np.isfinite(a)))
+    return math.isfinite(a.sum()) or bool(np.all(np.isfinite(a)))
 
 
 class Run:
@@ -198,16 +206,12 @@ class Run:
             # crossings are seen at step ends: a step over two of them misses both (LSODA
             # stepped over a whole period of a sine); Simulink's default: a 50th of the run
             self.max_step = t_end / ZERO_CROSSING_STEPS
-        self.grid = None
-        if output_interval:
-            n = int(math.floor(t_end / output_interval + 1e-9))
-            self.grid = np.append(np.arange(n + 1) * output_interval, [t_end] if n * output_interval
-                                  < t_end - 1e-12 else [])
+        self.grid = _output_grid(t_end, output_interval) if output_interval else None
         self.grid_pos = 0
         self.progress = progress
         self.method = solver
-        self.columns, self.log_index, self.units = plan.log_layout
-        self.rows = Recording(len(self.columns))
+        self.columns, self.log_index, self.units, self.lookup = _recorded(plan)
+        self.rows = Recording(len(self.columns), *(() if self.grid is None else (len(self.grid),)))
         self.info = {}
         self.step_hooks = [e for e in plan.entries if e.block.wants_step_completed]
         self.time_events = [e for e in plan.entries
@@ -215,14 +219,17 @@ class Run:
 
     # -- recording ----------------------------------------------------------------------
     def record(self, t):
-        self.record_row(t, self.plan.S[self.log_index].copy())
-
-    def record_row(self, t, row):
+        row = self.plan.S[self.log_index]
         self.rows.append(t, row)
-        if not np.all(np.isfinite(row)):
-            bad = self.columns[int(np.flatnonzero(~np.isfinite(row))[0])]
-            raise SimulationError(f"signal '{bad}' is not finite at t = {t:.6g} s "
-                                  f"(block '{bad.split('.')[0]}')", self.result())
+        if not _finite(row):
+            self._not_finite(t, row)
+
+    def _not_finite(self, t, row):
+        """SimulationError for the first logged signal of the row (recorded at t) that is not
+        finite."""
+        bad = self.columns[int(np.flatnonzero(~np.isfinite(row))[0])]
+        raise SimulationError(f"signal '{bad}' is not finite at t = {t:.6g} s "
+                              f"(block '{bad.split('.')[0]}')", self.result())
 
     def record_grid(self, t_to, x_at, inclusive):
         """Record grid points up to t_to using x_at(t) for the states there."""
@@ -246,7 +253,7 @@ class Run:
 
     def result(self):
         times, data = self.rows.arrays()
-        return Result(times, self.columns, data, self.units, self.info)
+        return Result(times, self.columns, data, self.units, self.info, self.lookup)
 
     # -- the loop -----------------------------------------------------------------------
     def run(self):
@@ -456,12 +463,14 @@ class Run:
         if not _finite(ys):
             return None
         if plan.fused is not None and hi > lo:
-            rows = plan.fused.output_rows(times[1:-1], ys[1:-1], self.log_index)
-            if _finite(rows):
-                self.rows.extend(times[1:-1], rows)
-            else:
-                for tg, row in zip(times[1:-1], rows):
-                    self.record_row(tg, row)
+            start = len(self.rows)
+            at, rows = self.rows.space(hi - lo)
+            at[:] = times[1:-1]
+            plan.fused.output_rows(at, ys[1:-1], self.log_index, rows)
+            if not _finite(rows):       # the rows up to the first one not finite stay
+                k = int(np.flatnonzero(~np.isfinite(rows).all(axis=1))[0])
+                self.rows.truncate(start + k + 1)
+                self._not_finite(at[k], rows[k])
         else:
             for tg, y in zip(times[1:-1], ys[1:-1]):
                 plan.continuous_outputs(tg, y)

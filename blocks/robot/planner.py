@@ -61,8 +61,10 @@ class TrajectoryPlanner(Block):
 
     def next_time_event(self, t):
         """The start and the end of the move, where the references have a corner."""
-        later = self.time[[0, -1]][self.time[[0, -1]] > t + 1e-12]
-        return later[0] if later.size else np.inf
+        for corner in (float(self.time[0]), float(self.time[-1])):
+            if corner > t + 1e-12:
+                return corner
+        return np.inf
 
     def kernel(self):
         return Kernel(output=spline_output if self.cubic else table_output, params=self._params)

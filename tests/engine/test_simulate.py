@@ -91,6 +91,28 @@ def test_a_not_finite_signal_names_the_block_and_time():
     assert partial.time[-2] == pytest.approx(0.5) and partial["f.y"][-2] == 1.0
 
 
+def test_a_signal_not_finite_on_a_whole_lsoda_segment_keeps_the_rows_up_to_it():
+    """LSODA steps a whole segment in ODEPACK; its grid rows are computed afterwards. The
+    states stay finite (x = e^(1000 t)) while y = x^2 overflows after t = 0.355 s."""
+    from cosim_blocks.math import Product
+    d = cosim.Diagram("overflow")
+    d.add(Integrator("i", x0=1.0))
+    d.add(Gain("k", k=1000.0))
+    d.add(Product("sq"))
+    d.connect("i.y", "k.u")
+    d.connect("k.y", "i.u")
+    d.connect("i.y", "sq.u1")
+    d.connect("i.y", "sq.u2")
+    d.log("sq.y")
+    with pytest.raises(SimulationError) as info:
+        d.simulate(0.5, solver="LSODA", output_interval=0.1, rtol=1e-10)
+    assert "signal 'sq.y' is not finite at t = 0.4 s (block 'sq')" in str(info.value)
+    partial = info.value.partial
+    np.testing.assert_allclose(partial.time, [0.0, 0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_allclose(partial["sq.y"][:4], np.exp(2000 * partial.time[:4]), rtol=1e-3)
+    assert partial["sq.y"][4] == np.inf
+
+
 @pytest.mark.parametrize("log", [["f.y", "i.y"], ["i.y"]])
 def test_a_solver_failure_names_the_time_and_the_block_with_a_not_finite_signal(log):
     with pytest.raises(SimulationError) as info:
@@ -236,11 +258,12 @@ def test_a_changed_diagram_or_a_failed_run_gets_a_new_plan():
     assert "_last_plan" not in bad.__dict__             # not kept after a failure
 
 
-def test_recording_keeps_rows_and_blocks_in_order_and_truncates():
+def test_recording_keeps_rows_in_order_grows_and_truncates():
     from cosim.simulate import Recording
-    rec = Recording(2)
+    rec = Recording(2, capacity=2)
     rec.append(0.0, np.array([1.0, 2.0]))
-    rec.extend(np.array([0.1, 0.2, 0.3]), np.arange(6.0).reshape(3, 2))
+    at, rows = rec.space(3)                 # beyond the capacity: the buffer grows
+    at[:], rows[:] = [0.1, 0.2, 0.3], np.arange(6.0).reshape(3, 2)
     rec.append(0.4, np.array([9.0, 9.0]))
     assert len(rec) == 5 and rec.last_time() == 0.4
     times, data = rec.arrays()
