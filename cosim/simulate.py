@@ -30,6 +30,7 @@ STIFF_RATIO = 500      # ... when its fastest mode is also this many times its s
 STALL_FLOOR = 1e-10    # a step or an event advancing less than this times max(1, t_end) ...
 STALL_COUNT = 10_000   # ... this many times in a row is no progress: the run stops
 ZERO_CROSSING_STEPS = 50   # with zero crossings and no max_step: steps of at most t_end / this
+GRID_ROWS_AT_ONCE = 2**16   # rows of an output grid the recording holds before it grows
 SPARSE_MIN = 48        # states from which a structured (banded or sparse) Jacobian pays off
 # Newton tolerance of Radau and BDF (in units of the error tolerance): scipy tightens it to
 # sqrt(rtol) (RADAU5's default), which at rtol 1e-8 on a stiff diagram at rest asks the
@@ -128,9 +129,10 @@ def _check_sample_times(plan, t_end):
 
 class Recording:
     """The recorded rows (time, then one value per logged column), in order, in one buffer
-    that doubles when full (a run on an output grid sizes it for the grid: no copy)."""
+    that doubles when full (a run on an output grid of up to GRID_ROWS_AT_ONCE points sizes
+    it for the grid: no copy)."""
 
-    def __init__(self, width, capacity=256):
+    def __init__(self, width, capacity):
         self.times, self.data = np.empty(capacity), np.empty((capacity, width))
         self._count = 0
 
@@ -166,8 +168,11 @@ class Recording:
         self._count = min(self._count, n)
 
     def arrays(self):
-        """(times, data): all the rows so far (views of the buffer)."""
-        return self.times[:self._count], self.data[:self._count]
+        """(times, data): all the rows so far; views of the buffer when it is full, else
+        copies (a result keeps no spare rows alive)."""
+        if self._count == self.times.size:
+            return self.times, self.data
+        return self.times[:self._count].copy(), self.data[:self._count].copy()
 
 
 @functools.lru_cache(maxsize=16)
@@ -211,7 +216,8 @@ class Run:
         self.progress = progress
         self.method = solver
         self.columns, self.log_index, self.units, self.lookup = _recorded(plan)
-        self.rows = Recording(len(self.columns), *(() if self.grid is None else (len(self.grid),)))
+        self.rows = Recording(len(self.columns), 256 if self.grid is None else
+                              min(len(self.grid), GRID_ROWS_AT_ONCE))
         self.info = {}
         self.step_hooks = [e for e in plan.entries if e.block.wants_step_completed]
         self.time_events = [e for e in plan.entries

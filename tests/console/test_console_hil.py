@@ -76,8 +76,11 @@ def test_emergency_stop_stops_the_axes_within_100_ms(page, axes):
     page.fill("#jm-speed", "30")
     page.click("#jm-go")
     wait_status(page, lambda s: s["mode"] == "joint")
-    time.sleep(0.4)
-    assert abs(axes.read().qmd[0]) > 0.1          # rad/s: the motor turns
+    # the mode may still be the last test's joint move: wait for this move to reach the axes
+    deadline = time.monotonic() + 5.0
+    while (speed := abs(axes.read().qmd[0])) <= 0.1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert speed > 0.1                            # rad/s: the motor turns
     # from the click as the page receives it (wall clock, shared with this process) to the
     # first measurement of the emulator that shows the axes braked and still
     page.evaluate("document.getElementById('estop').addEventListener('click', () => {"
