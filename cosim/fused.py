@@ -85,16 +85,13 @@ class Fused:
     def reread_parameters(self, cont):
         """Copy the kernels' parameters of the blocks `cont` into P again (a new
         params_version when they changed); False when a block's number of them changed."""
-        new = np.concatenate([e.block._kernel.params for e in cont], axis=None)
-        if new.size == self.P.size and (self.P == new).all():     # all as they were
-            return True
         for e in cont:
-            new = np.asarray(e.block._kernel.params, dtype=float)
+            new = np.asarray(e.block._kernel.params, dtype=float).ravel()
             held = self.P[self.param_slices[e.name]]
             if new.size != held.size:
                 return False
-            if not (held == new.ravel()).all():
-                held[:] = new.ravel()
+            if not pg.same_values(held, new):
+                held[:] = new
                 self.params_version += 1
         return True
 

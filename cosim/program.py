@@ -223,6 +223,18 @@ def jacobian_left(t, x, ctx):
 
 
 @njit(cache=True)
+def same_values(a, b):
+    """Whether the 1-D float64 arrays a and b hold the same values (read up to the first
+    difference, no temporaries: P is read again before every run)."""
+    if a.size != b.size:
+        return False
+    for i in range(a.size):
+        if a[i] != b[i]:
+            return False
+    return True
+
+
+@njit(cache=True)
 def output_rows(times, X, prog, B, index, rows):
     """rows[k] = B[index] after the outputs at each (times[k], X[k])."""
     for k in range(times.size):
