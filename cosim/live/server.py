@@ -19,11 +19,11 @@ import json
 import logging
 import os
 from http.cookies import SimpleCookie
-from urllib.parse import parse_qs
+from urllib.parse import parse_qs, quote
 
 import numpy as np
 from starlette.applications import Starlette
-from starlette.responses import FileResponse, JSONResponse, PlainTextResponse
+from starlette.responses import FileResponse, JSONResponse, PlainTextResponse, StreamingResponse
 from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
@@ -67,11 +67,18 @@ class LiveServer:
         return JSONResponse(self._status())
 
     async def record(self, request):
+        """The recording as far as it is written when the request comes: the file grows
+        while it is sent, and a response may not run past its Content-Length."""
         rec = self.session.recorder
         if rec is None or not os.path.exists(rec.path):
             return PlainTextResponse("no recording (start the console with --record)", 404)
-        return FileResponse(rec.path, media_type="text/csv",
-                            filename=os.path.basename(rec.path))
+        size = os.path.getsize(rec.path)
+        name = os.path.basename(rec.path)
+        disposition = (f'attachment; filename="{name}"' if quote(name) == name else
+                       f"attachment; filename*=utf-8''{quote(name)}")
+        return StreamingResponse(_first_bytes(rec.path, size), media_type="text/csv",
+                                 headers={"Content-Length": str(size),
+                                          "Content-Disposition": disposition})
 
     def _status(self):
         s = self.session
@@ -150,6 +157,17 @@ class LiveServer:
         except CosimError as exc:
             return {"type": "reply", "id": ident, "ok": False, "message": str(exc)}
         return {"type": "reply", "id": ident, "ok": True, **reply}
+
+
+def _first_bytes(path, size, chunk=64 * 1024):
+    """The first `size` bytes of the file at path, in chunks (run in a thread by Starlette)."""
+    with open(path, "rb") as fh:
+        while size > 0:
+            data = fh.read(min(chunk, size))
+            if not data:
+                return
+            size -= len(data)
+            yield data
 
 
 def _same_origin(ws):

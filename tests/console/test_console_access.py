@@ -42,6 +42,22 @@ def test_every_request_needs_the_token(guarded):
     assert body.decode().startswith("time,operator.q_ref[1],")
 
 
+def test_the_recording_downloads_whole_while_it_grows(guarded):
+    """The run appends rows while a download is sent: each download holds whole rows, as far
+    as the file had them when the request came (the length it announces)."""
+    url = f"http://127.0.0.2:{guarded.port}/api/record.csv"
+    sizes = []
+    for _ in range(40):
+        request = urllib.request.Request(url, headers={"Authorization": f"Bearer {TOKEN}"})
+        with urllib.request.urlopen(request, timeout=5) as r:
+            body = r.read()            # IncompleteRead if the body does not match its length
+            assert r.headers["Content-Disposition"].startswith("attachment; filename=")
+        lines = body.decode().splitlines()
+        assert body.endswith(b"\n") and len({line.count(",") for line in lines}) == 1
+        sizes.append(len(body))
+    assert sizes == sorted(sizes) and sizes[-1] > sizes[0]      # it grew meanwhile
+
+
 def test_websockets_need_the_token_and_this_origin(guarded):
     uri = f"ws://127.0.0.2:{guarded.port}/ws"
     with pytest.raises(Exception, match="403"):
