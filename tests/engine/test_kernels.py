@@ -58,14 +58,17 @@ class Count(event.Listener):
     def on_end(self, ev):
         pass
 event.register("numba:compile", Count())
-cosim.load(sys.argv[1]).simulate(0.5)
+diagram = cosim.load(sys.argv[1])
+diagram.simulate(0.5)
+diagram.simulate(0.5)    # the plan reused: its parameters read again
 print(len(compiled), "pint" in sys.modules)
 """
 
 
 def test_precompile_then_a_first_run_compiles_nothing(tmp_path):
     """`cosim precompile` in an empty cache; then a new process runs a shipped diagram of
-    the robot without one numba compile, and without pint (its units are remembered)."""
+    the robot twice (the second reuses the plan) without one numba compile, and without
+    pint (its units are remembered)."""
     env = dict(os.environ, COSIM_CACHE=str(tmp_path / "cache"))
     env.pop("NUMBA_CACHE_DIR", None)
     done = subprocess.run([sys.executable, "-m", "cosim", "precompile"], env=env,
