@@ -8,6 +8,7 @@ from cosim_blocks.robot.axes.client import AxesClient
 from cosim_blocks.robot.axes.process import HOST, Emulator
 
 from .test_console_sim import settled, shot, status, wait_status
+from .test_session import wait_for
 
 A = [-0.5880026035475676, 1.0451619938204273, -2.259608873487382]   # rad, at rest at A
 ESTOP_TARGET_S = 0.100
@@ -77,10 +78,7 @@ def test_emergency_stop_stops_the_axes_within_100_ms(page, axes):
     page.click("#jm-go")
     wait_status(page, lambda s: s["mode"] == "joint")
     # the mode may still be the last test's joint move: wait for this move to reach the axes
-    deadline = time.monotonic() + 5.0
-    while (speed := abs(axes.read().qmd[0])) <= 0.1 and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert speed > 0.1                            # rad/s: the motor turns
+    wait_for(lambda: abs(axes.read().qmd[0]) > 0.1, timeout=5.0)     # rad/s: the motor turns
     # from the click as the page receives it (wall clock, shared with this process) to the
     # first measurement of the emulator that shows the axes braked and still
     page.evaluate("document.getElementById('estop').addEventListener('click', () => {"
