@@ -5,8 +5,11 @@ FMU interface: input tau[1..3] (N.m, motor torques); outputs qa, qad (arm side) 
 qmd (motor side), each [1..3] (rad, rad/s), which are also the 12 states; parameters:
 every robot parameter of blocks/robot/parameters.py with its unit, qa0[1..3] (rad, the
 arm angles of the static equilibrium it starts in), motor_form and friction_model; modes
-slip[1..3] (Coulomb friction: 0 motor j stuck, +1 / -1 slipping forward / backward) with
-three event indicators (see robot_model.c for the stick/slip rule).
+slip[1..3] (Coulomb friction: 0 motor j stuck, +1 / -1 slipping forward / backward). Events
+are structural, as in the block: an FMU exported with Coulomb friction declares three event
+indicators (see robot_model.c for the stick/slip rule) and may be switched to the viscous
+models; one exported with a viscous model declares none and refuses Coulomb friction (an
+importer integrates it without looking for roots).
 The C code is fmus/robot/robot_model.c on top of robot_dynamics.c (generated from the
 same sympy model as the numba plant in blocks/robot/dynamics.py).
 """
@@ -71,6 +74,8 @@ def robot_c_model_from(parameters: RobotParameters, qa0=(0.0, 0.0, 0.0), motor_f
         raise ParameterError(f"robot: qa0 must have 3 angles (rad), got {qa0.size}")
     assert len(PARAM_NAMES) == NP
     sources = [(f, (ROBOT_DIR / f).read_text()) for f in C_FILES]
+    events = friction_model == FRICTION_COULOMB
+    frictions = {k: v for k, v in FRICTION_MODELS.items() if events or k != FRICTION_COULOMB}
     signals = [("qa", "rad", "arm angles"), ("qad", "rad/s", "arm speeds"),
                ("qm", "rad", "motor angles (motor side)"), ("qmd", "rad/s", "motor speeds (motor side)")]
     return CModel(
@@ -84,9 +89,9 @@ def robot_c_model_from(parameters: RobotParameters, qa0=(0.0, 0.0, 0.0), motor_f
                          for p in PARAM_NAMES]
         + [RealParameter("qa0", tuple(float(v) for v in qa0), "rad", "arm angles of the initial static equilibrium")],
         integer_parameters=[IntegerParameter("motor_form", motor_form, "motor equation", MOTOR_FORMS),
-                            IntegerParameter("friction_model", friction_model, "friction model", FRICTION_MODELS)],
+                            IntegerParameter("friction_model", friction_model, "friction model", frictions)],
         states=[f"{s}[{j}]" for s, _, _ in signals for j in (1, 2, 3)],
-        n_event_indicators=3,
+        n_event_indicators=3 if events else 0,
         modes=[f"slip[{j}]" for j in (1, 2, 3)],
         default_experiment=DefaultExperiment(start=0.0, stop=1.0, step=1e-3, tolerance=1e-6),
     )

@@ -45,6 +45,16 @@ def robot_fmus(tmp_path_factory):
         return dict(zip((2, 3), paths))
 
 
+@pytest.fixture(scope="module")
+def coulomb_fmus(tmp_path_factory):
+    """The plant exported with Coulomb friction: three event indicators."""
+    out = tmp_path_factory.mktemp("coulomb_fmus")
+    model = robot_c_model_from(PARAMETERS, qa0=QA0, friction_model="coulomb")
+    with ThreadPoolExecutor(2) as pool:
+        paths = pool.map(lambda fmi: str(export_fmu(model, out / f"robot{fmi}.fmu", fmi, "both")), (2, 3))
+        return dict(zip((2, 3), paths))
+
+
 @lru_cache(maxsize=None)
 def reference(case):
     """scipy (Radau, analytic Jacobian) on the numba plant over 1 s: (t, x(t)) on a 1 ms grid."""
@@ -186,7 +196,7 @@ def test_robot_description_names_units_and_references(robot_fmus, fmi):
     # value references: tau, then outputs, parameters in declared order
     vrs = [v[n].valueReference for n in ["tau[1]", "tau[2]", "tau[3]", *PARAM_NAMES, "qa0[1]"]]
     assert vrs == sorted(vrs) and len(set(vrs)) == len(vrs)
-    assert md.numberOfContinuousStates == 12 and md.numberOfEventIndicators == 3
+    assert md.numberOfContinuousStates == 12 and md.numberOfEventIndicators == 0
     assert [(v[f"slip[{j}]"].type, v[f"slip[{j}]"].variability) for j in (1, 2, 3)] == [
         ("Integer" if fmi == 2 else "Int32", "discrete")] * 3
     assert float(md.defaultExperiment.stepSize) == 1e-3
@@ -241,8 +251,8 @@ def test_libcosim_runs_the_co_simulation_fmu_like_fmpy(robot_fmus):
 
 @pytest.mark.parametrize("kind, tolerance", [("ModelExchange", 1e-4), ("CoSimulation", 1e-3)])
 @pytest.mark.parametrize("fmi", (2, 3))
-def test_coulomb_stick_slip_matches_scipy_with_events(robot_fmus, fmi, kind, tolerance):
-    result = simulate(robot_fmus[fmi], kind, torques=TAU_COULOMB, friction_model=1)
+def test_coulomb_stick_slip_matches_scipy_with_events(coulomb_fmus, fmi, kind, tolerance):
+    result = simulate(coulomb_fmus[fmi], kind, torques=TAU_COULOMB, friction_model=1)
     x, history = coulomb_reference()
     assert len(history) >= 5   # the motors stick and slip several times
     for j in range(3):
@@ -254,15 +264,15 @@ def test_coulomb_stick_slip_matches_scipy_with_events(robot_fmus, fmi, kind, tol
 
 
 @pytest.mark.parametrize("fmi", (2, 3))
-def test_events_are_logged_through_the_callback_when_logging_is_on(robot_fmus, fmi):
+def test_events_are_logged_through_the_callback_when_logging_is_on(coulomb_fmus, fmi):
     messages = []
     logger = ((lambda env, name, status, category, message: messages.append((category, message))) if fmi == 2
               else (lambda env, status, category, message: messages.append((category, message))))
-    fmpy.simulate_fmu(robot_fmus[fmi], fmi_type="CoSimulation", stop_time=0.01, debug_logging=True, logger=logger,
+    fmpy.simulate_fmu(coulomb_fmus[fmi], fmi_type="CoSimulation", stop_time=0.01, debug_logging=True, logger=logger,
                       start_values={"friction_model": 1} | {f"tau[{j}]": TAU_COULOMB[j - 1] for j in (1, 2, 3)})
     events = [m.decode() for c, m in messages if c == b"logEvents"]
     assert len(events) >= 3 and events[0].startswith("robot: event at t=")
-    md = fmpy.read_model_description(robot_fmus[fmi])
+    md = fmpy.read_model_description(coulomb_fmus[fmi])
     assert [c.name for c in md.logCategories] == ["logEvents", "logStatusWarning", "logStatusError"]
 
 
@@ -274,6 +284,23 @@ def test_an_unknown_friction_model_cannot_be_set_in_the_fmu(robot_fmus, fmi):
     with pytest.raises(Exception):
         fmpy.simulate_fmu(robot_fmus[fmi], start_values={"friction_model": 5}, logger=logger, stop_time=0.01)
     assert any("value 5 not allowed for integer parameter friction_model" in m for m in messages)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_event_indicators_are_declared_with_coulomb_friction_only(robot_fmus, coulomb_fmus, fmi):
+    """A viscous export has no event indicators and refuses Coulomb friction; the Coulomb
+    export has three and runs the viscous model like the viscous export when switched."""
+    assert fmpy.read_model_description(coulomb_fmus[fmi]).numberOfEventIndicators == 3
+    messages = []
+    logger = ((lambda env, name, status, category, message: messages.append(message.decode())) if fmi == 2
+              else (lambda env, status, category, message: messages.append(message.decode())))
+    with pytest.raises(Exception):
+        fmpy.simulate_fmu(robot_fmus[fmi], start_values={"friction_model": 1}, logger=logger, stop_time=0.01)
+    assert any("value 1 not allowed for integer parameter friction_model" in m for m in messages)
+    viscous = simulate(robot_fmus[fmi], "ModelExchange")
+    switched = simulate(coulomb_fmus[fmi], "ModelExchange", friction_model=0)
+    for name in STATES:
+        np.testing.assert_allclose(switched[name], viscous[name], rtol=0, atol=1e-12)
 
 
 def test_bad_robot_switches_are_refused_at_export():
@@ -307,12 +334,12 @@ def test_the_fmu_of_a_flexible_robot_block_runs_like_the_block(params, tolerance
         assert np.max(np.abs(fmu[f"qm[{j}]"] - engine[f"robot.qm[{j}]"])) < tolerance
 
 
-def test_no_event_indicator_sits_on_zero_after_an_event(robot_fmus, tmp_path):
+def test_no_event_indicator_sits_on_zero_after_an_event(coulomb_fmus, tmp_path):
     """Item 9: a CVODE-style importer (stop at a root, event iteration, go on) through the FMI
     2 API: right after every event iteration of a run through stick and slip, every event
     indicator is off zero, so that the importer does not find the same root again."""
     from fmpy.fmi2 import FMU2Model
-    path = robot_fmus[2]
+    path = coulomb_fmus[2]
     md = fmpy.read_model_description(path)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     fmu = FMU2Model(guid=md.guid, unzipDirectory=fmpy.extract(path, str(tmp_path)),
