@@ -25,6 +25,15 @@ class SimulationError(CosimError):
         self.partial = partial
 
 
+class SolverFailed(SimulationError):
+    """The solver could not go on (a failed step, states not finite, no progress): another
+    solver or step size may (cosim.retry)."""
+
+
+class BecameStiff(SolverFailed):
+    """auto's explicit solver found the diagram stiff on the way (cosim.retry)."""
+
+
 class Interrupted(SimulationError):
     """The user stopped the run (Ctrl-C); `partial` holds what was computed."""
 

@@ -16,11 +16,12 @@ from scipy.sparse import csgraph
 
 from .block import Block
 from .diagram import MAX_ROWS, Subsystem, setting_error
-from .errors import CosimError, Interrupted, SimulationError, Terminate
+from .errors import BecameStiff, CosimError, Interrupted, SimulationError, SolverFailed, Terminate
 from .events import after_event, crossed, locate
 from .initial import start_outputs
 from .plan import Plan
 from .result import Result, column_lookup
+from .retry import integrate_retrying
 
 log = logging.getLogger("cosim")
 
@@ -39,6 +40,7 @@ SPARSE_MIN = 48        # states from which a structured (banded or sparse) Jacob
 # increments to fall below the roundoff of the right-hand side, and the steps collapse;
 # 0.03 is the default's own value at rtol >= 1e-3 (the error estimate still holds the step)
 NEWTON_TOL = 0.03
+STIFF_CHECK = 100      # auto's explicit solver looks at the modes again after 100, 1000, ... steps
 
 
 def simulate(diagram, t_end=None, progress=False, plan=None, **options):
@@ -229,6 +231,7 @@ class Run:
         self.grid_pos = 0
         self.progress = progress
         self.method = solver
+        self.auto = solver == "auto"      # auto's choice: a failing solver may give way (retry)
         self.columns, self.log_index, self.units, self.lookup = _recorded(plan)
         self.rows = Recording(len(self.columns), 256 if self.grid is None else
                               min(len(self.grid), GRID_ROWS_AT_ONCE))
@@ -371,8 +374,8 @@ class Run:
                   self._integrate_segment(t, x, t_stop)):
                 (t, x), event = segment, False
             else:       # stepped here; also a whole segment that went not finite: where and why
-                t, x, z_prev, h_last, event = self._integrate(method, t, x, t_stop, z_prev, h_last,
-                                                              bar)
+                (t, x, z_prev, h_last, event), method = integrate_retrying(
+                    self, method, t, x, t_stop, z_prev, h_last, bar)
             if not event:
                 self.record_grid(t, lambda s: x, inclusive=False)   # before the hits at t
                 hits = due(t)
@@ -523,30 +526,37 @@ class Run:
         if hasattr(solver, "newton_tol"):
             solver.newton_tol = max(solver.newton_tol, NEWTON_TOL)
         floor, small = STALL_FLOOR * max(1.0, abs(self.t_start), self.t_end), 0
+        steps, check = 0, (STIFF_CHECK if self.auto and method not in IMPLICIT else 0)
         try:
             while True:
                 t_old, x_old = solver.t, solver.y
                 message = solver.step()
                 if solver.status == "failed":
-                    raise SimulationError(f"solver {method} failed at t = {solver.t:.6g} s: "
-                                          f"{message}{_culprit(plan, solver.t, solver.y)}",
-                                          self.result())
+                    raise SolverFailed(f"solver {method} failed at t = {solver.t:.6g} s: "
+                                       f"{message}{_culprit(plan, solver.t, solver.y)}",
+                                       self.result())
                 t_new, x_new = solver.t, solver.y
                 if not np.all(np.isfinite(x_new)):
                     i = int(np.flatnonzero(~np.isfinite(x_new))[0])
-                    raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite "
-                                          f"at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
-                                          self.result())
+                    raise SolverFailed(f"state of block '{plan.state_owner[i]}' is not finite "
+                                       f"at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
+                                       self.result())
                 h = t_new - t_old
                 if h < floor:
                     small += 1
                     if small > STALL_COUNT:
-                        raise SimulationError(f"no progress at t = {t_new:.6g} s: {small} steps "
-                                              f"in a row below {floor:.3g} s (stiff: try solver "
-                                              f"= \"Radau\"){_culprit(plan, t_new, x_new)}",
-                                              self.result())
+                        raise SolverFailed(f"no progress at t = {t_new:.6g} s: {small} steps "
+                                           f"in a row below {floor:.3g} s (stiff: try solver "
+                                           f"= \"Radau\"){_culprit(plan, t_new, x_new)}",
+                                           self.result())
                 else:
                     small = 0
+                steps += 1
+                if steps == check:      # auto's explicit choice: has the diagram become stiff?
+                    check *= 10
+                    if self._stiff(_mode_sizes(plan, x_new, t_new), self.t_end - t_new):
+                        raise BecameStiff(f"stiff at t = {t_new:.6g} s after {steps} steps",
+                                          self.result())
                 # a step ending within rounding of t_stop ends the interval (no sliver step, and
                 # a grid point at a sample hit is recorded after the hit, not just before it)
                 last = (solver.status == "finished"
@@ -590,12 +600,13 @@ class Run:
         finally:
             self._tally(solver.nfev, solver.njev)
 
-    def _stiff(self, sizes):
+    def _stiff(self, sizes, duration=None):
         """Stiff: the fastest mode (sizes: the |eigenvalues|, 1/s, sorted) is fast over the
-        run (lam t_end > STIFF_LIMIT) and against the slowest mode the run must follow
-        (STIFF_RATIO)."""
-        return (_fastest_mode(sizes) * self.duration > STIFF_LIMIT
-                and _stiffness_ratio(sizes, self.duration) > STIFF_RATIO)
+        run (lam t_end > STIFF_LIMIT; duration: the run's, or the rest of it) and against
+        the slowest mode the run must follow (STIFF_RATIO)."""
+        duration = duration or self.duration
+        return (_fastest_mode(sizes) * duration > STIFF_LIMIT
+                and _stiffness_ratio(sizes, duration) > STIFF_RATIO)
 
     def _choose_method(self, x0):
         """The solver: auto's choice, or the one set; an explicit one on a stiff diagram
@@ -618,11 +629,15 @@ class Run:
             elif self._stiff(sizes):
                 owner = _fastest_owner(self.plan, x0, self.t_start)
                 raise SimulationError(explicit_refusal(method, lam, self.duration, owner))
+        self.note_method(method)
+        return method
+
+    def note_method(self, method):
+        """Say in the result's info which solver runs, and how it gets the Jacobian."""
         self.info["solver"] = method
         if method in IMPLICIT:
             self.info["jacobian"] = ("exact, " if self.plan.fused is not None else "") + \
                 self.structure(method)
-        return method
 
 
 class _NoStates:
