@@ -261,14 +261,32 @@ class Run:
                               f"(block '{bad.split('.')[0]}')", self.result())
 
     def record_grid(self, t_to, x_at, inclusive):
-        """Record grid points up to t_to using x_at(t) for the states there."""
+        """Record grid points up to t_to using x_at(times) for the states there (a dense
+        output, called once with all of them; or a function of t giving one state for all)."""
         if self.grid is None:
             return
-        g = self.grid
-        while self.grid_pos < len(g) and (g[self.grid_pos] < t_to - 1e-12 or
-                                         (inclusive and g[self.grid_pos] <= t_to + 1e-12)):
-            tg = g[self.grid_pos]
-            self.plan.continuous_outputs(tg, x_at(tg))
+        g, lo = self.grid, self.grid_pos
+        hi = max(lo, int(np.searchsorted(g, t_to + 1e-12, side="right") if inclusive else
+                         np.searchsorted(g, t_to - 1e-12, side="left")))
+        if hi == lo:
+            return
+        times = g[lo:hi]
+        X = np.asarray(x_at(times), dtype=float)
+        X = np.broadcast_to(X, (hi - lo, X.size)) if X.ndim == 1 else X.T
+        plan = self.plan
+        if plan.fused is not None and plan.drive is None:
+            start = len(self.rows)
+            at, rows = self.rows.space(hi - lo)
+            at[:] = times
+            plan.fused.output_rows(at, np.ascontiguousarray(X), self.log_index, rows)
+            self.grid_pos = hi
+            if not _finite(rows):       # the rows up to the first one not finite stay
+                k = int(np.flatnonzero(~np.isfinite(rows).all(axis=1))[0])
+                self.rows.truncate(start + k + 1)
+                self._not_finite(at[k], rows[k])
+            return
+        for tg, x in zip(times, X):
+            plan.continuous_outputs(tg, x)
             self.record(tg)
             self.grid_pos += 1
 
