@@ -8,6 +8,12 @@ compiled = false), Co-Simulation at 1 ms; the whole closed loop exported as one 
 the diagram's rtol, CS at 1 ms). Every time is the median of `repeats` runs after a warm-up,
 all in this process; error = max |qa - native qa| (rad) on the common output grid.
 
+The Reference FMUs (modelica/Reference-FMUs: VanDerPol, BouncingBall, Dahlquist, FMI 2, and
+Roberts, FMI 3, stiff) run as one-block Model Exchange diagrams beside fmpy.simulate_fmu
+(CVode) at the same rtol and output grid, from the folder named by COSIM_REFERENCE_FMUS
+(holding b2/fmus/*.fmu and b3/fmus/*.fmu as the Reference FMUs' build makes them; copied
+before use); error = max |ours - fmpy| over the FMU's outputs on fmpy's grid.
+
 `python -m benchmarks.fmu_paths [--quick]` prints the section alone.
 """
 import os
@@ -98,6 +104,66 @@ def fmu_rows(quick, log, out_dir, repeats=3):
     return rows
 
 
+REFERENCE = (("VanDerPol", "b2", 1e-6), ("BouncingBall", "b2", 1e-6), ("Dahlquist", "b2", 1e-6),
+             ("Roberts", "b3", 1e-4))
+REFERENCE_HEADER = ["Reference FMU", "path", "median wall (ms)", "x fmpy", "error vs fmpy",
+                    "solver", "RHS calls"]
+
+
+def _copy_once(source, path):
+    """Copy the archive with each member once (a local build of Roberts.fmu lists its
+    extra/ folder twice, which the FMU block refuses as a hostile archive)."""
+    import zipfile
+    with zipfile.ZipFile(source) as z, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as out:
+        seen = set()
+        for member in z.infolist():
+            if member.filename not in seen:
+                seen.add(member.filename)
+                out.writestr(member, z.read(member))
+    return path
+
+
+def reference_rows(log, out_dir, repeats=3):
+    """The Reference FMUs' rows (REFERENCE_HEADER), or None when COSIM_REFERENCE_FMUS is not
+    set."""
+    import fmpy
+    import cosim
+    from cosim.fmi.block import FMU
+    folder = os.environ.get("COSIM_REFERENCE_FMUS")
+    if not folder:
+        return None
+    rows = []
+    for name, build, rtol in REFERENCE:
+        source = os.path.join(folder, build, "fmus", f"{name}.fmu")
+        if not os.path.isfile(source):
+            continue
+        path = _copy_once(source, os.path.join(out_dir, f"{name}.fmu"))
+        md = fmpy.read_model_description(path)
+        e = md.defaultExperiment
+        t0, t1 = float(e.startTime or 0.0), float(e.stopTime)
+        interval = (t1 - t0) / 500 if name == "Roberts" else float(e.stepSize)
+        outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        log(f"fmu paths: {name}, fmpy")
+        wall_fmpy, ref = _median(lambda: fmpy.simulate_fmu(
+            path, fmi_type="ModelExchange", solver="CVode", relative_tolerance=rtol,
+            start_time=t0, stop_time=t1, output_interval=interval, output=outputs), repeats)
+        rows.append([name, "fmpy.simulate_fmu, CVode", f"{wall_fmpy * 1e3:.4g}", "1", "-",
+                     "CVode", "-"])
+        for label, compiled in (("one ME FMU block, compiled", True),
+                                ("one ME FMU block, fmpy path", False)):
+            d = cosim.Diagram(name)
+            d.add(FMU("m", path=path, interface="me", compiled=compiled))
+            d.log(*(f"m.{o}" for o in outputs))
+            log(f"fmu paths: {name}, {label}")
+            wall, r = _median(lambda d=d: d.simulate(t_start=t0, t_end=t1, rtol=rtol,
+                                                     output_interval=interval), repeats)
+            err = max(float(np.max(np.abs(np.interp(ref["time"], r.time, r[f"m.{o}"]) - ref[o])))
+                      for o in outputs)
+            rows.append([name, label, f"{wall * 1e3:.4g}", f"{wall / wall_fmpy:.3g}", f"{err:.2e}",
+                         r.info.get("solver", "-"), r.info.get("rhs_evaluations", "-")])
+    return rows
+
+
 def fmu_report(quick, log):
     """The section as (title, header, rows, notes) tuples for benchmarks.report.document."""
     title = "FMUs in the loop: compiled path, fmpy path, fmpy"
@@ -112,7 +178,19 @@ def fmu_report(quick, log):
             rows = fmu_rows(quick, log, out_dir, repeats=1 if quick else 3)
         except FileNotFoundError as exc:          # no gcc: nothing to build the FMUs with
             return [(title, [], [], [f"skipped: {exc}"])]
-    return [(title, HEADER, rows, notes)]
+        reference = reference_rows(log, out_dir, repeats=1 if quick else 3)
+    sections = [(title, HEADER, rows, notes)]
+    ref_title = "Reference FMUs as one-block diagrams, beside fmpy"
+    if reference is None:
+        sections.append((ref_title, [], [], ["skipped: set COSIM_REFERENCE_FMUS to the folder "
+                                             "of the built Reference FMUs"]))
+    else:
+        sections.append((ref_title, REFERENCE_HEADER, reference,
+                         ["x fmpy = median wall / fmpy.simulate_fmu's (CVode) at the same rtol "
+                          "and output grid; error = max |ours - fmpy| over the outputs "
+                          "(the bouncing ball's rows after a bounce differ by where each "
+                          "locates it)"]))
+    return sections
 
 
 def main(argv=None):
