@@ -4,7 +4,6 @@ Integration stops at every sample hit of a discrete block, at time events and
 at zero crossings (located on the solver's dense output), handles them, and
 goes on. Signals are recorded at every solver step, or on an output grid.
 """
-import functools
 import logging
 import math
 import numbers
@@ -20,6 +19,7 @@ from .errors import BecameStiff, CosimError, Interrupted, SimulationError, Solve
 from .events import after_event, crossed, locate
 from .initial import start_outputs
 from .plan import Plan
+from .recording import GRID_ROWS_AT_ONCE, Recording, output_grid
 from .result import Result, column_lookup
 from .retry import integrate_retrying
 
@@ -33,7 +33,6 @@ STIFF_RATIO = 500      # ... when its fastest mode is also this many times its s
 STALL_FLOOR = 1e-10    # a step or an event advancing less than this times max(1, t_end) ...
 STALL_COUNT = 10_000   # ... this many times in a row is no progress: the run stops
 ZERO_CROSSING_STEPS = 50   # with zero crossings and no max_step: steps of at most t_end / this
-GRID_ROWS_AT_ONCE = 2**16   # rows of an output grid the recording holds before it grows
 SPARSE_MIN = 48        # states from which a structured (banded or sparse) Jacobian pays off
 # Newton tolerance of Radau and BDF (in units of the error tolerance): scipy tightens it to
 # sqrt(rtol) (RADAU5's default), which at rtol 1e-8 on a stiff diagram at rest asks the
@@ -140,65 +139,6 @@ def _check_sample_times(plan, t_end):
                              f"hits over {t_end:g} s (at most {MAX_HITS})")
 
 
-class Recording:
-    """The recorded rows (time, then one value per logged column), in order, in one buffer
-    that doubles when full (a run on an output grid of up to GRID_ROWS_AT_ONCE points sizes
-    it for the grid: no copy)."""
-
-    def __init__(self, width, capacity):
-        self.times, self.data = np.empty(capacity), np.empty((capacity, width))
-        self._count = 0
-
-    def __len__(self):
-        return self._count
-
-    def append(self, t, row):
-        if self._count == self.times.size:
-            self._grow(1)
-        self.times[self._count] = t
-        self.data[self._count] = row
-        self._count += 1
-
-    def space(self, n):
-        """(times, rows): views of n new rows at the end, counted, for the caller to fill."""
-        if self._count + n > self.times.size:
-            self._grow(n)
-        start = self._count
-        self._count += n
-        return self.times[start:self._count], self.data[start:self._count]
-
-    def _grow(self, n):
-        size = max(2 * self.times.size, self._count + n)
-        self.times = np.resize(self.times, size)
-        self.data = np.resize(self.data, (size, self.data.shape[1]))
-
-    def last_time(self):
-        """The time of the last row (0.0 when there is none)."""
-        return float(self.times[self._count - 1]) if self._count else 0.0
-
-    def truncate(self, n):
-        """Keep the first n rows."""
-        self._count = min(self._count, n)
-
-    def arrays(self):
-        """(times, data): all the rows so far; views of the buffer when it is full, else
-        copies (a result keeps no spare rows alive)."""
-        if self._count == self.times.size:
-            return self.times, self.data
-        return self.times[:self._count].copy(), self.data[:self._count].copy()
-
-
-@functools.lru_cache(maxsize=16)
-def _output_grid(t_start, t_end, interval):
-    """t_start, t_start + interval, ... up to t_end, and t_end (s; read-only: runs share it)."""
-    span = t_end - t_start
-    n = int(math.floor(span / interval + 1e-9))
-    grid = np.append(t_start + np.arange(n + 1) * interval,
-                     [t_end] if n * interval < span - 1e-12 else [])
-    grid.flags.writeable = False
-    return grid
-
-
 def _recorded(plan):
     """(column names, their indices in S, units, the Result's column lookup) of the logged
     signals, found once per plan."""
@@ -227,7 +167,7 @@ class Run:
             # crossings are seen at step ends: a step over two of them misses both (LSODA
             # stepped over a whole period of a sine); Simulink's default: a 50th of the run
             self.max_step = self.duration / ZERO_CROSSING_STEPS
-        self.grid = _output_grid(t_start, t_end, output_interval) if output_interval else None
+        self.grid = output_grid(t_start, t_end, output_interval) if output_interval else None
         self.grid_pos = 0
         self.progress = progress
         self.method = solver

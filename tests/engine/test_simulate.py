@@ -259,7 +259,7 @@ def test_a_changed_diagram_or_a_failed_run_gets_a_new_plan():
 
 
 def test_recording_keeps_rows_in_order_grows_and_truncates():
-    from cosim.simulate import Recording
+    from cosim.recording import Recording
     rec = Recording(2, capacity=2)
     rec.append(0.0, np.array([1.0, 2.0]))
     at, rows = rec.space(3)                 # beyond the capacity: the buffer grows
