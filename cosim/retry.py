@@ -3,8 +3,10 @@ not finite, no progress).
 
 auto's choice is made from the Jacobian at the start, which misses a problem that becomes
 stiff later (the Robertson problem: slow at t = 0, stiff from 1e-3 s on). Its explicit
-method looks at the modes again after 100, 1000, ... steps (cosim.errors.BecameStiff):
-the interval is then integrated again from its start with LSODA. A step size carried over an event (first_step: the last step before it) can be
+method looks at the modes again after 10, 100, 1000, ... steps of the run (an explicit
+method on a problem turned stiff goes unstable within a few hundred):
+once stiff (cosim.errors.BecameStiff), the interval is integrated again from its start with
+LSODA. A step size carried over an event (first_step: the last step before it) can be
 too large for the solver's restart there, and LSODA itself can fail where Radau does not
 (Robertson at its event at 2e7 s): a failed interval is tried again from its start,
 without the carried step size, then, under auto, with the next stiffer method (NEXT),

@@ -39,7 +39,7 @@ SPARSE_MIN = 48        # states from which a structured (banded or sparse) Jacob
 # increments to fall below the roundoff of the right-hand side, and the steps collapse;
 # 0.03 is the default's own value at rtol >= 1e-3 (the error estimate still holds the step)
 NEWTON_TOL = 0.03
-STIFF_CHECK = 100      # auto's explicit solver looks at the modes again after 100, 1000, ... steps
+STIFF_CHECK = 10       # auto's explicit solver looks at the modes again after 10, 100, ... steps
 
 
 def simulate(diagram, t_end=None, progress=False, plan=None, **options):
@@ -172,6 +172,7 @@ class Run:
         self.progress = progress
         self.method = solver
         self.auto = solver == "auto"      # auto's choice: a failing solver may give way (retry)
+        self.steps, self.stiff_check = 0, STIFF_CHECK     # steps taken, the next look at them
         self.columns, self.log_index, self.units, self.lookup = _recorded(plan)
         self.rows = Recording(len(self.columns), 256 if self.grid is None else
                               min(len(self.grid), GRID_ROWS_AT_ONCE))
@@ -484,7 +485,7 @@ class Run:
         if hasattr(solver, "newton_tol"):
             solver.newton_tol = max(solver.newton_tol, NEWTON_TOL)
         floor, small = STALL_FLOOR * max(1.0, abs(self.t_start), self.t_end), 0
-        steps, check = 0, (STIFF_CHECK if self.auto and method not in IMPLICIT else 0)
+        check = self.auto and method not in IMPLICIT
         try:
             while True:
                 t_old, x_old = solver.t, solver.y
@@ -509,11 +510,11 @@ class Run:
                                            self.result())
                 else:
                     small = 0
-                steps += 1
-                if steps == check:      # auto's explicit choice: has the diagram become stiff?
-                    check *= 10
+                self.steps += 1
+                if check and self.steps == self.stiff_check:   # auto's explicit choice: stiff now?
+                    self.stiff_check *= 10
                     if self._stiff(_mode_sizes(plan, x_new, t_new), self.t_end - t_new):
-                        raise BecameStiff(f"stiff at t = {t_new:.6g} s after {steps} steps",
+                        raise BecameStiff(f"stiff at t = {t_new:.6g} s after {self.steps} steps",
                                           self.result())
                 # a step ending within rounding of t_stop ends the interval (no sliver step, and
                 # a grid point at a sample hit is recorded after the hit, not just before it)

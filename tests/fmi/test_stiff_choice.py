@@ -6,7 +6,7 @@ nothing). At t = 1e-5 its fastest mode is 0.04 1/s; from 1e-3 s on it is about 1
     y1' = -0.04 y1 + 1e4 y2 y3,  y2' = 0.04 y1 - 1e4 y2 y3 - 3e7 y2^2,  y3 = 1 - y1 - y2
 
 Over 1e2 s auto's first choice, RK45, crawls at its stability limit (100 s here before the
-fix; it now finds the problem stiff after 100 steps and LSODA takes over); over the default
+fix; it now finds the problem stiff after 10 steps and LSODA takes over); over the default
 experiment (1e-5 to 1e8 s) LSODA fails after the event at 2e7 s (Radau goes on from there). fmpy (CVode at rtol 1e-8, or 1e-6 over 1e8 s: its absolute tolerance is rtol
 times the states' nominal values, 1 here) is the reference, row by row."""
 import shutil
@@ -56,9 +56,9 @@ def roberts(tmp_path_factory):
                  cs=False)
 
 
-def _run(path, t_end, reference_rtol):
+def _run(path, t_end, reference_rtol, compiled=True):
     d = Diagram("roberts")
-    d.add(FMU("r", path=path, interface="me"))
+    d.add(FMU("r", path=path, interface="me", compiled=compiled))
     d.log("r.y1", "r.y2", "r.y3")
     interval = t_end / 500
     result = d.simulate(t_start=T_START, t_end=t_end, rtol=RTOL, atol=1e-10,
@@ -85,12 +85,17 @@ def test_auto_gives_way_to_lsoda_where_the_problem_becomes_stiff(roberts):
     assert result.info["solver"] == "LSODA"
     retry, = result.info["solver_retries"]
     assert retry["how"] == "auto: LSODA instead of RK45 (stiff)" and retry["t"] == T_START
-    assert retry["why"].endswith("after 100 steps")
+    assert retry["why"].endswith("after 10 steps")
     _agree(result, reference)
 
 
-def test_auto_goes_on_with_radau_where_lsoda_fails_after_an_event(roberts):
-    result, reference = _run(roberts, 1e8, 1e-6)   # CVode's mxstep stops it at 1e-8
+@pytest.mark.parametrize("compiled", (True, False), ids=("compiled", "fmpy-path"))
+def test_auto_goes_on_with_radau_where_lsoda_fails_after_an_event(roberts, compiled):
+    result, reference = _run(roberts, 1e8, 1e-6, compiled)   # CVode's mxstep stops at 1e-8
+    _agree(result, reference)
+    if not compiled:            # the fmpy path's Jacobian (differences) takes LSODA past the event
+        assert result.info["solver"] in ("LSODA", "Radau")
+        return
     assert result.info["solver"] == "Radau"
     *before, carried, radau = result.info["solver_retries"]       # before: RK45 -> LSODA
     assert [r["how"] for r in before] in ([], ["auto: LSODA instead of RK45 (stiff)"])
@@ -98,7 +103,6 @@ def test_auto_goes_on_with_radau_where_lsoda_fails_after_an_event(roberts):
     assert radau["how"] == "auto: Radau instead of LSODA" and radau["why"].startswith(
         "solver LSODA failed")
     assert 1.9e7 < radau["t"] == carried["t"] < 2.2e7                # the event y1 = 1e-4
-    _agree(result, reference)
 
 
 def test_a_solver_set_by_the_user_is_not_replaced(roberts):
