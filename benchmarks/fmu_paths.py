@@ -107,7 +107,7 @@ def fmu_rows(quick, log, out_dir, repeats=3):
 REFERENCE = (("VanDerPol", "b2", 1e-6), ("BouncingBall", "b2", 1e-6), ("Dahlquist", "b2", 1e-6),
              ("Roberts", "b3", 1e-4))
 REFERENCE_HEADER = ["Reference FMU", "path", "median wall (ms)", "x fmpy", "error vs fmpy",
-                    "solver", "RHS calls"]
+                    "vs compiled", "solver", "RHS calls"]
 
 
 def _copy_once(source, path):
@@ -146,9 +146,11 @@ def reference_rows(log, out_dir, repeats=3):
         log(f"fmu paths: {name}, fmpy")
         wall_fmpy, ref = _median(lambda: fmpy.simulate_fmu(
             path, fmi_type="ModelExchange", solver="CVode", relative_tolerance=rtol,
-            start_time=t0, stop_time=t1, output_interval=interval, output=outputs), repeats)
-        rows.append([name, "fmpy.simulate_fmu, CVode", f"{wall_fmpy * 1e3:.4g}", "1", "-",
+            start_time=t0, stop_time=t1, output_interval=interval, output=outputs,
+            record_events=False), repeats)
+        rows.append([name, "fmpy.simulate_fmu, CVode", f"{wall_fmpy * 1e3:.4g}", "1", "-", "-",
                      "CVode", "-"])
+        compiled_rows = None
         for label, compiled in (("one ME FMU block, compiled", True),
                                 ("one ME FMU block, fmpy path", False)):
             d = cosim.Diagram(name)
@@ -157,10 +159,17 @@ def reference_rows(log, out_dir, repeats=3):
             log(f"fmu paths: {name}, {label}")
             wall, r = _median(lambda d=d: d.simulate(t_start=t0, t_end=t1, rtol=rtol,
                                                      output_interval=interval), repeats)
-            err = max(float(np.max(np.abs(np.interp(ref["time"], r.time, r[f"m.{o}"]) - ref[o])))
-                      for o in outputs)
+            n = min(len(ref), len(r.time)) - 1            # the grid before t_end
+            err = max(float(np.max(np.abs(r[f"m.{o}"][:n] - ref[o][:n])) /
+                            max(np.max(np.abs(ref[o][:n])), 1e-300)) for o in outputs)
+            ours = np.column_stack([r[f"m.{o}"] for o in outputs])
+            if compiled_rows is None:
+                compiled_rows, same = ours, "-"
+            else:
+                scale = np.maximum(np.abs(compiled_rows), 1e-12)
+                same = f"{float(np.max(np.abs(ours - compiled_rows) / scale)):.1e}"
             rows.append([name, label, f"{wall * 1e3:.4g}", f"{wall / wall_fmpy:.3g}", f"{err:.2e}",
-                         r.info.get("solver", "-"), r.info.get("rhs_evaluations", "-")])
+                         same, r.info.get("solver", "-"), r.info.get("rhs_evaluations", "-")])
     return rows
 
 
@@ -187,9 +196,10 @@ def fmu_report(quick, log):
     else:
         sections.append((ref_title, REFERENCE_HEADER, reference,
                          ["x fmpy = median wall / fmpy.simulate_fmu's (CVode) at the same rtol "
-                          "and output grid; error = max |ours - fmpy| over the outputs "
-                          "(the bouncing ball's rows after a bounce differ by where each "
-                          "locates it)"]))
+                          "and output grid; error vs fmpy = max |ours - fmpy| / max |fmpy| "
+                          "over the outputs on the grid before t_end; vs compiled = max "
+                          "relative difference of the fmpy path's rows from the compiled "
+                          "path's"]))
     return sections
 
 
