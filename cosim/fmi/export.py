@@ -33,7 +33,7 @@ from cosim.fmi.errors import ExportError
 from cosim.outfiles import check_target, written
 
 TEMPLATES = Path(cosim_fmus.__file__).resolve().parent / "templates"
-TEMPLATE_SOURCES = ("instance.c", "solver.c")
+TEMPLATE_SOURCES = ("instance.c", "solver.c", "directional.c")
 TEMPLATE_HEADERS = ("instance.h", "solver.h")
 INTERFACES = ("me", "cs", "both")
 GENERATION_TOOL = f"cosim {__version__} export-fmu"
@@ -290,10 +290,13 @@ def model_description_fmi2(model: CModel, guid: str, interface: str, sources: li
              f' variableNamingConvention="structured" numberOfEventIndicators="{model.n_event_indicators}">']
     if interface in ("me", "both"):
         lines.append(f'  <ModelExchange modelIdentifier="{model.name}" {state_fmu} '
-                     f'completedIntegratorStepNotNeeded="true"><SourceFiles>{files}</SourceFiles></ModelExchange>')
+                     'completedIntegratorStepNotNeeded="true" providesDirectionalDerivative="true">'
+                     f'<SourceFiles>{files}</SourceFiles></ModelExchange>')
     if interface in ("cs", "both"):
         lines.append(f'  <CoSimulation modelIdentifier="{model.name}" {state_fmu} '
-                     f'canHandleVariableCommunicationStepSize="true"><SourceFiles>{files}</SourceFiles></CoSimulation>')
+                     'canHandleVariableCommunicationStepSize="true" canInterpolateInputs="true" '
+                     'maxOutputDerivativeOrder="0" providesDirectionalDerivative="true">'
+                     f'<SourceFiles>{files}</SourceFiles></CoSimulation>')
     if _units_used(vs):
         lines.append(_unit_definitions(_units_used(vs)))
     lines.append(_log_categories())
@@ -334,10 +337,11 @@ def model_description_fmi3(model: CModel, token: str, interface: str) -> str:
              ' variableNamingConvention="structured">']
     if interface in ("me", "both"):
         lines.append(f'  <ModelExchange modelIdentifier="{model.name}" {state_fmu} '
-                     'needsCompletedIntegratorStep="false"/>')
+                     'needsCompletedIntegratorStep="false" providesDirectionalDerivatives="true"/>')
     if interface in ("cs", "both"):
         lines.append(f'  <CoSimulation modelIdentifier="{model.name}" {state_fmu} '
-                     'canHandleVariableCommunicationStepSize="true" hasEventMode="false"/>')
+                     'canHandleVariableCommunicationStepSize="true" hasEventMode="false" '
+                     'providesIntermediateUpdate="true" providesDirectionalDerivatives="true"/>')
     if _units_used(vs):
         lines.append(_unit_definitions(_units_used(vs)))
     lines.append(_log_categories())
@@ -350,7 +354,8 @@ def model_description_fmi3(model: CModel, token: str, interface: str) -> str:
             lines.append(f"    <Int32{common}{_attrs(min=v.minimum, max=v.maximum, start=v.start)}/>")
         else:
             start = None if v.start is None else _number(float(v.start))
-            lines.append(f"    <Float64{common}{_attrs(unit=v.unit, start=start, derivative=v.derivative_of)}/>")
+            intermediate = "true" if v.kind == "input" and interface in ("cs", "both") else None
+            lines.append(f"    <Float64{common}{_attrs(unit=v.unit, start=start, derivative=v.derivative_of, intermediateUpdate=intermediate)}/>")
     lines.append("  </ModelVariables>")
     lines.append("  <ModelStructure>")
     for tag, unknowns in (("Output", st.outputs), ("ContinuousStateDerivative", st.derivatives),

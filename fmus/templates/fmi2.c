@@ -197,10 +197,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
     CHECK_INSTANCE;
-    instance_log(INST, STATUS_ERROR, "logStatusError", "%s: directional derivatives are not provided", INST->name);
-    return fmi2Error;
+    return (fmi2Status)instance_directional_derivative(INST, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown,
+                                                       dvUnknown);
 }
 
 /* ---- Model Exchange ---- */
@@ -286,11 +285,10 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr; (void)order; (void)value;
     CHECK_INSTANCE;
-    if (nvr == 0) return fmi2OK;
-    instance_log(INST, STATUS_ERROR, "logStatusError", "%s: input derivatives are not supported", INST->name);
-    return fmi2Error;
+    for (size_t i = 0; i < nvr; i++)
+        if (instance_set_input_derivative(INST, vr[i], order[i], value[i]) != STATUS_OK) return fmi2Error;
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,

@@ -56,6 +56,15 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
     return instantiate(instanceName, instantiationToken, 0, loggingOn, instanceEnvironment, logMessage);
 }
 
+/* Inside doStep, at each new time t the integrator evaluates the model at: the importer sets
+   the inputs for t (intermediateVariableSetRequested; no outputs offered, no early return). */
+static void intermediate_fmi3(Instance *inst, double t) {
+    fmi3IntermediateUpdateCallback update = (fmi3IntermediateUpdateCallback)inst->intermediate_callback;
+    fmi3Boolean early = fmi3False;
+    fmi3Float64 early_time = t;
+    update(inst->environment, t, fmi3True, fmi3False, fmi3False, fmi3False, &early, &early_time);
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                          fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
@@ -65,8 +74,15 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     (void)resourcePath; (void)visible; (void)eventModeUsed; (void)earlyReturnAllowed;
-    (void)requiredIntermediateVariables; (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
-    return instantiate(instanceName, instantiationToken, 1, loggingOn, instanceEnvironment, logMessage);
+    Instance *inst = instantiate(instanceName, instantiationToken, 1, loggingOn, instanceEnvironment, logMessage);
+    int inputs = 0;
+    for (size_t i = 0; i < nRequiredIntermediateVariables; i++)
+        inputs |= requiredIntermediateVariables[i] >= VR_U && requiredIntermediateVariables[i] < VR_U + NU;
+    if (inst && intermediateUpdate && inputs) {
+        inst->intermediate_callback = (void (*)(void))intermediateUpdate;
+        inst->intermediate = intermediate_fmi3;
+    }
+    return inst;
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -282,9 +298,10 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
                                         size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
                                         const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
                                         size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return no_variables(instance, 1, "directional derivatives of");
+    CHECK_INSTANCE;
+    if (nSeed != nKnowns || nSensitivity != nUnknowns) return fmi3Error;
+    return (fmi3Status)instance_directional_derivative(INST, unknowns, nUnknowns, knowns, nKnowns, seed,
+                                                       sensitivity);
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],

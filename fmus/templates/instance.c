@@ -47,8 +47,11 @@ Instance *instance_new(const char *name, int co_simulation, LogFunction log, int
     inst->x_mid = calloc(POSITIVE(NX), sizeof(double));
     inst->z_start = calloc(POSITIVE(NZ), sizeof(double));
     inst->z_mid = calloc(POSITIVE(NZ), sizeof(double));
+    inst->u_step = calloc(POSITIVE(NU), sizeof(double));
+    inst->r_plus = calloc(N_REAL_VR, sizeof(double));
+    inst->r_minus = calloc(N_REAL_VR, sizeof(double));
     if (!inst->name || !inst->work || !inst->ipiv || !inst->x_start || !inst->x_mid || !inst->z_start ||
-        !inst->z_mid) {
+        !inst->z_mid || !inst->u_step || !inst->r_plus || !inst->r_minus) {
         instance_free(inst);
         return NULL;
     }
@@ -69,7 +72,39 @@ void instance_free(Instance *inst) {
     free(inst->x_mid);
     free(inst->z_start);
     free(inst->z_mid);
+    free(inst->u_step);
+    free(inst->r_plus);
+    free(inst->r_minus);
     free(inst);
+}
+
+/* The inputs at time t: U outside doStep; inside it, after the importer's intermediate
+   update at t (FMI 3), U + du (t - t_input) (FMI 2 input derivatives). */
+static const double *inputs_at(Instance *inst, double t) {
+    if (!inst->stepping) return U;
+    if (inst->intermediate && t != inst->t_intermediate) {
+        inst->t_intermediate = t;
+        inst->intermediate(inst, t);
+    }
+    if (!inst->d.ramp) return U;
+    for (int i = 0; i < NU; i++) inst->u_step[i] = U[i] + inst->d.du[i] * (t - inst->d.t_input);
+    return inst->u_step;
+}
+
+int instance_set_input_derivative(Instance *inst, unsigned vr, int order, double value) {
+    if (vr < VR_U || vr >= VR_U + NU) {
+        instance_log(inst, STATUS_ERROR, "logStatusError", "%s: value reference %u is not an input", inst->name, vr);
+        return STATUS_ERROR;
+    }
+    if (order != 1) {
+        instance_log(inst, STATUS_ERROR, "logStatusError", "%s: input derivative of order %d: only order 1 is "
+                     "supported", inst->name, order);
+        return STATUS_ERROR;
+    }
+    inst->d.du[vr - VR_U] = value;
+    inst->d.ramp = 0;
+    for (int i = 0; i < NU; i++) inst->d.ramp |= inst->d.du[i] != 0.0;
+    return STATUS_OK;
 }
 
 #define MAX_MODE_ITERATIONS 20
@@ -81,14 +116,14 @@ static int event_update(Instance *inst, int initial) {
     int changed = 0;
 #if TIME_EVENTS
     double before = inst->d.next_time;
-    inst->d.next_time = model_time_event(TIME, initial, X, U, RP, inst->d.ip);
+    inst->d.next_time = model_time_event(TIME, initial, X, inputs_at(inst, TIME), RP, inst->d.ip);
     if (inst->d.next_time != before) changed |= 1;
 #else
     (void)initial;
 #endif
 #if HAS_EVENTS
     for (int k = 0; k < MAX_MODE_ITERATIONS; k++) {
-        int flags = model_event(TIME, X, U, RP, inst->d.ip);
+        int flags = model_event(TIME, X, inputs_at(inst, TIME), RP, inst->d.ip);
         changed |= flags;
         if (!(flags & 1)) break;
         if (k == MAX_MODE_ITERATIONS - 1)
@@ -227,7 +262,7 @@ void instance_set_states(Instance *inst, const double *x) {
 
 static void rhs(void *context, double t, const double *x, double *dx) {
     Instance *inst = context;
-    model_derivatives(t, x, U, RP, inst->d.ip, dx);
+    model_derivatives(t, x, inputs_at(inst, t), RP, inst->d.ip, dx);
 }
 
 static int crossed(const double *z0, const double *z1) {
@@ -246,7 +281,7 @@ static int locate_event(Instance *inst, double t0, char *message, size_t size) {
         if (solver_integrate(rhs, inst, NX, &t, mid, inst->x_mid, &h, inst->d.tolerance, inst->d.tolerance,
                              inst->work, inst->ipiv, message, size) != 0)
             return -1;
-        model_event_indicators(mid, inst->x_mid, U, RP, inst->d.ip, inst->z_mid);
+        model_event_indicators(mid, inst->x_mid, inputs_at(inst, mid), RP, inst->d.ip, inst->z_mid);
         if (crossed(inst->z_start, inst->z_mid)) {
             hi = mid;
             memcpy(X, inst->x_mid, sizeof(double) * NX);
@@ -258,8 +293,9 @@ static int locate_event(Instance *inst, double t0, char *message, size_t size) {
     return 0;
 }
 
+static int step_to(Instance *inst, double t_end);
+
 int instance_do_step(Instance *inst, double t, double h) {
-    char message[256];
     if (!(h >= 0.0)) {
         instance_log(inst, STATUS_ERROR, "logStatusError", "%s: doStep with step size %g s < 0", inst->name, h);
         return STATUS_ERROR;
@@ -271,6 +307,24 @@ int instance_do_step(Instance *inst, double t, double h) {
     }
     double t_end = t + h;
     TIME = t;
+    inst->d.t_input = t;
+    inst->stepping = 1;
+    inst->t_intermediate = NAN;
+    int status = step_to(inst, t_end);
+    inst->stepping = 0;
+    if (status != STATUS_OK) return status;
+    if (inst->d.ramp)  /* the inputs go on along their ramp: U holds u(t_end) */
+        for (int i = 0; i < NU; i++) U[i] += inst->d.du[i] * h;
+    inst->d.t_input = t_end;
+    TIME = t_end;
+    inst->d.computed = 0;
+    instance_update(inst);
+    return STATUS_OK;
+}
+
+/* The internal steps of doStep from TIME to t_end (time events and event indicators). */
+static int step_to(Instance *inst, double t_end) {
+    char message[256];
     for (long steps = 0; TIME < t_end; steps++) {
         if (inst->d.next_time - TIME <= EVENT_TIME_TOLERANCE * fmax(1.0, fabs(TIME))) instance_event_update(inst);
         double t0 = TIME, t_stop = fmin(t_end, inst->d.next_time);  /* internal steps end at time events */
@@ -280,11 +334,11 @@ int instance_do_step(Instance *inst, double t, double h) {
                                       inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
         } else {
             memcpy(inst->x_start, X, sizeof(double) * NX);
-            model_event_indicators(t0, X, U, RP, inst->d.ip, inst->z_start);
+            model_event_indicators(t0, X, inputs_at(inst, t0), RP, inst->d.ip, inst->z_start);
             status = solver_step(rhs, inst, NX, &TIME, t_stop, X, &inst->d.step_size, inst->d.tolerance,
                                  inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
             if (status == 0) {
-                model_event_indicators(TIME, X, U, RP, inst->d.ip, inst->z_mid);
+                model_event_indicators(TIME, X, inputs_at(inst, TIME), RP, inst->d.ip, inst->z_mid);
                 if (crossed(inst->z_start, inst->z_mid)) {
                     status = locate_event(inst, t0, message, sizeof message);
                     if (status == 0) instance_event_update(inst);
@@ -299,8 +353,5 @@ int instance_do_step(Instance *inst, double t, double h) {
             return STATUS_ERROR;
         }
     }
-    TIME = t_end;
-    inst->d.computed = 0;
-    instance_update(inst);
     return STATUS_OK;
 }

@@ -29,6 +29,9 @@ typedef struct {
     double step_size;    /* CS: the integrator's next step proposal (s) */
     double tolerance;    /* CS: relative and absolute tolerance of the integrator */
     double next_time;    /* the next time event (s), INFINITY: none */
+    double du[POSITIVE(NU)];  /* CS: first derivatives of the inputs (per s), set by the importer */
+    double t_input;      /* CS: the time the inputs U hold for (the last communication point) */
+    int ramp;            /* CS: some du is not zero: inside doStep u(t) = U + du (t - t_input) */
 } ModelData;
 
 struct Instance;
@@ -46,6 +49,14 @@ typedef struct Instance {
     double *work;        /* integrator work space */
     int *ipiv;
     double *x_start, *x_mid, *z_start, *z_mid;  /* event location in doStep */
+    double *u_step;      /* the inputs at a time inside doStep (NU) */
+    double *r_plus, *r_minus;  /* directional derivatives: the real array moved along the seed */
+    int stepping;        /* inside doStep */
+    /* FMI 3 intermediate update: called inside doStep at each new time the integrator
+       evaluates the model at, so that the importer sets the inputs for that time */
+    void (*intermediate)(struct Instance *inst, double t);
+    void (*intermediate_callback)(void);  /* FMI 3: the importer's fmi3IntermediateUpdateCallback */
+    double t_intermediate;
 } Instance;
 
 Instance *instance_new(const char *name, int co_simulation, LogFunction log, int logging_on);
@@ -65,5 +76,13 @@ void instance_set_states(Instance *inst, const double *x);
 void instance_update(Instance *inst);  /* outputs, derivatives, event indicators */
 int instance_event_update(Instance *inst);  /* at an event: 1 | 2 if modes (or discrete states) | states changed */
 int instance_do_step(Instance *inst, double t, double h);
+int instance_set_input_derivative(Instance *inst, unsigned vr, int order, double value);
+
+/* Directional derivative (directional.c): sensitivity[i] = sum_j d unknown_i / d known_j seed[j]
+   at the current time, states and inputs; knowns: states and inputs, unknowns: outputs,
+   derivatives and states. */
+int instance_directional_derivative(Instance *inst, const unsigned *unknowns, size_t n_unknowns,
+                                    const unsigned *knowns, size_t n_knowns, const double *seed,
+                                    double *sensitivity);
 
 #endif

@@ -1,0 +1,67 @@
+/* Directional derivatives of an exported model (fmi2GetDirectionalDerivative,
+   fmi3GetDirectionalDerivative): the model's outputs and state derivatives differentiated
+   along the seed by central differences of model_outputs and model_derivatives (the same
+   C code the FMU runs; error about 1e-10 relative on smooth models). The modes and discrete
+   states stay as they are: the derivative within the current mode. See instance.h. */
+#include "instance.h"
+
+#include <float.h>
+#include <math.h>
+#include <string.h>
+
+#define TIME (inst->d.r[VR_TIME])
+
+static int is_known(unsigned vr) { return (vr >= VR_U && vr < VR_U + NU) || (vr >= VR_X && vr < VR_X + NX); }
+static int is_unknown(unsigned vr) {
+    return (vr >= VR_Y && vr < VR_Y + NY) || (vr >= VR_DX && vr < VR_DX + NX) || (vr >= VR_X && vr < VR_X + NX);
+}
+
+/* Outputs and derivatives into r (the real array's layout) at r's states and inputs. */
+static void evaluate(Instance *inst, double *r) {
+    model_outputs(TIME, r + VR_X, r + VR_U, r + VR_RP, inst->d.ip, r + VR_Y);
+    model_derivatives(TIME, r + VR_X, r + VR_U, r + VR_RP, inst->d.ip, r + VR_DX);
+}
+
+int instance_directional_derivative(Instance *inst, const unsigned *unknowns, size_t n_unknowns,
+                                    const unsigned *knowns, size_t n_knowns, const double *seed,
+                                    double *sensitivity) {
+    for (size_t j = 0; j < n_knowns; j++) {
+        if (knowns[j] >= N_REAL_VR || !is_known(knowns[j])) {
+            instance_log(inst, STATUS_ERROR, "logStatusError", "%s: directional derivative with respect to value "
+                         "reference %u: only states and inputs are knowns", inst->name, knowns[j]);
+            return STATUS_ERROR;
+        }
+    }
+    for (size_t i = 0; i < n_unknowns; i++) {
+        if (unknowns[i] >= N_REAL_VR || !is_unknown(unknowns[i])) {
+            instance_log(inst, STATUS_ERROR, "logStatusError", "%s: directional derivative of value reference %u: "
+                         "only outputs, state derivatives and states are unknowns", inst->name, unknowns[i]);
+            return STATUS_ERROR;
+        }
+    }
+    instance_update(inst);           /* the initial state and modes, where not yet known */
+    double scale = 0.0, size = 0.0;
+    for (size_t j = 0; j < n_knowns; j++) {
+        scale = fmax(scale, fabs(inst->d.r[knowns[j]]));
+        size = fmax(size, fabs(seed[j]));
+    }
+    if (size == 0.0) {
+        for (size_t i = 0; i < n_unknowns; i++) sensitivity[i] = 0.0;
+        return STATUS_OK;
+    }
+    double h = cbrt(DBL_EPSILON) * fmax(1.0, scale) / size;
+    double *plus = inst->r_plus, *minus = inst->r_minus;
+    memcpy(plus, inst->d.r, sizeof inst->d.r);
+    memcpy(minus, inst->d.r, sizeof inst->d.r);
+    for (size_t j = 0; j < n_knowns; j++) {
+        plus[knowns[j]] += h * seed[j];
+        minus[knowns[j]] -= h * seed[j];
+    }
+    evaluate(inst, plus);
+    evaluate(inst, minus);
+    for (size_t i = 0; i < n_unknowns; i++) {
+        unsigned vr = unknowns[i];
+        sensitivity[i] = (plus[vr] - minus[vr]) / (2.0 * h);
+    }
+    return STATUS_OK;
+}
