@@ -242,6 +242,10 @@ class Run:
             self.info["fmu_calls"] = paths
             for name, path in paths.items():
                 log.info("block '%s': FMU calls %s", name, path)
+        sources = {e.name: e.block.jacobian_source() for e in plan.entries
+                   if hasattr(e.block, "jacobian_source")}
+        if any(sources.values()):
+            self.info["fmu_jacobian"] = {name: s for name, s in sources.items() if s}
 
     # -- recording ----------------------------------------------------------------------
     def record(self, t):

@@ -208,6 +208,13 @@ class FMU(Block):
             return "compiled"
         return f"fmpy ({self.path_reason or 'the plan is not fused'})"
 
+    def jacobian_source(self):
+        """On the compiled path, where the plan's Jacobian columns of this FMU come from:
+        'directional derivatives' (the FMU's) or 'differences'; None off that path."""
+        if not self._fast:
+            return None
+        return "differences" if self._compiled.directional is None else "directional derivatives"
+
     def _compiled_failed(self, call, status):
         """A call of the compiled kernels failed: the FMUError of today's path."""
         inst = self._running()
