@@ -295,7 +295,7 @@ def model_description_fmi2(model: CModel, guid: str, interface: str, sources: li
     if interface in ("cs", "both"):
         lines.append(f'  <CoSimulation modelIdentifier="{model.name}" {state_fmu} '
                      'canHandleVariableCommunicationStepSize="true" canInterpolateInputs="true" '
-                     'maxOutputDerivativeOrder="0" providesDirectionalDerivative="true">'
+                     'maxOutputDerivativeOrder="1" providesDirectionalDerivative="true">'
                      f'<SourceFiles>{files}</SourceFiles></CoSimulation>')
     if _units_used(vs):
         lines.append(_unit_definitions(_units_used(vs)))

@@ -1,8 +1,9 @@
 /* Directional derivatives of an exported model (fmi2GetDirectionalDerivative,
-   fmi3GetDirectionalDerivative): the model's outputs and state derivatives differentiated
-   along the seed by central differences of model_outputs and model_derivatives (the same
-   C code the FMU runs; error about 1e-10 relative on smooth models). The modes and discrete
-   states stay as they are: the derivative within the current mode. See instance.h. */
+   fmi3GetDirectionalDerivative) and the first time derivatives of its outputs
+   (fmi2GetRealOutputDerivatives): the model's outputs and state derivatives differentiated
+   along a direction by central differences of model_outputs and model_derivatives (the
+   same C code the FMU runs; error about 1e-10 relative on smooth models). The modes and
+   discrete states stay as they are: the derivative within the current mode. See instance.h. */
 #include "instance.h"
 
 #include <float.h>
@@ -62,6 +63,46 @@ int instance_directional_derivative(Instance *inst, const unsigned *unknowns, si
     for (size_t i = 0; i < n_unknowns; i++) {
         unsigned vr = unknowns[i];
         sensitivity[i] = (plus[vr] - minus[vr]) / (2.0 * h);
+    }
+    return STATUS_OK;
+}
+
+int instance_output_derivatives(Instance *inst, const unsigned *vrs, size_t n, double *values) {
+    for (size_t i = 0; i < n; i++) {
+        if (vrs[i] >= N_REAL_VR || !((vrs[i] >= VR_Y && vrs[i] < VR_Y + NY) || (vrs[i] >= VR_X && vrs[i] < VR_X + NX))) {
+            instance_log(inst, STATUS_ERROR, "logStatusError", "%s: output derivative of value reference %u: "
+                         "not an output", inst->name, vrs[i]);
+            return STATUS_ERROR;
+        }
+    }
+    instance_update(inst);
+    /* along the trajectory: t, x + dx t, u + du t (du: the input derivatives, FMI 2) */
+    double scale = fmax(1.0, fabs(TIME)), size = 1.0;
+    for (int i = 0; i < NX; i++) {
+        scale = fmax(scale, fabs(inst->d.r[VR_X + i]));
+        size = fmax(size, fabs(inst->d.r[VR_DX + i]));
+    }
+    for (int i = 0; i < NU; i++) {
+        scale = fmax(scale, fabs(inst->d.r[VR_U + i]));
+        size = fmax(size, fabs(inst->d.du[i]));
+    }
+    double h = cbrt(DBL_EPSILON) * scale / size;
+    double *plus = inst->r_plus, *minus = inst->r_minus;
+    memcpy(plus, inst->d.r, sizeof inst->d.r);
+    memcpy(minus, inst->d.r, sizeof inst->d.r);
+    for (int i = 0; i < NX; i++) {
+        plus[VR_X + i] += h * inst->d.r[VR_DX + i];
+        minus[VR_X + i] -= h * inst->d.r[VR_DX + i];
+    }
+    for (int i = 0; i < NU; i++) {
+        plus[VR_U + i] += h * inst->d.du[i];
+        minus[VR_U + i] -= h * inst->d.du[i];
+    }
+    model_outputs(TIME + h, plus + VR_X, plus + VR_U, plus + VR_RP, inst->d.ip, plus + VR_Y);
+    model_outputs(TIME - h, minus + VR_X, minus + VR_U, minus + VR_RP, inst->d.ip, minus + VR_Y);
+    for (size_t i = 0; i < n; i++) {
+        unsigned vr = vrs[i];
+        values[i] = vr >= VR_X ? inst->d.r[VR_DX + (vr - VR_X)] : (plus[vr] - minus[vr]) / (2.0 * h);
     }
     return STATUS_OK;
 }

@@ -293,11 +293,15 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
-    (void)vr; (void)order; (void)value;
     CHECK_INSTANCE;
-    if (nvr == 0) return fmi2OK;
-    instance_log(INST, STATUS_ERROR, "logStatusError", "%s: output derivatives are not provided", INST->name);
-    return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        if (order[i] != 1) {
+            instance_log(INST, STATUS_ERROR, "logStatusError", "%s: output derivative of order %d: only order 1 "
+                         "is provided (maxOutputDerivativeOrder)", INST->name, (int)order[i]);
+            return fmi2Error;
+        }
+    }
+    return (fmi2Status)instance_output_derivatives(INST, vr, nvr, value);
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,

@@ -84,5 +84,7 @@ int instance_set_input_derivative(Instance *inst, unsigned vr, int order, double
 int instance_directional_derivative(Instance *inst, const unsigned *unknowns, size_t n_unknowns,
                                     const unsigned *knowns, size_t n_knowns, const double *seed,
                                     double *sensitivity);
+/* The first time derivatives of outputs (or states) vrs along the current trajectory. */
+int instance_output_derivatives(Instance *inst, const unsigned *vrs, size_t n, double *values);
 
 #endif

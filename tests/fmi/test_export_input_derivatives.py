@@ -1,5 +1,6 @@
 """Exported Co-Simulation FMUs take input derivatives: FMI 2 fmi2SetRealInputDerivatives
-(order 1, canInterpolateInputs), FMI 3 intermediate update (providesIntermediateUpdate, the
+(order 1, canInterpolateInputs) and give the first derivatives of their outputs
+(fmi2GetRealOutputDerivatives, maxOutputDerivativeOrder 1), FMI 3 intermediate update (providesIntermediateUpdate, the
 inputs intermediateUpdate="true": inside doStep the FMU asks the importer for its inputs at
 each new time it evaluates the model at). The exported model is an integrator y = int u, so
 that a ramp input u = a + b t gives y = a t + b t^2 / 2 exactly."""
@@ -56,7 +57,7 @@ def refs(path):
 
 def test_fmi2_capabilities_are_declared(fmus):
     cs = fmpy.read_model_description(fmus[2]).coSimulation
-    assert cs.canInterpolateInputs and cs.maxOutputDerivativeOrder == 0
+    assert cs.canInterpolateInputs and cs.maxOutputDerivativeOrder == 1
 
 
 def test_fmi2_an_input_ramp_is_integrated_exactly_and_rolled_back_with_the_state(fmus):
@@ -77,6 +78,10 @@ def test_fmi2_an_input_ramp_is_integrated_exactly_and_rolled_back_with_the_state
     s.setFMUstate(state)               # the derivative is part of the FMU state
     s.doStep(0.0, H)
     assert s.getReal([y])[0] == pytest.approx(exact(H), rel=1e-12, abs=1e-14)
+    # the output's first derivative y' = u(t) at the communication point, order 2 refused
+    assert s.getRealOutputDerivatives([y], [1])[0] == pytest.approx(A + B * H, rel=1e-8)
+    with pytest.raises(Exception, match="fmi2GetRealOutputDerivatives"):
+        s.getRealOutputDerivatives([y], [2])
     with pytest.raises(Exception, match="fmi2SetRealInputDerivatives"):
         s.setRealInputDerivatives([u], [2], [1.0])
     s.terminate()
