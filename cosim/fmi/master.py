@@ -456,6 +456,9 @@ class MasterRun(Run):
         self.stats["macro_steps"] += 1
         self.stats["coupling_residual"] = max(self.stats["coupling_residual"], residual)
         t1 = t + h
+        if self.plan.n_states == 0:     # no integration recorded the grid inside the step
+            self.set_drive(t, np.hstack([m.coefficients(1, t, z[m.z], t1) for m in self.members]))
+            self.record_grid(t1, lambda s: x_end, inclusive=False)
         self.hold(t1, z)
         self.major(t1, x_end)
         for m in self.members:
