@@ -33,7 +33,7 @@ def test_the_data_files_are_installed():
     blocks, fmus = package_folder("cosim_blocks"), package_folder("cosim_fmus")
     assert (blocks / "c" / "block.h").is_file() and len(list((blocks / "c").glob("*.c"))) >= 5
     assert list((blocks / "robot" / "c").glob("*.c"))
-    for name in ("fmi2.c", "fmi3.c", "instance.c", "instance.h", "solver.c", "solver.h"):
+    for name in ("fmi2.c", "fmi3.c", "instance.c", "instance.h", "solver.c", "solver.h", "directional.c"):
         assert (fmus / "templates" / name).is_file(), name
     assert (fmus / "robot" / "robot_dynamics.c").is_file() and (fmus / "robot" / "robot_dynamics.h").is_file()
     assert (blocks / "robot" / "parameters.toml").is_file()

@@ -48,13 +48,14 @@ def test_binary_and_sources_are_in_the_fmu(fmus, fmi):
     with zipfile.ZipFile(fmus[(fmi, "both")]) as z:
         names = set(z.namelist())
         assert f"binaries/{PLATFORM[fmi]}/oscillator.so" in names
-        for source in (f"fmi{fmi}.c", "instance.c", "solver.c", "oscillator.c", "model.h", "model_config.h",
-                       f"fmi{fmi}Functions.h"):
+        for source in (f"fmi{fmi}.c", "instance.c", "solver.c", "directional.c", "oscillator.c", "model.h",
+                       "model_config.h", f"fmi{fmi}Functions.h"):
             assert f"sources/{source}" in names
     md = fmpy.read_model_description(fmus[(fmi, "both")])
     (config,) = md.buildConfigurations
     assert config.modelIdentifier == "oscillator"
-    assert config.sourceFileSets[0].sourceFiles == [f"fmi{fmi}.c", "instance.c", "solver.c", "oscillator.c"]
+    assert config.sourceFileSets[0].sourceFiles == [f"fmi{fmi}.c", "instance.c", "solver.c", "directional.c",
+                                                    "oscillator.c"]
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake")
