@@ -148,3 +148,18 @@ def test_cosim_run_coupling_overrides_the_diagram_file(tmp_path, fmus, native):
         np.testing.assert_allclose(result[f"robot.qa[{j}]"], implicit[f"robot.qa[{j}]"], rtol=0, atol=1e-9)
         assert np.max(np.abs(result[f"robot.qa[{j}]"] - explicit[f"robot.qa[{j}]"])) > 1e-6
         assert np.max(np.abs(result[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"])) < CS_TOLERANCE
+
+
+def test_step_control_on_the_archive_meets_its_tolerance_on_the_grid(exported, native):
+    """Both components Co-Simulation FMUs, step control from the 1 ms step: every row of the
+    1 ms grid (most inside a macro step) within the tolerance's reach of the native diagram,
+    and closer than the fixed step it starts from. (The grid points inside macro steps were
+    filled with the final values before: 0.1 rad off.)"""
+    coupling = {"scheme": "explicit", "order": "gauss-seidel", "extrapolation": "linear"}
+    tol = {"rtol": 1e-4, "atol": 1e-6, "output_interval": STEP}
+    fixed = cosim.load(exported).simulate(coupling=coupling, **tol)
+    controlled = cosim.load(exported).simulate(coupling=coupling | {"step_control": True}, **tol)
+    assert len(controlled.time) == len(native.time) and controlled.info["macro_steps"] != fixed.info["macro_steps"]
+    for j in J:
+        err = np.max(np.abs(controlled[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"]))
+        assert err < 1e-3 and err <= np.max(np.abs(fixed[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"]))
