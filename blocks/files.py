@@ -7,13 +7,13 @@ keeps the row's value up to the next row, as fmpy sets discrete inputs; before t
 and after the last row the ends are held.  The integration stops at every step."""
 import csv
 import io
-import os
 import re
 
 import numpy as np
 
 from cosim.block import Block, Kernel, Param
 from cosim.errors import ParameterError
+from cosim.infiles import read_text
 from cosim_blocks.logic import DTYPES
 from cosim_blocks.sources import table_c_code, table_output
 
@@ -128,15 +128,7 @@ def _read(path, where):
     """(header, rows as a float array with the time first) of the CSV file."""
     if not path:
         raise ParameterError(f"{where}: parameter 'file' (the CSV file) is not set")
-    try:
-        if os.path.getsize(path) > MAX_BYTES:
-            raise ParameterError(f"{where}: the file has more than {MAX_BYTES} bytes")
-        with open(path, newline="", encoding="utf-8") as fh:
-            text = fh.read()
-    except FileNotFoundError:
-        raise ParameterError(f"{where}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"{where}: cannot read the file ({exc})") from None
+    text = read_text(path, MAX_BYTES, "CSV file", ParameterError, where)
     lines = [row for row in csv.reader(io.StringIO(text)) if row and any(c.strip() for c in row)]
     if not lines:
         raise ParameterError(f"{where}: the file is empty (a header row: time, then the signals)")

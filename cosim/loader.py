@@ -36,10 +36,9 @@ same file); a subsystem file lies in the top diagram's folder or below it.
 import importlib.util
 import os
 import re
-import stat
 import tomllib
 
-from . import registry
+from . import infiles, registry
 from .block import Param
 from .diagram import MAX_SUBSYSTEM_DEPTH, Diagram, Subsystem, check_name, setting_error
 from .errors import CosimError, DiagramError
@@ -84,7 +83,7 @@ def loads(text, path, allow_import=()):
 
 
 def _load(path, overrides, read=None):
-    identity, text, data = read or _read(path, f"{path}: ", "diagram file")
+    identity, text, data = read or _read(path, "", "diagram file")
     overrides = dict(overrides or {})
     for key, value in overrides.items():
         _check_nesting(value, f"{path}: --set {key}: ")
@@ -104,30 +103,12 @@ def _load(path, overrides, read=None):
     return diagram
 
 
-def _read(path, where, what):
-    """(identity, text, data) of a TOML file: a regular file within the size limit."""
-    try:
-        info = os.stat(path)
-    except FileNotFoundError:
-        raise DiagramError(f"{where}{what} not found" if what == "diagram file"
-                           else f"{where}file '{path}' not found") from None
-    except OSError as exc:
-        raise DiagramError(f"{where}cannot read '{path}' ({exc.strerror})") from None
-    if not stat.S_ISREG(info.st_mode):
-        raise DiagramError(f"{where}'{path}' is not a regular file")
-    if info.st_size > MAX_FILE_BYTES:
-        raise DiagramError(f"{where}'{path}' has {info.st_size} bytes (at most {MAX_FILE_BYTES})")
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise DiagramError(f"{where}cannot read '{path}' ({exc.strerror})") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise DiagramError(f"{where}'{path}' has more than {MAX_FILE_BYTES} bytes")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise DiagramError(f"{path}: not a valid TOML file ({exc})") from None
+def _read(path, context, what):
+    """(identity, text, data) of a TOML file: a regular file within the size limit;
+    context: what leads to it in messages ("" for the top file)."""
+    where = context + path
+    text = infiles.read_text(path, MAX_FILE_BYTES, what, DiagramError, where)
+    info = os.stat(path)
     return ("file", info.st_dev, info.st_ino), text, _parse(text, path)
 
 
@@ -327,7 +308,7 @@ def _subsystem(name, spec, path, lines, overrides, stack, root, full, subsystems
         if os.path.commonpath([root, real]) != root:
             raise DiagramError(where + f"subsystem '{name}': file '{sub_path}' lies outside the "
                                f"diagram's folder {root} (subsystem files must lie in it or below)")
-        identity, text, data = _read(sub_path, where + f"subsystem '{name}': ", "file")
+        identity, text, data = _read(sub_path, where + f"subsystem '{name}': ", "subsystem file")
         if identity in stack:
             raise DiagramError(where + f"subsystem '{name}' includes itself ({sub_path})")
         sub_lines, table, src = text.splitlines(), "", sub_path

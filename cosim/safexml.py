@@ -5,10 +5,9 @@ against blow-ups kept (huge_tree off), and a size bound read before parsing.
 A document with a DOCTYPE is refused: FMI and SSP documents have none, and an internal DTD
 is where entity tricks (external, parameter, billion laughs) live.
 """
-import os
-
 from lxml import etree
 
+from cosim import infiles
 from cosim.errors import CosimError
 
 MAX_XML_BYTES = 64 * 2**20          # 64 MiB: one document
@@ -45,15 +44,4 @@ def parse(data, where, error=XMLError):
 
 def read(path, where, error=XMLError):
     """The root element of the XML file at `path` (a regular file of at most MAX_XML_BYTES)."""
-    if os.path.isdir(path):
-        raise error(f"{where}: is a folder, not a file")
-    if not os.path.exists(path):
-        raise error(f"{where}: file not found")
-    if not os.path.isfile(path):            # a FIFO or a device: never opened
-        raise error(f"{where}: not a regular file")
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_XML_BYTES + 1)
-    except OSError as exc:
-        raise error(f"{where}: cannot read ({exc.strerror})") from None
-    return parse(data, where, error)
+    return parse(infiles.read_bytes(path, MAX_XML_BYTES, "document", error, where), where, error)

@@ -3,8 +3,6 @@ number of runs, the size of a cases file and of the journal, seeds, batches, sch
 the simulation options; each refusal is one CosimError naming the option or file."""
 import math
 import numbers
-import os
-import stat
 from urllib.parse import urlsplit
 
 from cosim.errors import CosimError
@@ -69,42 +67,6 @@ def options(values):
         problem = setting_error(key, value)
         if problem:
             raise CosimError(f"sweep: {'--t-end' if key == 't_end' else 'option'}: {problem}")
-
-
-def read_text(path, what, limit):
-    """The text of a regular UTF-8 file of at most `limit` bytes (a FIFO or /dev/zero is refused
-    before it is opened for reading, a large file before it is read)."""
-    try:
-        info = os.stat(path)
-    except FileNotFoundError:
-        raise CosimError(f"{path}: {what} not found") from None
-    except OSError as exc:
-        raise CosimError(f"{path}: cannot read the {what} ({exc.strerror})") from None
-    if not stat.S_ISREG(info.st_mode):
-        raise CosimError(f"{path}: the {what} is not a regular file")
-    if info.st_size > limit:
-        raise CosimError(f"{path}: the {what} has {info.st_size} bytes (at most {limit})")
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(limit + 1)
-    except OSError as exc:
-        raise CosimError(f"{path}: cannot read the {what} ({exc.strerror})") from None
-    return text_of(raw, path, what, limit)
-
-
-def text_of(raw, path, what, limit):
-    """The UTF-8 text of the bytes read from `path` (at most limit + 1 of them): CosimError
-    naming the line when there are too many, a NUL byte or bytes that are not UTF-8."""
-    if len(raw) > limit:
-        raise CosimError(f"{path}: the {what} has more than {limit} bytes")
-    if b"\0" in raw:
-        line = raw[:raw.index(b"\0")].count(b"\n") + 1
-        raise CosimError(f"{path}:{line}: the {what} contains a NUL byte (not a text file)")
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
-        raise CosimError(f"{path}:{line}: the {what} is not UTF-8 text (byte {exc.start})") from None
 
 
 def journal_row(row, where):

@@ -20,8 +20,9 @@ import tomllib
 import numpy as np
 
 from cosim.errors import CosimError, DiagramError
+from cosim.infiles import read_text
 
-from .check import MAX_CASES_BYTES, finite, read_text, runs as check_runs, whole
+from .check import MAX_CASES_BYTES, finite, runs as check_runs, whole
 
 _DISTRIBUTION = re.compile(r"^\s*(uniform|normal|choice)\s*\((.*)\)\s*$")
 
@@ -70,7 +71,7 @@ def cases(path, diagram=None):
     or TOML (``cases = [{...}, ...]`` or ``[[cases]]``; or factors, see read_factors).
     ``diagram`` (a file name) selects the factors that apply to it."""
     if str(path).endswith(".csv"):
-        text = read_text(path, "cases file", MAX_CASES_BYTES)
+        text = read_text(path, MAX_CASES_BYTES, "cases file")
         reader = csv.DictReader(io.StringIO(text, newline=""))
         runs = []
         try:
@@ -94,7 +95,7 @@ def read_factors(path, diagram=None):
     (and optionally ``diagrams``, file-name patterns such as "joint_step*")
     are several, whose product is the set of runs.
     """
-    text = read_text(path, "cases file", MAX_CASES_BYTES)
+    text = read_text(path, MAX_CASES_BYTES, "cases file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

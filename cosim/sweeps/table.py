@@ -6,8 +6,9 @@ import os
 
 from cosim import outfiles
 from cosim.errors import CosimError
+from cosim.infiles import text_of
 
-from .check import MAX_JOURNAL_BYTES, journal_row, text_of
+from .check import MAX_JOURNAL_BYTES, journal_row
 
 JOURNAL = "runs.jsonl"
 ROW_KEYS = ("run", "run_id", "params", "status", "wall_s")

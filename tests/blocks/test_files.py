@@ -1,5 +1,7 @@
 """FromCSV: the cross-check input convention (time first, a repeated time is a step, columns
 named as ports), on the generic and the fused path, and its errors."""
+import os
+
 import numpy as np
 import pytest
 
@@ -78,3 +80,15 @@ def test_ports_name_columns_that_are_no_port_names(tmp_path):
 def test_a_missing_file(tmp_path):
     with pytest.raises(ParameterError, match="file not found"):
         FromCSV("f", file=str(tmp_path / "none.csv"))
+
+
+@pytest.mark.parametrize("make, message", [
+    (os.mkfifo, "the CSV file is not a regular file"),          # opened, it would block
+    (lambda p: os.symlink("/dev/zero", p), "the CSV file is not a regular file"),
+    (lambda p: open(p, "wb").write(b"time,u\n0,1\n\xff\n"), r"in.csv.\):3: the CSV file is not UTF-8"),
+])
+def test_a_file_that_is_no_regular_text_is_refused_unread(tmp_path, make, message):
+    path = tmp_path / "in.csv"
+    make(path)
+    with pytest.raises(ParameterError, match=f"block 'f' .*{message}"):
+        FromCSV("f", file=str(path))

@@ -25,17 +25,17 @@ def subsystem_file(tmp_path, target):
 
 def test_a_fifo_is_refused_without_opening_it(tmp_path):
     os.mkfifo(tmp_path / "pipe.toml")
-    with pytest.raises(DiagramError, match="pipe.toml' is not a regular file"):
+    with pytest.raises(DiagramError, match="pipe.toml: the diagram file is not a regular file"):
         cosim.load(tmp_path / "pipe.toml")
-    with pytest.raises(DiagramError, match="subsystem 'sub': .*is not a regular file"):
+    with pytest.raises(DiagramError, match="subsystem 'sub': .*pipe.toml: the subsystem file is not a regular file"):
         cosim.load(subsystem_file(tmp_path, "pipe.toml"))
 
 
 def test_a_symlink_loop_and_a_device_are_refused(tmp_path):
     os.symlink(tmp_path / "loop.toml", tmp_path / "loop.toml")
-    with pytest.raises(DiagramError, match="cannot read .*loop.toml"):
+    with pytest.raises(DiagramError, match="loop.toml: cannot read the diagram file"):
         cosim.load(tmp_path / "loop.toml")
-    with pytest.raises(DiagramError, match="zero.toml' is not a regular file"):
+    with pytest.raises(DiagramError, match="zero.toml: the diagram file is not a regular file"):
         os.symlink("/dev/zero", tmp_path / "zero.toml")
         cosim.load(tmp_path / "zero.toml")
     with pytest.raises(DiagramError, match="lies outside the diagram's folder"):
