@@ -29,7 +29,8 @@ def integrate_retrying(run, method, t0, x0, t_stop, z_prev, h_last, bar):
     n, grid_pos, first = len(run.rows), run.grid_pos, None
     while True:
         try:
-            return run._integrate(method, t0, x0, t_stop, z_prev, h_last, bar), method
+            return run._integrate(method, t0, x0, t_stop, z_prev, h_last, bar,
+                                  stiff_check=True), method
         except SolverFailed as exc:
             first = first or exc
             if isinstance(exc, BecameStiff):

@@ -472,8 +472,10 @@ class Run:
         self.grid_pos = hi
         return t_stop, ys[-1].copy()
 
-    def _integrate(self, method, t0, x0, t_stop, z_prev, h_last, bar):
-        """Integrate from t0 towards t_stop; stop early at an event. Returns (t, x, z, h, event)."""
+    def _integrate(self, method, t0, x0, t_stop, z_prev, h_last, bar, stiff_check=False):
+        """Integrate from t0 towards t_stop; stop early at an event. Returns (t, x, z, h, event).
+        stiff_check: under auto, an explicit method raises BecameStiff when the diagram has
+        become stiff (cosim.retry takes over)."""
         plan = self.plan
         kwargs = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
         if h_last and t_stop > t0:
@@ -489,7 +491,7 @@ class Run:
         if hasattr(solver, "newton_tol"):
             solver.newton_tol = max(solver.newton_tol, NEWTON_TOL)
         floor, small = STALL_FLOOR * max(1.0, abs(self.t_start), self.t_end), 0
-        check = self.auto and method not in IMPLICIT
+        check = stiff_check and self.auto and method not in IMPLICIT
         try:
             while True:
                 t_old, x_old = solver.t, solver.y
