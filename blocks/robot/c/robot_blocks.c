@@ -51,13 +51,22 @@ void reference_generator_derivatives(BLOCK_ARGS, double *dx) {
 
 /* JointController (seed 5.4-5.7): p = [P (3), I (3), D (3), N, torque_limit, kb, derivative_weight c,
    qa_ref0 (3, rad), robot parameters (ROBOT_NP)]; ip = [feed_forward (0/1), anti_windup (0 none,
-   1 clamping, 2 back-calculation)]; x = [integrals (3), derivative filters (3), with c < 1 the
-   reference filters (3, rad)]; u = [qa_ref (3), qm_ref (3), qm (3)]; y = tau (3, N.m) */
+   1 clamping, 2 back-calculation), feed_forward_terms (0 gravity, 1 model)]; x = [integrals (3),
+   derivative filters (3), with c < 1 the reference filters (3, rad)]; u = [qa_ref (3), qm_ref (3),
+   qm (3), with the model's feed-forward qad_ref (3, rad/s), qadd_ref (3, rad/s2)]; y = tau (3, N.m) */
 enum { C_P = 0, C_I = 3, C_D = 6, C_N = 9, C_LIM = 10, C_KB = 11, C_CW = 12, C_QA0 = 13, C_ROBOT = 16 };
 
 static void controller_raw(const double *p, const int *ip, const double *x, const double *u, double *raw) {
     double ff[3] = {0.0, 0.0, 0.0};
-    if (ip[0] != 0) {
+    if (ip[0] != 0 && ip[2] == 1) {        /* n (M qadd_ref + C + G), as blocks/robot/feedforward.py */
+        double M[9], C[3], G[3];
+        robot_rigid_terms(u, u + 9, p + C_ROBOT, M, C, G);
+        for (int j = 0; j < 3; j++) {
+            double torque = C[j] + G[j];
+            for (int k = 0; k < 3; k++) torque += M[3 * j + k] * u[12 + k];
+            ff[j] = p[C_ROBOT + ROBOT_P_n1 + j] * torque;
+        }
+    } else if (ip[0] != 0) {
         double G[3];
         robot_gravity(u, p + C_ROBOT, G);
         for (int j = 0; j < 3; j++) ff[j] = p[C_ROBOT + ROBOT_P_n1 + j] * G[j];
