@@ -84,8 +84,9 @@ def test_linear_evaluator_agrees_with_controls_closed_loop_step_response():
 
 import tomllib
 
-TUNED = {"diagrams/joint_step_tuned.toml": "diagrams/joint_step_noff.toml",
-         "diagrams/trajectory_ab_tuned.toml": "diagrams/trajectory_ab.toml"}
+TUNED = {"diagrams/joint_step_tuned.toml": "diagrams/joint_step_noff.toml",      # the seed's structure
+         "diagrams/trajectory_ab_tuned.toml": "diagrams/trajectory_ab_model.toml",  # the model's feed-forward
+         "diagrams/joint_move_tuned.toml": "diagrams/joint_move_model.toml"}
 
 
 def _step_rows(path):
@@ -130,7 +131,8 @@ def test_tuned_gains_are_the_same_in_both_diagrams_and_stable_with_margins_on_th
     from cosim.identify.linearize import closed_loop_poles, joint_margins
     from cosim_blocks.robot.linear import linearize_robot_block
     gains = [tune.diagram_gains(cosim.load(path), "controller") for path in sorted(TUNED)]
-    np.testing.assert_array_equal(gains[0], gains[1])
+    for other in gains[1:]:
+        np.testing.assert_array_equal(gains[0], other)
     for path in sorted(TUNED):
         diagram = cosim.load(path)
         plant = linearize_robot_block(diagram.blocks["robot"])
