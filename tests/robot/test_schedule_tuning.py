@@ -48,3 +48,19 @@ def test_a_table_tuned_per_point_is_written_and_scheduled(tmp_path):
         g, dg = np.empty(9), np.empty((9, 2))
         _gains(np.array([0.0, q, 0.0, 0, 0, 0, 0, 0, 0]), c.p, g, dg)
         np.testing.assert_allclose(g, np.round(table[i, 0], 6).ravel(), rtol=1e-12)
+
+
+def test_the_shipped_schedule_is_stable_with_margins_at_every_grid_point():
+    from cosim.identify.linearize import closed_loop_poles, joint_margins
+    from cosim_blocks.robot.linear import linearize_robot_block
+    path = "diagrams/joint_step_scheduled.toml"
+    c = cosim.load(path).blocks["controller"]
+    table = np.asarray(c.gain_table)
+    assert table.shape == (len(c.schedule_q2), len(c.schedule_q3), 3, 3) and np.all(table > 0)
+    for i, a in enumerate(c.schedule_q2):
+        for k, b in enumerate(c.schedule_q3):
+            plant = linearize_robot_block(cosim.load(path, {"robot.qa0": [0.0, a, b]}).blocks["robot"])
+            gains = table[i, k].T                      # rows joints, columns P, I, D
+            assert np.all(closed_loop_poles(plant, gains, 0.01).real < 0)
+            for row in joint_margins(plant, gains, 0.01):
+                assert row["phase_margin"] >= 35.0 and row["stability_margin"] >= 0.4, (a, b, row)
