@@ -26,6 +26,7 @@ def fenced(path, language):
 def beside_the_diagrams(tmp_path, monkeypatch):
     """A fresh folder that sees the repository's diagrams/ and fmus/ as its own."""
     monkeypatch.chdir(tmp_path)
+    (ROOT / "fmus" / "build").mkdir(parents=True, exist_ok=True)     # where FMUs are built
     for name in ("diagrams", "fmus"):
         os.symlink(ROOT / name, tmp_path / name)
     return tmp_path
@@ -62,7 +63,7 @@ def test_the_command_lines_of_getting_started_run(beside_the_diagrams):
              if line.startswith(("cosim ", "python "))]
     assert len(lines) >= 4
     for line in lines:
-        words = shlex.split(line)
+        words = shlex.split(line, comments=True)
         command = [sys.executable, "-m", "cosim", *words[1:]] if words[0] == "cosim" else [sys.executable, *words[1:]]
         proc = subprocess.run(command, capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, f"{line}: {proc.stderr[-2000:]}"
