@@ -93,6 +93,16 @@ def _run(plan, t_end, coupling, progress, opts):
     return Run(plan, t_end, progress=progress, **opts).run()
 
 
+def _hit_loop(run):
+    """A block type's compiled loop over the run's sample hits (Co-Simulation FMUs), or None."""
+    for kind in dict.fromkeys(type(e.block) for e in run.plan.entries):
+        make = getattr(kind, "hit_loop", None)
+        loop = make(run) if make else None
+        if loop is not None:
+            return loop
+    return None
+
+
 def _reusable_plan(diagram, fast):
     """(key, plan): the plan of the diagram's last run when nothing it was built from has
     changed since (the same blocks, wires, logged signals and fast setting; the kernels'
@@ -358,6 +368,8 @@ class Run:
         z_prev = plan.zero_crossings(t, x) if plan.n_zero_crossings else None
         h_last = None
         floor, stalled = STALL_FLOOR * max(1.0, abs(self.t_start), t_end), 0
+        if (hit_loop := _hit_loop(self)) is not None:     # the hits in compiled code
+            return hit_loop.run(t, hit_count)
         while t < t_end - 1e-12 * max(1.0, t_end):
             t_before = t
             t_stop = t_end

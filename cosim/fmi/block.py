@@ -38,7 +38,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 from cosim.block import Block, Continuous, Discrete, Param, port_slices
 from cosim.errors import Terminate
 
-from . import description, kernel as fmikernel, variables as fmivars
+from . import costep, description, kernel as fmikernel, variables as fmivars
 from .errors import FMUError
 from .structure import initial_feedthrough
 from .unpack import check_binary, unpack
@@ -73,8 +73,8 @@ class FMU(Block):
                          "the elements agree (false: a port per element)"),
         "validate": Param(True, kind="bool", doc="check modelDescription.xml against the FMI "
                           "schema and rules (problems are warnings)"),
-        "compiled": Param(True, kind="bool", doc="Model Exchange in a fused plan: call the FMU "
-                          "from compiled code (false: through fmpy from Python)"),
+        "compiled": Param(True, kind="bool", doc="call the FMU from compiled code (Model "
+                          "Exchange: in a fused plan; false: through fmpy from Python)"),
     }
     tolerance = None        # the run's rtol, given to a Co-Simulation FMU (see experiment)
 
@@ -109,7 +109,7 @@ class FMU(Block):
         self._archive = self._unzipdir = None
         self._instance = None
         self._initializing = False
-        self._compiled, self._fast = None, False
+        self._compiled, self._fast, self._cs = None, False, None
         if self.kind == "me":
             self.nx = self.md.numberOfContinuousStates
             self.nz = self.md.numberOfEventIndicators
@@ -191,7 +191,12 @@ class FMU(Block):
         return self._unzipdir
 
     def kernel(self):
-        """The compiled kernels of a Model-Exchange FMU (cosim.fmi.kernel), or None."""
+        """The compiled kernels of a Model-Exchange FMU (cosim.fmi.kernel), or None; a
+        Co-Simulation FMU's compiled step (cosim.fmi.costep) is kept in _cs."""
+        if self.kind == "cs":
+            self.path_reason = costep.reason(self)
+            self._cs = None if self.path_reason else costep.CompiledCS(self)
+            return None
         self.path_reason = ("parameter compiled = false" if not self.compiled
                             else fmikernel.reason(self))
         if self.path_reason:
@@ -202,7 +207,9 @@ class FMU(Block):
     def call_path(self, fused):
         """Take the compiled path when the run's plan is fused and the block has kernels
         (the event indicators then come from them too); returns 'compiled', or 'fmpy
-        (why)'."""
+        (why)'. A Co-Simulation FMU's step is compiled in any plan."""
+        if self.kind == "cs":
+            return "compiled" if self._cs is not None else f"fmpy ({self.path_reason})"
         self._fast = self._compiled is not None and fused
         if self._fast:
             return "compiled"
@@ -232,6 +239,8 @@ class FMU(Block):
         try:
             if self._compiled is not None:
                 self._compiled.bind(inst.fmu)
+            if self._cs is not None:
+                self._cs.bind(inst.fmu)
             inst.initialize(t0, self.start_values, self.tolerance)
             if leave:
                 self._leave_initialization(inst)
@@ -416,6 +425,9 @@ class FMU(Block):
         flat = _flat(u)
         if self._initializing:
             self._leave_initialization(inst, flat)
+        if self._cs is not None:
+            self._stepped(t, self._cs.run_step(inst, t, self.h, flat))
+            return d
         self._inputs.set(inst, flat)
         end = inst.do_step(t, self.h)
         self._y = self._outputs.get(inst)
@@ -423,6 +435,21 @@ class FMU(Block):
             raise Terminate(f"{self.where}: the FMU ended the simulation at t = {end:.6g} s "
                             f"(doStep from t = {t:.6g} s)", self, t, end)
         return d
+
+    def _stepped(self, t, end):
+        """After the compiled step from t: its outputs held; Terminate when the FMU asked to
+        end the simulation at `end` (s)."""
+        self._y = self._cs.y.copy()
+        if end is not None:
+            raise Terminate(f"{self.where}: the FMU ended the simulation at t = {end:.6g} s "
+                            f"(doStep from t = {t:.6g} s)", self, t, end)
+
+    @classmethod
+    def hit_loop(cls, run):
+        """The compiled loop over a run's sample hits where its plan has compiled
+        Co-Simulation FMUs alone (cosim.fmi.hits), or None (the engine asks each block type)."""
+        from . import hits
+        return hits.hit_loop(run)
 
     # -- Co-Simulation master (cosim.fmi.master) -------------------------------------------
     @classmethod
@@ -476,6 +503,10 @@ class FMU(Block):
         """Inputs u (and du, the first derivatives of the Real ones, per s), doStep(t, h) with
         a state set back allowed; returns the outputs at t + h."""
         inst = self._running()
+        if self._cs is not None and du is None:
+            self._cs.run_step(inst, t, h, np.ascontiguousarray(u, dtype=float), master=True)
+            self._y = self._cs.y.copy()
+            return self._y
         self._inputs.set(inst, u)
         if du is not None:
             self._inputs.set_derivatives(inst, du)

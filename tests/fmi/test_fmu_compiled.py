@@ -198,7 +198,9 @@ def test_the_run_says_which_path_each_fmu_took(pendulums):
     d.settings.fast = False
     assert d.simulate(t_end=0.1).info["fmu_calls"] == {"p": "fmpy (the plan is not fused)"}
     cs = FMU("p", path=path, interface="cs", step=0.01)
-    assert cs.call_path(True) == "fmpy (Co-Simulation is stepped through fmpy)"
+    assert cs.call_path(False) == "compiled"        # a CS step is compiled in any plan
+    cs = FMU("p", path=path, interface="cs", step=0.01, compiled=False)
+    assert cs.call_path(True) == "fmpy (parameter compiled = false)"
 
 
 def test_a_call_failing_in_compiled_code_quotes_the_fmus_message(pendulums):
