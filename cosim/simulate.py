@@ -93,11 +93,12 @@ def _run(plan, t_end, coupling, progress, opts):
     return Run(plan, t_end, progress=progress, **opts).run()
 
 
-def _hit_loop(run):
-    """A block type's compiled loop over the run's sample hits (Co-Simulation FMUs), or None."""
+def _compiled_loop(run, name, *args):
+    """A block type's compiled loop `name` over the run's hits (Co-Simulation FMUs: their
+    hits alone, or with the intervals between them), or None."""
     for kind in dict.fromkeys(type(e.block) for e in run.plan.entries):
-        make = getattr(kind, "hit_loop", None)
-        loop = make(run) if make else None
+        make = getattr(kind, name, None)
+        loop = make(run, *args) if make else None
         if loop is not None:
             return loop
     return None
@@ -368,9 +369,14 @@ class Run:
         z_prev = plan.zero_crossings(t, x) if plan.n_zero_crossings else None
         h_last = None
         floor, stalled = STALL_FLOOR * max(1.0, abs(self.t_start), t_end), 0
-        if (hit_loop := _hit_loop(self)) is not None:     # the hits in compiled code
+        if (hit_loop := _compiled_loop(self, "hit_loop")) is not None:  # hits alone, compiled
             return hit_loop.run(t, hit_count)
+        segments, python_at = _compiled_loop(self, "segment_loop", method), None
         while t < t_end - 1e-12 * max(1.0, t_end):
+            if segments is not None and h_last is not None and t != python_at:
+                t, x, h_last, python = segments.run(t, x, h_last, hit_count)   # intervals and
+                python_at = t if python else None                             # hits, compiled
+                continue
             t_before = t
             t_stop = t_end
             for e in plan.discrete:

@@ -451,6 +451,13 @@ class FMU(Block):
         from . import hits
         return hits.hit_loop(run)
 
+    @classmethod
+    def segment_loop(cls, run, method):
+        """The compiled loop over a run's intervals (RK45 over the fused program) and the
+        hits of its compiled Co-Simulation FMUs (cosim.fmi.segments), or None."""
+        from . import segments
+        return segments.segment_loop(run, method)
+
     # -- Co-Simulation master (cosim.fmi.master) -------------------------------------------
     @classmethod
     def master_run(cls, plan, t_end, coupling, **options):

@@ -3,7 +3,9 @@ alone run in the compiled hit loop (cosim/fmi/hits.py), against the fmpy path (p
 compiled = false) and fmpy.simulate_fmu on the same C FMUs, row by row (FMI 2 and 3):
 typed inputs and outputs, FMUs wired to each other at two periods, a loop with a native
 block, an output grid, the FMU's request to end, a refused set, a row not finite, the
-FMU's log messages, and the master's do_step."""
+FMU's log messages, the master's do_step; with native states between the FMU's points
+(cosim/fmi/segments.py: scipy's RK45 compiled, cosim/rk45.py), a time event inside an
+interval, and an interval handed back to Python."""
 import logging
 import shutil
 
@@ -13,9 +15,11 @@ import pytest
 
 from cosim.diagram import Diagram
 from cosim.errors import SimulationError
+from cosim.simulate import Run
 from cosim.fmi.block import FMU
-from cosim_blocks.math import Gain
-from cosim_blocks.sources import Constant
+from cosim_blocks.continuous import Integrator, TransferFunction
+from cosim_blocks.math import Gain, Sum
+from cosim_blocks.sources import Constant, Step
 from tests.fmi.cfmu import Var, build
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
@@ -196,3 +200,62 @@ def test_the_masters_do_step_is_compiled_and_gives_the_fmpy_paths_outputs(steppe
             fmu.finalize()
     np.testing.assert_array_equal(outputs[0], outputs[1])
     assert outputs[0][-1][1] == 5                      # count
+
+
+# -- with a native continuous part: RK45 intervals and the hits compiled (segments.py) ------
+def _plant(path, compiled, grid=None, step_time=0.355, integrator=False, **start):
+    """s.x -> lag 1/(0.1 s + 1) (or an integrator) -> Sum(step - lag) -> s.u: states between
+    the FMU's points, and a time event of the Step in the middle of an interval."""
+    d = Diagram("plant")
+    d.add(FMU("s", path=path, step=0.01, compiled=compiled, start={"k": 1.5, **start}))
+    d.add(Integrator("lag") if integrator else TransferFunction("lag", num=[1.0], den=[0.1, 1.0]))
+    d.add(Step("ref", step_time=step_time, initial=0.0, final=1.0))
+    d.add(Sum("err", signs="+-"))
+    d.add(Constant("n", value=1, dtype="int"))
+    d.add(Constant("on", value=False, dtype="bool"))
+    for src, dst in (("s.x", "lag.u"), ("ref.y", "err.u1"), ("lag.y", "err.u2"),
+                     ("err.y", "s.u"), ("n.y", "s.n"), ("on.y", "s.on")):
+        d.connect(src, dst)
+    d.settings.solver, d.settings.rtol, d.settings.output_interval = "RK45", 1e-5, grid
+    return d
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("grid", [None, 0.025])
+def test_native_states_between_the_points_match_the_fmpy_path(steppers, fmi, grid):
+    fast = _plant(steppers[fmi], True, grid).simulate(t_end=1.0)
+    slow = _plant(steppers[fmi], False, grid).simulate(t_end=1.0)
+    assert fast.info["hits"] == "compiled" and "hits" not in slow.info
+    assert fast.info["rhs_evaluations"] == slow.info["rhs_evaluations"]     # step for step
+    _same(fast, slow)
+    assert fast["lag.y"][-1] > 0.1 and fast["err.y"][(fast.time > 0.1) & (fast.time < 0.35)].max() < 0.0
+
+
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+def test_an_interval_whose_error_is_not_finite_is_left_to_scipy(steppers, monkeypatch):
+    """The FMU's output turns infinite at a point: the interval after it goes back to
+    Python (its error norm is not finite), where scipy's steps shrink until it fails: the
+    same rows and the same error on both paths."""
+    errors, python = [], {True: [], False: []}
+    integrate = Run._integrate
+    for compiled in (True, False):
+        monkeypatch.setattr(Run, "_integrate", lambda self, method, t0, *a, c=compiled:
+                            python[c].append(t0) or integrate(self, method, t0, *a))
+        d = _plant(steppers[2], compiled, integrator=True, poison=0.2)
+        d.log("lag.y", "err.y")                          # not the FMU's output
+        with pytest.raises(SimulationError) as info:
+            d.simulate(t_end=1.0)
+        errors.append(info.value)
+    assert str(errors[0]) == str(errors[1])
+    assert "solver RK45 failed at t = 0.21" in str(errors[0])
+    assert errors[0].partial.info["hits"] == "compiled"
+    _same(errors[0].partial, errors[1].partial)
+    assert python[True] == pytest.approx([0.0, 0.21])   # the first interval, the one handed back
+    assert len(python[False]) == 22
+
+
+def test_the_fmus_request_to_end_between_native_states(steppers):
+    fast = _plant(steppers[3], True, stop_at=0.5).simulate(t_end=1.0)
+    slow = _plant(steppers[3], False, stop_at=0.5).simulate(t_end=1.0)
+    assert fast.info["terminated"] == slow.info["terminated"]
+    _same(fast, slow)
