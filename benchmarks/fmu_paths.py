@@ -98,6 +98,79 @@ def fmu_rows(quick, log, out_dir, repeats=3):
     return rows
 
 
+CS_HEADER = ["case", "path", "median wall (s)", "x fmpy", "us per step", "max |diff|"]
+# the Reference FMUs (modelica/Reference-FMUs) built from their sources: FMI 2 and 3
+REFERENCE_FMUS = os.environ.get("COSIM_REFERENCE_FMUS", "/tmp/fmi-run-ref")
+REFERENCE_CASES = (("VanDerPol", 1e-3, 20.0), ("BouncingBall", 1e-3, 10.0),
+                   ("Dahlquist", 1e-3, 10.0))
+
+
+def _one_block(path, step, compiled=True):
+    import cosim
+    from cosim.fmi.block import FMU
+    d = cosim.Diagram("one FMU")
+    d.add(FMU("f", path=path, interface="cs", step=step, compiled=compiled, validate=False))
+    d.settings.output_interval = step
+    return d
+
+
+def _cs_case(rows, log, case, path, step, t_end, repeats, fmpy_path=True):
+    """Rows of one Co-Simulation FMU as a one-block diagram (output at every step): the
+    compiled hit loop, the fmpy path, fmpy.simulate_fmu; diff: max |value - fmpy's|."""
+    import fmpy
+    steps = round(t_end / step)
+    log(f"fmu paths: {case}, fmpy")
+    wall_fmpy, ref = _median(lambda: fmpy.simulate_fmu(
+        path, fmi_type="CoSimulation", step_size=step, stop_time=t_end, output_interval=step,
+        validate=False), repeats)
+    paths = (("compiled hit loop", True), ("fmpy path (compiled = false)", False))
+    for label, compiled in paths[:2 if fmpy_path else 1]:
+        log(f"fmu paths: {case}, {label}")
+        d = _one_block(path, step, compiled)
+        wall, r = _median(lambda d=d: d.simulate(t_end=t_end), repeats)
+        names = [n for n in ref.dtype.names if f"f.{n}" in r.columns]
+        diff = max(float(np.max(np.abs(np.interp(ref["time"], r.time, r[f"f.{n}"]) - ref[n])))
+                   for n in names)
+        rows.append([case, label, f"{wall:.4g}", f"{wall / wall_fmpy:.3g}",
+                     f"{wall / steps * 1e6:.3g}", f"{diff:.1e}"])
+    rows.append([case, "fmpy.simulate_fmu", f"{wall_fmpy:.4g}", "1",
+                 f"{wall_fmpy / steps * 1e6:.3g}", "-"])
+
+
+def cs_rows(quick, log, repeats=3):
+    """The Reference FMUs VanDerPol, BouncingBall, Dahlquist (FMI 2 and 3) as one-block
+    Co-Simulation diagrams, and one stepped 1e6 times (1e5 in quick mode)."""
+    rows = []
+    for fmi in (2, 3):
+        for name, step, t_end in REFERENCE_CASES:
+            path = os.path.join(REFERENCE_FMUS, f"b{fmi}", "fmus", f"{name}.fmu")
+            t_end = t_end / 10 if quick else t_end
+            if os.path.exists(path):
+                _cs_case(rows, log, f"{name} (FMI {fmi}), {round(t_end / step)} steps", path,
+                         step, t_end, repeats)
+    path = os.path.join(REFERENCE_FMUS, "b2", "fmus", "Dahlquist.fmu")
+    if os.path.exists(path):
+        n = 10**5 if quick else 10**6
+        _cs_case(rows, log, f"Dahlquist (FMI 2), {n:.0e} steps", path, 10.0 / n, 10.0, 1,
+                 fmpy_path=quick)
+    return rows
+
+
+def cs_report(quick, log):
+    """The Co-Simulation section as (title, header, rows, notes)."""
+    title = "Co-Simulation FMUs: compiled hit loop, fmpy path, fmpy"
+    notes = ["compiled hit loop: set inputs / doStep / get outputs through the FMU's function "
+             "pointers, every communication point in one compiled loop (cosim/fmi/costep.py, "
+             "hits.py); fmpy path: parameter compiled = false; every run records every step",
+             f"Reference FMUs from {REFERENCE_FMUS}/b2 and b3 (modelica/Reference-FMUs built "
+             f"from source; COSIM_REFERENCE_FMUS sets the folder); x fmpy = wall / "
+             f"fmpy.simulate_fmu's; max |diff| against fmpy's values at its times"]
+    rows = cs_rows(quick, log, repeats=1 if quick else 3)
+    if not rows:
+        notes.append(f"skipped: no Reference FMUs in {REFERENCE_FMUS}")
+    return [(title, CS_HEADER, rows, notes)]
+
+
 def fmu_report(quick, log):
     """The section as (title, header, rows, notes) tuples for benchmarks.report.document."""
     title = "FMUs in the loop: compiled path, fmpy path, fmpy"
@@ -111,8 +184,8 @@ def fmu_report(quick, log):
         try:
             rows = fmu_rows(quick, log, out_dir, repeats=1 if quick else 3)
         except FileNotFoundError as exc:          # no gcc: nothing to build the FMUs with
-            return [(title, [], [], [f"skipped: {exc}"])]
-    return [(title, HEADER, rows, notes)]
+            return [(title, [], [], [f"skipped: {exc}"])] + cs_report(quick, log)
+    return [(title, HEADER, rows, notes)] + cs_report(quick, log)
 
 
 def main(argv=None):
