@@ -90,10 +90,10 @@ def fmu_rows(quick, log, out_dir, repeats=3):
     for label, kind, extra in (("fmpy.simulate_fmu, ME, CVode", "ModelExchange",
                                 {"solver": "CVode", "relative_tolerance": settings.rtol}),
                                ("fmpy.simulate_fmu, CS at 1 ms", "CoSimulation",
-                                {"step_size": 1e-3})):
+                                {"output_interval": 1e-3})):   # fmpy's CS step: the interval
         add("whole loop", label, lambda kind=kind, extra=extra: fmpy.simulate_fmu(
-            whole, fmi_type=kind, stop_time=t_end, output_interval=settings.output_interval,
-            output=names, **extra),
+            whole, fmi_type=kind, stop_time=t_end, output=names,
+            **{"output_interval": settings.output_interval, **extra}),
             lambda r: (np.column_stack([r[n] for n in names]), r["time"]))
     return rows
 
@@ -139,7 +139,9 @@ def _cs_case(rows, log, case, path, step, t_end, repeats, fmpy_path=True):
 
 def cs_rows(quick, log, repeats=3):
     """The Reference FMUs VanDerPol, BouncingBall, Dahlquist (FMI 2 and 3) as one-block
-    Co-Simulation diagrams, and one stepped 1e6 times (1e5 in quick mode)."""
+    Co-Simulation diagrams, and one stepped 1e6 times (1e5 in quick mode; at the FMU's fixed
+    solver step: with a communication step near its time tolerance, 1e-5 s, fmpy's summed
+    time and cosim's t0 + k h put an internal step on different points)."""
     rows = []
     for fmi in (2, 3):
         for name, step, t_end in REFERENCE_CASES:
@@ -148,10 +150,10 @@ def cs_rows(quick, log, repeats=3):
             if os.path.exists(path):
                 _cs_case(rows, log, f"{name} (FMI {fmi}), {round(t_end / step)} steps", path,
                          step, t_end, repeats)
-    path = os.path.join(REFERENCE_FMUS, "b2", "fmus", "Dahlquist.fmu")
-    if os.path.exists(path):
+    path = os.path.join(REFERENCE_FMUS, "b2", "fmus", "BouncingBall.fmu")
+    if os.path.exists(path):           # at its own fixed solver step, 1 ms
         n = 10**5 if quick else 10**6
-        _cs_case(rows, log, f"Dahlquist (FMI 2), {n:.0e} steps", path, 10.0 / n, 10.0, 1,
+        _cs_case(rows, log, f"BouncingBall (FMI 2), {n:.0e} steps", path, 1e-3, n * 1e-3, 1,
                  fmpy_path=quick)
     return rows
 

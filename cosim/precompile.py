@@ -2,7 +2,8 @@
 
 That is the interpreter of fused plans (cosim.program) and the C entry points of the
 kernels of every registered block type (cosim.kernels) and of an FMU block's compiled path
-(cosim.fmi.kernel), each block type made with its
+(cosim.fmi.kernel; a Co-Simulation FMU's step and loops: cosim.fmi.segments), each block
+type made with its
 default parameters, in parallel processes, and the units of those blocks and COMMON_UNITS
 (remembered by cosim.units, so that a run needs no pint); all of it lands in the on-disk
 caches, so a first `cosim run` only loads. A kernel that a non-default configuration
@@ -80,6 +81,8 @@ def compile_interpreter():
     plan.reread_parameters()        # as a run again of the same plan does (and a live session)
     from .fmi import kernel as fmikernel
     fmikernel.compile_indicators()  # what an FMU block calls from Python
+    from .fmi import segments
+    segments.compile_loops(plan)    # a Co-Simulation FMU's compiled step and loops
 
 
 def precompile(workers=None, report=print):

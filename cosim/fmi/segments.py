@@ -246,3 +246,21 @@ def segment_loop(run, method):
             return None
     others = [e for e in run.time_events if e.kind != DISC]
     return SegmentLoop(run, plan.discrete, others)
+
+
+def compile_loops(plan):
+    """Compile the compiled step, the hit loop and this loop for the arrays a run passes
+    them (cosim precompile), with no FMU and at the end time: nothing runs. plan: a fused
+    plan with states."""
+    from numba import types
+    vector = types.float64[::1]
+    costep.step.compile((types.int64[::1], types.float64, types.float64, vector, vector))
+    ints, floats, no = np.zeros(1, dtype=np.int64), np.zeros(1), np.zeros(0)
+    none = np.zeros(0, dtype=np.int64)
+    fstate = np.array([1.0, 0.0, 1.0, 0.1, np.inf, 1e-3, 1e-6, np.inf, 1e-10])
+    rows = np.zeros((1, 1))
+    hits.run_hits(none, no, no, none, none, ints, none, ints, no, no, plan.S, ints, no,
+                  fstate[:3].copy(), np.zeros(5, dtype=np.int64), floats, rows, 1)
+    run_segments(plan.fused.prog, plan.fused.B, plan.S, plan.x0.copy(), none, no, no, none,
+                 none, ints, none, ints, no, no, ints, no, fstate, np.zeros(6, dtype=np.int64),
+                 floats, rows, np.zeros((rk45.WORK_ROWS, plan.n_states)), 1)
