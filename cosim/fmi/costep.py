@@ -22,17 +22,16 @@ from . import kernel as mk
 from .errors import FMUError
 
 # the cell: kernel.py's slots, then doStep's function, its FMI 3 out-arguments (three
-# fmi3Boolean bytes, lastSuccessfulTime), the last doStep status and noSetFMUStatePrior...
-DO_STEP, FLAGS, LAST_TIME, STEP_STATUS, NO_SET_PRIOR, CELL_SIZE = range(mk.CELL_SIZE,
-                                                                        mk.CELL_SIZE + 6)
+# fmi3Boolean bytes, lastSuccessfulTime) and noSetFMUStatePriorToCurrentPoint
+DO_STEP, FLAGS, LAST_TIME, NO_SET_PRIOR, CELL_SIZE = range(mk.CELL_SIZE, mk.CELL_SIZE + 5)
 OK, FAILED, TERMINATE = 0, 1, 2                      # step's codes
 STEP_CALL = 300                                      # FAILED slot: doStep (100 + k, 200 + k: groups)
 
 
 @njit(cache=True)
 def step(cell, t, h, u, y):
-    """Inputs u, doStep(t, h), outputs into y; OK, FAILED (the cell's FAILED slot says
-    which call; STEP_STATUS doStep's status) or TERMINATE (FMI 3 asked to end; y not read)."""
+    """Inputs u, doStep(t, h), outputs into y; OK, FAILED (the cell's FAILED and STATUS
+    slots say which call and its status) or TERMINATE (FMI 3 asked to end; y not read)."""
     cell[mk.STATUS] = 0
     cell[mk.FAILED] = 0
     if not mk._set_inputs(cell, u, False):
@@ -43,7 +42,6 @@ def step(cell, t, h, u, y):
         flags = cell[FLAGS]
         s = mk.ccall(cell[DO_STEP], (cell[mk.COMPONENT], t, h, cell[NO_SET_PRIOR], flags,
                                      flags + 1, flags + 2, cell[LAST_TIME]))
-    cell[STEP_STATUS] = s
     if s >= mk._ERROR:
         cell[mk.STATUS], cell[mk.FAILED] = s, STEP_CALL
         return FAILED
