@@ -149,32 +149,31 @@ class HitLoop:
         istate = np.array([run.grid_pos, 0, 0, 0, run.grid is not None], dtype=np.int64)
         index = np.ascontiguousarray(run.log_index, dtype=np.int64)
         run.info["hits"] = "compiled"
-        try:
-            while True:
-                start = len(run.rows)
-                cap = grid.size - run.grid_pos + 1 if run.grid is not None else BUDGET + 1
-                times, rows = run.rows.space(cap)
-                istate[N_ROWS] = 0
-                code = run_hits(self.cells, self.period, self.offset, count, self.in_index,
-                                self.in_ptr, self.out_lo, self.y_ptr, Y, self.U, run.plan.S,
-                                index, grid, fstate, istate, times, rows, BUDGET)
-                n = int(istate[N_ROWS])
-                run.rows.truncate(start + n)
-                run.grid_pos = int(istate[GRID_POS])
-                if run.bar is not None:
-                    run.bar.update(fstate[T] - run.t_start - run.bar.n)
-                if code == NOT_FINITE:
-                    run._not_finite(times[n - 1], rows[n - 1])
-                if code == FAILED:
-                    k = int(istate[WHICH])
-                    self._held(Y)
-                    block, tk = blocks[k], float(fstate[T])
-                    block._stepped(tk, block._cs.finish(block._running(), tk, block.h,
-                                                        int(istate[CODE])))
-                if code == DONE:
-                    return
-        finally:
+        while True:
+            start = len(run.rows)
+            cap = grid.size - run.grid_pos + 1 if run.grid is not None else BUDGET + 1
+            times, rows = run.rows.space(cap)
+            istate[N_ROWS] = 0
+            code = run_hits(self.cells, self.period, self.offset, count, self.in_index,
+                            self.in_ptr, self.out_lo, self.y_ptr, Y, self.U, run.plan.S,
+                            index, grid, fstate, istate, times, rows, BUDGET)
+            n = int(istate[N_ROWS])
+            run.rows.truncate(start + n)
+            run.grid_pos = int(istate[GRID_POS])
             self._held(Y)
+            if run.bar is not None:
+                run.bar.update(fstate[T] - run.t_start - run.bar.n)
+            if code == NOT_FINITE:
+                run._not_finite(times[n - 1], rows[n - 1])
+            if code == FAILED:
+                self._failed(int(istate[WHICH]), float(fstate[T]), int(istate[CODE]))
+            if code == DONE:
+                return
+
+    def _failed(self, k, t, code):
+        """FMU k's step from t did not end well: the fmpy path's error, or Terminate."""
+        block = self.fmus[k].block
+        block._stepped(t, block._cs.finish(block._running(), t, block.h, code))
 
     def _held(self, Y):
         """Each FMU's held outputs (the block's _y) from the loop's."""

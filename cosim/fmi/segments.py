@@ -194,37 +194,31 @@ class SegmentLoop(hits.HitLoop):
         istate = np.array([run.grid_pos, 0, 0, 0, run.grid is not None, 0], dtype=np.int64)
         index = np.ascontiguousarray(run.log_index, dtype=np.int64)
         run.info["hits"] = "compiled"
-        try:
-            while True:
-                start, t_before = len(run.rows), fstate[T]
-                times, rows = run.rows.space(self.cap)
-                istate[N_ROWS] = 0
-                code = run_segments(fused.prog, fused.B, run.plan.S, x, self.cells, self.period,
-                                    self.offset, count, self.in_index, self.in_ptr, self.out_lo,
-                                    self.y_ptr, Y, self.U, index, grid, fstate, istate, times,
-                                    rows, self.W, BUDGET)
-                n = int(istate[N_ROWS])
-                run.rows.truncate(start + n)
-                run.grid_pos = int(istate[GRID_POS])
-                for e, k in zip(self.fmus, count):
-                    hit_count[e] = int(k)
-                if run.bar is not None:
-                    run.bar.update(fstate[T] - run.t_start - run.bar.n)
-                if code == NOT_FINITE:
-                    run._not_finite(times[n - 1], rows[n - 1])
-                if code == FAILED:
-                    k = int(istate[WHICH])
-                    self._held(Y)
-                    block, tk = blocks[k], float(fstate[T])
-                    block._stepped(tk, block._cs.finish(block._running(), tk, block.h,
-                                                        int(istate[CODE])))
-                if code == ROOM and fstate[T] == t_before:
-                    self.cap *= 2                  # an interval with more rows than a call's
-                if code in (DONE, BAIL, PAUSE):
-                    return float(fstate[T]), x, float(fstate[H_LAST]), code != DONE
-        finally:
+        while True:
+            start, t_before = len(run.rows), fstate[T]
+            times, rows = run.rows.space(self.cap)
+            istate[N_ROWS], istate[NFEV] = 0, 0
+            code = run_segments(fused.prog, fused.B, run.plan.S, x, self.cells, self.period,
+                                self.offset, count, self.in_index, self.in_ptr, self.out_lo,
+                                self.y_ptr, Y, self.U, index, grid, fstate, istate, times,
+                                rows, self.W, BUDGET)
+            n = int(istate[N_ROWS])
+            run.rows.truncate(start + n)
+            run.grid_pos = int(istate[GRID_POS])
             run._tally(int(istate[NFEV]), 0)
             self._held(Y)
+            for e, k in zip(self.fmus, count):
+                hit_count[e] = int(k)
+            if run.bar is not None:
+                run.bar.update(fstate[T] - run.t_start - run.bar.n)
+            if code == NOT_FINITE:
+                run._not_finite(times[n - 1], rows[n - 1])
+            if code == FAILED:
+                self._failed(int(istate[WHICH]), float(fstate[T]), int(istate[CODE]))
+            if code == ROOM and fstate[T] == t_before:
+                self.cap *= 2                      # an interval with more rows than a call's
+            if code in (DONE, BAIL, PAUSE):
+                return float(fstate[T]), x, float(fstate[H_LAST]), code != DONE
 
 
 def segment_loop(run, method):

@@ -25,7 +25,8 @@ from tests.fmi.cfmu import Var, build
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
 # x' = -k x + u + n (on) by explicit Euler per doStep; count of steps; flag = x > 0.5;
-# ends the simulation after stop_at (> 0), x infinite after poison (> 0), refuses u > limit
+# ends the simulation after stop_at (> 0; count + 100 then), x infinite after poison (> 0),
+# refuses u > limit
 STEPPER_C = r"""
 #include <math.h>
 #define NX 0
@@ -42,7 +43,9 @@ static void m_ind(M *m, double *z) {}
 static void m_event(M *m) { m->next_defined = 0; }
 static void m_step(M *m, double t, double h) {
     double *r = m->r;
-    if (r[STOP] > 0 && t + h > r[STOP]) { m->time = r[STOP]; m->terminate = 1; return; }
+    if (r[STOP] > 0 && t + h > r[STOP]) {          /* the part step to stop_at counts 100 */
+        m->time = r[STOP]; m->terminate = 1; m->i[COUNT] += 100; return;
+    }
     r[X] += h * (-r[K] * r[X] + r[U] + (m->b[ON] ? (double)m->i[N] : 0.0));
     if (r[POISON] > 0 && t + h > r[POISON]) r[X] = INFINITY;
     m->i[COUNT] += 1;
@@ -144,6 +147,7 @@ def test_the_fmus_request_to_end_ends_both_paths_alike(steppers, fmi):
     assert fast.info["terminated"] == slow.info["terminated"]
     assert fast.info["terminated"]["block"] == "a"
     assert fast.info["terminated"]["t"] == pytest.approx(0.255)
+    assert fast["a.count"][-1] == 125                   # the outputs after the last step
     _same(fast, slow)
     assert fast.time[-1] == pytest.approx(0.255)
 
@@ -255,7 +259,8 @@ def test_an_interval_whose_error_is_not_finite_is_left_to_scipy(steppers, monkey
 
 
 def test_the_fmus_request_to_end_between_native_states(steppers):
-    fast = _plant(steppers[3], True, stop_at=0.5).simulate(t_end=1.0)
-    slow = _plant(steppers[3], False, stop_at=0.5).simulate(t_end=1.0)
+    fast = _plant(steppers[3], True, stop_at=0.505).simulate(t_end=1.0)
+    slow = _plant(steppers[3], False, stop_at=0.505).simulate(t_end=1.0)
     assert fast.info["terminated"] == slow.info["terminated"]
     _same(fast, slow)
+    assert fast["s.count"][-1] == 150 and fast.time[-1] == pytest.approx(0.505)
