@@ -19,6 +19,7 @@ from .diagram import MAX_ROWS, Subsystem, setting_error
 from .errors import CosimError, Interrupted, SimulationError, Terminate
 from .events import after_event, crossed, locate
 from .initial import start_outputs
+from .overflow import bounded, first, what
 from .plan import Plan
 from .result import Result, column_lookup
 
@@ -206,11 +207,6 @@ def _recorded(plan):
     return plan.recorded
 
 
-def _finite(a):
-    """Whether every element of the array is finite (a sum first: one pass, no temporary)."""
-    return math.isfinite(a.sum()) or bool(np.all(np.isfinite(a)))
-
-
 class Run:
     """One simulation of a plan from t_start to t_end (s)."""
 
@@ -247,14 +243,15 @@ class Run:
     def record(self, t):
         row = self.plan.S[self.log_index]
         self.rows.append(t, row)
-        if not _finite(row):
+        if not bounded(row):
             self._not_finite(t, row)
 
     def _not_finite(self, t, row):
         """SimulationError for the first logged signal of the row (recorded at t) that is not
-        finite."""
-        bad = self.columns[int(np.flatnonzero(~np.isfinite(row))[0])]
-        raise SimulationError(f"signal '{bad}' is not finite at t = {t:.6g} s "
+        finite or overflows (cosim.overflow)."""
+        k = first(row)
+        bad = self.columns[k]
+        raise SimulationError(f"signal '{bad}' {what(row[k])} at t = {t:.6g} s "
                               f"(block '{bad.split('.')[0]}')", self.result())
 
     def record_grid(self, t_to, x_at, inclusive):
@@ -488,15 +485,15 @@ class Run:
                     self.record(tg)
             raise SimulationError(f"solver LSODA failed at t = {t_fail:.6g} s: {info['message']}"
                                   f"{_culprit(plan, t_fail, ys[-1])}", self.result())
-        if not _finite(ys):
-            return None
+        if not bounded(ys) or info["tcur"][-1] < t_stop - 1e-12 * max(1.0, abs(t_stop)):
+            return None     # also a "success" short of t_stop: ODEPACK took NaN error estimates
         if plan.fused is not None and hi > lo:
             start = len(self.rows)
             at, rows = self.rows.space(hi - lo)
             at[:] = times[1:-1]
             plan.fused.output_rows(at, ys[1:-1], self.log_index, rows)
-            if not _finite(rows):       # the rows up to the first one not finite stay
-                k = int(np.flatnonzero(~np.isfinite(rows).all(axis=1))[0])
+            if not bounded(rows):       # the rows up to the first one not finite stay
+                k = first(rows) // rows.shape[1]
                 self.rows.truncate(start + k + 1)
                 self._not_finite(at[k], rows[k])
         else:
@@ -532,10 +529,10 @@ class Run:
                                           f"{message}{_culprit(plan, solver.t, solver.y)}",
                                           self.result())
                 t_new, x_new = solver.t, solver.y
-                if not np.all(np.isfinite(x_new)):
-                    i = int(np.flatnonzero(~np.isfinite(x_new))[0])
-                    raise SimulationError(f"state of block '{plan.state_owner[i]}' is not finite "
-                                          f"at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
+                if not bounded(x_new):
+                    i = first(x_new)
+                    raise SimulationError(f"state of block '{plan.state_owner[i]}' {what(x_new[i])}"
+                                          f" at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
                                           self.result())
                 h = t_new - t_old
                 if h < floor:
@@ -780,9 +777,9 @@ def _culprit(plan, t, x):
                 name, port = max((k for k, start in plan.signal_offsets.items() if start <= bad[0]),
                                  key=plan.signal_offsets.get)
                 return f" (signal '{name}.{port}' is not finite there: block '{name}')"
-            if not np.all(np.isfinite(dx)):
-                i = int(np.flatnonzero(~np.isfinite(dx))[0])
-                return f" (the derivative of block '{plan.state_owner[i]}' is not finite there)"
+            if not bounded(dx):
+                i = first(dx)
+                return f" (the derivative of block '{plan.state_owner[i]}' {what(dx[i])} there)"
         dx = np.abs(plan.rhs(t, x))
         return f" (fastest-changing states in block '{plan.state_owner[int(np.argmax(dx))]}')"
     except Exception:
