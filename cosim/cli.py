@@ -8,7 +8,9 @@ import importlib
 import json
 import logging
 import os
+import signal
 import sys
+import threading
 
 from .overrides import parse_sets, toml_value
 
@@ -36,16 +38,17 @@ def main(argv=None):
     logging.basicConfig(level=logging.WARNING if getattr(args, "quiet", False) else logging.INFO,
                         format="cosim: %(message)s", stream=sys.stderr)
     from .errors import CosimError, Interrupted
+    terminated, previous = [], _on_sigterm(lambda *_: _interrupt(terminated))
     try:
         return args.handler(args) or 0
     except CosimError as exc:
         if args.debug:
             raise
         print(f"error: {exc}", file=sys.stderr)
-        return 130 if isinstance(exc, Interrupted) else 2
+        return (143 if terminated else 130) if isinstance(exc, Interrupted) else 2
     except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        print("error: " + ("terminated (SIGTERM)" if terminated else "interrupted"), file=sys.stderr)
+        return 143 if terminated else 130
     except BrokenPipeError:           # `cosim blocks | head`: the reader left
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         print("error: the output was closed before everything was written (broken pipe)",
@@ -57,6 +60,22 @@ def main(argv=None):
         print(f"error: {exc.filename + ': ' if exc.filename else ''}{exc.strerror or exc}",
               file=sys.stderr)
         return 2
+    finally:
+        _on_sigterm(previous)
+
+
+def _on_sigterm(handler):
+    """Install `handler` for SIGTERM (main thread only); returns the one it replaces."""
+    if handler is None or threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, handler)
+
+
+def _interrupt(terminated):
+    """SIGTERM ends a command as Ctrl-C does: the same clean-up (workers ended, temporary
+    folders removed, the rows computed so far written), exit code 143."""
+    terminated.append(True)
+    raise KeyboardInterrupt
 
 
 def _parser():

@@ -12,6 +12,8 @@ import hashlib
 import logging
 import math
 import os
+import shutil
+import tempfile
 import time
 
 from cosim.errors import CosimError
@@ -109,6 +111,7 @@ class Pool:
         self.scheduler, self.workers, self.cluster, self.client = scheduler, workers, None, None
         self.idle_limit = idle_limit          # s without any worker before the pending runs fail
         self._before = set()                  # child processes that were there before the cluster
+        self._scratch = None                  # the cluster's private folder (Dask's worker spaces)
         from .check import scheduler as check_scheduler
         check_scheduler(scheduler)
         check_workers(workers)
@@ -122,10 +125,16 @@ class Pool:
 
         logging.getLogger("distributed").setLevel(logging.ERROR)     # its notes are not the user's
         if self.scheduler == "local":
+            import dask
+
             self._before = set(multiprocessing.active_children())
+            self._scratch = tempfile.mkdtemp(prefix="cosim_dask_")
             try:
-                self.cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1,
-                                            processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+                with dask.config.set({"temporary-directory": self._scratch}):
+                    self.cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1,
+                                                threads_per_worker=1, processes=True,
+                                                dashboard_address=":0", silence_logs=logging.ERROR,
+                                                local_directory=self._scratch)
                 self.client = Client(self.cluster)
             except BaseException:                 # Ctrl-C while the workers start
                 self.__exit__()
@@ -147,6 +156,9 @@ class Pool:
         finally:
             if self.scheduler == "local":
                 _end_workers(self._before)
+            if self._scratch is not None:       # Dask leaves its dask-scratch-space behind
+                shutil.rmtree(self._scratch, ignore_errors=True)
+                self._scratch = None
         return False
 
     @property
