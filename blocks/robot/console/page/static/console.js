@@ -109,7 +109,10 @@ function showStatus(s) {
     `t = ${s.t.toFixed(2)} s\nq_ref = ${fmt(s.q_ref_deg)} deg\nq     = ${fmt(s.qa_deg)} deg\n` +
     `tool  = ${fmt(s.tool_cm)} cm` + (s.error ? `\nerror: ${s.error}` : "");
   if (s.gains && s.gains.P && !gainsEdited) fillGains(s.gains);
+  const why = mode === "fault" && s.info && s.info.message;     // the loop died: say why, once
+  if (why && why !== faultShown) { faultShown = why; show(why, true); }
 }
+let faultShown = null;
 
 function fmt(v) { return v ? v.map((x) => x.toFixed(2).padStart(8)).join(" ") : "–"; }
 
