@@ -31,6 +31,8 @@ def _reply(ws, cmd, ident):
     ({"cmd": "gains", "I": "0, 0, 0"}, "gain I must be three numbers"),
     ({"cmd": "gains", "feed_forward": "yes"}, "feed_forward must be true or false, got 'yes'"),
     ({"cmd": "gains", "Kp": [1, 1, 1]}, "gains: unknown key 'Kp' (P, I, D, feed_forward)"),
+    ({"cmd": "gains", "P": [1, 1, 10**400]}, "gain P must be three numbers >= 0 and <= 100"),
+    ({"cmd": "goto_joint", "joint": 1, "angle": 10, "speed": 1e-300}, "the speed must be at least 0.1 deg/s"),
     ({"cmd": "jog", "joint": 1, "direction": "up", "speed": 10}, "direction must be a number, got 'up'"),
     ({"cmd": "jog", "joint": True, "direction": 1, "speed": 10}, "joint must be a number, got True"),
     ({"cmd": "goto_joint", "joint": 1, "angle": 1e308, "speed": 10}, "outside the joint limits"),

@@ -72,6 +72,19 @@ def test_line_move_ends_at_B_on_the_branch_it_reports(op):
     ({"cmd": "jog", "joint": 1, "direction": 2, "speed": 10.0}, "direction must be"),
     ({"cmd": "joint_move", "target": [0.0, "x", 0.0]}, "target must be a number"),
     ({"cmd": "fly"}, "unknown command 'fly'"),
+    # strings, integers beyond floats and speeds so slow that a move lasts 1e300 s (its samples
+    # were not finite and the live run died): refused by name
+    ({"cmd": "goto_joint", "joint": 1, "angle": "30", "speed": 10.0}, "angle must be a number, got '30'"),
+    ({"cmd": "goto_joint", "joint": 1, "angle": 10**400, "speed": 10.0}, "angle must be finite, got 1000"),
+    ({"cmd": "goto_joint", "joint": 1, "angle": 10.0, "speed": 1e-300},
+     "the speed must be at least 0.1 deg/s, got 1e-300"),
+    ({"cmd": "joint_move", "target": [0.0, 60.0, -90.0], "speed": 1e-200}, "at least 0.1 deg/s"),
+    ({"cmd": "jog", "joint": 1, "direction": 1, "speed": 0.01}, "at least 0.1 deg/s, got 0.01"),
+    ({"cmd": "jog", "joint": "1", "direction": 1, "speed": 10.0}, "joint must be a number, got '1'"),
+    ({"cmd": "line", "target": [25.0, 15.0, 40.0], "speed": 1e-300},
+     "the line speed must be at least 0.1 cm/s, got 1e-300"),
+    ({"cmd": "line", "target": [25.0, 15.0, 10**400], "speed": 10.0}, "target must be finite"),
+    ({"cmd": "check_line", "target": [25.0, 15.0, 40.0], "speed": None}, "speed must be a number, got None"),
 ])
 def test_bad_commands_are_refused_and_nothing_moves(op, cmd, message):
     with pytest.raises(Refused, match=message):

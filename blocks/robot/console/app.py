@@ -172,7 +172,7 @@ class RobotConsole:
                 gains, top = cmd[key], GAIN_LIMITS[key]
                 if (not isinstance(gains, list) or len(gains) != 3
                         or not all(isinstance(g, (int, float)) and not isinstance(g, bool)
-                                   and np.isfinite(g) and 0 <= g <= top for g in gains)):
+                                   and 0 <= g <= top for g in gains)):     # no NaN, no inf
                     raise Refused(f"gain {key} must be three numbers >= 0 and <= {top:g}, got "
                                   f"{str(gains)[:60]}")
                 values[key] = [float(g) for g in gains]

@@ -27,6 +27,9 @@ JOG_DEADMAN = 0.35          # s: a jog stops when the page's keep-alive stops th
 IN_POSITION = np.deg2rad(0.5)   # rad: every joint this close to its reference is in position
 SAMPLES_PER_SECOND = 100    # plan samples per second of move (at most the block's capacity)
 SPEED_TOL = 1.02            # a planned line may exceed the joint speed limit by 2 % (sampling)
+MIN_JOINT_SPEED = np.deg2rad(0.1)   # rad/s: slower jogs and joint moves are refused ...
+MIN_LINE_SPEED = 0.001      # m/s: ... as are slower lines (a move of 1e-300 deg/s lasted 1e300 s
+                            # and its samples were not finite: the live run died)
 
 
 class Refused(CosimError):
@@ -155,8 +158,9 @@ class Operator:
     def _line(self, cmd):
         target = _vector(cmd.get("target"), "target") / 100.0
         speed = _number(cmd.get("speed"), "speed") / 100.0
-        if not speed > 0:
-            raise Refused("the line speed must be > 0 cm/s")
+        if not speed >= MIN_LINE_SPEED:
+            raise Refused(f"the line speed must be at least {100 * MIN_LINE_SPEED:g} cm/s, got "
+                          f"{100 * speed:.3g}")
         if target[2] < 0:
             raise Refused(f"the point {describe_point(target)} is below the floor (z < 0)")
         ik = inverse_kinematics(target)
@@ -291,14 +295,15 @@ def _check_limits(q, what):
 
 
 def _number(value, name):
-    if isinstance(value, bool):
-        raise Refused(f"{name} must be a number, got {value!r}")
+    """A JSON number as a finite float (not a string, a boolean or an integer beyond floats)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise Refused(f"{name} must be a number, got {repr(value)[:40]}")
     try:
         x = float(value)
-    except (TypeError, ValueError):
-        raise Refused(f"{name} must be a number, got {value!r}") from None
+    except OverflowError:
+        x = np.inf
     if not np.isfinite(x):
-        raise Refused(f"{name} must be finite, got {value!r}")
+        raise Refused(f"{name} must be finite, got {str(value)[:40]}")
     return x
 
 
@@ -318,8 +323,9 @@ def _joint(value):
 def _speed_deg(value):
     """A joint speed typed in deg/s, as rad/s, within the axes' 60 deg/s."""
     speed = np.deg2rad(_number(value, "speed"))
-    if not speed > 0:
-        raise Refused("the speed must be > 0 deg/s")
+    if not speed >= MIN_JOINT_SPEED * (1 - 1e-9):
+        raise Refused(f"the speed must be at least {np.rad2deg(MIN_JOINT_SPEED):g} deg/s, got "
+                      f"{np.rad2deg(speed):.3g}")
     if speed > NI_JOINT_SPEED * (1 + 1e-9):
         raise Refused(f"the speed {np.rad2deg(speed):.4g} deg/s exceeds the axes' limit of "
                       f"{np.rad2deg(NI_JOINT_SPEED):.4g} deg/s")
