@@ -41,8 +41,9 @@ def _sweep(args):
     from cosim.sweeps import sweep
 
     logging.getLogger("cosim").setLevel(logging.WARNING)
-    grid = parse_sets([_as_set(g, "--grid") for g in args.grid]) or None
-    sample = parse_sets([_as_set(s, "--sample") for s in args.sample]) or None
+    axes, drawn = set(), set()
+    grid = parse_sets([_as_set(g, "--grid", axes) for g in args.grid]) or None
+    sample = parse_sets([_as_set(s, "--sample", drawn) for s in args.sample]) or None
     if sample and not args.runs:
         raise CosimError("--sample needs the number of runs: -n N")
     if args.runs and not sample:
@@ -67,8 +68,13 @@ def _sweep(args):
     return 0 if not failed else 1
 
 
-def _as_set(item, option):
+def _as_set(item, option, given):
+    """item, checked to be PATH=VALUES with a PATH not in `given` (the option's paths so far)."""
     from cosim.errors import CosimError
     if "=" not in item:
         raise CosimError(f"{option} {item!r}: write PATH=VALUES")
+    path = item.partition("=")[0].strip()
+    if path in given:
+        raise CosimError(f"{option} {path}: given twice (one {option} per parameter)")
+    given.add(path)
     return item

@@ -130,6 +130,13 @@ def product(*spaces):
     if not spaces:
         return [{}]
     check_runs(math.prod(len(s) for s in spaces), "the spaces together")
+    seen = set()
+    for paths in (set().union(*s) for s in spaces):     # one space's value would hide the other's
+        both = sorted(paths & seen)
+        if both:
+            raise CosimError(f"'{both[0]}' is in two of --grid, --cases and --sample: give each "
+                             f"parameter in one of them")
+        seen |= paths
     return [dict(itertools.chain.from_iterable(r.items() for r in combo)) for combo in itertools.product(*spaces)]
 
 

@@ -49,6 +49,11 @@ def _error(capsys, *argv, out=None):
     (["--grid", "pid.kp=[1]", "--scheduler", "tcp://127.0.0.1"], "--scheduler 'tcp://127.0.0.1': give"),
     (["--grid", "pid.kp=[1]", "--scheduler", "tcp://127.0.0.1:99999"], "Port out of range 0-65535"),
     (["--grid", "pid.kp=[1]", "--scheduler", "tcp://127.0.0.1:80/x?y"], "give local, sync"),
+    # one parameter in two places: the later value hid the earlier (kp = [1, 2] then [3] ran kp = 3)
+    (["--grid", "pid.kp=[1, 2]", "--grid", "pid.kp=[3]"], "--grid pid.kp: given twice (one --grid per parameter)"),
+    (["--sample", "pid.kd=uniform(1, 2)", "--sample", "pid.kd = normal(1, 1)", "-n", "2"], "--sample pid.kd: given twice"),
+    (["--grid", "pid.kp=[1, 2]", "--sample", "pid.kp=uniform(1, 2)", "-n", "2"],
+     "'pid.kp' is in two of --grid, --cases and --sample: give each parameter in one of them"),
 ], ids=lambda v: str(v)[:40])
 def test_bad_specifications_are_refused_before_any_run(capsys, argv, words):
     assert words in _error(capsys, *argv)
