@@ -5,7 +5,9 @@ Refused: what cosim.fmi.unpack.read_document refuses (no modelDescription.xml, X
 not parse or has a DTD, FMI versions other than 2 and 3),
 what fmpy cannot resolve (an undefined declaredType, a derivative, dimension or
 ModelStructure reference to no variable, an illegal causality/variability pair), sizes
-beyond cosim.block.MAX_ELEMENTS (numberOfEventIndicators, an array's elements).
+beyond cosim.block.MAX_ELEMENTS (numberOfEventIndicators, an array's elements), variable
+names used twice, longer than MAX_NAME or with a control character (a name becomes a port
+and a CSV column: two 'y' were merged into one port y[2], a newline forged lines).
 Warned (with `validate`, the default): departures from the FMI schema (e.g. an attribute it
 does not know) and fmpy's rules (missing start values, units not defined), a min above its
 max (the range is then not checked), a NaN start.  `validate = false` skips the schema
@@ -20,6 +22,7 @@ import io
 import logging
 import math
 import os
+import re
 import zipfile
 from functools import lru_cache
 
@@ -34,6 +37,8 @@ from .unpack import read_document
 
 log = logging.getLogger("cosim")
 MAX_WARNINGS = 5            # problems quoted in one warning line (then "and N more")
+MAX_NAME = 1000             # characters of a variable's name
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 _BASE = (("m", "[length]"), ("kg", "[mass]"), ("s", "[time]"), ("A", "[current]"),
          ("K", "[temperature]"), ("rad", "[angle]"), ("mol", "[substance]"), ("cd", "[luminosity]"))
 
@@ -53,7 +58,9 @@ def read(path, where, validate=True):
     except Exception as exc:
         text = "; ".join(getattr(exc, "problems", None) or [str(exc)])
         raise FMUError(f"{where}: invalid modelDescription.xml: {text}") from None
+    names = set()
     for v in md.modelVariables:
+        _check_name(v.name, names, where)
         if v.dimensions:
             n = math.prod(v.shape)
             if not 0 < n <= MAX_ELEMENTS:
@@ -66,6 +73,20 @@ def read(path, where, validate=True):
         more = f" (and {len(problems) - MAX_WARNINGS} more)" if len(problems) > MAX_WARNINGS else ""
         log.warning("%s: modelDescription.xml: %s%s", where, "; ".join(problems[:MAX_WARNINGS]), more)
     return md
+
+
+def _check_name(name, seen, where):
+    """FMUError unless the variable's name is new (not in `seen`, added), at most MAX_NAME
+    characters and without control characters."""
+    if len(name) > MAX_NAME:
+        raise FMUError(f"{where}: variable {name[:40]!r}...: a name of {len(name)} characters "
+                       f"(at most {MAX_NAME})")
+    if _CONTROL.search(name):
+        raise FMUError(f"{where}: variable {name!r}: a name with a control character")
+    if name in seen:
+        raise FMUError(f"{where}: variable '{name}' is declared twice (FMI requires unique "
+                       f"names)")
+    seen.add(name)
 
 
 def _check_count(value, what, where):

@@ -376,3 +376,22 @@ def test_a_run_from_the_command_line_leaves_no_unpacked_folder(gain, tmp_path):
     result, leftovers = _cli(tmp_path, gain)
     assert result.returncode == 0, result.stderr
     assert leftovers == []
+
+
+Y_VAR = ('<ScalarVariable name="y" valueReference="2" causality="output" variability="continuous" '
+         'initial="calculated"><Real/></ScalarVariable>')
+
+
+@pytest.mark.parametrize("new, message", [
+    (Y_VAR + Y_VAR.replace('valueReference="2"', 'valueReference="3"'),
+     "variable 'y' is declared twice \\(FMI requires unique names\\)"),      # was one port y[2]
+    (Y_VAR.replace('name="y"', 'name="y&#10;error: forged"'),
+     "variable 'y\\\\nerror: forged': a name with a control character"),
+    (Y_VAR.replace('name="y"', 'name="y&#9;"'), "a name with a control character"),
+    (Y_VAR.replace('name="y"', f'name="{"y" * 5000}"'), "a name of 5000 characters \\(at most 1000\\)"),
+], ids=["twice", "newline", "tab", "long"])
+def test_variable_names_that_cannot_name_a_port_are_refused(gain, tmp_path, new, message):
+    fmu = edited(gain, tmp_path / "names.fmu", replace=(Y_VAR, new))
+    with pytest.raises(FMUError, match=message) as exc:
+        FMU("f", path=fmu, step=0.1)
+    one_line(exc)
