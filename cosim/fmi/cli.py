@@ -35,7 +35,9 @@ def _export_fmu(args):
     from cosim.diagram import Subsystem
     from cosim.fmi.export import ExportError, block_c_model, export_blocks, export_fmu, find_block
 
-    if args.out:                  # the default folder fmus/build/ is made; a given one must exist
+    if args.out is not None:      # the default folder fmus/build/ is made; a given one must exist
+        if not args.out:
+            raise ExportError("--out: an empty path (name the FMU file to write)")
         check_output(args.out, "--out")
     diagram = cosim.load(args.diagram, parse_sets(args.set), allow_import=args.allow_import)
     kinds = {"me": "Model Exchange", "cs": "Co-Simulation", "both": "Model Exchange and Co-Simulation"}
@@ -58,7 +60,7 @@ def _export_fmu(args):
             raise ExportError(f"{args.diagram}: no subsystem named {args.subsystem!r} in the diagram")
         blocks, label = [args.subsystem], args.subsystem
     elif args.blocks:
-        blocks, label = [b.strip() for b in args.blocks.split(",") if b.strip()], stem
+        blocks, label = _block_list(args.blocks), stem
     else:
         blocks, label = None, stem
     out = args.out or os.path.join("fmus", "build", f"{label}.fmu")
@@ -66,3 +68,15 @@ def _export_fmu(args):
     print(f"wrote {path} (FMI {args.fmi}.0, {kinds[args.interface]}, "
           f"{'the whole diagram' if blocks is None else ', '.join(blocks)})")
     return 0
+
+
+def _block_list(text):
+    """--blocks a,b,c as names, each given once (ExportError for an empty or repeated name)."""
+    from cosim.fmi.export import ExportError
+    names = [b.strip() for b in text.split(",")]
+    for k, name in enumerate(names):
+        if not name:
+            raise ExportError(f"--blocks {text!r}: an empty block name")
+        if name in names[:k]:
+            raise ExportError(f"--blocks {text!r}: block '{name}' is given twice")
+    return names

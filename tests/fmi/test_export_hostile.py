@@ -86,3 +86,19 @@ def test_the_components_of_2000_blocks_in_groups():
     members = exporter._components(d, flat, {f"x{j}": [f"b{i}" for i in range(j * 10, j * 10 + 10)]
                                              for j in range(200)})
     assert len(members) == 200 and members["x3"] == [f"b{i}" for i in range(30, 40)]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--blocks", "g0,,c"], "error: --blocks 'g0,,c': an empty block name"),
+    (["--blocks", "g0,"], "error: --blocks 'g0,': an empty block name"),
+    (["--blocks", "g0, c, g0"], "error: --blocks 'g0, c, g0': block 'g0' is given twice"),
+    (["--all", "--out", ""], "error: --out: an empty path (name the FMU file to write)"),
+])
+def test_block_lists_and_paths_that_name_nothing(tmp_path, capsys, monkeypatch, argv, message):
+    """Empty and repeated names were dropped or kept silently ('wrote b.fmu (pid, pid)'), an
+    empty --out wrote the default fmus/build/d.fmu."""
+    d = chain(tmp_path / "d.toml", 1)
+    monkeypatch.chdir(tmp_path)
+    out = [] if "--out" in argv else ["--out", str(tmp_path / "g.fmu")]
+    assert _error(capsys, "export-fmu", d, *argv, *out) == message
+    assert not (tmp_path / "g.fmu").exists() and not (tmp_path / "fmus").exists()
