@@ -43,6 +43,14 @@ def tuning(requirements, evaluations, step):
     number(step, "tune --step", high=MAX_SEARCH_STEP)
 
 
+def distinct(items, option):
+    """CosimError when a signal or parameter is given twice to the option (a repeated --input
+    was a second, identical input column; a repeated --param a second search dimension)."""
+    for k, item in enumerate(items):
+        if item in items[:k]:
+            raise CosimError(f"{option} {item}: given twice")
+
+
 def start_values(values, params, where):
     """CosimError unless every start value of the tuned parameters is a finite number >= 0
     (the search runs on their logarithms); values: rows elements, columns params."""

@@ -84,7 +84,10 @@ def _linearize(args):
     from cosim.loader import load
     from cosim.identify.linearize import bode_pairs, linearize_diagram
 
+    from cosim.identify.checks import distinct
     check_files(bode=args.bode, out=args.out)
+    distinct(args.input, "linearize --input")
+    distinct(args.output, "linearize --output")
     diagram = load(args.diagram, parse_sets(args.set), allow_import=args.allow_import)
     sys = linearize_diagram(diagram, args.input, args.output, open_loop=args.open)
     inputs, outputs = [_typed(n) for n in sys.input_labels], [_typed(n) for n in sys.output_labels]
@@ -147,6 +150,7 @@ def _tune(args):
     logging.getLogger("cosim").setLevel(logging.WARNING)     # no solver notes from every simulation
     requirements = tune.Requirements(overshoot=args.overshoot, stationary_error=args.stationary_error, aim=args.aim)
     checks.tuning(requirements, args.evaluations, args.step)
+    checks.distinct(args.param, "tune --param")
     params = args.param or tune.gain_paths(args.block)
     start = None
     if args.start:

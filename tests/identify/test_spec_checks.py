@@ -29,6 +29,7 @@ def _error(capsys, argv):
     (["--step", "inf"], "tune --step must be a finite number > 0 and <= 5, got inf"),
     (["--step", "-1"], "tune --step must be a finite number > 0 and <= 5, got -1.0"),
     (["--param", "ref.unit"], "tune ref.unit: '' is not a number or a vector of numbers"),
+    (["--param", "pid.kp"], "tune --param pid.kp: given twice"),      # a second search dimension
     (["--out", "/nonexistent/cosim-test/tuned.toml"], "--out /nonexistent/cosim-test/tuned.toml: the folder /nonexistent/cosim-test does not exist"),
 ], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
 def test_a_tune_specification_is_checked_before_the_search(capsys, extra, message):
@@ -55,6 +56,8 @@ def test_the_python_api_follows_the_same_rule():
     (["--bode", "bode.xyz"], "--bode bode.xyz: unknown image format 'xyz' (one of "),
     (["--bode", "/nonexistent/cosim-test/bode.png"], "--bode /nonexistent/cosim-test/bode.png: the folder /nonexistent/cosim-test does not exist"),
     (["--out", "/nonexistent/cosim-test/m.npz"], "--out /nonexistent/cosim-test/m.npz: the folder /nonexistent/cosim-test does not exist"),
+    (["--input", "pid.y"], "linearize --input pid.y: given twice"),     # a second, identical column
+    (["--output", "plant.y"], "linearize --output plant.y: given twice"),
 ])
 def test_linearize_outputs_are_checked_first(capsys, extra, message):
     assert message in _error(capsys, LINEARIZE + extra)
