@@ -54,6 +54,22 @@ def validate(spec, diagram):
     for key in ("compare", "compare_label"):
         if key in spec and not isinstance(spec[key], str):
             raise CosimError(f"[figures] {key}: must be a string, got {spec[key]!r}")
+    if "compare" in spec:
+        compare_path(spec["compare"], diagram)
+
+
+def compare_path(name, diagram):
+    """The diagram file a [figures] `compare` names, relative to the diagram's own file: in its
+    folder or below (the rule of subsystem files) and a file (CosimError otherwise)."""
+    import os
+    base = os.path.dirname(os.path.realpath(diagram.source)) if diagram.source else os.getcwd()
+    path = os.path.normpath(os.path.join(base, name))
+    if os.path.commonpath([base, os.path.realpath(path)]) != base:
+        raise CosimError(f"[figures] compare: '{name}' lies outside the diagram's folder {base} "
+                         f"(the diagram it names must lie in it or below)")
+    if not os.path.isfile(path):
+        raise CosimError(f"[figures] compare: '{name}': no such diagram file in {base}")
+    return path
 
 
 def draw(diagram, result, path, load=None):
@@ -68,17 +84,20 @@ def draw(diagram, result, path, load=None):
     if kind not in registered:
         raise CosimError(f"[figures]: unknown kind {kind!r} (one of signals, {', '.join(sorted(registered))})")
     if "compare" in spec:          # another diagram to draw beside this run, e.g. the simulation
+        signals = [spec[k] for k in SIGNAL_KEYS if k in spec]
         spec["compare"] = _run_compare(diagram, spec.pop("compare"), spec.pop("compare_label", None),
-                                       load)
+                                       load, signals)
     registered[kind].load()(result, path, title=diagram.name, **spec)
     return path
 
 
-def _run_compare(diagram, path, label, load):
-    """The run of another diagram (its path relative to this one's file) to draw beside."""
-    import os
-    base = os.path.dirname(os.path.abspath(diagram.source)) if diagram.source else "."
-    other = load(os.path.join(base, path))
+def _run_compare(diagram, path, label, load, signals):
+    """The run of another diagram (its path relative to this one's file) to draw beside; it
+    must log the figure's signals (checked before it runs)."""
+    from .metrics import check_signal
+    other = load(compare_path(path, diagram))
+    for name in signals:
+        check_signal(name, other, f"[figures] compare '{path}'")
     result = other.simulate()
     result.info["label"] = label or other.name
     return result

@@ -121,6 +121,10 @@ EXPECTED = {
     "figures_unknown_signal.toml": (4, ["[figures]", "no signal 'c.z'", "has no output 'z'"]),
     "figures_default_not_logged.toml": (6, ["[figures] reference (default of kind joint_step)",
                                             "no signal 'planner.y'"]),
+    "figures_compare_outside.toml": (7, ["[figures] compare: '../../sweeps/msd.toml' lies outside "
+                                         "the diagram's folder"]),
+    "figures_compare_missing.toml": (7, ["[figures] compare: 'no_such_diagram.toml': no such "
+                                         "diagram file"]),
     # issue 24: coupling settings follow one rule (finite, in their documented ranges)
     "coupling_tolerance_nan.toml": (3, ["coupling tolerance must be 0", "from 1e-14 to below 1",
                                         "got nan"]),
