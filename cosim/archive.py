@@ -6,7 +6,8 @@ A reference from inside an archive (an SSP's `source`, an FMU's modelIdentifier)
 by `member`: after normalisation it must name a member of the same archive (no `..` out of
 it, no absolute path, no scheme).  Limits (README, section Limits): at most MAX_MEMBERS
 members, MAX_MEMBER_BYTES inflated per member, MAX_TOTAL_BYTES for all members together,
-and a member above RATIO_FROM bytes inflates at most MAX_RATIO times its compressed size.
+and a member above RATIO_FROM bytes inflates at most MAX_RATIO times its compressed size;
+member names of at most MAX_NAME characters, without control characters.
 """
 import os
 import posixpath
@@ -24,6 +25,7 @@ MAX_MEMBER_BYTES = 512 * 2**20      # 512 MiB inflated, one member
 MAX_TOTAL_BYTES = 2**30             # 1 GiB inflated, all members together
 MAX_RATIO = 200                     # inflated / compressed size ...
 RATIO_FROM = 2**20                  # ... checked for members above 1 MiB
+MAX_NAME = 1024                     # characters of a member's name (no control characters)
 METHODS = {zipfile.ZIP_STORED: "stored", zipfile.ZIP_DEFLATED: "deflate",
            zipfile.ZIP_BZIP2: "bzip2", zipfile.ZIP_LZMA: "lzma"}
 _CHUNK = 2**20
@@ -67,6 +69,11 @@ class Archive:
         members, total = {}, 0
         for info in infos:
             name = info.filename
+            if len(name) > MAX_NAME:
+                self._fail(f"member {name[:40]!r}...: a name of {len(name)} characters (at most "
+                           f"{MAX_NAME})")
+            if any(ord(c) < 32 or ord(c) == 127 for c in name):
+                self._fail(f"member {name!r}: a name with a control character: refused")
             if not _safe_name(name):
                 self._fail(f"member '{name}' has an unsafe path (absolute, '..', a drive or a "
                            f"backslash): refused")

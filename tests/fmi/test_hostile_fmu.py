@@ -395,3 +395,18 @@ def test_variable_names_that_cannot_name_a_port_are_refused(gain, tmp_path, new,
     with pytest.raises(FMUError, match=message) as exc:
         FMU("f", path=fmu, step=0.1)
     one_line(exc)
+
+
+@pytest.mark.parametrize("name, message", [
+    ("resources/" + "a" * 60000, "member 'resources/aaaaaaaaaaaaaaaaaaaaaaaaaaaaaa'...: a name of 60010 "
+                                 "characters \\(at most 1024\\)"),
+    ("resources/x\nerror: forged", "member 'resources/x\\\\nerror: forged': a name with a control character"),
+    ("resources/\x1b[2Jx", "a name with a control character"),
+], ids=["long", "newline", "escape"])
+def test_member_names_too_long_or_with_control_characters(gain, tmp_path, name, message):
+    """A 60 000-character name failed at unpacking with a 60 kB error line; a newline in a name
+    split the error line in two."""
+    fmu = edited(gain, tmp_path / "names.fmu", add=[(name, b"x")])
+    with pytest.raises(FMUError, match=message) as exc:
+        FMU("f", path=fmu, step=0.1)
+    one_line(exc)
