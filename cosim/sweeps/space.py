@@ -70,21 +70,40 @@ def cases(path, diagram=None):
     or TOML (``cases = [{...}, ...]`` or ``[[cases]]``; or factors, see read_factors).
     ``diagram`` (a file name) selects the factors that apply to it."""
     if str(path).endswith(".csv"):
-        text = read_text(path, "cases file", MAX_CASES_BYTES)
+        text = read_text(path, "cases file", MAX_CASES_BYTES).removeprefix("\ufeff")  # a BOM
         reader = csv.DictReader(io.StringIO(text, newline=""))
         runs = []
         try:
+            _check_header(reader.fieldnames, path)
             for row in reader:
                 check_runs(len(runs) + 1, "the rows of the cases file")
+                if None in row:
+                    raise CosimError(f"{path}:{reader.line_num}: {len(reader.fieldnames) + len(row[None])} "
+                                     f"cells, the header has {len(reader.fieldnames)}")
                 runs.append({k.strip(): _literal(v, f"{path}:{reader.line_num}: {k.strip()}")
-                             for k, v in row.items() if k and v not in (None, "")})
+                             for k, v in row.items() if v not in (None, "")})
         except csv.Error as exc:
             raise CosimError(f"{path}:{reader.line_num}: not a CSV table ({exc})") from None
+        if not runs:
+            raise CosimError(f"{path}: no cases (a header of paths, then one row per run)")
         return runs
     factors = read_factors(path, diagram)
     check_runs(math.prod(len(f) for f in factors.values()), f"the factors of {path}")
     return [dict(itertools.chain.from_iterable(c.items() for c in combo))
             for combo in itertools.product(*factors.values())]
+
+
+def _check_header(names, path):
+    """CosimError unless the CSV header names each column once, none empty."""
+    if not names:
+        raise CosimError(f"{path}: no cases (a header of paths, then one row per run)")
+    seen = set()
+    for k, name in enumerate(names):
+        if not name.strip():
+            raise CosimError(f"{path}:1: column {k + 1} has no name (a parameter path)")
+        if name.strip() in seen:
+            raise CosimError(f"{path}:1: column '{name.strip()}' appears twice")
+        seen.add(name.strip())
 
 
 def read_factors(path, diagram=None):

@@ -81,6 +81,13 @@ def test_a_cases_file_too_large_a_fifo_or_a_device(tmp_path, capsys):
     ("factors.toml", "\n".join(f"[factors.f{k}]\ncases = [{', '.join(f'{{x = {i}}}' for i in range(100))}]"
                                for k in range(3)).encode(), "the factors of"),
     ("deep.toml", b"cases = " + b"[" * 5000 + b"]" * 5000, "values nest too deeply"),
+    # tables that ran something else than they say, silently (one run of the base values for a
+    # table without rows; the last of two columns; a cell beyond the header dropped)
+    ("twice.csv", b"pid.kp,pid.kp\n1,2\n", "twice.csv:1: column 'pid.kp' appears twice"),
+    ("unnamed.csv", b"pid.kp,\n1,\n", "unnamed.csv:1: column 2 has no name"),
+    ("extra.csv", b"pid.kp\n1\n2,3\n", "extra.csv:3: 2 cells, the header has 1"),
+    ("header.csv", b"pid.kp\n", "header.csv: no cases (a header of paths, then one row per run)"),
+    ("blank.csv", b"\n\n", "blank.csv: no cases"),
 ])
 def test_broken_cases_files(tmp_path, capsys, name, content, words):
     (tmp_path / name).write_bytes(content)
@@ -168,3 +175,9 @@ def test_the_limits_are_those_of_the_readme():
     assert f"{check.MAX_RUNS:,}".replace(",", " ") in text and "16 MiB" in text and "256 MiB" in text
     assert f"{run.CONNECT_TIMEOUT:g} s" in text
     assert len(space.grid({"a.x": [1] * check.MAX_RUNS})) == check.MAX_RUNS       # the limit itself runs
+
+
+def test_a_cases_file_with_a_byte_order_mark(tmp_path):
+    """Excel writes one: the first path was '\\ufeffpid.kp', no such block."""
+    (tmp_path / "bom.csv").write_bytes("\ufeffpid.kp\n1\n2\n".encode())
+    assert space.cases(tmp_path / "bom.csv") == [{"pid.kp": 1}, {"pid.kp": 2}]
