@@ -66,6 +66,11 @@ def read(path, where, validate=True):
             if not 0 < n <= MAX_ELEMENTS:
                 raise FMUError(f"{where}: variable '{v.name}' has {n} elements (shape {v.shape}; "
                                f"from 1 to {MAX_ELEMENTS} are supported)")
+            given = len(v.start.split()) if isinstance(v.start, str) else None
+            fixed = all(d.variable is None for d in v.dimensions)   # not sized by a parameter
+            if fixed and given not in (None, 1, n):       # the elements were set to zeros
+                raise FMUError(f"{where}: variable '{v.name}' has {given} start values for its "
+                               f"{n} elements")
     _check_count(md.numberOfContinuousStates, "the number of continuous states", where)
     problems = _problems(md, root) if validate else []
     problems += _values(md)

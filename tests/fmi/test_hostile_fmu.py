@@ -410,3 +410,18 @@ def test_member_names_too_long_or_with_control_characters(gain, tmp_path, name, 
     with pytest.raises(FMUError, match=message) as exc:
         FMU("f", path=fmu, step=0.1)
     one_line(exc)
+
+
+K3 = '<Float64 name="k" valueReference="0" causality="parameter" variability="fixed" start="2.0"></Float64>'
+
+
+@pytest.mark.parametrize("start", ["1 2", "1 2 3 4"])
+def test_an_array_start_of_the_wrong_length_is_refused(tmp_path, start):
+    """FMI 3: a 3-element parameter with 2 or 4 start values ran with zeros for all three."""
+    gain3 = build(tmp_path, "Gain", 3, GAIN_C, GAIN_VARS, experiment='<DefaultExperiment stepSize="0.1"/>')
+    array = K3.replace('start="2.0"></Float64>', f'start="{start}"><Dimension start="3"/></Float64>')
+    fmu = edited(gain3, tmp_path / "starts.fmu", replace=(K3, array))
+    n = len(start.split())
+    with pytest.raises(FMUError, match=f"variable 'k' has {n} start values for its 3 elements") as exc:
+        FMU("f", path=fmu, step=0.1)
+    one_line(exc)
