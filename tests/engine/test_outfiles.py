@@ -54,3 +54,21 @@ def test_a_regular_file_is_replaced_whole_and_a_failed_write_leaves_nothing(tmp_
             open(partial, "w").write("half")
             raise RuntimeError("disk full")
     assert target.read_text().splitlines()[0] == "time,g.y" and os.listdir(tmp_path) == ["out.csv"]
+
+
+def test_a_recording_of_other_columns_is_not_appended_to(tmp_path):
+    """The console appends to an existing recording (a restart after an emergency stop): one of
+    another diagram got rows under its own header; the same columns are still appended to."""
+    path = tmp_path / "rec.csv"
+    path.write_text("time,a.y,b.y\n0.0,1.0,2.0\n")
+    with pytest.raises(CosimError, match=r"--record .*rec.csv: it records other columns \(time, a.y, b.y\) "
+                                         r"than this run \(time, g.y\): choose another file"):
+        Recorder(path, ["g.y"])
+    (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00garbage\n")
+    with pytest.raises(CosimError, match="it records other columns"):
+        Recorder(tmp_path / "bin.csv", ["g.y"])
+    assert path.read_text() == "time,a.y,b.y\n0.0,1.0,2.0\n"
+    again = Recorder(path, ["a.y", "b.y"])
+    again.write(0.5, [3.0, 4.0])
+    again.close()
+    assert path.read_text().splitlines() == ["time,a.y,b.y", "0.0,1.0,2.0", "0.5,3.0,4.0"]
