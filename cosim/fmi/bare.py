@@ -6,6 +6,7 @@ has none, stay at their start values (a Constant each), as fmpy leaves them.  St
 stop time, step size and tolerance default to the FMU's DefaultExperiment, as in fmpy:
 the step size is the Co-Simulation communication step and the output interval.  The
 result's columns are the FMU's output names, without the block's name."""
+import logging
 import math
 
 from fmpy.util import auto_interval
@@ -13,14 +14,17 @@ from fmpy.util import auto_interval
 from cosim import registry
 from cosim.diagram import Diagram, quote
 from cosim.errors import CosimError
+from cosim.infiles import read_text
 from cosim.result import Result
 
 from . import variables as fmivars
 from .block import FMU
 from .description import read as read_description
 
+log = logging.getLogger("cosim")
 NAME = "fmu"
 FMPY_RTOL = 1e-5        # fmpy's relative tolerance when the FMU's experiment gives none
+INPUT_BYTES = 256 * 2**20   # an --input-file's size limit (FromCSV's)
 
 
 def bare_diagram(path, fmi_type=None, input_file=None, output_variables=None, step_size=None):
@@ -70,6 +74,12 @@ def _connect_inputs(diagram, fmu, input_file):
     from_file = {}
     if input_file:
         header = _header(input_file)
+        inputs = {v.name for spec in fmu.input_specs for v in spec.variables} | \
+            {spec.name for spec in fmu.input_specs}
+        unused = [c for c in header[1:] if c not in inputs]
+        if unused:          # fmpy ignores them too; most likely a misspelt input
+            log.warning("--input-file %s: column '%s' names no input of the FMU (inputs: %s): "
+                        "not used", input_file, unused[0][:60], ", ".join(sorted(inputs)) or "none")
         for spec in fmu.input_specs:
             names = [v.name for v in spec.variables]
             if all(n in header for n in names):
@@ -96,14 +106,11 @@ def _connect_inputs(diagram, fmu, input_file):
 
 
 def _header(path):
+    """The column names of the input file (a regular UTF-8 file of at most INPUT_BYTES: a FIFO
+    or /dev/zero was read for ever)."""
     import csv
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            return [c.strip() for c in next(csv.reader(fh), [])]
-    except OSError as exc:
-        raise CosimError(f"--input-file {path}: cannot read it ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise CosimError(f"--input-file {path}: not a text (UTF-8) CSV file") from None
+    text = read_text(path, INPUT_BYTES, "input file", where=f"--input-file {path}")
+    return [c.strip() for c in next(csv.reader(text.splitlines()[:1]), [])]
 
 
 def _start(variable):

@@ -4,6 +4,7 @@ row against fmpy.simulate_fmu given the same input file.
 
 The model (tests/fmi/cfmu.py): x' = u, y = 2 u, m = n (n an Integer input); its default
 experiment runs from 1 s to 3 s."""
+import os
 import shutil
 
 import fmpy
@@ -102,11 +103,15 @@ def test_inputs_without_a_column_keep_their_start_values(tanks, tmp_path):
 
 @pytest.mark.parametrize("options, message", [
     (("--output-variables", "nothing"), "--output-variables: 'nothing' is no output of"),
-    (("--input-file", "missing.csv"), "--input-file missing.csv: cannot read it"),
+    (("--input-file", "missing.csv"), "--input-file missing.csv: input file not found"),
+    (("--input-file", "fifo.csv"), "--input-file fifo.csv: the input file is not a regular file"),
+    (("--input-file", "/dev/zero"), "--input-file /dev/zero: the input file is not a regular file"),
     (("--set", "fmu.u=1"), "--set: not for an FMU run alone"),
 ])
 def test_bad_options_are_one_line_errors(tanks, tmp_path, options, message, capsys, monkeypatch):
+    """A FIFO or /dev/zero as the input file was read for ever (the header, before FromCSV)."""
     monkeypatch.chdir(tmp_path)
+    os.mkfifo(tmp_path / "fifo.csv")
     assert main(["run", tanks[2], *options]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
@@ -124,3 +129,11 @@ def test_fmu_options_with_a_diagram_are_refused(tmp_path):
     diagram.write_text('[blocks.c]\ntype = "Constant"\n')
     proc = cosim("run", str(diagram), "--input-file", "x.csv")
     assert proc.returncode == 2 and "--input-file: only for an FMU run alone" in proc.stderr
+
+
+def test_a_column_that_names_no_input_is_warned(tanks, tmp_path, caplog):
+    """fmpy ignores such a column too; a misspelt input name kept its start value unsaid."""
+    (tmp_path / "in.csv").write_text("time,uu\n1,5\n3,5\n")
+    r = _run(tmp_path, tanks[3], "--input-file", str(tmp_path / "in.csv"))
+    assert "column 'uu' names no input of the FMU (inputs: n, u): not used" in caplog.text
+    assert np.all(r["y"] == 0.0)
