@@ -14,6 +14,7 @@ import tomllib
 from dataclasses import dataclass
 
 from cosim.errors import DiagramError
+from cosim.infiles import read_text
 
 # type -> (16-bit words, struct code of one word or of the whole value, integer range)
 TYPES = {"uint16": (1, "H", (0, 0xFFFF)), "int16": (1, "h", (-0x8000, 0x7FFF)),
@@ -23,6 +24,7 @@ WORD_ORDERS = ("big", "little")      # big: high word at the lower address ("ABC
 SEQUENCES = ("start", "enable", "stop", "finish")
 STATUS_BITS = ("enabled", "fault", "watchdog")
 MAX_ADDRESS = 0xFFFF
+MAX_MAP_BYTES = 2**20                # a register map file, at most (a FIFO was read for ever)
 MAX_READ = 125                       # registers in one Modbus read
 MAX_COILS = 2000                     # coils in one Modbus read
 
@@ -164,14 +166,9 @@ class _Locator:
 def load_map(path):
     """The RegisterMap of a TOML file; DiagramError naming the file and line of a fault."""
     path = str(path)
+    text = read_text(path, MAX_MAP_BYTES, "register map", DiagramError)   # no FIFO, bounded
     try:
-        with open(path, "rb") as fh:
-            text = fh.read().decode("utf-8")
         data = tomllib.loads(text)
-    except FileNotFoundError:
-        raise DiagramError(f"{path}: register map not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DiagramError(f"{path}: cannot read the register map ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise DiagramError(f"{path}: not a valid TOML file ({exc})") from None
     loc = _Locator(path, text)

@@ -1,6 +1,7 @@
 """The HIL block speaks any register map: a one-axis drive (maps/drive.toml, served by
 drive.py in this process) next to the NI axes; broken maps are refused with file and line."""
 import math
+import os
 import pathlib
 import re
 
@@ -130,3 +131,17 @@ def test_a_broken_map_in_a_diagram_is_one_error_line(tmp_path):
 def test_bad_parameters_are_named(values, match):
     with pytest.raises((ParameterError, CosimError), match=match):
         HIL("hil", **values)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "huge"])
+def test_a_map_that_is_a_fifo_a_device_or_too_large(tmp_path, kind):
+    """A FIFO or /dev/zero as the register map was read for ever; any size was read whole."""
+    path = {"device": "/dev/zero"}.get(kind, str(tmp_path / "map.toml"))
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "huge":
+        with open(path, "wb") as fh:
+            fh.truncate(2**20 + 1)
+    message = "has 1048577 bytes (at most 1048576)" if kind == "huge" else "is not a regular file"
+    with pytest.raises(DiagramError, match=re.escape(f"{path}: the register map {message}")):
+        load_map(path)
