@@ -20,6 +20,8 @@ from tomlkit.exceptions import TOMLKitError
 
 from cosim.diagram import check_name
 from cosim.errors import CosimError, DiagramError
+from cosim.infiles import read_bytes, text_of
+from cosim.loader import MAX_FILE_BYTES
 
 MAX_UNDO = 200
 _PORT_REF = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+\])?$")
@@ -40,11 +42,16 @@ class Check:
 
 def digest(path):
     """SHA-256 of the file's bytes (None when it does not exist)."""
-    try:
-        with open(path, "rb") as fh:
-            return hashlib.sha256(fh.read()).hexdigest()
-    except FileNotFoundError:
+    raw = _raw(path)
+    return None if raw is None else hashlib.sha256(raw).hexdigest()
+
+
+def _raw(path):
+    """The bytes of the diagram file (None when it does not exist): a regular file of at most
+    the loader's MAX_FILE_BYTES (a FIFO or /dev/zero was read for ever)."""
+    if not os.path.lexists(path):
         return None
+    return read_bytes(path, MAX_FILE_BYTES, "diagram file")
 
 
 class Document:
@@ -59,11 +66,8 @@ class Document:
     # -- the file ---------------------------------------------------------------------
     def reload(self):
         """Read the file again; the edits and their history are dropped."""
-        try:
-            with open(self.path, encoding="utf-8") as fh:
-                text = fh.read()
-        except FileNotFoundError:
-            text = ""
+        raw = _raw(self.path)
+        text = "" if raw is None else text_of(raw, self.path, "diagram file", MAX_FILE_BYTES)
         self.disk_digest = digest(self.path)
         self.saved_text = text
         self._set_text(text)

@@ -153,3 +153,17 @@ def test_a_value_in_another_unit(tmp_path):
     doc.apply({"op": "set_param", "block": "ref", "key": "final", "value": "2.5", "unit": "mm"})
     assert 'final = {value = 2.5, unit = "mm"}' in doc.text
     assert doc.check.error is None and doc.check.diagram.blocks["ref"].param_values["final"] == pytest.approx(2.5e-3)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "not utf-8"])
+def test_a_fifo_or_a_file_that_is_not_text_is_refused(tmp_path, kind):
+    """`cosim edit` of a FIFO waited for ever (the file was read with open().read())."""
+    import os
+    path = tmp_path / "d.toml"
+    if kind == "fifo":
+        os.mkfifo(path)
+    else:
+        path.write_bytes(b"name = '\xff'\n")
+    message = "is not a regular file" if kind == "fifo" else "is not UTF-8"
+    with pytest.raises(CosimError, match=f"the diagram file {message}"):
+        Document(path)
