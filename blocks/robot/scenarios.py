@@ -14,20 +14,23 @@ import tomllib
 import numpy as np
 
 from cosim.errors import CosimError
+from cosim.infiles import read_text
 from cosim.sweeps.space import sample
 
 from .kinematics import JOINT_LIMITS, UnreachableError, forward_kinematics
 from .trajectory import line_move
 
 _TRIES = 50        # line-move draws per kept move, at most
+SPEC_BYTES = 2**20  # a sampling specification file, at most
 
 
 def read_spec(path):
-    """The sampling specification (a dict) of a TOML file."""
+    """The sampling specification (a dict) of a TOML file: a regular UTF-8 file of at most
+    SPEC_BYTES (a FIFO was read for ever)."""
+    text = read_text(path, SPEC_BYTES, "sampling specification")
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+        return tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise CosimError(f"{path}: cannot read the sampling specification ({exc})") from None
 
 

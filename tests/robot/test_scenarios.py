@@ -100,7 +100,7 @@ def test_a_bad_specification_is_one_line_naming_the_file(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(open(SPEC).read().replace('small_size = "uniform(2, 20)"', 'small_size = "uniform(20)"')
                    .replace("[line_move]", "[no_line_move]"))
-    for spec, message in ((tmp_path / "none.toml", "cannot read the sampling specification"),
+    for spec, message in ((tmp_path / "none.toml", "sampling specification not found"),
                           (bad, "uniform() takes two numbers")):
         assert main(["scenarios", str(spec), "--joint-steps", "3", "--line-moves", "0", "--out",
                      str(tmp_path / "s.toml")]) == 2
@@ -108,3 +108,11 @@ def test_a_bad_specification_is_one_line_naming_the_file(tmp_path, capsys):
         assert err.startswith("error: ") and str(spec) in err and message in err and err.count("\n") == 1
     assert main(["scenarios", str(bad), "--joint-steps", "0", "--line-moves", "2", "--out", str(tmp_path / "s.toml")]) == 2
     assert "lacks 'line_move'" in capsys.readouterr().err
+
+
+def test_a_specification_that_is_a_fifo_is_refused(tmp_path):
+    """It was read with open(): a FIFO waited for ever."""
+    import os
+    os.mkfifo(tmp_path / "spec.toml")
+    with pytest.raises(CosimError, match="the sampling specification is not a regular file"):
+        scenarios.read_spec(tmp_path / "spec.toml")
