@@ -114,5 +114,6 @@ def test_a_specification_that_is_a_fifo_is_refused(tmp_path):
     """It was read with open(): a FIFO waited for ever."""
     import os
     os.mkfifo(tmp_path / "spec.toml")
+    from cosim.errors import CosimError
     with pytest.raises(CosimError, match="the sampling specification is not a regular file"):
         scenarios.read_spec(tmp_path / "spec.toml")
