@@ -18,6 +18,7 @@ from .diagram import MAX_ROWS, Subsystem, setting_error
 from .errors import BecameStiff, CosimError, Interrupted, SimulationError, SolverFailed, Terminate
 from .events import after_event, crossed, locate
 from .initial import start_outputs
+from .overflow import bounded, first, what
 from .plan import Plan
 from .recording import GRID_ROWS_AT_ONCE, Recording, output_grid
 from .result import Result, column_lookup
@@ -94,6 +95,17 @@ def _run(plan, t_end, coupling, progress, opts):
     return Run(plan, t_end, progress=progress, **opts).run()
 
 
+def _compiled_loop(run, name, *args):
+    """A block type's compiled loop `name` over the run's hits (Co-Simulation FMUs: their
+    hits alone, or with the intervals between them), or None."""
+    for kind in dict.fromkeys(type(e.block) for e in run.plan.entries):
+        make = getattr(kind, name, None)
+        loop = make(run, *args) if make else None
+        if loop is not None:
+            return loop
+    return None
+
+
 def _reusable_plan(diagram, fast):
     """(key, plan): the plan of the diagram's last run when nothing it was built from has
     changed since (the same blocks, wires, logged signals and fast setting; the kernels'
@@ -148,11 +160,6 @@ def _recorded(plan):
     return plan.recorded
 
 
-def _finite(a):
-    """Whether every element of the array is finite (a sum first: one pass, no temporary)."""
-    return math.isfinite(a.sum()) or bool(np.all(np.isfinite(a)))
-
-
 class Run:
     """One simulation of a plan from t_start to t_end (s)."""
 
@@ -195,14 +202,15 @@ class Run:
     def record(self, t):
         row = self.plan.S[self.log_index]
         self.rows.append(t, row)
-        if not _finite(row):
+        if not bounded(row):
             self._not_finite(t, row)
 
     def _not_finite(self, t, row):
         """SimulationError for the first logged signal of the row (recorded at t) that is not
-        finite."""
-        bad = self.columns[int(np.flatnonzero(~np.isfinite(row))[0])]
-        raise SimulationError(f"signal '{bad}' is not finite at t = {t:.6g} s "
+        finite or overflows (cosim.overflow)."""
+        k = first(row)
+        bad = self.columns[k]
+        raise SimulationError(f"signal '{bad}' {what(row[k])} at t = {t:.6g} s "
                               f"(block '{bad.split('.')[0]}')", self.result())
 
     def record_grid(self, t_to, x_at, inclusive):
@@ -225,8 +233,8 @@ class Run:
             at[:] = times
             plan.fused.output_rows(at, np.ascontiguousarray(X), self.log_index, rows)
             self.grid_pos = hi
-            if not _finite(rows):       # the rows up to the first one not finite stay
-                k = int(np.flatnonzero(~np.isfinite(rows).all(axis=1))[0])
+            if not bounded(rows):       # the rows up to the first one not finite stay
+                k = first(rows) // rows.shape[1]
                 self.rows.truncate(start + k + 1)
                 self._not_finite(at[k], rows[k])
             return
@@ -324,7 +332,14 @@ class Run:
         z_prev = plan.zero_crossings(t, x) if plan.n_zero_crossings else None
         h_last = None
         floor, stalled = STALL_FLOOR * max(1.0, abs(self.t_start), t_end), 0
+        if (hit_loop := _compiled_loop(self, "hit_loop")) is not None:  # hits alone, compiled
+            return hit_loop.run(t, hit_count)
+        segments, python_at = _compiled_loop(self, "segment_loop", method), None
         while t < t_end - 1e-12 * max(1.0, t_end):
+            if segments is not None and h_last is not None and t != python_at:
+                t, x, h_last, python = segments.run(t, x, h_last, hit_count)   # intervals and
+                python_at = t if python else None                             # hits, compiled
+                continue
             t_before = t
             t_stop = t_end
             for e in plan.discrete:
@@ -454,15 +469,15 @@ class Run:
                     self.record(tg)
             raise SimulationError(f"solver LSODA failed at t = {t_fail:.6g} s: {info['message']}"
                                   f"{_culprit(plan, t_fail, ys[-1])}", self.result())
-        if not _finite(ys):
-            return None
+        if not bounded(ys) or info["tcur"][-1] < t_stop - 1e-12 * max(1.0, abs(t_stop)):
+            return None     # also a "success" short of t_stop: ODEPACK took NaN error estimates
         if plan.fused is not None and hi > lo:
             start = len(self.rows)
             at, rows = self.rows.space(hi - lo)
             at[:] = times[1:-1]
             plan.fused.output_rows(at, ys[1:-1], self.log_index, rows)
-            if not _finite(rows):       # the rows up to the first one not finite stay
-                k = int(np.flatnonzero(~np.isfinite(rows).all(axis=1))[0])
+            if not bounded(rows):       # the rows up to the first one not finite stay
+                k = first(rows) // rows.shape[1]
                 self.rows.truncate(start + k + 1)
                 self._not_finite(at[k], rows[k])
         else:
@@ -501,10 +516,10 @@ class Run:
                                        f"{message}{_culprit(plan, solver.t, solver.y)}",
                                        self.result())
                 t_new, x_new = solver.t, solver.y
-                if not np.all(np.isfinite(x_new)):
-                    i = int(np.flatnonzero(~np.isfinite(x_new))[0])
-                    raise SolverFailed(f"state of block '{plan.state_owner[i]}' is not finite "
-                                       f"at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
+                if not bounded(x_new):
+                    i = first(x_new)
+                    raise SolverFailed(f"state of block '{plan.state_owner[i]}' {what(x_new[i])}"
+                                       f" at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
                                        self.result())
                 h = t_new - t_old
                 if h < floor:
@@ -760,9 +775,9 @@ def _culprit(plan, t, x):
                 name, port = max((k for k, start in plan.signal_offsets.items() if start <= bad[0]),
                                  key=plan.signal_offsets.get)
                 return f" (signal '{name}.{port}' is not finite there: block '{name}')"
-            if not np.all(np.isfinite(dx)):
-                i = int(np.flatnonzero(~np.isfinite(dx))[0])
-                return f" (the derivative of block '{plan.state_owner[i]}' is not finite there)"
+            if not bounded(dx):
+                i = first(dx)
+                return f" (the derivative of block '{plan.state_owner[i]}' {what(dx[i])} there)"
         dx = np.abs(plan.rhs(t, x))
         return f" (fastest-changing states in block '{plan.state_owner[int(np.argmax(dx))]}')"
     except Exception:

@@ -376,3 +376,52 @@ def test_a_run_from_the_command_line_leaves_no_unpacked_folder(gain, tmp_path):
     result, leftovers = _cli(tmp_path, gain)
     assert result.returncode == 0, result.stderr
     assert leftovers == []
+
+
+Y_VAR = ('<ScalarVariable name="y" valueReference="2" causality="output" variability="continuous" '
+         'initial="calculated"><Real/></ScalarVariable>')
+
+
+@pytest.mark.parametrize("new, message", [
+    (Y_VAR + Y_VAR.replace('valueReference="2"', 'valueReference="3"'),
+     "variable 'y' is declared twice \\(FMI requires unique names\\)"),      # was one port y[2]
+    (Y_VAR.replace('name="y"', 'name="y&#10;error: forged"'),
+     "variable 'y\\\\nerror: forged': a name with a control character"),
+    (Y_VAR.replace('name="y"', 'name="y&#9;"'), "a name with a control character"),
+    (Y_VAR.replace('name="y"', f'name="{"y" * 5000}"'), "a name of 5000 characters \\(at most 1000\\)"),
+], ids=["twice", "newline", "tab", "long"])
+def test_variable_names_that_cannot_name_a_port_are_refused(gain, tmp_path, new, message):
+    fmu = edited(gain, tmp_path / "names.fmu", replace=(Y_VAR, new))
+    with pytest.raises(FMUError, match=message) as exc:
+        FMU("f", path=fmu, step=0.1)
+    one_line(exc)
+
+
+@pytest.mark.parametrize("name, message", [
+    ("resources/" + "a" * 60000, "member 'resources/aaaaaaaaaaaaaaaaaaaaaaaaaaaaaa'...: a name of 60010 "
+                                 "characters \\(at most 1024\\)"),
+    ("resources/x\nerror: forged", "member 'resources/x\\\\nerror: forged': a name with a control character"),
+    ("resources/\x1b[2Jx", "a name with a control character"),
+], ids=["long", "newline", "escape"])
+def test_member_names_too_long_or_with_control_characters(gain, tmp_path, name, message):
+    """A 60 000-character name failed at unpacking with a 60 kB error line; a newline in a name
+    split the error line in two."""
+    fmu = edited(gain, tmp_path / "names.fmu", add=[(name, b"x")])
+    with pytest.raises(FMUError, match=message) as exc:
+        FMU("f", path=fmu, step=0.1)
+    one_line(exc)
+
+
+K3 = '<Float64 name="k" valueReference="0" causality="parameter" variability="fixed" start="2.0"></Float64>'
+
+
+@pytest.mark.parametrize("start", ["1 2", "1 2 3 4"])
+def test_an_array_start_of_the_wrong_length_is_refused(tmp_path, start):
+    """FMI 3: a 3-element parameter with 2 or 4 start values ran with zeros for all three."""
+    gain3 = build(tmp_path, "Gain", 3, GAIN_C, GAIN_VARS, experiment='<DefaultExperiment stepSize="0.1"/>')
+    array = K3.replace('start="2.0"></Float64>', f'start="{start}"><Dimension start="3"/></Float64>')
+    fmu = edited(gain3, tmp_path / "starts.fmu", replace=(K3, array))
+    n = len(start.split())
+    with pytest.raises(FMUError, match=f"variable 'k' has {n} start values for its 3 elements") as exc:
+        FMU("f", path=fmu, step=0.1)
+    one_line(exc)
