@@ -26,8 +26,12 @@ class SimulationError(CosimError):
 
 
 class SolverFailed(SimulationError):
-    """The solver could not go on (a failed step, states not finite, no progress): another
-    solver or step size may (cosim.retry)."""
+    """The solver could not go on (a failed step, no progress); `calm`: nothing blew up,
+    so another solver or step size may (cosim.retry)."""
+
+    def __init__(self, message, partial=None, calm=True):
+        super().__init__(message, partial)
+        self.calm = calm
 
 
 class BecameStiff(SolverFailed):

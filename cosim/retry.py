@@ -1,5 +1,6 @@
-"""Another try where the solver failed (cosim.errors.SolverFailed: a failed step, states
-not finite, no progress).
+"""Another try where the solver failed (cosim.errors.SolverFailed: a failed step, no
+progress) with nothing blown up (no value not finite or overflowing: an implicit solver
+would only hide a blow-up).
 
 auto's choice is made from the Jacobian at the start, which misses a problem that becomes
 stiff later (the Robertson problem: slow at t = 0, stiff from 1e-3 s on). Its explicit
@@ -29,10 +30,11 @@ def integrate_retrying(run, method, t0, x0, t_stop, z_prev, h_last, bar):
     n, grid_pos, first = len(run.rows), run.grid_pos, None
     while True:
         try:
-            return run._integrate(method, t0, x0, t_stop, z_prev, h_last, bar,
-                                  stiff_check=True), method
+            return run._integrate(method, t0, x0, t_stop, z_prev, h_last, bar, True), method
         except SolverFailed as exc:
             first = first or exc
+            if not exc.calm:
+                raise first from None
             if isinstance(exc, BecameStiff):
                 method, how = "LSODA", f"auto: LSODA instead of {method} (stiff)"
                 run.note_method(method)

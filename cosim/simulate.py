@@ -230,8 +230,12 @@ class Run:
         if plan.fused is not None and plan.drive is None:
             start = len(self.rows)
             at, rows = self.rows.space(hi - lo)
-            at[:] = times
-            plan.fused.output_rows(at, np.ascontiguousarray(X), self.log_index, rows)
+            try:
+                at[:] = times
+                plan.fused.output_rows(at, np.ascontiguousarray(X), self.log_index, rows)
+            except BaseException:       # interrupted (Ctrl-C): no rows left unfilled
+                self.rows.truncate(start)
+                raise
             self.grid_pos = hi
             if not bounded(rows):       # the rows up to the first one not finite stay
                 k = first(rows) // rows.shape[1]
@@ -512,23 +516,24 @@ class Run:
                 t_old, x_old = solver.t, solver.y
                 message = solver.step()
                 if solver.status == "failed":
+                    culprit = _culprit(plan, solver.t, solver.y)
                     raise SolverFailed(f"solver {method} failed at t = {solver.t:.6g} s: "
-                                       f"{message}{_culprit(plan, solver.t, solver.y)}",
-                                       self.result())
+                                       f"{message}{culprit}", self.result(), _calm(culprit))
                 t_new, x_new = solver.t, solver.y
                 if not bounded(x_new):
                     i = first(x_new)
-                    raise SolverFailed(f"state of block '{plan.state_owner[i]}' {what(x_new[i])}"
-                                       f" at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
-                                       self.result())
+                    raise SimulationError(f"state of block '{plan.state_owner[i]}' {what(x_new[i])}"
+                                          f" at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
+                                          self.result())
                 h = t_new - t_old
                 if h < floor:
                     small += 1
                     if small > STALL_COUNT:
+                        culprit = _culprit(plan, t_new, x_new)
                         raise SolverFailed(f"no progress at t = {t_new:.6g} s: {small} steps "
                                            f"in a row below {floor:.3g} s (stiff: try solver "
-                                           f"= \"Radau\"){_culprit(plan, t_new, x_new)}",
-                                           self.result())
+                                           f"= \"Radau\"){culprit}", self.result(),
+                                           _calm(culprit))
                 else:
                     small = 0
                 self.steps += 1
@@ -782,6 +787,13 @@ def _culprit(plan, t, x):
         return f" (fastest-changing states in block '{plan.state_owner[int(np.argmax(dx))]}')"
     except Exception:
         return ""
+
+
+def _calm(culprit):
+    """Whether a failure with this culprit (_culprit's text) blew nothing up: then another
+    solver may go on (cosim.retry); where a value is not finite or overflows, an implicit
+    solver would only hide the blow-up (Radau ends x' = 1e10 x + 1 at -1e-10)."""
+    return culprit.startswith(" (fastest-changing")
 
 
 def _chatter(plan, t, x):

@@ -7,7 +7,8 @@ nothing). At t = 1e-5 its fastest mode is 0.04 1/s; from 1e-3 s on it is about 1
 
 Over 1e2 s auto's first choice, RK45, crawls at its stability limit (100 s here before the
 fix; it now finds the problem stiff after 10 steps and LSODA takes over); over the default
-experiment (1e-5 to 1e8 s) LSODA fails after the event at 2e7 s (Radau goes on from there). fmpy (CVode at rtol 1e-8, or 1e-6 over 1e8 s: its absolute tolerance is rtol
+experiment (1e-5 to 1e8 s) LSODA fails after the event at 2e7 s (Radau goes on from there).
+fmpy (CVode at rtol 1e-8, or 1e-6 over 1e8 s: its absolute tolerance is rtol
 times the states' nominal values, 1 here) is the reference, row by row."""
 import shutil
 
