@@ -27,12 +27,15 @@ class Recording:
         self._count += 1
 
     def space(self, n):
-        """(times, rows): views of n new rows at the end, counted, for the caller to fill."""
+        """(times, rows): views of n new rows at the end for the caller to fill; they count
+        once committed (an interrupted fill leaves no rows unfilled)."""
         if self._count + n > self.times.size:
             self._grow(n)
-        start = self._count
-        self._count += n
-        return self.times[start:self._count], self.data[start:self._count]
+        return self.times[self._count:self._count + n], self.data[self._count:self._count + n]
+
+    def commit(self, n):
+        """Count the first n rows of the last space() as recorded."""
+        self._count = min(self._count + n, self.times.size)
 
     def _grow(self, n):
         size = max(2 * self.times.size, self._count + n)

@@ -59,4 +59,5 @@ def _first_rows(rows, n):
     kept = type(rows)(data.shape[1], max(n, 256))
     at, values = kept.space(n)
     at[:], values[:] = times[:n], data[:n]
+    kept.commit(n)
     return kept

@@ -228,24 +228,26 @@ class Run:
         X = np.broadcast_to(X, (hi - lo, X.size)) if X.ndim == 1 else X.T
         plan = self.plan
         if plan.fused is not None and plan.drive is None:
-            start = len(self.rows)
             at, rows = self.rows.space(hi - lo)
-            try:
-                at[:] = times
-                plan.fused.output_rows(at, np.ascontiguousarray(X), self.log_index, rows)
-            except BaseException:       # interrupted (Ctrl-C): no rows left unfilled
-                self.rows.truncate(start)
-                raise
+            at[:] = times
+            plan.fused.output_rows(at, np.ascontiguousarray(X), self.log_index, rows)
+            self._commit(at, rows)
             self.grid_pos = hi
-            if not bounded(rows):       # the rows up to the first one not finite stay
-                k = first(rows) // rows.shape[1]
-                self.rows.truncate(start + k + 1)
-                self._not_finite(at[k], rows[k])
             return
         for tg, x in zip(times, X):
             plan.continuous_outputs(tg, x)
             self.record(tg)
             self.grid_pos += 1
+
+    def _commit(self, at, rows):
+        """Count the rows filled into the recording's space (times `at`): all of them, or
+        those up to the first one not finite, which ends the run."""
+        if bounded(rows):
+            self.rows.commit(len(at))
+            return
+        k = first(rows) // rows.shape[1]
+        self.rows.commit(k + 1)
+        self._not_finite(at[k], rows[k])
 
     def record_point(self, t):
         """Record at a major time: always without a grid, else only on grid points."""
@@ -476,14 +478,10 @@ class Run:
         if not bounded(ys) or info["tcur"][-1] < t_stop - 1e-12 * max(1.0, abs(t_stop)):
             return None     # also a "success" short of t_stop: ODEPACK took NaN error estimates
         if plan.fused is not None and hi > lo:
-            start = len(self.rows)
             at, rows = self.rows.space(hi - lo)
             at[:] = times[1:-1]
             plan.fused.output_rows(at, ys[1:-1], self.log_index, rows)
-            if not bounded(rows):       # the rows up to the first one not finite stay
-                k = first(rows) // rows.shape[1]
-                self.rows.truncate(start + k + 1)
-                self._not_finite(at[k], rows[k])
+            self._commit(at, rows)
         else:
             for tg, y in zip(times[1:-1], ys[1:-1]):
                 plan.continuous_outputs(tg, y)

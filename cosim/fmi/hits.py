@@ -150,15 +150,16 @@ class HitLoop:
         index = np.ascontiguousarray(run.log_index, dtype=np.int64)
         run.info["hits"] = "compiled"
         while True:
-            start = len(run.rows)
             cap = grid.size - run.grid_pos + 1 if run.grid is not None else BUDGET + 1
             times, rows = run.rows.space(cap)
             istate[N_ROWS] = 0
-            code = run_hits(self.cells, self.period, self.offset, count, self.in_index,
-                            self.in_ptr, self.out_lo, self.y_ptr, Y, self.U, run.plan.S,
-                            index, grid, fstate, istate, times, rows, BUDGET)
+            try:
+                code = run_hits(self.cells, self.period, self.offset, count, self.in_index,
+                                self.in_ptr, self.out_lo, self.y_ptr, Y, self.U, run.plan.S,
+                                index, grid, fstate, istate, times, rows, BUDGET)
+            finally:            # also on Ctrl-C, raised as the call returns: the rows it filled
+                run.rows.commit(int(istate[N_ROWS]))
             n = int(istate[N_ROWS])
-            run.rows.truncate(start + n)
             run.grid_pos = int(istate[GRID_POS])
             self._held(Y)
             if run.bar is not None:

@@ -195,15 +195,17 @@ class SegmentLoop(hits.HitLoop):
         index = np.ascontiguousarray(run.log_index, dtype=np.int64)
         run.info["hits"] = "compiled"
         while True:
-            start, t_before = len(run.rows), fstate[T]
+            t_before = fstate[T]
             times, rows = run.rows.space(self.cap)
             istate[N_ROWS], istate[NFEV] = 0, 0
-            code = run_segments(fused.prog, fused.B, run.plan.S, x, self.cells, self.period,
-                                self.offset, count, self.in_index, self.in_ptr, self.out_lo,
-                                self.y_ptr, Y, self.U, index, grid, fstate, istate, times,
-                                rows, self.W, BUDGET)
+            try:
+                code = run_segments(fused.prog, fused.B, run.plan.S, x, self.cells, self.period,
+                                    self.offset, count, self.in_index, self.in_ptr, self.out_lo,
+                                    self.y_ptr, Y, self.U, index, grid, fstate, istate, times,
+                                    rows, self.W, BUDGET)
+            finally:            # also on Ctrl-C, raised as the call returns: the rows it filled
+                run.rows.commit(int(istate[N_ROWS]))
             n = int(istate[N_ROWS])
-            run.rows.truncate(start + n)
             run.grid_pos = int(istate[GRID_POS])
             run._tally(int(istate[NFEV]), 0)
             self._held(Y)

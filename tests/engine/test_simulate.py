@@ -263,7 +263,9 @@ def test_recording_keeps_rows_in_order_grows_and_truncates():
     rec = Recording(2, capacity=2)
     rec.append(0.0, np.array([1.0, 2.0]))
     at, rows = rec.space(3)                 # beyond the capacity: the buffer grows
+    assert len(rec) == 1                    # rows count once committed, not before
     at[:], rows[:] = [0.1, 0.2, 0.3], np.arange(6.0).reshape(3, 2)
+    rec.commit(3)
     rec.append(0.4, np.array([9.0, 9.0]))
     assert len(rec) == 5 and rec.last_time() == 0.4
     times, data = rec.arrays()

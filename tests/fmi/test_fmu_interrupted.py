@@ -26,10 +26,10 @@ def gain(tmp_path_factory):
 @pytest.mark.parametrize("sig, code, line", [(signal.SIGINT, 130, "error: interrupted at t = "),
                                              (signal.SIGTERM, 143, "error: interrupted at t = ")])
 def test_an_fmu_run_ended_by_a_signal_leaves_nothing(gain, tmp_path, sig, code, line):
-    diagram = tmp_path / "d.toml"
+    diagram = tmp_path / "d.toml"            # 5e7 steps: seconds on the compiled path
     diagram.write_text(f'connections = ["c.y -> f.u"]\nlog = ["f.y"]\n[simulation]\n'
                        f't_end = 1e6\noutput_interval = 1.0\n[blocks.f]\ntype = "FMU"\n'
-                       f'path = "{gain}"\nstep = 0.1\n[blocks.c]\ntype = "Constant"\nvalue = 1.0\n')
+                       f'path = "{gain}"\nstep = 0.02\n[blocks.c]\ntype = "Constant"\nvalue = 1.0\n')
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     run = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(diagram), "--out",
