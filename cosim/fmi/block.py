@@ -758,21 +758,30 @@ def _fmi2_dispatch(env, instance_name, status, category, message):
 
 
 def _fmi2_callbacks(target):
-    """FMI 2 callbacks whose logger reaches `target`.
-
-    fmpy's proxy that formats the variadic message keeps ONE logger in a static variable,
-    so every instance shares one permanent callback that dispatches on componentEnvironment."""
+    """FMI 2 callbacks whose logger reaches `target` (through point_fmi2_proxy's logger)."""
     from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
-    if not _FMI2_LOGGER:
-        _FMI2_LOGGER.append(fmi2CallbackLoggerTYPE(_fmi2_dispatch))
+                           fmi2CallbackFunctions)
     key = id(target)
     _FMI2_TARGETS[key] = target
     callbacks = fmi2CallbackFunctions()
-    callbacks.logger = _FMI2_LOGGER[0]
+    callbacks.logger = point_fmi2_proxy()
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
     callbacks.componentEnvironment = key
-    addLoggerProxy(ctypes.byref(callbacks))
     return callbacks
+
+
+def point_fmi2_proxy():
+    """Point fmpy's proxy that formats FMI 2's variadic log messages at cosim's one permanent
+    logger, which dispatches on componentEnvironment; returns the proxy, the logger to give
+    an FMU. The proxy keeps ONE target in a static variable for every instance, and
+    fmpy.simulate_fmu points it at a callback of its own that is freed when it returns: a
+    later message of any instance would call freed memory (a crash)."""
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    from fmpy.logging import addLoggerProxy
+    if not _FMI2_LOGGER:
+        _FMI2_LOGGER.append(fmi2CallbackLoggerTYPE(_fmi2_dispatch))
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _FMI2_LOGGER[0]
+    addLoggerProxy(ctypes.byref(callbacks))     # the target kept, the field set to the proxy
+    return callbacks.logger
