@@ -64,9 +64,10 @@ def edit(tmp_path, browser):  # noqa: F811
 
 
 def answered(page, action, what="**/api/op"):
-    """Do `action` and wait for the server's answer to it."""
+    """Do `action`, wait for the server's answer to it and for the page to show it."""
     with page.expect_response(what):
         action()
+    page.wait_for_function("!Number(document.body.dataset.pending || 0)")
 
 
 def add_block(page, kind, name):

@@ -6,13 +6,21 @@ const $ = (id) => document.getElementById(id);
 const SETTINGS = ["t_end", "solver", "rtol", "atol", "max_step", "output_interval"];
 let state = null, palette = [], selected = null, wire = null, dragFrom = null, plotted = new Set(), lastRun = null;
 
+// document.body.dataset.pending counts the operations sent and not yet shown (the page's
+// busy cursor; tests wait for it to reach 0)
 async function call(url, body) {
-  const response = await fetch(url, body === undefined ? {} : {
-    method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify(body)});
-  const data = await response.json();
-  if (data.svg !== undefined) show(data);
-  if (data.error) report(data.error);
-  return data;
+  const pending = (delta) => { document.body.dataset.pending = Number(document.body.dataset.pending || 0) + delta; };
+  pending(1);
+  try {
+    const response = await fetch(url, body === undefined ? {} : {
+      method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify(body)});
+    const data = await response.json();
+    if (data.svg !== undefined) show(data);
+    if (data.error) report(data.error);
+    return data;
+  } finally {
+    pending(-1);
+  }
 }
 const op = (body) => call("api/op", body);
 
