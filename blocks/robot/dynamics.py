@@ -136,8 +136,9 @@ def _set_rows3(J, k, out):
 
 
 @njit(cache=True)
-def plant_jacobian(x, tau, p, motor_form, friction_model, stick_mode, J):
-    """Analytic d(dx)/dx (12x12) into J; the Coulomb sign term counts as constant."""
+def rigid_model(qa, qad, p):
+    """The generated rigid terms at (qa (rad), qad (rad/s)) and their partials:
+    M (9, row-major), C, G (3), dM (27: d M / d qa_l at 9 l), dC_dqa, dC_dqad, dG (9)."""
     M = np.empty(9)
     C = np.empty(3)
     G = np.empty(3)
@@ -145,8 +146,15 @@ def plant_jacobian(x, tau, p, motor_form, friction_model, stick_mode, J):
     dC_dqa = np.empty(9)
     dC_dqad = np.empty(9)
     dG = np.empty(9)
-    gen.rigid_terms(x[0:3], x[3:6], p, M, C, G)
-    gen.rigid_partials(x[0:3], x[3:6], p, dM, dC_dqa, dC_dqad, dG)
+    gen.rigid_terms(qa, qad, p, M, C, G)
+    gen.rigid_partials(qa, qad, p, dM, dC_dqa, dC_dqad, dG)
+    return M, C, G, dM, dC_dqa, dC_dqad, dG
+
+
+@njit(cache=True)
+def plant_jacobian(x, tau, p, motor_form, friction_model, stick_mode, J):
+    """Analytic d(dx)/dx (12x12) into J; the Coulomb sign term counts as constant."""
+    M, C, G, dM, dC_dqa, dC_dqad, dG = rigid_model(x[0:3], x[3:6], p)
     dx = np.empty(12)
     plant_derivatives(x, tau, p, motor_form, friction_model, stick_mode, dx)
     qadd = dx[3:6]
@@ -222,11 +230,7 @@ def gravity_feedforward(qa_ref, p, tau):
 @njit(cache=True)
 def gravity_feedforward_jacobian(qa_ref, p, J):
     """d tau_ff / d qa_ref (3x3) into J: n_j dG_j/dqa_k."""
-    dM = np.empty(27)
-    dC_dqa = np.empty(9)
-    dC_dqad = np.empty(9)
-    dG = np.empty(9)
-    gen.rigid_partials(qa_ref, np.zeros(3), p, dM, dC_dqa, dC_dqad, dG)
+    dG = rigid_model(qa_ref, np.zeros(3), p)[6]
     for j in range(3):
         for k in range(3):
             J[j, k] = p[_N + j] * dG[3 * j + k]
@@ -272,15 +276,7 @@ def refgen_jacobian(w, qa_ref, alpha, p, A):
     columns [w(9), qa_ref(3)]."""
     y = np.empty(9)
     refgen_outputs(w, qa_ref, alpha, p, y)
-    M = np.empty(9)
-    C = np.empty(3)
-    G = np.empty(3)
-    dM = np.empty(27)
-    dC_dqa = np.empty(9)
-    dC_dqad = np.empty(9)
-    dG = np.empty(9)
-    gen.rigid_terms(qa_ref, y[3:6], p, M, C, G)
-    gen.rigid_partials(qa_ref, y[3:6], p, dM, dC_dqa, dC_dqad, dG)
+    M, C, G, dM, dC_dqa, dC_dqad, dG = rigid_model(qa_ref, y[3:6], p)
     a2 = alpha * alpha
     for j in range(3):
         A[j, 6 + j] = 1.0 / p[_N + j]                      # qm_ref = z / n

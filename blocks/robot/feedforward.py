@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit
 
 from . import dynamics_generated as gen
+from .dynamics import rigid_model
 from .parameters import PARAM_INDEX
 
 _N = PARAM_INDEX["n1"]
@@ -33,15 +34,7 @@ def model_feedforward(qa, qad, qadd, p, tau):
 @njit(cache=True)
 def model_feedforward_jacobian(qa, qad, qadd, p, J):
     """d tau_ff / d [qa(3), qad(3), qadd(3)] into J (3 x 9)."""
-    M = np.empty(9)
-    C = np.empty(3)
-    G = np.empty(3)
-    dM = np.empty(27)
-    dC_dqa = np.empty(9)
-    dC_dqad = np.empty(9)
-    dG = np.empty(9)
-    gen.rigid_terms(qa, qad, p, M, C, G)
-    gen.rigid_partials(qa, qad, p, dM, dC_dqa, dC_dqad, dG)
+    M, C, G, dM, dC_dqa, dC_dqad, dG = rigid_model(qa, qad, p)
     for j in range(3):
         n = p[_N + j]
         for l in range(3):
