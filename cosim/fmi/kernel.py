@@ -396,9 +396,7 @@ class _Groups:
 
 
 def reason(block):
-    """Why the block cannot take the compiled path ('' when it can)."""
-    if block.kind != "me":
-        return "Co-Simulation is stepped through fmpy"
+    """Why the Model-Exchange block cannot take the compiled path ('' when it can)."""
     for spec in block.input_specs + block.output_specs:
         for v in spec.variables:
             if v.type not in _CODES[block.fmi]:
