@@ -9,6 +9,7 @@ from cosim.errors import CosimError
 
 MAX_EVALUATIONS = 10_000       # rounds of a tune search (each a simulation or a sweep)
 MAX_SEARCH_STEP = 5.0          # the search's first step, natural-log units (a factor 150)
+MIN_SEARCH_STEP = 1e-3         # ... and at least this (a factor 1.001: below, no figure moves)
 
 
 def number(value, option, low=0.0, high=math.inf, closed=False):
@@ -33,14 +34,15 @@ def whole(value, option, low=1, high=None):
 def tuning(requirements, evaluations, step):
     """CosimError unless a tune specification can be searched: limits (percent) finite and
     > 0, aim in (0, 1], a torque limit finite and > 0, 0 (no search: the start values are
-    validated as they are) to MAX_EVALUATIONS rounds, a first step in (0, MAX_SEARCH_STEP]."""
+    validated as they are) to MAX_EVALUATIONS rounds, a first step in [MIN_SEARCH_STEP,
+    MAX_SEARCH_STEP]."""
     number(requirements.overshoot, "tune --overshoot")
     number(requirements.stationary_error, "tune --stationary-error")
     number(requirements.aim, "tune --aim", high=1.0)
     if requirements.torque_limit is not None:
         number(requirements.torque_limit, "tune torque_limit")
     whole(evaluations, "tune --evaluations", 0, MAX_EVALUATIONS)
-    number(step, "tune --step", high=MAX_SEARCH_STEP)
+    number(step, "tune --step", low=MIN_SEARCH_STEP, high=MAX_SEARCH_STEP, closed=True)
 
 
 def distinct(items, option):

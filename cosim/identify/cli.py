@@ -56,7 +56,7 @@ def register(subparsers):
     tune.add_argument("--aim", type=float, default=0.5, help="fraction of each limit the search aims below "
                       "(default 0.5)")
     tune.add_argument("--step", type=float, default=0.7, help="first search step, natural-log units "
-                      "(default 0.7, a factor 2; smaller from good start values)")
+                      "(0.001 to 5; default 0.7, a factor 2; smaller from good start values)")
     tune.add_argument("--evaluations", type=int, default=150, help="rounds (simulations or sweeps) the search "
                       "may run (default 150)")
     tune.add_argument("--out", metavar="TUNED.toml", action="append", default=[],

@@ -26,8 +26,10 @@ def _error(capsys, argv):
     (["--stationary-error", "inf"], "tune --stationary-error must be a finite number > 0, got inf"),
     (["--evaluations", "1000000000"], "tune --evaluations must be a whole number from 0 to 10000, got 1000000000"),
     (["--evaluations", "-1"], "tune --evaluations must be a whole number from 0 to 10000, got -1"),
-    (["--step", "inf"], "tune --step must be a finite number > 0 and <= 5, got inf"),
-    (["--step", "-1"], "tune --step must be a finite number > 0 and <= 5, got -1.0"),
+    (["--step", "inf"], "tune --step must be a finite number >= 0.001 and <= 5, got inf"),
+    (["--step", "-1"], "tune --step must be a finite number >= 0.001 and <= 5, got -1.0"),
+    (["--step", "1e-300"], "tune --step must be a finite number >= 0.001 and <= 5, got 1e-300"),
+    (["--step", "0.0009"], "tune --step must be a finite number >= 0.001 and <= 5, got 0.0009"),
     (["--param", "ref.unit"], "tune ref.unit: '' is not a number or a vector of numbers"),
     (["--param", "pid.kp"], "tune --param pid.kp: given twice"),      # a second search dimension
     (["--out", "/nonexistent/cosim-test/tuned.toml"], "--out /nonexistent/cosim-test/tuned.toml: the folder /nonexistent/cosim-test does not exist"),
