@@ -42,10 +42,14 @@ def bare_diagram(path, fmi_type=None, input_file=None, output_variables=None, st
     _connect_inputs(diagram, fmu, input_file)
     ports = {v.name: spec.name for spec in fmu.output_specs for v in spec.variables}
     ports.update({spec.name: spec.name for spec in fmu.output_specs})
+    seen = set()
     for name in output_variables or ():
         if name not in ports:
             raise CosimError(f"--output-variables: '{name}' is no output of {path} "
                              f"(outputs: {', '.join(ports) or 'none'})")
+        if name in seen:        # was recorded once, silently
+            raise CosimError(f"--output-variables: '{name}' is given twice")
+        seen.add(name)
     logged = [ports[n] for n in output_variables] if output_variables else \
         [spec.name for spec in fmu.output_specs]
     for port in dict.fromkeys(logged):

@@ -103,6 +103,7 @@ def test_inputs_without_a_column_keep_their_start_values(tanks, tmp_path):
 
 @pytest.mark.parametrize("options, message", [
     (("--output-variables", "nothing"), "--output-variables: 'nothing' is no output of"),
+    (("--output-variables", "x", "m", "x"), "--output-variables: 'x' is given twice"),
     (("--input-file", "missing.csv"), "--input-file missing.csv: input file not found"),
     (("--input-file", "fifo.csv"), "--input-file fifo.csv: the input file is not a regular file"),
     (("--input-file", "/dev/zero"), "--input-file /dev/zero: the input file is not a regular file"),
