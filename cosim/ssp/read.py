@@ -160,6 +160,10 @@ class _Reader:
     def source(self, element, attribute, what):
         """The file a relative source URI names, inside the archive (or the SSD's folder)."""
         uri = element.get(attribute)
+        if "?" in uri or "#" in uri:            # urlparse drops an empty one: 'x.fmu?' is x.fmu
+            raise SSPError(self._at(element, f"{what}: source '{uri}': a query or fragment is not "
+                                             f"supported (a source names a file; a ? or # in its "
+                                             f"name is written %3F, %23)"))
         parsed = urlparse(uri)
         if parsed.scheme or parsed.netloc or parsed.fragment or uri.startswith("/"):
             raise SSPError(self._at(element, f"{what}: source '{uri}' is not supported "

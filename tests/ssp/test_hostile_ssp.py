@@ -3,6 +3,7 @@ parameter bindings, parameter mappings), zip bombs, XML tricks in each document 
 SSV, SSM), and what is unpacked (only what the SSD uses, removed after a failed load)."""
 import gc
 import os
+import re
 import zipfile
 
 import pytest
@@ -71,6 +72,19 @@ def test_a_component_source_out_of_the_archive_is_refused(fmus, planted, tmp_pat
     text = str(exc.value)
     assert "\n" not in text and "component 'pd'" in text
     assert f"source '{source}' points outside the archive" in text
+    assert leftovers(planted) == []
+
+
+@pytest.mark.parametrize("source", ["resources/pd.fmu?x=1", "resources/pd.fmu#frag", "resources/pd.fmu?",
+                                    "resources/pd.fmu#"])
+def test_a_source_with_a_query_or_fragment_is_refused_naming_it(fmus, planted, tmp_path, source):
+    """Issue 24: the query or fragment was dropped and resources/pd.fmu loaded."""
+    with pytest.raises(CosimError, match=rf"component 'pd': source '{re.escape(source)}': a query or "
+                                         rf"fragment is not supported"):
+        cosim.load(ssp(tmp_path / "q.ssp", one_pd(source), fmus["pd"]))
+    with pytest.raises(CosimError, match=r"source 'resources/g.ssv\?v=2': a query or fragment"):
+        cosim.load(ssp(tmp_path / "b.ssp", one_pd(bindings=binding("resources/g.ssv?v=2")), fmus["pd"],
+                       {"resources/g.ssv": ssv("g", {"gain1": 1.5})}))
     assert leftovers(planted) == []
 
 
