@@ -47,6 +47,7 @@ def read(path, where, validate=True):
     """The fmpy ModelDescription of an .fmu file, checked (FMUError naming `where`)."""
     data, root = read_document(path, where)
     _check_count(root.get("numberOfEventIndicators"), "numberOfEventIndicators", where)
+    _check_dimensions(root, where)
     checked = io.BytesIO()
     with zipfile.ZipFile(checked, "w") as copy:       # fmpy reads the document checked above
         copy.writestr("modelDescription.xml", data)
@@ -101,6 +102,42 @@ def _check_count(value, what, where):
         raise FMUError(f"{where}: {what} = {value!r} is not a whole number") from None
     if not 0 <= n <= MAX_ELEMENTS:
         raise FMUError(f"{where}: {what} = {n} (from 0 to {MAX_ELEMENTS} are supported)")
+
+
+def _check_dimensions(root, where):
+    """FMUError naming the variable for an FMI 3 <Dimension> that gives no size: a start that
+    is not a whole number, a reference to the variable itself or to one whose start is not a
+    whole number (fmpy failed on int(None) or int('1 2')).  A reference to no variable is
+    fmpy's to report."""
+    variables = [v for v in root.iterfind("ModelVariables/*") if isinstance(v.tag, str)]
+    by_reference = {v.get("valueReference"): v for v in variables}
+    for v in variables:
+        for d in v.iterfind("Dimension"):
+            start, reference = d.get("start"), d.get("valueReference")
+            if start is not None:
+                if not _whole(start):
+                    raise FMUError(f"{where}: variable '{v.get('name')}': <Dimension start="
+                                   f"{start[:40]!r}> is not a whole number")
+                continue
+            target = by_reference.get(reference)
+            if target is v:
+                raise FMUError(f"{where}: variable '{v.get('name')}': its <Dimension> refers to "
+                               f"its own value reference {reference}: an array cannot be sized "
+                               f"by itself (a dimension refers to a structural parameter)")
+            if target is not None and not _whole(target.get("start")):
+                size = target.get("start")
+                size = "has no start value" if size is None else \
+                    f"has the start {size[:40]!r}, not a whole number"
+                raise FMUError(f"{where}: variable '{v.get('name')}': its <Dimension> refers to "
+                               f"'{target.get('name')}' (value reference {reference}), which {size}")
+
+
+def _whole(text):
+    """True for the text of a whole number (a size)."""
+    try:
+        return text is not None and int(text) >= 0
+    except ValueError:
+        return False
 
 
 def _problems(md, root):

@@ -2,6 +2,7 @@
 the variable's name, before anything large is allocated.  The FMUs are zip archives made
 here (a model description and an empty file where the binary would be: nothing is loaded)."""
 import logging
+import re
 import zipfile
 
 import pytest
@@ -98,6 +99,29 @@ def test_a_broken_reference_is_refused(tmp_path):
     path = fmu(tmp_path, body, '<Output valueReference="1"/>', fmi=3)
     with pytest.raises(FMUError, match="invalid modelDescription.xml: it refers to value reference "
                                        "7, which no variable has"):
+        FMU("c", path=path)
+
+
+@pytest.mark.parametrize("body, message", [
+    ('<Float64 name="y" valueReference="1" causality="output"><Dimension valueReference="1"/></Float64>',
+     "variable 'y': its <Dimension> refers to its own value reference 1: an array cannot be sized by "
+     "itself (a dimension refers to a structural parameter)"),
+    ('<Float64 name="y" valueReference="1" causality="output" start="1 2"><Dimension valueReference="1"/>'
+     '</Float64>', "variable 'y': its <Dimension> refers to its own value reference 1"),
+    ('<UInt64 name="n" valueReference="2" causality="structuralParameter" variability="tunable"/>'
+     '<Float64 name="y" valueReference="1" causality="output"><Dimension valueReference="2"/></Float64>',
+     "variable 'y': its <Dimension> refers to 'n' (value reference 2), which has no start value"),
+    ('<UInt64 name="n" valueReference="2" causality="structuralParameter" variability="tunable" start="2.5"/>'
+     '<Float64 name="y" valueReference="1" causality="output"><Dimension valueReference="2"/></Float64>',
+     "variable 'y': its <Dimension> refers to 'n' (value reference 2), which has the start '2.5', not a "
+     "whole number"),
+    ('<Float64 name="y" valueReference="1" causality="output"><Dimension start="two"/></Float64>',
+     "variable 'y': <Dimension start='two'> is not a whole number")])
+def test_a_dimension_that_gives_no_size_is_refused_naming_the_variable(tmp_path, body, message):
+    """Issue 24: a dimension pointing at its own variable ended in fmpy's "int() argument must
+    be a string, ... not 'NoneType'"."""
+    path = fmu(tmp_path, body + "\n", '<Output valueReference="1"/>', fmi=3)
+    with pytest.raises(FMUError, match=re.escape(message)):
         FMU("c", path=path)
 
 
