@@ -29,12 +29,24 @@ HOOKS = """the model's C code defines NX, NZ and
     static void m_step(M *m, double t, double h)   CS doStep: sets time (<= t + h), terminate
     static int m_size(unsigned vr)        elements of the variable at vr (1 for a scalar)
     static int m_discrete_input(unsigned vr)       1 for an input of discrete variability
-and, with #define M_COMPLETED, static int m_completed(M *m): completedIntegratorStep's
-terminateSimulation; with #define M_DER_FAILS (FMI 2), static int m_der_fails(M *m):
+(NO_STATES_NO_EVENTS defines all but m_start, m_init and m_eval for scalars without states
+or events) and, with #define M_COMPLETED, static int m_completed(M *m):
+completedIntegratorStep's terminateSimulation; with #define M_DER_FAILS (FMI 2), static int m_der_fails(M *m):
 getDerivatives fails after m_der when it returns 1; with #define M_DIRECTIONAL the model
 defines fmi2GetDirectionalDerivative / fmi3GetDirectionalDerivative itself (build with
 directional=True to declare it); with #define M_CHECK_SET, static int m_check_set(M *m,
 unsigned vr, double v): 1 refuses the set of v at vr (after logging why)"""
+
+NO_STATES_NO_EVENTS = r"""
+#define NX 0
+#define NZ 0
+static void m_der(M *m, double *dx) {}
+static void m_ind(M *m, double *z) {}
+static void m_event(M *m) { m->next_defined = 0; }
+static void m_step(M *m, double t, double h) { m->time = t + h; }
+static int m_size(unsigned vr) { return 1; }
+static int m_discrete_input(unsigned vr) { return 0; }
+"""       # the hooks of a model of scalars without states or events: it adds m_start, m_init, m_eval
 
 COMMON = r"""
 #include <stdio.h>

@@ -19,22 +19,14 @@ from cosim.errors import CosimError
 from cosim.fmi.block import FMU
 from cosim.fmi.errors import FMUError
 from cosim_blocks.sources import Constant
-from tests.fmi.cfmu import Var, build
+from tests.fmi.cfmu import NO_STATES_NO_EVENTS, Var, build
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
-GAIN_C = r"""
-#define NX 0
-#define NZ 0
+GAIN_C = NO_STATES_NO_EVENTS + r"""
 static void m_start(M *m) { m->r[0] = 2.0; }
 static void m_init(M *m) {}
 static void m_eval(M *m) { m->r[2] = m->r[0] * m->r[1]; }
-static void m_der(M *m, double *dx) {}
-static void m_ind(M *m, double *z) {}
-static void m_event(M *m) { m->next_defined = 0; }
-static void m_step(M *m, double t, double h) { m->time = t + h; }
-static int m_size(unsigned vr) { return 1; }
-static int m_discrete_input(unsigned vr) { return 0; }
 """
 GAIN_VARS = [Var("k", "Float64", 0, "parameter", "fixed", 2.0),
              Var("u", "Float64", 1, "input", "continuous", 0.0),

@@ -15,7 +15,7 @@ from cosim.errors import DiagramError
 from cosim.fmi.block import FMU
 from cosim_blocks.math import Gain
 from cosim_blocks.sources import Constant
-from tests.fmi.cfmu import Var, build, fmpy_rows
+from tests.fmi.cfmu import NO_STATES_NO_EVENTS, Var, build, fmpy_rows
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 TYPES = {"me": "ModelExchange", "cs": "CoSimulation"}
@@ -144,9 +144,7 @@ def test_the_unconnected_inputs_setting_in_a_diagram_file(alias_fmus, tmp_path):
 
 
 # -- names as the FMU writes them, mixed-unit arrays ---------------------------------------
-MIXED_C = r"""
-#define NX 0
-#define NZ 0
+MIXED_C = NO_STATES_NO_EVENTS + r"""
 enum { U = 0, O1 = 1, O2 = 2, W = 3, F = 4, Q1 = 5, Q2 = 6 };
 static void m_start(M *m) { m->r[U] = 1.0; }
 static void m_init(M *m) {}
@@ -155,12 +153,6 @@ static void m_eval(M *m) {
     m->r[O1] = u; m->r[O2] = 20.0 + u; m->r[W] = 2.0 * u; m->r[F] = u / 10.0;
     m->r[Q1] = u; m->r[Q2] = -u;
 }
-static void m_der(M *m, double *dx) {}
-static void m_ind(M *m, double *z) {}
-static void m_event(M *m) { m->next_defined = 0; }
-static void m_step(M *m, double t, double h) { m->time = t + h; }
-static int m_size(unsigned vr) { return 1; }
-static int m_discrete_input(unsigned vr) { return 0; }
 """
 MIXED_VARS = [Var("u", "Float64", 0, "input", "continuous", 1.0),
               Var("outputs[1]", "Float64", 1, "output"),
@@ -215,19 +207,11 @@ def test_cosim_check_shows_names_as_references_write_them(tmp_path, capsys):
 
 
 # -- a schema error that does not matter, units -----------------------------------------
-UNITS_C = r"""
-#define NX 0
-#define NZ 0
+UNITS_C = NO_STATES_NO_EVENTS + r"""
 enum { U = 0, A = 1, B = 2, C = 3 };
 static void m_start(M *m) { m->r[U] = 1.0; }
 static void m_init(M *m) {}
 static void m_eval(M *m) { m->r[A] = 9.81 * m->r[U]; m->r[B] = m->time; m->r[C] = 2.0 * m->time; }
-static void m_der(M *m, double *dx) {}
-static void m_ind(M *m, double *z) {}
-static void m_event(M *m) { m->next_defined = 0; }
-static void m_step(M *m, double t, double h) { m->time = t + h; }
-static int m_size(unsigned vr) { return 1; }
-static int m_discrete_input(unsigned vr) { return 0; }
 """
 UNITS = ('<UnitDefinitions><Unit name="m/s²"><BaseUnit m="1" s="-2"/></Unit>'
          '<Unit name="deg"><BaseUnit rad="1"/></Unit></UnitDefinitions>\n')
