@@ -10,6 +10,7 @@ fix; it now finds the problem stiff after 10 steps and LSODA takes over); over t
 experiment (1e-5 to 1e8 s) LSODA fails after the event at 2e7 s (Radau goes on from there).
 fmpy (CVode at rtol 1e-8, or 1e-6 over 1e8 s: its absolute tolerance is rtol
 times the states' nominal values, 1 here) is the reference, row by row."""
+import contextlib
 import shutil
 
 import fmpy
@@ -92,7 +93,11 @@ def test_auto_gives_way_to_lsoda_where_the_problem_becomes_stiff(roberts):
 
 @pytest.mark.parametrize("compiled", (True, False), ids=("compiled", "fmpy-path"))
 def test_auto_goes_on_with_radau_where_lsoda_fails_after_an_event(roberts, compiled):
-    result, reference = _run(roberts, 1e8, 1e-6, compiled)   # CVode's mxstep stops at 1e-8
+    """LSODA's failure on the compiled path is scipy's UserWarning, expected here."""
+    failing = pytest.warns(UserWarning, match="lsoda: Repeated convergence failures") if compiled \
+        else contextlib.nullcontext()
+    with failing:
+        result, reference = _run(roberts, 1e8, 1e-6, compiled)   # CVode's mxstep stops at 1e-8
     _agree(result, reference)
     if not compiled:            # the fmpy path's Jacobian (differences) takes LSODA past the event
         assert result.info["solver"] in ("LSODA", "Radau")
