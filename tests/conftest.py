@@ -1,5 +1,10 @@
 """Fixtures for every test."""
+import os
+import shutil
+
 import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @pytest.fixture(autouse=True)
@@ -10,3 +15,16 @@ def _fmi2_log_proxy_alive():
     from cosim.fmi.block import point_fmi2_proxy
     point_fmi2_proxy()
     yield
+
+
+@pytest.fixture(scope="session")
+def joint_step_robot_fmu(tmp_path_factory):
+    """diagrams/joint_step_ff.toml's robot exported as `cosim export-fmu` does (FMI 2.0, ME and
+    CS), built once for the drawing and FMU-swap tests (they only read it)."""
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    import cosim
+    from cosim.fmi.export import block_c_model, export_fmu
+    diagram = cosim.load(os.path.join(ROOT, "diagrams", "joint_step_ff.toml"))
+    model = block_c_model(diagram.blocks["robot"], "robot")
+    return str(export_fmu(model, tmp_path_factory.mktemp("joint_step_robot") / "robot.fmu"))

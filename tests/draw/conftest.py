@@ -14,15 +14,12 @@ FMU_DIAGRAMS = ("joint_step_ff_fmu.toml", "trajectory_ab_fmu.toml")   # robot = 
 
 
 @pytest.fixture(scope="session")
-def robot_fmu(tmp_path_factory):
-    """diagrams/joint_step_ff.toml's robot as an FMI 2.0 FMU (ME and CS) in a temporary folder."""
+def robot_fmu(request):
+    """diagrams/joint_step_ff.toml's robot as an FMI 2.0 FMU (ME and CS), built once a session
+    (tests/conftest.py's joint_step_robot_fmu)."""
     if shutil.which("gcc") is None:
         pytest.fail("the drawing tests build an FMU: they need gcc")
-    import cosim
-    from cosim.fmi.export import block_c_model, export_fmu
-    diagram = cosim.load(os.path.join(DIAGRAMS, "joint_step_ff.toml"))
-    model = block_c_model(diagram.blocks["robot"], "robot")
-    return str(export_fmu(model, tmp_path_factory.mktemp("draw_fmu") / "robot.fmu"))
+    return request.getfixturevalue("joint_step_robot_fmu")
 
 
 @pytest.fixture(scope="session")

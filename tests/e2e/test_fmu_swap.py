@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.fmi.export import block_c_model, export_fmu
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DIAGRAMS = os.path.join(ROOT, "diagrams")
@@ -15,11 +14,10 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
 
 @pytest.fixture(scope="module")
-def robot_fmu(tmp_path_factory):
-    """The plant of joint_step_ff.toml exported as `cosim export-fmu` does (FMI 2, ME + CS)."""
-    diagram = cosim.load(os.path.join(DIAGRAMS, "joint_step_ff.toml"))
-    model = block_c_model(diagram.blocks["robot"], "robot")
-    return str(export_fmu(model, tmp_path_factory.mktemp("fmu") / "robot.fmu"))
+def robot_fmu(joint_step_robot_fmu):
+    """The plant of joint_step_ff.toml exported as `cosim export-fmu` does (FMI 2, ME + CS;
+    built once a session, tests/conftest.py)."""
+    return joint_step_robot_fmu
 
 
 # both sides at tolerances tight enough that what differs is the model, not the solver's error

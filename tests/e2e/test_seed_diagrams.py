@@ -1,13 +1,12 @@
 """The seed's experiments of section 6.2, run from the diagram files, against its numbers."""
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 import cosim
+from cosim.cli import main
 from cosim_blocks.robot.kinematics import forward_kinematics
 from cosim.metrics import compute
 
@@ -93,14 +92,17 @@ def test_line_move_speed_peaks_as_the_quintic_says(line_move):
     assert line_move[2]["path"]["peak_speed_m_s"] == pytest.approx(0.1875, rel=0.06)
 
 
-def test_cli_prints_the_metrics_as_json(tmp_path):
+def test_cli_prints_the_metrics_as_json(tmp_path, capsys, monkeypatch):
+    """In this process (its compiled plan of Figure 29 reused): `python -m cosim` as a process
+    is tested in tests/cli."""
     out = tmp_path / "fig29.csv"
     png = tmp_path / "fig29.png"
-    proc = subprocess.run([sys.executable, "-m", "cosim", "run", os.path.join(DIAGRAMS, "joint_step_noff.toml"),
-                           "--metrics-json", "--quiet", "--out", str(out), "--plot", str(png)],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    metrics = json.loads(proc.stdout)
+    monkeypatch.chdir(ROOT)
+    code = main(["run", os.path.join(DIAGRAMS, "joint_step_noff.toml"), "--metrics-json", "--quiet",
+                 "--out", str(out), "--plot", str(png)])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    metrics = json.loads(captured.out)
     assert metrics["joints"][1]["stationary_error_pct"] == pytest.approx(130.0, abs=3.0)
     header = out.read_text().splitlines()[0].split(",")
     assert header[0] == "time" and "robot.qa[2]" in header and "controller.tau[3]" in header
