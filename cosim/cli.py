@@ -146,7 +146,7 @@ def _simulation_options(p):
     p.add_argument("--t-end", "--stop-time", type=float, help="stop time (s)")
     p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
                    help="override a parameter (a TOML value, e.g. '[1, 2]' or '{value = 5, unit = \"deg\"}')")
-    p.add_argument("--solver", help="auto, RK45, RK23, DOP853, Radau, BDF or LSODA")
+    p.add_argument("--solver", help="auto, RK45, RK23, DOP853, Radau, BDF, LSODA or CVODE")
     p.add_argument("--rtol", "--relative-tolerance", type=float,
                    help="relative tolerance of the solver (0 < rtol < 1)")
     p.add_argument("--atol", type=float, help="absolute tolerance of the solver (> 0)")

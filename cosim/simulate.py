@@ -16,6 +16,7 @@ from scipy.sparse import csgraph
 from .block import Block
 from .diagram import MAX_ROWS, Subsystem, setting_error
 from .errors import BecameStiff, CosimError, Interrupted, SimulationError, SolverFailed, Terminate
+from .culprit import calm as _calm, culprit as _culprit
 from .events import after_event, crossed, locate
 from .initial import start_outputs
 from .overflow import bounded, first, what
@@ -28,7 +29,7 @@ log = logging.getLogger("cosim")
 
 _CLASSES = {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.DOP853,
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
-IMPLICIT = ("Radau", "BDF", "LSODA")
+IMPLICIT = ("Radau", "BDF", "LSODA", "CVODE")
 STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff ...
 STIFF_RATIO = 500      # ... when its fastest mode is also this many times its slowest
 STALL_FLOOR = 1e-10    # a step or an event advancing less than this times max(1, t_end) ...
@@ -184,6 +185,7 @@ class Run:
         self.rows = Recording(len(self.columns), 256 if self.grid is None else
                               min(len(self.grid), GRID_ROWS_AT_ONCE))
         self.info = {}
+        self.cvode = None                 # solver CVODE: its loop (cosim.cvode_loop)
         self.step_hooks = [e for e in plan.entries if e.block.wants_step_completed]
         self.time_events = [e for e in plan.entries
                             if type(e.block).next_time_event is not Block.next_time_event]
@@ -357,6 +359,9 @@ class Run:
             elif (segment := self.whole_segments(method) and
                   self._integrate_segment(t, x, t_stop)):
                 (t, x), event = segment, False
+            elif method == "CVODE":       # stepped by compiled code
+                from .cvode_loop import integrate
+                t, x, z_prev, h_last, event = integrate(self, method, t, x, t_stop, z_prev, bar)
             else:       # stepped here; also a whole segment that went not finite: where and why
                 (t, x, z_prev, h_last, event), method = integrate_retrying(
                     self, method, t, x, t_stop, z_prev, h_last, bar)
@@ -765,33 +770,6 @@ def _up_to(method, rhs, jac, t_old, x_old, t_ev, kwargs, dense):
     sol = integrate.solve_ivp(rhs, (t_old, t_ev), x_old, method=method, dense_output=True,
                               **options)
     return sol.sol if sol.success else dense
-
-
-def _culprit(plan, t, x):
-    """Which block to blame for a solver failure at (t, x): a not-finite signal just after t,
-    else the fastest-changing states."""
-    try:
-        for s in (t, t + 1e-12 * max(1.0, abs(t))):     # the solver failed to step past t
-            dx = plan.rhs(s, x)
-            bad = np.flatnonzero(~np.isfinite(plan.S))
-            if bad.size:
-                name, port = max((k for k, start in plan.signal_offsets.items() if start <= bad[0]),
-                                 key=plan.signal_offsets.get)
-                return f" (signal '{name}.{port}' is not finite there: block '{name}')"
-            if not bounded(dx):
-                i = first(dx)
-                return f" (the derivative of block '{plan.state_owner[i]}' {what(dx[i])} there)"
-        dx = np.abs(plan.rhs(t, x))
-        return f" (fastest-changing states in block '{plan.state_owner[int(np.argmax(dx))]}')"
-    except Exception:
-        return ""
-
-
-def _calm(culprit):
-    """Whether a failure with this culprit (_culprit's text) blew nothing up: then another
-    solver may go on (cosim.retry); where a value is not finite or overflows, an implicit
-    solver would only hide the blow-up (Radau ends x' = 1e10 x + 1 at -1e-10)."""
-    return culprit.startswith(" (fastest-changing")
 
 
 def _chatter(plan, t, x):

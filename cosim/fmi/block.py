@@ -222,6 +222,20 @@ class FMU(Block):
             return None
         return "differences" if self._compiled.directional is None else "directional derivatives"
 
+    def compiled_events(self):
+        """(kernel parameters, event indicators, completedIntegratorStep's address or 0)
+        of the compiled path, for a solver that calls them from compiled code
+        (cosim.cvode_loop); None off that path."""
+        if not self._fast or self._initializing:
+            return None
+        step = 0
+        if self.needs_step_call:
+            fn = self._running().fmu._functions.get(f"fmi{self.fmi}CompletedIntegratorStep")
+            step = ctypes.cast(fn, ctypes.c_void_p).value if fn is not None else 0
+            if not step:
+                return None
+        return self._compiled.params, self.nz, step
+
     def _compiled_failed(self, call, status):
         """A call of the compiled kernels failed: the FMUError of today's path."""
         inst = self._running()
