@@ -196,7 +196,8 @@ class Solver:
 
     def restart(self, t0, x0, t_stop, z_hold, first_step=None):
         """Start again at (t0, x0) towards t_stop (time held at its left limit inside), the
-        indicators no row computes held at z_hold's values."""
+        indicators no row computes held at z_hold's values; first_step (s): the first
+        step to try (None: CVODE's estimate)."""
         lib = self.lib
         self.x[:] = x0
         if self.n_z:
@@ -204,8 +205,7 @@ class Solver:
         self.ctx.view(np.float64)[pg.T_LEFT] = np.nextafter(t_stop, -np.inf)
         self._check(lib.CVodeReInit(self.mem, t0, self.y), "CVodeReInit")
         self._check(lib.CVodeSetStopTime(self.mem, t_stop), "CVodeSetStopTime")
-        if first_step:
-            self._check(lib.CVodeSetInitStep(self.mem, first_step), "CVodeSetInitStep")
+        self._check(lib.CVodeSetInitStep(self.mem, first_step or 0.0), "CVodeSetInitStep")
 
     def counts(self):
         """(steps, right-hand sides, Jacobians) since the last restart."""

@@ -186,15 +186,16 @@ def reason(run):
     return ""
 
 
-def integrate(run, method, t0, x0, t_stop, z_prev, bar):
-    """The run's interval t0 -> t_stop with CVODE: (t, x, z, h, event) as Run._integrate."""
+def integrate(run, method, t0, x0, t_stop, z_prev, h_last, bar):
+    """The run's interval t0 -> t_stop with CVODE: (t, x, z, h, event) as Run._integrate
+    (h_last: the last step before, the first one tried)."""
     if run.cvode is None:
         problem = reason(run)
         if problem:
             raise SimulationError(f"solver {method}: {problem} (use auto, Radau or LSODA)",
                                   run.result())
         run.cvode = Loop(run)
-    return run.cvode.integrate(t0, x0, t_stop, z_prev, bar)
+    return run.cvode.integrate(t0, x0, t_stop, z_prev, h_last, bar)
 
 
 class Loop:
@@ -244,9 +245,10 @@ class Loop:
         idx = np.asarray(idx, dtype=np.int64) + self.run.plan.fused.d.size
         return [self._address(idx), idx.size, self._address(np.zeros(max(idx.size, 1)))]
 
-    def integrate(self, t0, x0, t_stop, z_prev, bar):
+    def integrate(self, t0, x0, t_stop, z_prev, h_last, bar):
         run, plan, s = self.run, self.run.plan, self.solver
-        s.restart(t0, x0, t_stop, z_prev if z_prev is not None else ())
+        s.restart(t0, x0, t_stop, z_prev if z_prev is not None else (),
+                  min(h_last, t_stop - t0) if h_last else None)
         fstate, istate = self.fstate, self.istate
         fstate[T], fstate[T_STOP], fstate[T_OLD] = t0, t_stop, t0
         istate[PHASE], istate[GRID_POS] = STEP, run.grid_pos
