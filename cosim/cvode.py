@@ -125,6 +125,7 @@ class _Library:
         for dll, name, res, args in (
                 (core, "SUNContext_Create", I, [I, P]), (core, "SUNContext_Free", I, [P]),
                 (core, "SUNContext_PushErrHandler", I, [P, P, P]),
+                (core, "SUNContext_ClearErrHandlers", I, [P]),
                 (lib.sundials_nvecserial, "N_VNew_Serial", P, [I64, P]),
                 (core, "N_VDestroy", None, [P]),
                 (lib.sundials_sunmatrixdense, "SUNDenseMatrix", P, [I64, I64, P]),
@@ -137,7 +138,8 @@ class _Library:
                 (cv, "CVodeSetLinearSolver", I, [P, P, P]), (cv, "CVodeSetJacFn", I, [P, P]),
                 (cv, "CVodeSetUserData", I, [P, P]), (cv, "CVodeSetMaxStep", I, [P, D]),
                 (cv, "CVodeSetStopTime", I, [P, D]),
-                (cv, "CVodeSetInitStep", I, [P, D]), (cv, "CVodeSetNoInactiveRootWarn", I, [P]),
+                (cv, "CVodeSetNoInactiveRootWarn", I, [P]),
+                (cv, "CVodeSetMaxHnilWarns", I, [P, I]),
                 (cv, "CVodeGetNumSteps", I, [P, P]), (cv, "CVodeGetNumRhsEvals", I, [P, P]),
                 (cv, "CVodeGetNumJacEvals", I, [P, P]), (cv, "CVodeFree", None, [P]),
                 (cv, "CVode", I, [P, D, P, P, I]), (cv, "CVodeGetDky", I, [P, D, I, P]),
@@ -173,6 +175,7 @@ class Solver:
         self.sunctx = ctypes.c_void_p()
         self._check(lib.SUNContext_Create(0, ctypes.byref(self.sunctx)), "SUNContext_Create")
         self._handler = ERROR_HANDLER(self._error)
+        lib.SUNContext_ClearErrHandlers(self.sunctx)          # no printing to stderr
         lib.SUNContext_PushErrHandler(self.sunctx, self._handler, None)
         self.y = lib.N_VNew_Serial(n, self.sunctx)
         self.ky = lib.N_VNew_Serial(n, self.sunctx)
@@ -188,16 +191,17 @@ class Solver:
         self._check(lib.CVodeSetUserData(self.mem, ctx.ctypes.data), "CVodeSetUserData")
         self._check(lib.CVodeSetLinearSolver(self.mem, self.LS, self.A), "CVodeSetLinearSolver")
         self._check(lib.CVodeSetJacFn(self.mem, jacobian.address), "CVodeSetJacFn")
+        lib.CVodeSetMaxHnilWarns(self.mem, -1)       # t + h == t: the driver sees no progress
         if n_z:
             self._check(lib.CVodeRootInit(self.mem, n_z, roots.address), "CVodeRootInit")
             lib.CVodeSetNoInactiveRootWarn(self.mem)
         if np.isfinite(max_step):
             self._check(lib.CVodeSetMaxStep(self.mem, max_step), "CVodeSetMaxStep")
 
-    def restart(self, t0, x0, t_stop, z_hold, first_step=None):
+    def restart(self, t0, x0, t_stop, z_hold):
         """Start again at (t0, x0) towards t_stop (time held at its left limit inside), the
-        indicators no row computes held at z_hold's values; first_step (s): the first
-        step to try (None: CVODE's estimate)."""
+        indicators no row computes held at z_hold's values (CVODE estimates its first
+        step: the last one before, taken at a higher order, can fail at order 1)."""
         lib = self.lib
         self.x[:] = x0
         if self.n_z:
@@ -205,7 +209,6 @@ class Solver:
         self.ctx.view(np.float64)[pg.T_LEFT] = np.nextafter(t_stop, -np.inf)
         self._check(lib.CVodeReInit(self.mem, t0, self.y), "CVodeReInit")
         self._check(lib.CVodeSetStopTime(self.mem, t_stop), "CVodeSetStopTime")
-        self._check(lib.CVodeSetInitStep(self.mem, first_step or 0.0), "CVodeSetInitStep")
 
     def counts(self):
         """(steps, right-hand sides, Jacobians) since the last restart."""

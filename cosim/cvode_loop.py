@@ -23,16 +23,18 @@ from .fmi import kernel as fmikernel
 from .overflow import OVERFLOW, bounded, first, what
 from .pointers import float_pointer, int_pointer
 
-DONE, ROOT, ROOM, PAUSE, FAILED, NOT_FINITE, BAD_ROW, STEP_EVENT, TERMINATE, HOOK_FAILED = \
-    range(10)
-T, T_STOP, T_OLD = range(3)                                         # fstate
-GRID_POS, N_ROWS, PHASE, KIND, FLAG, WHICH, STATUS, HAS_GRID = range(8)   # istate
+DONE, ROOT, ROOM, PAUSE, FAILED, NOT_FINITE, BAD_ROW, STEP_EVENT, TERMINATE, HOOK_FAILED, \
+    STALLED = range(11)
+T, T_STOP, T_OLD, FLOOR = range(4)                                  # fstate
+GRID_POS, N_ROWS, PHASE, KIND, FLAG, WHICH, STATUS, HAS_GRID, SMALL = range(9)   # istate
 STEP, FILL, HOOKS = range(3)                                        # PHASE
 INSIDE, LAST, AT_ROOT = range(3)                                    # KIND of the last step
 CVODE_FN, DKY_FN, ROOT_INFO_FN, MEM, Y, KY, TRET = range(7)        # the calls table
 H_X0, H_X1, H_U_INDEX, H_N_U, H_U_AT, H_P_AT, H_FN, H_FLAGS, HOOK_WIDTH = range(9)
 CV_ONE_STEP, CV_TSTOP_RETURN, CV_ROOT_RETURN = 2, 1, 2
 BUDGET = 1 << 14                    # steps per call of the driver
+STALL_FLOOR, STALL_COUNT = 1e-10, 10_000    # as cosim.simulate's: steps below the floor (times
+#                                             max(1, t_end)) this many times in a row stall
 ROWS_AT_ONCE = 4096
 
 
@@ -88,7 +90,8 @@ def advance(calls, x, dky, ctx, grid, log_index, hooks, fstate, istate, times, r
     """Step CVODE from fstate[T] towards fstate[T_STOP], rows into times/rows from
     istate[N_ROWS]; returns DONE, ROOT, ROOM (rows full), PAUSE (BUDGET steps), FAILED
     (istate[FLAG]: CVODE's flag), NOT_FINITE (the states), BAD_ROW (the last row),
-    STEP_EVENT, TERMINATE or HOOK_FAILED (hook istate[WHICH], status istate[STATUS])."""
+    STEP_EVENT, TERMINATE, HOOK_FAILED (hook istate[WHICH], status istate[STATUS]) or
+    STALLED (STALL_COUNT steps in a row below fstate[FLOOR])."""
     prog, B, t_left = pg._arrays(ctx)
     tret = carray(float_pointer(calls[TRET]), 1)
     t, t_stop = fstate[T], fstate[T_STOP]
@@ -110,6 +113,10 @@ def advance(calls, x, dky, ctx, grid, log_index, hooks, fstate, istate, times, r
             fstate[T_OLD] = t
             t = tret[0]
             steps += 1
+            istate[SMALL] = istate[SMALL] + 1 if t - fstate[T_OLD] < fstate[FLOOR] else 0
+            if istate[SMALL] > STALL_COUNT:
+                code = STALLED
+                break
             if not _bounded(x):
                 code = NOT_FINITE
                 break
@@ -186,16 +193,15 @@ def reason(run):
     return ""
 
 
-def integrate(run, method, t0, x0, t_stop, z_prev, h_last, bar):
-    """The run's interval t0 -> t_stop with CVODE: (t, x, z, h, event) as Run._integrate
-    (h_last: the last step before, the first one tried)."""
+def integrate(run, method, t0, x0, t_stop, z_prev, bar):
+    """The run's interval t0 -> t_stop with CVODE: (t, x, z, h, event) as Run._integrate."""
     if run.cvode is None:
         problem = reason(run)
         if problem:
             raise SimulationError(f"solver {method}: {problem} (use auto, Radau or LSODA)",
                                   run.result())
         run.cvode = Loop(run)
-    return run.cvode.integrate(t0, x0, t_stop, z_prev, h_last, bar)
+    return run.cvode.integrate(t0, x0, t_stop, z_prev, bar)
 
 
 class Loop:
@@ -229,7 +235,8 @@ class Loop:
                                s.ky, self.tret.ctypes.data], dtype=np.int64)
         self.grid = run.grid if run.grid is not None else np.zeros(0)
         self.log_index = np.ascontiguousarray(run.log_index + plan.fused.d.size, dtype=np.int64)
-        self.fstate, self.istate = np.zeros(3), np.zeros(8, dtype=np.int64)
+        self.fstate, self.istate = np.zeros(4), np.zeros(9, dtype=np.int64)
+        self.fstate[FLOOR] = STALL_FLOOR * max(1.0, abs(run.t_start), run.t_end)
         self.istate[HAS_GRID] = run.grid is not None
         self.root_info = np.zeros(max(plan.n_zero_crossings, 1), dtype=np.int32)
 
@@ -245,13 +252,12 @@ class Loop:
         idx = np.asarray(idx, dtype=np.int64) + self.run.plan.fused.d.size
         return [self._address(idx), idx.size, self._address(np.zeros(max(idx.size, 1)))]
 
-    def integrate(self, t0, x0, t_stop, z_prev, h_last, bar):
+    def integrate(self, t0, x0, t_stop, z_prev, bar):
         run, plan, s = self.run, self.run.plan, self.solver
-        s.restart(t0, x0, t_stop, z_prev if z_prev is not None else (),
-                  min(h_last, t_stop - t0) if h_last else None)
+        s.restart(t0, x0, t_stop, z_prev if z_prev is not None else ())
         fstate, istate = self.fstate, self.istate
         fstate[T], fstate[T_STOP], fstate[T_OLD] = t0, t_stop, t0
-        istate[PHASE], istate[GRID_POS] = STEP, run.grid_pos
+        istate[PHASE], istate[GRID_POS], istate[SMALL] = STEP, run.grid_pos, 0
         try:
             while True:
                 at, rows = run.rows.space(ROWS_AT_ONCE)
@@ -282,6 +288,11 @@ class Loop:
             raise SolverFailed(f"solver CVODE failed at t = {t:.6g} s: "
                                f"{s.explain(int(self.istate[FLAG]))}{culprit}", run.result(),
                                calm(culprit))
+        if code == STALLED:
+            culprit = blame(plan, t, x)
+            raise SolverFailed(f"solver CVODE: no progress at t = {t:.6g} s: {STALL_COUNT} steps "
+                               f"in a row below {self.fstate[FLOOR]:.3g} s{culprit}",
+                               run.result(), calm(culprit))
         if code == NOT_FINITE:
             i = first(x) if not bounded(x) else 0
             raise SimulationError(f"state of block '{plan.state_owner[i]}' {what(x[i])} at "

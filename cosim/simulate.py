@@ -361,8 +361,7 @@ class Run:
                 (t, x), event = segment, False
             elif method == "CVODE":       # stepped by compiled code
                 from .cvode_loop import integrate
-                t, x, z_prev, h_last, event = integrate(self, method, t, x, t_stop, z_prev, h_last,
-                                                      bar)
+                t, x, z_prev, h_last, event = integrate(self, method, t, x, t_stop, z_prev, bar)
             else:       # stepped here; also a whole segment that went not finite: where and why
                 (t, x, z_prev, h_last, event), method = integrate_retrying(
                     self, method, t, x, t_stop, z_prev, h_last, bar)
