@@ -175,6 +175,12 @@ def advance(calls, x, dky, ctx, grid, log_index, hooks, fstate, istate, times, r
     return code
 
 
+def _leading_bounded(rows):
+    """How many of the rows, from the first, are within cosim.overflow's bound."""
+    ok = np.all(np.abs(rows) <= OVERFLOW, axis=1)
+    return int(ok.size if ok.all() else np.argmin(ok))
+
+
 def reason(run):
     """Why the run's plan cannot be stepped by CVODE ('' when it can): a fused plan with
     states, whose zero crossings and step hooks are all compiled (FMUs on the compiled path)."""
@@ -254,6 +260,8 @@ class Loop:
 
     def integrate(self, t0, x0, t_stop, z_prev, bar):
         run, plan, s = self.run, self.run.plan, self.solver
+        if t_stop - t0 <= 1e-12 * max(1.0, abs(t_stop)):    # a step event at t_stop before
+            return t_stop, x0, z_prev, 0.0, False
         s.restart(t0, x0, t_stop, z_prev if z_prev is not None else ())
         fstate, istate = self.fstate, self.istate
         fstate[T], fstate[T_STOP], fstate[T_OLD] = t0, t_stop, t0
@@ -262,12 +270,19 @@ class Loop:
             while True:
                 at, rows = run.rows.space(ROWS_AT_ONCE)
                 istate[N_ROWS] = 0
-                code = advance(self.calls, s.x, s.dky, s.ctx, self.grid, self.log_index,
-                               self.hooks, fstate, istate, at, rows, self.hooks_need_outputs)
+                try:
+                    code = advance(self.calls, s.x, s.dky, s.ctx, self.grid, self.log_index,
+                                   self.hooks, fstate, istate, at, rows,
+                                   self.hooks_need_outputs)
+                finally:                # the rows filled count, even under a Ctrl-C
+                    n = int(istate[N_ROWS])
+                    run.grid_pos = int(istate[GRID_POS])
+                    good = _leading_bounded(rows[:n])
+                    run.rows.commit(good)
                 plan.fused.check()               # an FMU call that failed: its FMUError
-                n = int(istate[N_ROWS])
-                run.grid_pos = int(istate[GRID_POS])
-                run._commit(at[:n], rows[:n])
+                if good < n:
+                    run.rows.commit(1)
+                    run._not_finite(at[good], rows[good])
                 t = float(fstate[T])
                 if bar is not None:
                     bar.update(t - run.t_start - bar.n)

@@ -59,8 +59,9 @@ def _compile_kernel(ref):
 def compile_interpreter():
     """Run each function of cosim.program once on a small fused plan (an integrator loop):
     outputs, rhs and Jacobian from Python, then a run in odeint's loop with outputs on a
-    grid (banded or dense Jacobians are one compile: `banded` is a run-time flag), then the
-    parameters read again as a plan reused by the next run."""
+    grid (banded or dense Jacobians are one compile: `banded` is a run-time flag) and in
+    CVODE's (cosim.cvode_loop), then the parameters read again as a plan reused by the next
+    run."""
     from .diagram import Diagram
     from .plan import Plan
     from .registry import resolve
@@ -78,6 +79,7 @@ def compile_interpreter():
     plan.rhs(0.0, plan.x0)
     plan.jacobian(0.0, plan.x0)
     simulate(d, 1.0, plan=plan, solver="LSODA", output_interval=0.1)
+    simulate(d, 1.0, plan=plan, solver="CVODE", output_interval=0.1)   # cosim.cvode's callbacks
     plan.reread_parameters()        # as a run again of the same plan does (and a live session)
     from .fmi import kernel as fmikernel
     fmikernel.compile_indicators()  # what an FMU block calls from Python

@@ -1,15 +1,27 @@
-"""solver = "CVODE" (cosim.cvode, cosim.cvode_loop) on Model Exchange FMUs with events:
-the bouncing ball of test_import_me_events (state, time and step events,
-completedIntegratorStep), beside its exact solution and fmpy's CVode row by row."""
+"""solver = "CVODE" (cosim.cvode, cosim.cvode_loop) on Model Exchange FMUs compiled by the
+tests: the bouncing ball of test_import_me_events (state, time and step events,
+completedIntegratorStep) beside its exact solution and fmpy's CVode row by row; Dahlquist
+and the Robertson problem (test_stiff_choice) beside fmpy; a failing FMU call and Ctrl-C."""
+import os
+import shutil
+import signal
+import threading
+
 import fmpy
 import numpy as np
 import pytest
 
 from cosim.diagram import Diagram
+from cosim.errors import Interrupted, SimulationError
 from cosim.fmi.block import FMU
 from cosim_blocks.discrete import ZeroOrderHold
+from cosim_blocks.sources import Step
+from tests.fmi.cfmu import Var, build
+from tests.fmi.test_fmu_compiled import pendulums  # noqa: F401 (a fixture)
+from tests.fmi.test_import_me_events import ball_fmu, ball_fmus, ball_reference  # noqa: F401
+from tests.fmi.test_stiff_choice import RTOL, T_START, _agree, roberts  # noqa: F401
 
-from .test_import_me_events import ball_fmu, ball_fmus, ball_reference  # noqa: F401 (fixtures)
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
 
 def _ball(path, **start):
@@ -42,11 +54,12 @@ def test_events_on_an_output_grid(ball_fmu):
 
 def test_step_events_run_the_event_iteration(ball_fmu):
     """CVODE starts again at order 1 after each event, as fmpy's does: every 25 steps here
-    (within 1e-5 of the exact height, as fmpy at this rtol)."""
+    (within 1e-5 of the exact height, as fmpy at this rtol). A step event on the step that
+    ends at the kick is one event with it."""
     r = _ball(ball_fmu, step_event_every=25).simulate(t_end=1.0, rtol=1e-7, atol=1e-10,
                                                       max_step=0.01, solver="CVODE")
     steps, events = r["ball.steps"][-1], r["ball.events"][-1]
-    assert steps >= 200 and steps // 25 <= events - 2 <= steps // 25 + 1
+    assert steps >= 200 and steps // 25 - 1 <= events - 2 <= steps // 25 + 1
     np.testing.assert_allclose(r["ball.h"], ball_reference(r.time)[0], atol=1e-5)
 
 
@@ -76,3 +89,93 @@ def test_the_rows_match_fmpys_cvode(ball_fmu):
     for name in ("h", "v"):
         np.testing.assert_allclose(r[f"ball.{name}"], ref[name], atol=1e-6)
     np.testing.assert_array_equal(r["ball.bounces"], ref["bounces"])
+
+
+# -- Dahlquist (x' = -k x) and the Robertson problem, row by row beside fmpy's CVode --------
+DAHLQUIST_C = r"""
+#define NX 1
+#define NZ 0
+enum { X = 0, DX = 1, K = 2 };
+static void m_start(M *m) { m->r[K] = 1.0; }
+static void m_init(M *m) { m->x[0] = 1.0; }
+static void m_eval(M *m) { m->r[X] = m->x[0]; m->r[DX] = -m->r[K] * m->x[0]; }
+static void m_der(M *m, double *dx) { m_eval(m); dx[0] = m->r[DX]; }
+static void m_ind(M *m, double *z) {}
+static void m_event(M *m) { m->next_defined = 0; }
+static void m_step(M *m, double t, double h) { m->time = t + h; }
+static int m_size(unsigned vr) { return 1; }
+static int m_discrete_input(unsigned vr) { return 0; }
+"""
+DAHLQUIST_VARS = [Var("x", "Float64", 0, "output", "continuous"),
+                  Var("der(x)", "Float64", 1, "local", "continuous", derivative=0),
+                  Var("k", "Float64", 2, "parameter", "fixed", start=1.0)]
+
+
+@pytest.fixture(scope="module")
+def dahlquist(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dahlquist")
+    return {fmi: build(out, f"Dahlquist{fmi}", fmi, DAHLQUIST_C, DAHLQUIST_VARS, cs=False)
+            for fmi in (2, 3)}
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_dahlquist_matches_fmpy_row_by_row(dahlquist, fmi):
+    d = Diagram("dahlquist")
+    d.add(FMU("m", path=dahlquist[fmi], interface="me", start={"k": 2.0}))
+    r = d.simulate(t_end=10.0, rtol=1e-8, atol=1e-10, output_interval=0.1, solver="CVODE")
+    assert r.info["fmu_calls"] == {"m": "compiled"} and r.info["solver"] == "CVODE"
+    ref = fmpy.simulate_fmu(dahlquist[fmi], fmi_type="ModelExchange", stop_time=10.0,
+                            output_interval=0.1, relative_tolerance=1e-8,
+                            start_values={"k": 2.0}, record_events=False)
+    assert len(ref) == len(r.time) == 101
+    np.testing.assert_allclose(r.time, ref["time"], atol=1e-12)
+    np.testing.assert_allclose(r["m.x"], ref["x"], atol=1e-7)
+    np.testing.assert_allclose(r["m.x"], np.exp(-2.0 * r.time), atol=1e-7)
+
+
+def test_roberts_over_its_default_experiment_matches_fmpy(roberts):
+    """1e-5 to 1e8 s, the event at about 2e7 s included (where LSODA fails)."""
+    d = Diagram("roberts")
+    d.add(FMU("r", path=roberts, interface="me"))
+    d.log("r.y1", "r.y2", "r.y3")
+    r = d.simulate(t_start=T_START, t_end=1e8, rtol=RTOL, atol=1e-10, output_interval=2e5,
+                   solver="CVODE")
+    ref = fmpy.simulate_fmu(roberts, fmi_type="ModelExchange", start_time=T_START,
+                            stop_time=1e8, output_interval=2e5, relative_tolerance=1e-6,
+                            record_events=False)
+    assert r.info["solver"] == "CVODE" and "solver_retries" not in r.info
+    _agree(r, ref)
+
+
+# -- hostile: a failing FMU call, Ctrl-C ---------------------------------------------------
+def test_a_call_failing_inside_cvode_quotes_the_fmus_message(pendulums):
+    d = Diagram("swing")
+    d.add(FMU("p", path=pendulums[(2, False)], interface="me", start={"limit": 1.2}))
+    d.add(Step("push", step_time=0.0, initial=0.0, final=3.0))
+    d.connect("push.y", "p.u")
+    with pytest.raises(SimulationError) as failed:
+        d.simulate(t_end=5.0, output_interval=0.01, solver="CVODE")
+    message = str(failed.value)
+    assert "block 'p'" in message and \
+        "getDerivatives failed with status error: angle above its limit" in message
+    rows = failed.value.partial
+    assert rows.time.size > 10 and np.all(np.isfinite(rows["p.y"]))
+    assert np.all(np.diff(rows.time) > 0)
+
+
+def test_ctrl_c_keeps_the_rows_computed(dahlquist):
+    """SIGINT a second into a long run: Interrupted, with every row up to there."""
+    d = Diagram("long")
+    d.add(FMU("m", path=dahlquist[2], interface="me", start={"k": 1e-9}))
+    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(Interrupted) as stopped:
+            d.simulate(t_end=1e6, rtol=1e-10, atol=1e-14, max_step=1e-3, output_interval=1.0,
+                       solver="CVODE")
+    finally:
+        timer.cancel()
+    rows = stopped.value.partial
+    assert rows.time.size > 100
+    np.testing.assert_allclose(rows.time, np.arange(rows.time.size), atol=1e-9)
+    np.testing.assert_allclose(rows["m.x"], np.exp(-1e-9 * rows.time), rtol=1e-8)
