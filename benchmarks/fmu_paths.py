@@ -223,14 +223,16 @@ def reference_rows(log, out_dir, repeats=3):
         rows.append([name, "fmpy.simulate_fmu, CVode", f"{wall_fmpy * 1e3:.4g}", "1", "-", "-",
                      "CVode", "-"])
         compiled_rows = None
-        for label, compiled in (("one ME FMU block, compiled", True),
-                                ("one ME FMU block, fmpy path", False)):
+        for label, compiled, solver in (("one ME FMU block, compiled, auto", True, "auto"),
+                                        ("one ME FMU block, compiled, CVODE", True, "CVODE"),
+                                        ("one ME FMU block, fmpy path, auto", False, "auto")):
             d = cosim.Diagram(name)
             d.add(FMU("m", path=path, interface="me", compiled=compiled))
             d.log(*(f"m.{o}" for o in outputs))
             log(f"fmu paths: {name}, {label}")
-            wall, r = _median(lambda d=d: d.simulate(t_start=t0, t_end=t1, rtol=rtol,
-                                                     output_interval=interval), repeats)
+            wall, r = _median(lambda d=d, solver=solver: d.simulate(
+                t_start=t0, t_end=t1, rtol=rtol, output_interval=interval, solver=solver),
+                repeats)
             n = min(len(ref), len(r.time)) - 1            # the grid before t_end
             err = max(float(np.max(np.abs(r[f"m.{o}"][:n] - ref[o][:n])) /
                             max(np.max(np.abs(ref[o][:n])), 1e-300)) for o in outputs)
@@ -263,8 +265,9 @@ def fmu_report(quick, log):
     me_title = "Reference FMUs as one-block Model Exchange diagrams, beside fmpy"
     me_notes = ["x fmpy = median wall / fmpy.simulate_fmu's (CVode) at the same rtol and output "
                 "grid; error vs fmpy = max |ours - fmpy| / max |fmpy| over the outputs on the "
-                "grid before t_end; vs compiled = max relative difference of the fmpy path's "
-                "rows from the compiled path's"]
+                "grid before t_end; vs compiled = max relative difference of the row's "
+                "results from the first (compiled, auto) row's; solver: the one the run took "
+                "(auto's choice), CVODE: solver = \"CVODE\" (cosim/cvode_loop.py)"]
     if not reference:
         me_notes = [f"skipped: no Reference FMUs in {REFERENCE_FMUS}"]
     return ([(title, HEADER, rows, notes), (me_title, REFERENCE_HEADER, reference, me_notes)]

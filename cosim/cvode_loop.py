@@ -286,12 +286,32 @@ class Loop:
                 t = float(fstate[T])
                 if bar is not None:
                     bar.update(t - run.t_start - bar.n)
+                if code == STEP_EVENT:
+                    x_ev, goes_on = self._step_event(t)
+                    if goes_on:
+                        continue
+                    return t, x_ev, z_prev, t - float(fstate[T_OLD]), True
                 if code not in (ROOM, PAUSE):
                     return self._returned(code, t, t_stop, z_prev)
         finally:
             steps, rhs_calls, jacobians = s.counts()
             run._tally(rhs_calls, jacobians, steps)
             run.steps += steps
+
+    def _step_event(self, t):
+        """The event iteration of a step event at t: (x after it, whether CVODE goes on).
+        CVODE goes on without starting again at order 1 (as accurate as without the event)
+        where the event changed nothing it integrates (states, discrete states, the next
+        time events) and t is inside the interval."""
+        run, plan, s = self.run, self.run.plan, self.solver
+        x, d = s.x.copy(), plan.d.copy()
+        times = [e.block.next_time_event(t) for e in run.time_events]
+        x_ev = plan.events(t, x, np.ones(plan.n_zero_crossings, bool))
+        plan.major_step(t, x_ev, [])
+        run.record_point(t)
+        return x_ev, (self.istate[KIND] != LAST and np.array_equal(x_ev, x)
+                      and np.array_equal(plan.d, d)
+                      and times == [e.block.next_time_event(t) for e in run.time_events])
 
     def _returned(self, code, t, t_stop, z_prev):
         """What the driver's return code means: (t, x, z, h, event) or the error."""
@@ -312,17 +332,12 @@ class Loop:
             i = first(x) if not bounded(x) else 0
             raise SimulationError(f"state of block '{plan.state_owner[i]}' {what(x[i])} at "
                                   f"t = {t:.6g} s{blame(plan, t, x)}", run.result())
-        if code in (STEP_EVENT, TERMINATE, HOOK_FAILED):
+        if code in (TERMINATE, HOOK_FAILED):
             e = run.step_hooks[int(self.istate[WHICH])]
             if code == HOOK_FAILED:
                 e.block._compiled_failed("completedIntegratorStep", int(self.istate[STATUS]))
-            if code == TERMINATE:
-                raise Terminate(f"{e.block.where}: the FMU ended the simulation at "
-                                f"t = {t:.6g} s (completedIntegratorStep)", e.block, t, t)
-            x_ev = plan.events(t, x, np.ones(plan.n_zero_crossings, bool))
-            plan.major_step(t, x_ev, [])
-            run.record_point(t)
-            return t, x_ev, z_prev, h, True
+            raise Terminate(f"{e.block.where}: the FMU ended the simulation at "
+                            f"t = {t:.6g} s (completedIntegratorStep)", e.block, t, t)
         if code == ROOT:
             s.lib.CVodeGetRootInfo(s.mem, self.root_info.ctypes.data)
             fired = self.root_info[:plan.n_zero_crossings] != 0

@@ -53,14 +53,14 @@ def test_events_on_an_output_grid(ball_fmu):
 
 
 def test_step_events_run_the_event_iteration(ball_fmu):
-    """CVODE starts again at order 1 after each event, as fmpy's does: every 25 steps here
-    (within 1e-5 of the exact height, as fmpy at this rtol). A step event on the step that
-    ends at the kick is one event with it."""
-    r = _ball(ball_fmu, step_event_every=25).simulate(t_end=1.0, rtol=1e-7, atol=1e-10,
-                                                      max_step=0.01, solver="CVODE")
+    """A step event every 5 steps; its event iteration changes no state, so CVODE goes on
+    without starting again at order 1 (which made its steps 1e-5 s and the height 2e-5 m
+    off)."""
+    r = _ball(ball_fmu, step_event_every=5).simulate(t_end=1.0, rtol=1e-9, atol=1e-12,
+                                                     max_step=0.01, solver="CVODE")
     steps, events = r["ball.steps"][-1], r["ball.events"][-1]
-    assert steps >= 200 and steps // 25 - 1 <= events - 2 <= steps // 25 + 1
-    np.testing.assert_allclose(r["ball.h"], ball_reference(r.time)[0], atol=1e-5)
+    assert 100 <= steps <= 1000 and steps // 5 <= events - 2 <= steps // 5 + 1
+    np.testing.assert_allclose(r["ball.h"], ball_reference(r.time)[0], atol=1e-7)
 
 
 def test_a_time_event_at_a_sample_hit(ball_fmu):
