@@ -175,6 +175,13 @@ void robot_stick_torque(const double *x, const double *tau, const double *p,
 /* Static equilibrium at arm angles qa0 (at rest, K (qa - n qm) + G(qa) = 0):
  * writes the 12 states x0; the holding motor torques are tau = n G(qa0). */
 void robot_equilibrium(const double *qa0, const double *p, double *x0);
+/* Partials of robot_plant_derivatives into J (row-major, row stride `stride`, every
+ * entry of the 12 x 15 block written): columns 0-11 d(dx)/dx, 12-14 d(dx)/dtau; the
+ * Coulomb sign term counts as constant. Same maths as dynamics.py:plant_jacobian and
+ * plant_input_jacobian. */
+void robot_plant_jacobian(const double *x, const double *tau, const double *p,
+                          int motor_form, int friction_model,
+                          const double *stick_mode, double *J, int stride);
 """
 
 C_PLANT = r"""
@@ -263,6 +270,69 @@ void robot_equilibrium(const double *qa0, const double *p, double *x0)
         x0[3 + j] = 0.0;
         x0[6 + j] = (qa0[j] + G[j] / p[ROBOT_P_K1 + j]) / p[ROBOT_P_n1 + j];
         x0[9 + j] = 0.0;
+    }
+}
+
+static double friction_slope(const double *p, int friction_model, int j)
+{
+    switch (friction_model) {
+    case 0: return p[ROBOT_P_c1 + j];
+    case 1: return p[ROBOT_P_b1 + j];
+    default: return p[ROBOT_P_Ffric1 + j];
+    }
+}
+
+void robot_plant_jacobian(const double *x, const double *tau, const double *p,
+                          int motor_form, int friction_model,
+                          const double *stick_mode, double *J, int stride)
+{
+    double M[9], C[3], G[3], dM[27], dC_dqa[9], dC_dqad[9], dG[9], dx[12], column[3], out[3];
+    robot_rigid_terms(x, x + 3, p, M, C, G);
+    robot_rigid_partials(x, x + 3, p, dM, dC_dqa, dC_dqad, dG);
+    robot_plant_derivatives(x, tau, p, motor_form, friction_model, stick_mode, dx);
+    const double *qadd = dx + 3;
+    for (int i = 0; i < 12; ++i)
+        for (int c = 0; c < 15; ++c)
+            J[i * stride + c] = 0.0;
+    for (int k = 0; k < 3; ++k) {
+        const double n = p[ROBOT_P_n1 + k];
+        J[k * stride + 3 + k] = 1.0;
+        J[(6 + k) * stride + 9 + k] = 1.0;
+        /* d qadd / d qa_k = M^-1 (dr/dqa_k - dM/dqa_k qadd) */
+        for (int i = 0; i < 3; ++i) {
+            double dMq = 0.0;
+            for (int j = 0; j < 3; ++j)
+                dMq += dM[9 * k + 3 * i + j] * qadd[j];
+            column[i] = -dC_dqa[3 * i + k] - dG[3 * i + k] - dMq;
+        }
+        column[k] -= p[ROBOT_P_K1 + k];
+        solve3(M, column, out);
+        for (int i = 0; i < 3; ++i) J[(3 + i) * stride + k] = out[i];
+        /* d qadd / d qad_k */
+        for (int i = 0; i < 3; ++i)
+            column[i] = -dC_dqad[3 * i + k];
+        column[k] -= p[ROBOT_P_D1 + k];
+        solve3(M, column, out);
+        for (int i = 0; i < 3; ++i) J[(3 + i) * stride + 3 + k] = out[i];
+        /* d qadd / d qm_k and d qmd_k (only row k of r depends on them) */
+        column[0] = column[1] = column[2] = 0.0;
+        column[k] = p[ROBOT_P_K1 + k] * n;
+        solve3(M, column, out);
+        for (int i = 0; i < 3; ++i) J[(3 + i) * stride + 6 + k] = out[i];
+        column[k] = p[ROBOT_P_D1 + k] * n;
+        solve3(M, column, out);
+        for (int i = 0; i < 3; ++i) J[(3 + i) * stride + 9 + k] = out[i];
+        if (!(friction_model == 1 && stick_mode[k] != 0.0)) {
+            const double gain = (motor_form == 0 ? n * n : n) / p[ROBOT_P_Imzz1 + k];
+            double *row = J + (9 + k) * stride;
+            row[k] = gain * p[ROBOT_P_K1 + k];
+            row[3 + k] = gain * p[ROBOT_P_D1 + k];
+            row[6 + k] = -gain * p[ROBOT_P_K1 + k] * n;
+            row[9 + k] = -gain * (p[ROBOT_P_D1 + k] + friction_slope(p, friction_model, k)) * n;
+            /* stuck, or held by static friction (Karnopp): tau does not move it */
+            if (!(friction_model == 1 && n * x[9 + k] == 0.0))
+                row[12 + k] = gain / n;
+        }
     }
 }
 """

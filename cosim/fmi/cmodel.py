@@ -39,6 +39,16 @@ the time of its next time event (INFINITY: none); the FMU stops there (Model
 Exchange: nextEventTime; Co-Simulation: an internal step ends there). Such a model
 also implements model_event (which may do nothing).
 
+A model may give its exact partials (`CModel.jacobian`):
+
+    void model_jacobian(double t, const double *x, const double *u, const double *rp,
+                        const int *ip, double *J);
+
+into the zeroed J of (n_outputs + n_states) x (n_states + n_inputs), row-major, rows
+[y, dx], columns [x, u] (the layout of the blocks' numba Jacobian kernels), within the
+current modes. The FMU's directional derivatives and its Co-Simulation integrator then
+use it; without it they take differences of model_outputs and model_derivatives.
+
 The sources may `#include "model.h"`, which the exporter writes: it declares
 these functions and holds `CModel.include`.
 """
@@ -52,7 +62,7 @@ import numpy as np
 from cosim.errors import CosimError, ParameterError
 
 C_FUNCTIONS = ("model_initial_state", "model_derivatives", "model_outputs", "model_event_indicators",
-               "model_event", "model_time_event")
+               "model_event", "model_time_event", "model_jacobian")
 
 
 @dataclass(frozen=True)
@@ -117,6 +127,7 @@ class CModel:
     modes: names of integer discrete states (start 0, set by model_event), e.g. "stick[1]".
     discrete_states: names of real discrete states (set by model_time_event).
     time_events: the sources implement model_time_event (and model_event).
+    jacobian: the sources implement model_jacobian (exact partials).
     """
     name: str
     description: str
@@ -132,6 +143,7 @@ class CModel:
     default_experiment: DefaultExperiment = field(default_factory=DefaultExperiment)
     discrete_states: list[str] = field(default_factory=list)
     time_events: bool = False
+    jacobian: bool = False
 
     def __post_init__(self):
         if not self.name.isidentifier():
@@ -152,7 +164,8 @@ def scalar_names(signal: Signal | RealParameter) -> list[str]:
     return [f"{signal.name}[{i + 1}]" for i in range(signal.size)]
 
 
-BLOCK_FUNCTIONS = ("outputs", "derivatives", "zero_crossings", "event", "update", "initial", "next_event")
+BLOCK_FUNCTIONS = ("outputs", "derivatives", "zero_crossings", "event", "update", "initial", "next_event",
+                   "jacobian")
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,8 @@ indicators (see robot_model.c for the stick/slip rule) and may be switched to th
 models; one exported with a viscous model declares none and refuses Coulomb friction (an
 importer integrates it without looking for roots).
 The C code is fmus/robot/robot_model.c on top of robot_dynamics.c (generated from the
-same sympy model as the numba plant in blocks/robot/dynamics.py).
+same sympy model as the numba plant in blocks/robot/dynamics.py), with the plant's exact
+partials (model_jacobian) for the directional derivatives and the CS integrator.
 """
 from pathlib import Path
 
@@ -94,6 +95,7 @@ def robot_c_model_from(parameters: RobotParameters, qa0=(0.0, 0.0, 0.0), motor_f
         n_event_indicators=3 if events else 0,
         modes=[f"slip[{j}]" for j in (1, 2, 3)],
         default_experiment=DefaultExperiment(start=0.0, stop=1.0, step=1e-3, tolerance=1e-6),
+        jacobian=True,
     )
 
 

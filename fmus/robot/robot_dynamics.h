@@ -99,5 +99,12 @@ void robot_stick_torque(const double *x, const double *tau, const double *p,
 /* Static equilibrium at arm angles qa0 (at rest, K (qa - n qm) + G(qa) = 0):
  * writes the 12 states x0; the holding motor torques are tau = n G(qa0). */
 void robot_equilibrium(const double *qa0, const double *p, double *x0);
+/* Partials of robot_plant_derivatives into J (row-major, row stride `stride`, every
+ * entry of the 12 x 15 block written): columns 0-11 d(dx)/dx, 12-14 d(dx)/dtau; the
+ * Coulomb sign term counts as constant. Same maths as dynamics.py:plant_jacobian and
+ * plant_input_jacobian. */
+void robot_plant_jacobian(const double *x, const double *tau, const double *p,
+                          int motor_form, int friction_model,
+                          const double *stick_mode, double *J, int stride);
 
 #endif

@@ -65,6 +65,17 @@ void model_outputs(double t, const double *x, const double *u, const double *rp,
     for (int i = 0; i < 12; i++) y[i] = x[i];
 }
 
+/* Rows [y (12), dx (12)], columns [x (12), tau (3)], row-major, into the zeroed J: y = x, and
+   the plant's partials within the current modes (a slipping motor's Coulomb term a slip[j]
+   is constant; a stuck motor's acceleration is 0). */
+void model_jacobian(double t, const double *x, const double *u, const double *rp, const int *ip, double *J) {
+    double stuck[3];
+    (void)t;
+    for (int i = 0; i < 12; i++) J[i * 15 + i] = 1.0;
+    for (int j = 0; j < 3; j++) stuck[j] = ip[SLIP + j] == 0;
+    robot_plant_jacobian(x, u, rp, ip[MOTOR_FORM], ip[FRICTION_MODEL], stuck, J + 12 * 15, 15);
+}
+
 void model_event_indicators(double t, const double *x, const double *u, const double *rp, const int *ip,
                             double *z) {
     double torque[3];

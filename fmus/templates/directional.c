@@ -1,9 +1,12 @@
 /* Directional derivatives of an exported model (fmi2GetDirectionalDerivative,
    fmi3GetDirectionalDerivative) and the first time derivatives of its outputs
-   (fmi2GetRealOutputDerivatives): the model's outputs and state derivatives differentiated
-   along a direction by central differences of model_outputs and model_derivatives (the
-   same C code the FMU runs; error about 1e-10 relative on smooth models). The modes and
-   discrete states stay as they are: the derivative within the current mode. See instance.h. */
+   (fmi2GetRealOutputDerivatives). With HAS_JACOBIAN the model's exact partials
+   (model_jacobian, kept while time, inputs, parameters, states and modes stay the same, so
+   that one Jacobian serves a column per call); otherwise the model's outputs and state
+   derivatives differentiated along a direction by central differences of model_outputs and
+   model_derivatives (the same C code the FMU runs; error about 1e-10 relative on smooth
+   models). The modes and discrete states stay as they are: the derivative within the
+   current mode. See instance.h. */
 #include "instance.h"
 
 #include <float.h>
@@ -23,6 +26,30 @@ static void evaluate(Instance *inst, double *r) {
     model_derivatives(TIME, r + VR_X, r + VR_U, r + VR_RP, inst->d.ip, r + VR_DX);
 }
 
+#if HAS_JACOBIAN
+#define N_JAC ((NY + NX) * (NX + NU))
+
+/* Is the Jacobian kept for the time, inputs, parameters, discrete states, states and modes
+   the instance holds now? */
+static int jacobian_current(const Instance *inst) {
+    const double *r = inst->d.r, *key = inst->jac_key;
+    return inst->jac_valid && r[VR_TIME] == key[VR_TIME]
+        && memcmp(r + VR_U, key + VR_U, sizeof(double) * NU) == 0
+        && memcmp(r + VR_RP, key + VR_RP, sizeof(double) * (VR_X + NX - VR_RP)) == 0
+        && memcmp(inst->d.ip, inst->jac_ip_key, sizeof inst->d.ip) == 0;
+}
+
+const double *instance_jacobian(Instance *inst) {
+    if (jacobian_current(inst)) return inst->jac;
+    memset(inst->jac, 0, sizeof(double) * N_JAC);
+    model_jacobian(TIME, inst->d.r + VR_X, inst->d.r + VR_U, inst->d.r + VR_RP, inst->d.ip, inst->jac);
+    memcpy(inst->jac_key, inst->d.r, sizeof inst->d.r);
+    memcpy(inst->jac_ip_key, inst->d.ip, sizeof inst->d.ip);
+    inst->jac_valid = 1;
+    return inst->jac;
+}
+#endif
+
 int instance_directional_derivative(Instance *inst, const unsigned *unknowns, size_t n_unknowns,
                                     const unsigned *knowns, size_t n_knowns, const double *seed,
                                     double *sensitivity) {
@@ -41,6 +68,25 @@ int instance_directional_derivative(Instance *inst, const unsigned *unknowns, si
         }
     }
     instance_update(inst);           /* the initial state and modes, where not yet known */
+#if HAS_JACOBIAN
+    const double *J = instance_jacobian(inst);
+    for (size_t i = 0; i < n_unknowns; i++) {
+        unsigned vr = unknowns[i];
+        double acc = 0.0;
+        for (size_t j = 0; j < n_knowns; j++) {
+            unsigned k = knowns[j];
+            if (vr >= VR_X && vr < VR_X + NX) {        /* a state: d x_i / d x_j = 1 when i = j */
+                acc += k == vr ? seed[j] : 0.0;
+                continue;
+            }
+            int row = vr >= VR_DX ? NY + (int)(vr - VR_DX) : (int)(vr - VR_Y);
+            int col = k >= VR_X ? (int)(k - VR_X) : NX + (int)(k - VR_U);
+            acc += J[row * (NX + NU) + col] * seed[j];
+        }
+        sensitivity[i] = acc;
+    }
+    return STATUS_OK;
+#else
     double scale = 0.0, size = 0.0;
     for (size_t j = 0; j < n_knowns; j++) {
         scale = fmax(scale, fabs(inst->d.r[knowns[j]]));
@@ -65,6 +111,7 @@ int instance_directional_derivative(Instance *inst, const unsigned *unknowns, si
         sensitivity[i] = (plus[vr] - minus[vr]) / (2.0 * h);
     }
     return STATUS_OK;
+#endif
 }
 
 int instance_output_derivatives(Instance *inst, const unsigned *vrs, size_t n, double *values) {

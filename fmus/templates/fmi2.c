@@ -53,7 +53,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     Instance *inst = instance_new(instanceName, cs, log_fmi2, loggingOn);
-    if (inst) inst->callbacks = functions;
+    if (inst) {
+        inst->callbacks = functions;
+        instance_log_derivatives(inst);
+    }
     return inst;
 }
 

@@ -34,6 +34,7 @@ static Instance *instantiate(fmi3String name, fmi3String token, int cs, fmi3Bool
     if (inst) {
         inst->environment = environment;
         inst->log_message = (void (*)(void))logMessage;
+        instance_log_derivatives(inst);
     }
     return inst;
 }

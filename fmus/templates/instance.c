@@ -50,8 +50,12 @@ Instance *instance_new(const char *name, int co_simulation, LogFunction log, int
     inst->u_step = calloc(POSITIVE(NU), sizeof(double));
     inst->r_plus = calloc(N_REAL_VR, sizeof(double));
     inst->r_minus = calloc(N_REAL_VR, sizeof(double));
+    inst->jac = calloc(POSITIVE((NY + NX) * (NX + NU)), sizeof(double));
+    inst->jac_key = calloc(N_REAL_VR, sizeof(double));
+    inst->jac_ip_key = calloc(POSITIVE(NIP + NMODES), sizeof(int));
     if (!inst->name || !inst->work || !inst->ipiv || !inst->x_start || !inst->x_mid || !inst->z_start ||
-        !inst->z_mid || !inst->u_step || !inst->r_plus || !inst->r_minus) {
+        !inst->z_mid || !inst->u_step || !inst->r_plus || !inst->r_minus || !inst->jac || !inst->jac_key ||
+        !inst->jac_ip_key) {
         instance_free(inst);
         return NULL;
     }
@@ -61,6 +65,12 @@ Instance *instance_new(const char *name, int co_simulation, LogFunction log, int
     inst->logging_on = logging_on;
     instance_reset(inst);
     return inst;
+}
+
+void instance_log_derivatives(Instance *inst) {
+    instance_log(inst, STATUS_OK, "logInfo", "%s: directional derivatives and the Co-Simulation integrator's "
+                 "Jacobian from %s", inst->name,
+                 HAS_JACOBIAN ? "the model's exact partials" : "differences of the model's C functions");
 }
 
 void instance_free(Instance *inst) {
@@ -75,6 +85,9 @@ void instance_free(Instance *inst) {
     free(inst->u_step);
     free(inst->r_plus);
     free(inst->r_minus);
+    free(inst->jac);
+    free(inst->jac_key);
+    free(inst->jac_ip_key);
     free(inst);
 }
 
@@ -265,6 +278,22 @@ static void rhs(void *context, double t, const double *x, double *dx) {
     model_derivatives(t, x, inputs_at(inst, t), RP, inst->d.ip, dx);
 }
 
+#if HAS_JACOBIAN
+/* J = d(dx)/dx at (t, x) and the inputs at t: the model's partials (inst->jac as scratch) */
+static void rhs_jacobian(void *context, double t, const double *x, double *J) {
+    Instance *inst = context;
+    const double *u = inputs_at(inst, t);
+    memset(inst->jac, 0, sizeof(double) * (NY + NX) * (NX + NU));
+    model_jacobian(t, x, u, RP, inst->d.ip, inst->jac);
+    inst->jac_valid = 0;
+    for (int i = 0; i < NX; i++)
+        memcpy(J + i * NX, inst->jac + (NY + i) * (NX + NU), sizeof(double) * NX);
+}
+#define RHS_JACOBIAN rhs_jacobian
+#else
+#define RHS_JACOBIAN NULL
+#endif
+
 static int crossed(const double *z0, const double *z1) {
     for (int i = 0; i < NZ; i++)
         if (z0[i] * z1[i] < 0.0 || (z1[i] == 0.0 && z0[i] != 0.0)) return 1;
@@ -278,7 +307,7 @@ static int locate_event(Instance *inst, double t0, char *message, size_t size) {
     while (hi - lo > 1e-12 * fmax(1.0, fabs(hi))) {
         double mid = 0.5 * (lo + hi), t = t0, h = mid - t0;
         memcpy(inst->x_mid, inst->x_start, sizeof(double) * NX);
-        if (solver_integrate(rhs, inst, NX, &t, mid, inst->x_mid, &h, inst->d.tolerance, inst->d.tolerance,
+        if (solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &t, mid, inst->x_mid, &h, inst->d.tolerance, inst->d.tolerance,
                              inst->work, inst->ipiv, message, size) != 0)
             return -1;
         model_event_indicators(mid, inst->x_mid, inputs_at(inst, mid), RP, inst->d.ip, inst->z_mid);
@@ -330,12 +359,12 @@ static int step_to(Instance *inst, double t_end) {
         double t0 = TIME, t_stop = fmin(t_end, inst->d.next_time);  /* internal steps end at time events */
         int status = 0;
         if (NZ == 0 || !HAS_EVENTS) {
-            status = solver_integrate(rhs, inst, NX, &TIME, t_stop, X, &inst->d.step_size, inst->d.tolerance,
+            status = solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size, inst->d.tolerance,
                                       inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
         } else {
             memcpy(inst->x_start, X, sizeof(double) * NX);
             model_event_indicators(t0, X, inputs_at(inst, t0), RP, inst->d.ip, inst->z_start);
-            status = solver_step(rhs, inst, NX, &TIME, t_stop, X, &inst->d.step_size, inst->d.tolerance,
+            status = solver_step(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size, inst->d.tolerance,
                                  inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
             if (status == 0) {
                 model_event_indicators(TIME, X, inputs_at(inst, TIME), RP, inst->d.ip, inst->z_mid);

@@ -51,6 +51,10 @@ typedef struct Instance {
     double *x_start, *x_mid, *z_start, *z_mid;  /* event location in doStep */
     double *u_step;      /* the inputs at a time inside doStep (NU) */
     double *r_plus, *r_minus;  /* directional derivatives: the real array moved along the seed */
+    double *jac;         /* HAS_JACOBIAN: model_jacobian at jac_key's values, when jac_valid */
+    double *jac_key;     /* the real array (N_REAL_VR) jac was computed at */
+    int *jac_ip_key;     /* and the integer parameters and modes */
+    int jac_valid;
     int stepping;        /* inside doStep */
     /* FMI 3 intermediate update: called inside doStep at each new time the integrator
        evaluates the model at, so that the importer sets the inputs for that time */
@@ -61,6 +65,7 @@ typedef struct Instance {
 
 Instance *instance_new(const char *name, int co_simulation, LogFunction log, int logging_on);
 void instance_free(Instance *inst);
+void instance_log_derivatives(Instance *inst);  /* at instantiation: exact partials or differences */
 void instance_reset(Instance *inst);
 void instance_log(Instance *inst, int status, const char *category, const char *format, ...);
 
@@ -84,6 +89,10 @@ int instance_set_input_derivative(Instance *inst, unsigned vr, int order, double
 int instance_directional_derivative(Instance *inst, const unsigned *unknowns, size_t n_unknowns,
                                     const unsigned *knowns, size_t n_knowns, const double *seed,
                                     double *sensitivity);
+/* HAS_JACOBIAN: the model's partials at the instance's current values (computed when any of
+   time, inputs, parameters, discrete states, states or modes changed): (NY + NX) x (NX + NU),
+   row-major, rows [y, dx], columns [x, u]. */
+const double *instance_jacobian(Instance *inst);
 /* The first time derivatives of outputs (or states) vrs along the current trajectory. */
 int instance_output_derivatives(Instance *inst, const unsigned *vrs, size_t n, double *values);
 

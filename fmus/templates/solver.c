@@ -1,4 +1,5 @@
-/* Rodas3 (Sandu et al. 1997, as in KPP) with a finite-difference Jacobian. See solver.h. */
+/* Rodas3 (Sandu et al. 1997, as in KPP) with the model's Jacobian or a finite-difference one.
+   See solver.h. */
 #include "solver.h"
 
 #include <float.h>
@@ -65,11 +66,13 @@ static void lu_solve(int n, const double *lu, const int *ipiv, double *b) {
     }
 }
 
-/* J = df/dx and dfdt by one-sided differences around (t, x), f0 = f(t, x) given. */
-static void jacobian(solver_rhs f, void *ctx, int n, double t, double *x, const double *f0,
+/* J = df/dx (from jac, or by one-sided differences) and dfdt by a one-sided difference around
+   (t, x), f0 = f(t, x) given. */
+static void jacobian(solver_rhs f, solver_jac jac, void *ctx, int n, double t, double *x, const double *f0,
                      double *J, double *dfdt, double *tmp) {
     const double sqeps = sqrt(DBL_EPSILON);
-    for (int j = 0; j < n; j++) {
+    if (jac) jac(ctx, t, x, J);
+    for (int j = 0; j < n && !jac; j++) {
         double xj = x[j];
         /* perturb away from zero, so that a switch at x_j = 0 (a friction sign) is not crossed */
         double d = xj < 0.0 ? -sqeps * fmax(1.0, -xj) : sqeps * fmax(1.0, xj);
@@ -95,7 +98,7 @@ static double error_norm(int n, const double *y, const double *ynew, const doubl
     return n > 0 ? sqrt(s / n) : 0.0;
 }
 
-int solver_step(solver_rhs f, void *ctx, int n, double *t, double t_end, double *x,
+int solver_step(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, double t_end, double *x,
                 double *h, double rtol, double atol, double *work, int *ipiv,
                 char *message, size_t message_size) {
     double *J = work, *lu = J + n * n, *K = lu + n * n;
@@ -111,7 +114,7 @@ int solver_step(solver_rhs f, void *ctx, int n, double *t, double t_end, double 
     if (*t + hh >= t_end || t_end - (*t + hh) < 1e-12 * fabs(t_end)) { hh = t_end - *t; last = 1; }
 
     f(ctx, *t, x, f0);
-    jacobian(f, ctx, n, *t, x, f0, J, dfdt, tmp);
+    jacobian(f, jac, ctx, n, *t, x, f0, J, dfdt, tmp);
 
     for (;;) {  /* try steps of size hh until one is accepted */
         if (hh < 1e-14 * fmax(1.0, fabs(*t))) {
@@ -169,7 +172,7 @@ int solver_step(solver_rhs f, void *ctx, int n, double *t, double t_end, double 
     }
 }
 
-int solver_integrate(solver_rhs f, void *ctx, int n, double *t, double t_end, double *x,
+int solver_integrate(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, double t_end, double *x,
                      double *h, double rtol, double atol, double *work, int *ipiv,
                      char *message, size_t message_size) {
     for (int steps = 0; *t < t_end; steps++) {
@@ -178,7 +181,7 @@ int solver_integrate(solver_rhs f, void *ctx, int n, double *t, double t_end, do
                      MAX_STEPS, *t, t_end);
             return -1;
         }
-        if (solver_step(f, ctx, n, t, t_end, x, h, rtol, atol, work, ipiv, message, message_size) != 0)
+        if (solver_step(f, jac, ctx, n, t, t_end, x, h, rtol, atol, work, ipiv, message, message_size) != 0)
             return -1;
     }
     return 0;

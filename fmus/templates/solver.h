@@ -1,5 +1,5 @@
 /* Rodas3: an L-stable, stiffly accurate Rosenbrock method of order 3 (embedded order 2)
-   with step-size control and a finite-difference Jacobian. Used by the Co-Simulation
+   with step-size control and the model's Jacobian (or a finite-difference one). Used by the Co-Simulation
    interface of the exported FMUs to integrate a possibly stiff plant over one
    communication step. */
 #ifndef COSIM_SOLVER_H
@@ -9,19 +9,21 @@
 
 /* dx = f(t, x) */
 typedef void (*solver_rhs)(void *context, double t, const double *x, double *dx);
+/* J = df/dx (n x n, row-major) at (t, x); NULL: one-sided differences of f */
+typedef void (*solver_jac)(void *context, double t, const double *x, double *J);
 
 /* Number of doubles of work space solver_integrate needs for n states. */
 size_t solver_work_size(int n);
 
 /* One accepted step from *t towards t_end (never past it); arguments as solver_integrate. */
-int solver_step(solver_rhs f, void *context, int n, double *t, double t_end, double *x,
+int solver_step(solver_rhs f, solver_jac jac, void *context, int n, double *t, double t_end, double *x,
                 double *h, double rtol, double atol, double *work, int *ipiv,
                 char *message, size_t message_size);
 
 /* Integrate x from *t to t_end (in place). *h: proposed step size in, next proposal out
    (<= 0: choose one). rtol, atol: local error tolerances. work: solver_work_size(n)
    doubles, ipiv: n ints. Returns 0 on success; otherwise writes a reason into message. */
-int solver_integrate(solver_rhs f, void *context, int n, double *t, double t_end, double *x,
+int solver_integrate(solver_rhs f, solver_jac jac, void *context, int n, double *t, double t_end, double *x,
                      double *h, double rtol, double atol, double *work, int *ipiv,
                      char *message, size_t message_size);
 

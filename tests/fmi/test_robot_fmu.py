@@ -273,7 +273,7 @@ def test_events_are_logged_through_the_callback_when_logging_is_on(coulomb_fmus,
     events = [m.decode() for c, m in messages if c == b"logEvents"]
     assert len(events) >= 3 and events[0].startswith("robot: event at t=")
     md = fmpy.read_model_description(coulomb_fmus[fmi])
-    assert [c.name for c in md.logCategories] == ["logEvents", "logStatusWarning", "logStatusError"]
+    assert [c.name for c in md.logCategories] == ["logEvents", "logInfo", "logStatusWarning", "logStatusError"]
 
 
 @pytest.mark.parametrize("fmi", (2, 3))
