@@ -76,7 +76,7 @@ class Integrator(Block):
 
     def c_code(self):
         n = self.n_states
-        return fragment("integrator", "continuous.c", "derivatives", "initial",
+        return fragment("integrator", "continuous.c", "derivatives", "initial", "jacobian",
                         *(("zero_crossings", "event") if self.limited else ()),
                         dims=(n, int(self.limited)), state_names=tuple(self.state_names),
                         n_zero_crossings=self.n_zero_crossings,
@@ -171,7 +171,7 @@ class StateSpace(Block):
     def c_code(self):
         A, B, C, D = self.matrices
         doc = "(row-major)"
-        return fragment("state_space", "continuous.c", "derivatives", "initial",
+        return fragment("state_space", "continuous.c", "derivatives", "initial", "jacobian",
                         dims=(A.shape[0], B.shape[1], C.shape[0]), state_names=tuple(self.state_names),
                         real_parameters=tuple(real(self, key, m, doc=f"matrix {key} {doc}")
                                               for key, m in zip("ABCD", self.matrices))
@@ -209,7 +209,7 @@ class TransferFunction(StateSpace):
         den = np.atleast_1d(self.den).astype(float)
         num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
         num = np.concatenate([np.zeros(den.size - num.size), num])
-        return fragment("transfer_function", "continuous.c", "derivatives", "initial", dims=(den.size,),
+        return fragment("transfer_function", "continuous.c", "derivatives", "initial", "jacobian", dims=(den.size,),
                         state_names=tuple(self.state_names),
                         real_parameters=(real(self, "num", num, doc="numerator, descending powers of s, "
                                               "padded in front to the length of den"), real(self, "den", den)))
@@ -273,7 +273,7 @@ class Derivative(Block):
         return Kernel(output=_deriv_out, derivative=_deriv_der, params=self.p, jacobian=_deriv_jac)
 
     def c_code(self):
-        return fragment("derivative", "continuous.c", "derivatives", "initial", dims=(self.n,),
+        return fragment("derivative", "continuous.c", "derivatives", "initial", "jacobian", dims=(self.n,),
                         state_names=tuple(self.state_names),
                         real_parameters=(real(self, "a"), real(self, "x0", self.x0)))
 

@@ -73,7 +73,7 @@ class Gain(Block):
         rows, cols = int(self.p[0]), int(self.p[1])
         kind = 0 if rows == 0 else (1 if cols == 0 else 2)
         n_out = self.outputs[0].size
-        return fragment("gain", "math.c", dims=(kind, n_out, cols if kind == 2 else n_out),
+        return fragment("gain", "math.c", "jacobian", dims=(kind, n_out, cols if kind == 2 else n_out),
                         real_parameters=(real(self, "k", self.p[2:], doc="gain (a matrix row-major)"),))
 
 
@@ -113,7 +113,7 @@ class Sum(Block):
         return Kernel(output=_sum_out, params=self.p, jacobian=_sum_jac)
 
     def c_code(self):
-        return fragment("sum", "math.c", dims=(self.n, self.p.size, *map(int, self.p)))
+        return fragment("sum", "math.c", "jacobian", dims=(self.n, self.p.size, *map(int, self.p)))
 
 
 @njit(cache=True, error_model="numpy")      # u / 0 gives inf (reported as not finite), no raise
@@ -219,7 +219,7 @@ class Saturation(Block):
 
     def c_code(self):
         n = self.n
-        return fragment("saturation", "math.c", "zero_crossings", dims=(n,), n_zero_crossings=2 * n,
+        return fragment("saturation", "math.c", "zero_crossings", "jacobian", dims=(n,), n_zero_crossings=2 * n,
                         real_parameters=(real(self, "lower", self.p[:n]), real(self, "upper", self.p[n:])))
 
 
@@ -248,7 +248,7 @@ class Mux(Block):
         return Kernel(output=_copy_out, jacobian=_copy_jac)
 
     def c_code(self):
-        return fragment("copy", "math.c", dims=(self.outputs[0].size,))
+        return fragment("copy", "math.c", "jacobian", dims=(self.outputs[0].size,))
 
 
 class Demux(Block):
@@ -265,7 +265,7 @@ class Demux(Block):
         return Kernel(output=_copy_out, jacobian=_copy_jac)
 
     def c_code(self):
-        return fragment("copy", "math.c", dims=(self.inputs[0].size,))
+        return fragment("copy", "math.c", "jacobian", dims=(self.inputs[0].size,))
 
 
 class Function(Block):

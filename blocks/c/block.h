@@ -27,6 +27,11 @@
                                                  returns 1 | 2 as the modes | x changed
    prefix_update(BLOCK_ARGS but double *d)       a sampled block's next d at a hit (in place)
    prefix_initial(n, p, ip, double *x0, double *d0)       start values of x and d
-   double prefix_next_event(n, p, ip, double t)  the next time event after t (INFINITY: none) */
+   double prefix_next_event(n, p, ip, double t)  the next time event after t (INFINITY: none)
+   prefix_jacobian(BLOCK_ARGS, double *A)        optional: the exact partials into the zeroed A of
+                                                 (ny + nx) x (nx + nu), row-major, rows [y, dx],
+                                                 columns [x, u] (the layout of the Python blocks'
+                                                 Jacobian kernels), within the current modes; the
+                                                 exporter chains them (cosim/fmi/compose.py) */
 
 #endif

@@ -24,6 +24,17 @@ void integrator_derivatives(BLOCK_ARGS, double *dx) {
         dx[i] = (x[i] >= hi[i] && u[i] > 0.0) || (x[i] <= lo[i] && u[i] < 0.0) ? 0.0 : u[i];
 }
 
+/* rows [y, dx], columns [x, u]: y = clip(x) has slope 1 within the limits, dx = u while not held */
+void integrator_jacobian(BLOCK_ARGS, double *A) {
+    (void)ip; (void)t; (void)d;
+    int w = n[0], c = 2 * n[0];
+    const double *lo = p + n[0], *hi = p + 2 * n[0];
+    for (int i = 0; i < w; i++) {
+        A[i * c + i] = lo[i] <= x[i] && x[i] <= hi[i] ? 1.0 : 0.0;
+        if (!((x[i] >= hi[i] && u[i] > 0.0) || (x[i] <= lo[i] && u[i] < 0.0))) A[(w + i) * c + w + i] = 1.0;
+    }
+}
+
 void integrator_zero_crossings(BLOCK_ARGS, double *z) {
     (void)ip; (void)t; (void)d; (void)u;
     const double *lo = p + n[0], *hi = p + 2 * n[0];
@@ -77,6 +88,21 @@ void state_space_outputs(BLOCK_ARGS, double *y) {
     }
 }
 
+/* rows [y (q), dx (n)], columns [x (n), u (m)]: [[C, D], [A, B]] */
+void state_space_jacobian(BLOCK_ARGS, double *J) {
+    (void)ip; (void)t; (void)x; (void)d; (void)u;
+    int ns = n[0], m = n[1], q = n[2], c = ns + m;
+    const double *A = p, *B = p + ns * ns, *C = B + ns * m, *D = C + q * ns;
+    for (int i = 0; i < q; i++) {
+        for (int j = 0; j < ns; j++) J[i * c + j] = C[i * ns + j];
+        for (int j = 0; j < m; j++) J[i * c + ns + j] = D[i * m + j];
+    }
+    for (int i = 0; i < ns; i++) {
+        for (int j = 0; j < ns; j++) J[(q + i) * c + j] = A[i * ns + j];
+        for (int j = 0; j < m; j++) J[(q + i) * c + ns + j] = B[i * m + j];
+    }
+}
+
 /* TransferFunction: n = [len(den)]; p = [num (padded in front to len(den)), den],
    descending powers of s; the controllable canonical form of scipy.signal.tf2ss:
    x1' = (u - a1 x1 - ... - an xn), x(i+1)' = xi; y = sum (b(i) - b0 a(i)) xi + b0 u,
@@ -106,6 +132,22 @@ void transfer_function_outputs(BLOCK_ARGS, double *y) {
     y[0] = acc + b0 * u[0];
 }
 
+/* rows [y, dx (ns)], columns [x (ns), u]; with no state (den of length 1) dx = 0 of one state */
+void transfer_function_jacobian(BLOCK_ARGS, double *J) {
+    (void)ip; (void)t; (void)x; (void)d; (void)u;
+    int ns = n[0] - 1, c = (ns > 0 ? ns : 1) + 1;
+    const double *num = p, *den = p + n[0];
+    double b0 = num[0] / den[0];
+    if (ns == 0) { J[1] = b0; return; }
+    for (int j = 0; j < ns; j++) {
+        J[j] = num[j + 1] / den[0] - b0 * (den[j + 1] / den[0]);
+        J[c + j] = -(den[j + 1] / den[0]);
+    }
+    J[ns] = b0;
+    J[c + ns] = 1.0;
+    for (int i = 1; i < ns; i++) J[(1 + i) * c + i - 1] = 1.0;
+}
+
 /* Derivative: n = [width]; p = [a (s), x0 (n)]; y = x' = (u - x) / a */
 void derivative_initial(const int *n, const double *p, const int *ip, double *x0, double *d0) {
     (void)ip; (void)d0;
@@ -120,6 +162,15 @@ void derivative_outputs(BLOCK_ARGS, double *y) {
 void derivative_derivatives(BLOCK_ARGS, double *dx) {
     (void)ip; (void)t; (void)d;
     for (int i = 0; i < n[0]; i++) dx[i] = (u[i] - x[i]) / p[0];
+}
+
+void derivative_jacobian(BLOCK_ARGS, double *A) {
+    (void)ip; (void)t; (void)x; (void)d; (void)u;
+    int w = n[0], c = 2 * n[0];
+    for (int i = 0; i < w; i++) {
+        A[i * c + i] = A[(w + i) * c + i] = -1.0 / p[0];
+        A[i * c + w + i] = A[(w + i) * c + w + i] = 1.0 / p[0];
+    }
 }
 
 /* PID: n = [width]; p = [kp, ki, kd, N, lower, upper, kb, e0] (n each); ip = [anti_windup:

@@ -18,6 +18,15 @@ void gain_outputs(BLOCK_ARGS, double *y) {
     }
 }
 
+void gain_jacobian(BLOCK_ARGS, double *A) {
+    (void)ip; (void)t; (void)x; (void)d; (void)u;
+    int rows = n[1], cols = n[2];
+    for (int i = 0; i < rows; i++) {
+        if (n[0] != 2) { A[i * rows + i] = n[0] == 0 ? p[0] : p[i]; continue; }
+        for (int j = 0; j < cols; j++) A[i * cols + j] = p[i * cols + j];
+    }
+}
+
 /* Sum: n = [width, inputs, sign of each input (+1 / -1)] */
 void sum_outputs(BLOCK_ARGS, double *y) {
     (void)p; (void)ip; (void)t; (void)x; (void)d;
@@ -27,6 +36,13 @@ void sum_outputs(BLOCK_ARGS, double *y) {
         for (int j = 0; j < n[1]; j++) acc += n[2 + j] * u[j * w + i];
         y[i] = acc;
     }
+}
+
+void sum_jacobian(BLOCK_ARGS, double *A) {
+    (void)p; (void)ip; (void)t; (void)x; (void)d; (void)u;
+    int w = n[0], m = n[0] * n[1];
+    for (int i = 0; i < w; i++)
+        for (int j = 0; j < n[1]; j++) A[i * m + j * w + i] = n[2 + j];
 }
 
 /* Product: n = [width, inputs, +1 multiply / -1 divide per input] */
@@ -46,6 +62,11 @@ void saturation_outputs(BLOCK_ARGS, double *y) {
     for (int i = 0; i < n[0]; i++) y[i] = fmin(fmax(u[i], p[i]), p[n[0] + i]);
 }
 
+void saturation_jacobian(BLOCK_ARGS, double *A) {
+    (void)ip; (void)t; (void)x; (void)d;
+    for (int i = 0; i < n[0]; i++) A[i * n[0] + i] = p[i] <= u[i] && u[i] <= p[n[0] + i] ? 1.0 : 0.0;
+}
+
 void saturation_zero_crossings(BLOCK_ARGS, double *z) {
     (void)ip; (void)t; (void)x; (void)d;
     for (int i = 0; i < n[0]; i++) {
@@ -58,4 +79,9 @@ void saturation_zero_crossings(BLOCK_ARGS, double *z) {
 void copy_outputs(BLOCK_ARGS, double *y) {
     (void)p; (void)ip; (void)t; (void)x; (void)d;
     for (int i = 0; i < n[0]; i++) y[i] = u[i];
+}
+
+void copy_jacobian(BLOCK_ARGS, double *A) {
+    (void)p; (void)ip; (void)t; (void)x; (void)d; (void)u;
+    for (int i = 0; i < n[0]; i++) A[i * n[0] + i] = 1.0;
 }

@@ -32,7 +32,7 @@ def plant_fragment(model):
     """The FlexibleRobot's fragment from the CModel of its FMU (fmus/robot/robot_cmodel.py)."""
     model_sources = dict(model.c_sources)
     return fragment("flexible_robot", C_DIR / "flexible_robot.c", "derivatives", "zero_crossings", "event",
-                    "initial", extra_sources=(("robot_model.inc", model_sources["robot_model.c"]), *DYNAMICS),
+                    "initial", "jacobian", extra_sources=(("robot_model.inc", model_sources["robot_model.c"]), *DYNAMICS),
                     real_parameters=tuple(model.real_parameters), integer_parameters=tuple(model.integer_parameters),
                     state_names=tuple(model.states), n_zero_crossings=model.n_event_indicators,
                     modes=tuple(model.modes))

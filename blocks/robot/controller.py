@@ -239,7 +239,7 @@ class JointController(Block):
             raise ExportError(f"block '{self.name}' (JointController), parameter 'gain_table': a gain schedule "
                               "has no C fragment; export the controller with fixed P, I, D")
         gains = tuple(real(self, k, self.p[i:i + 3]) for k, i in (("P", _P), ("I", _I), ("D", _D)))
-        return robot_fragment(self, "joint_controller", "derivatives", "initial",
+        return robot_fragment(self, "joint_controller", "derivatives", "initial", "jacobian",
                               real_parameters=gains + tuple(real(self, k) for k in
                                                             ("N", "torque_limit", "kb", "derivative_weight", "qa_ref0")),
                               integer_parameters=(choice(self, "feed_forward", {False: 0, True: 1}),

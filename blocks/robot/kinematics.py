@@ -223,4 +223,4 @@ class ForwardKinematics(Block):
         from cosim_blocks.ccode import real
 
         from .ccode import robot_fragment
-        return robot_fragment(self, "forward_kinematics", real_parameters=(real(self, "lengths"),), model=False)
+        return robot_fragment(self, "forward_kinematics", "jacobian", real_parameters=(real(self, "lengths"),), model=False)

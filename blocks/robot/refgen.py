@@ -65,6 +65,6 @@ class ReferenceGenerator(Block):
         """C fragment (blocks/robot/c/robot_blocks.c): alpha, qa_ref0 and the model parameters."""
         from .ccode import robot_fragment
         from cosim_blocks.ccode import real
-        return robot_fragment(self, "reference_generator", "derivatives", "initial",
+        return robot_fragment(self, "reference_generator", "derivatives", "initial", "jacobian",
                               real_parameters=(real(self, "alpha"), real(self, "qa_ref0")),
                               state_names=tuple(self.state_names))

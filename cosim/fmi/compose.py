@@ -9,6 +9,7 @@ outputs wired to the outside and the logged ones (or a subsystem's outports). Pa
 are `block.param[i]`, states `block.state`. A sampled block is called at its hits
 t = offset + k period (time events in Model Exchange, ends of internal steps in
 Co-Simulation); its outputs are held in discrete states `block.held[i]` in between.
+Where every block gives its partials, the model has exact ones (compose_jacobian.py).
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from cosim.diagram import Subsystem, _resolve_source, _resolve_targets
 
 from .cnames import c_comment, mangle
 from .cmodel import CBlock, CModel, DefaultExperiment, IntegerParameter, RealParameter, Signal, scalar_names
+from .compose_jacobian import exact, jacobian_source
 from .errors import ExportError
 
 MODEL_FILE = "diagram_model.c"
@@ -127,6 +129,10 @@ def compose(diagram, blocks=None, name="diagram") -> CModel:
                                 lambda leaf, port: tuple(states) + tuple(sorted(depends(leaf, port))))
     order = [parts[e.name] for e in plan.order if e.name in chosen_set]
     source = _c_source(diagram, list(parts.values()), order, plan.S.size, rp, ip, y_index, n_sampled)
+    jacobian = exact(list(parts.values()), plan.S.size, x, len(u_names))
+    if jacobian:
+        source += "\n".join(jacobian_source(list(parts.values()), order, x, len(u_names), y_index, _call,
+                                             _gather, _id))
 
     sources = {}
     for part in parts.values():
@@ -149,6 +155,7 @@ def compose(diagram, blocks=None, name="diagram") -> CModel:
         modes=[f"{vname(p.name)}.{m}" for p in parts.values() for m in p.code.modes],
         discrete_states=[n for p in parts.values() for n in _discrete_names(p, vname(p.name))],
         time_events=True,
+        jacobian=jacobian,
         default_experiment=DefaultExperiment(0.0, settings.t_end, settings.output_interval or 1e-3,
                                              min(settings.rtol, 1e-6)),
     )
@@ -286,7 +293,8 @@ def _c_source(diagram, parts, order, ns, nrp, nip, y_index, n_sampled):
             "update": "const int *n, const double *p, const int *ip, double t, const double *x, double *d, "
                       "const double *u",
             "initial": "const int *n, const double *p, const int *ip, double *x0, double *d0",
-            "next_event": "const int *n, const double *p, const int *ip, double t"}
+            "next_event": "const int *n, const double *p, const int *ip, double t",
+            "jacobian": "BLOCK_ARGS, double *A"}
     result = {"event": "int", "next_event": "double"}
     for p in parts:
         for fn in p.code.functions:

@@ -8,6 +8,7 @@
 #define model_event_indicators flexible_robot_model_event_indicators
 #define model_event flexible_robot_model_event
 #define model_time_event flexible_robot_model_time_event
+#define model_jacobian flexible_robot_model_jacobian
 #include "robot_model.inc"
 
 #include "block.h"
@@ -35,4 +36,9 @@ void flexible_robot_zero_crossings(BLOCK_ARGS, double *z) {
 int flexible_robot_event(BLOCK_EVENT_ARGS) {
     (void)n; (void)d;
     return model_event(t, x, u, p, ip);
+}
+
+void flexible_robot_jacobian(BLOCK_ARGS, double *A) {
+    (void)n; (void)d;
+    model_jacobian(t, x, u, p, ip, A);
 }
