@@ -107,6 +107,9 @@ class FMU(Block):
                                                                   self.start_values, self.fmi)):
             port.start = values
         self._archive = self._unzipdir = None
+        loaded, self._loaded = getattr(self, "_loaded", None), None    # (a new setup: a new load)
+        if loaded is not None:
+            loaded.freeLibrary()
         self._instance = None
         self._initializing = False
         self._compiled, self._fast, self._cs = None, False, None
@@ -553,8 +556,9 @@ class _Instance:
         classes = {(2, "me"): FMU2Model, (2, "cs"): FMU2Slave,
                    (3, "me"): FMU3Model, (3, "cs"): FMU3Slave}
         name = block.instance or block.name
-        try:
-            self.fmu = classes[(self.fmi, self.kind)](
+        loaded, block._loaded = getattr(block, "_loaded", None), None
+        try:       # the library its last healthy instance left loaded (fmpy's load: ~7 ms)
+            self.fmu = loaded or classes[(self.fmi, self.kind)](
                 guid=md.guid, modelIdentifier=block.model_identifier, unzipDirectory=unzipdir,
                 instanceName=name)
         except Exception as exc:
@@ -674,12 +678,18 @@ class _Instance:
         fmu = self.fmu
         if self.failed == "fatal":
             return
+        healthy = False
         try:
             if self.initialized and not (self.failed or after_error):
                 self.call("terminate", fmu.terminate)
+            healthy = not (self.failed or after_error)
         finally:
             try:
-                fmu.freeInstance()
+                if healthy:        # the library stays loaded for the block's next instance
+                    (fmu.fmi2FreeInstance if self.fmi == 2 else fmu.fmi3FreeInstance)(fmu.component)
+                    self.block._loaded = fmu
+                else:
+                    fmu.freeInstance()
             except Exception as exc:
                 log.warning("%s: freeInstance failed (%s)", self.where, exc)
 
