@@ -209,7 +209,8 @@ class TransferFunction(StateSpace):
         den = np.atleast_1d(self.den).astype(float)
         num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
         num = np.concatenate([np.zeros(den.size - num.size), num])
-        return fragment("transfer_function", "continuous.c", "derivatives", "initial", "jacobian", dims=(den.size,),
+        return fragment("transfer_function", "continuous.c", "derivatives", "initial", "jacobian",
+                        dims=(den.size,),
                         state_names=tuple(self.state_names),
                         real_parameters=(real(self, "num", num, doc="numerator, descending powers of s, "
                                               "padded in front to the length of den"), real(self, "den", den)))
@@ -372,7 +373,7 @@ class PID(Block):
         n = self.n
         vec = self.p[2:].reshape(7, n)
         keys = ("kp", "ki", "kd", "N", "lower", "upper", "kb")
-        return fragment("pid", "continuous.c", "derivatives", "initial", dims=(n,),
+        return fragment("pid", "continuous.c", "derivatives", "initial", "jacobian", dims=(n,),
                         state_names=tuple(self.state_names),
                         real_parameters=tuple(real(self, k, v) for k, v in zip(keys, vec))
                         + (real(self, "e0", self.x0[n:]),),

@@ -206,3 +206,29 @@ void pid_derivatives(BLOCK_ARGS, double *dx) {
         else dx[i] = e;
     }
 }
+
+/* rows [y (n), integrals' (n), filters' (n)], columns [integrals (n), filters (n), e (n)] */
+void pid_jacobian(BLOCK_ARGS, double *A) {
+    (void)t; (void)d;
+    int w = n[0], c = 3 * n[0];
+    for (int i = 0; i < w; i++) {
+        double e = u[i], raw = pid_raw(n, p, x, u, i), lo = PID(LO, i), hi = PID(HI, i), nf = PID(NF, i);
+        double inside = lo <= raw && raw <= hi ? 1.0 : 0.0;
+        double g_int = PID(KI, i), g_filt = -PID(KD, i) * nf, g_e = PID(KP, i) + PID(KD, i) * nf;
+        A[i * c + i] = inside * g_int;
+        A[i * c + w + i] = inside * g_filt;
+        A[i * c + 2 * w + i] = inside * g_e;
+        A[(2 * w + i) * c + w + i] = -nf;
+        A[(2 * w + i) * c + 2 * w + i] = nf;
+        if (ip[0] == 1) {
+            if (!((raw > hi && e > 0.0) || (raw < lo && e < 0.0))) A[(w + i) * c + 2 * w + i] = 1.0;
+        } else if (ip[0] == 2) {
+            double kb = PID(KB, i) * (inside - 1.0);
+            A[(w + i) * c + i] = kb * g_int;
+            A[(w + i) * c + w + i] = kb * g_filt;
+            A[(w + i) * c + 2 * w + i] = 1.0 + kb * g_e;
+        } else {
+            A[(w + i) * c + 2 * w + i] = 1.0;
+        }
+    }
+}

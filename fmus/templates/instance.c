@@ -307,8 +307,8 @@ static int locate_event(Instance *inst, double t0, char *message, size_t size) {
     while (hi - lo > 1e-12 * fmax(1.0, fabs(hi))) {
         double mid = 0.5 * (lo + hi), t = t0, h = mid - t0;
         memcpy(inst->x_mid, inst->x_start, sizeof(double) * NX);
-        if (solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &t, mid, inst->x_mid, &h, inst->d.tolerance, inst->d.tolerance,
-                             inst->work, inst->ipiv, message, size) != 0)
+        if (solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &t, mid, inst->x_mid, &h, inst->d.tolerance,
+                             inst->d.tolerance, inst->work, inst->ipiv, message, size) != 0)
             return -1;
         model_event_indicators(mid, inst->x_mid, inputs_at(inst, mid), RP, inst->d.ip, inst->z_mid);
         if (crossed(inst->z_start, inst->z_mid)) {
@@ -359,13 +359,14 @@ static int step_to(Instance *inst, double t_end) {
         double t0 = TIME, t_stop = fmin(t_end, inst->d.next_time);  /* internal steps end at time events */
         int status = 0;
         if (NZ == 0 || !HAS_EVENTS) {
-            status = solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size, inst->d.tolerance,
-                                      inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
+            status = solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size,
+                                      inst->d.tolerance, inst->d.tolerance, inst->work, inst->ipiv, message,
+                                      sizeof message);
         } else {
             memcpy(inst->x_start, X, sizeof(double) * NX);
             model_event_indicators(t0, X, inputs_at(inst, t0), RP, inst->d.ip, inst->z_start);
-            status = solver_step(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size, inst->d.tolerance,
-                                 inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
+            status = solver_step(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size,
+                                 inst->d.tolerance, inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
             if (status == 0) {
                 model_event_indicators(TIME, X, inputs_at(inst, TIME), RP, inst->d.ip, inst->z_mid);
                 if (crossed(inst->z_start, inst->z_mid)) {

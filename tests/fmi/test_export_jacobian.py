@@ -22,8 +22,9 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 # a closed loop through every block type with a C Jacobian (no FMU inputs: the FMU's state
 # Jacobian is the plan's)
 LINEAR_LOOP = """
-connections = ["ref.y -> err.u1", "tf.y -> err.u2", "err.y -> k.u", "k.y -> mux.u1", "integ.y -> mux.u2",
-               "mux.y -> km.u", "km.y -> lim.u", "lim.y -> kv.u", "kv.y -> plant.u", "plant.y -> demux.u",
+connections = ["ref.y -> err.u1", "tf.y -> err.u2", "err.y -> pid.e", "pid.y -> k.u", "k.y -> mux.u1",
+               "integ.y -> mux.u2", "mux.y -> km.u", "km.y -> lim.u", "lim.y -> kv.u", "kv.y -> plant.u",
+               "plant.y -> demux.u",
                "demux.y1 -> tf.u", "demux.y2 -> der.u", "der.y -> integ.u"]
 log = ["plant.y", "integ.y"]
 
@@ -38,6 +39,15 @@ frequency = 0.5
 [blocks.err]
 type = "Sum"
 signs = "+-"
+
+[blocks.pid]
+type = "PID"
+kp = 2.0
+ki = 0.5
+kd = 0.1
+lower = -4.0
+upper = 4.0
+anti_windup = "backcalc"
 
 [blocks.k]
 type = "Gain"
@@ -132,7 +142,7 @@ def test_the_composed_partials_are_the_plans_chained_kernels(fmus, fmi):
     plan = cosim.load(fmus["loop_toml"]).compile()
     for interface in ("me", "cs"):
         inst = Instance(fmus[("loop", fmi)], fmi, interface)
-        assert not inst.inputs and len(inst.states) == plan.n_states == 7
+        assert not inst.inputs and len(inst.states) == plan.n_states == 9
         x = _moved(inst, 0.3)
         fmu = inst.directional()[len(inst.outputs):]
         order = _plan_order(plan, fmus[("loop", fmi)])
@@ -191,7 +201,7 @@ def test_the_fmu_says_where_its_partials_come_from(fmus, tmp_path):
     loop = fmpy.read_model_description(fmus[("loop", 2)]).description
     assert loop.endswith("directional derivatives: exact partials")
     text = LINEAR_LOOP.replace('type = "Gain"\nk = 3.0', 'type = "Product"\nops = "**"').replace(
-        '"err.y -> k.u"', '"err.y -> k.u1", "err.y -> k.u2"')
+        '"pid.y -> k.u"', '"pid.y -> k.u1", "pid.y -> k.u2"')
     path = tmp_path / "product.toml"
     path.write_text(text)
     fmu = export_blocks(cosim.load(str(path)), None, tmp_path / "product.fmu", fmi="2")
