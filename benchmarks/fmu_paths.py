@@ -245,6 +245,18 @@ def reference_rows(log, out_dir, repeats=3):
     return rows
 
 
+def export_notes():
+    """What the exported FMUs of these rows provide, and where the CS row's time goes."""
+    return ["the exported robot and the whole loop give exact partials (the blocks' C Jacobians "
+            "chained, fmus/templates/directional.c): the ME importer's Jacobian columns and the CS "
+            "FMU's internal Rodas3 take them (no differences); an FMU block keeps its binary "
+            "loaded between runs",
+            "robot CS FMU at 1 ms: the native part (reference generator, controller) is integrated "
+            "by RK45 between the 5000 communication points; the reference generator's mode "
+            "-K2/D2 = -1e4 1/s holds RK45 to about 3 steps per 1 ms (19 RHS calls per point), "
+            "which costs most of the row; the robot FMU's 5000 doSteps are the rest"]
+
+
 def fmu_report(quick, log):
     """The section as (title, header, rows, notes) tuples for benchmarks.report.document."""
     title = "FMUs in the loop: compiled path, fmpy path, fmpy"
@@ -252,6 +264,7 @@ def fmu_report(quick, log):
              "(rad) on the native run's output grid",
              "compiled: the FMU's C functions called from the fused program (cosim/fmi/kernel.py); "
              "fmpy path: the same FMU through fmpy from Python (FMU parameter compiled = false)"]
+    notes += export_notes()
     if quick:
         notes.append("quick mode: 0.5 s simulated")
     with tempfile.TemporaryDirectory(prefix="cosim_fmu_paths_") as out_dir:
