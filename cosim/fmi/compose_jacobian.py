@@ -11,7 +11,8 @@ partials and needs no Jacobian.
 """
 from __future__ import annotations
 
-MAX_ENTRIES = 1 << 15        # dS has NS x (NX + NU) doubles, on the stack: larger models take differences
+MAX_ENTRIES = 1 << 15        # doubles of dS (NS x (NX + NU)) and the blocks' partials, on the stack:
+#                              larger models take differences
 
 
 def needs_jacobian(part) -> bool:
@@ -20,20 +21,26 @@ def needs_jacobian(part) -> bool:
     return part.block.n_states > 0 or (continuous_outputs and len(part.inputs) > 0)
 
 
+def _size(part) -> int:
+    """Entries of the part's partials: (ny + nx) x (nx + nu)."""
+    return (part.ny + part.block.n_states) * (part.block.n_states + len(part.inputs))
+
+
 def exact(parts, ns, nx, nu) -> bool:
-    """Can the composed model give exact partials: every block that needs one has a Jacobian?"""
-    return (all("jacobian" in p.code.functions for p in parts if needs_jacobian(p))
-            and max(ns, 1) * (nx + nu) <= MAX_ENTRIES)
+    """Can the composed model give exact partials: every block that needs one has a Jacobian
+    (and they fit MAX_ENTRIES)?"""
+    used = [p for p in parts if needs_jacobian(p)]
+    return (all("jacobian" in p.code.functions for p in used)
+            and max(ns, 1) * (nx + nu) + sum(map(_size, used)) <= MAX_ENTRIES)
 
 
 def jacobian_source(parts, order, nx, nu, y_index, call, gather, ident) -> list[str]:
     """C lines of model_jacobian (call, gather, ident: compose's helpers for a part's call of
     a fragment function, its input gathering and its C name)."""
     used = [p for p in order if needs_jacobian(p)]
-    size = {p.name: (p.ny + p.block.n_states) * (p.block.n_states + len(p.inputs)) for p in used}
     at, total = {}, 0
     for p in used:
-        at[p.name], total = total, total + size[p.name]
+        at[p.name], total = total, total + _size(p)
     L = [f"#define NC ({nx} + {nu})",
          "/* rows r0 .. r0 + nr of a block's partials A (nxb + nub columns) chained into out (NC",
          "   columns, added to): its states at column xat, its inputs through in[] (>= 0: a signal",
