@@ -3,7 +3,8 @@
 `python -m cosim_blocks.robot.codegen` rewrites
   blocks/robot/dynamics_generated.py   numba @njit(cache=True) functions
   fmus/robot/robot_dynamics.c, .h      C99: the same functions, plus the plant
-                                       right-hand side and static equilibrium
+                                       right-hand side, its partials (robot_plant_jacobian,
+                                       on the generated rigid partials) and static equilibrium
 Both are kept in the repository; tests/robot/test_derivation.py checks that
 they are what this module generates now.
 

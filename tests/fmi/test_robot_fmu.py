@@ -272,6 +272,8 @@ def test_events_are_logged_through_the_callback_when_logging_is_on(coulomb_fmus,
                       start_values={"friction_model": 1} | {f"tau[{j}]": TAU_COULOMB[j - 1] for j in (1, 2, 3)})
     events = [m.decode() for c, m in messages if c == b"logEvents"]
     assert len(events) >= 3 and events[0].startswith("robot: event at t=")
+    assert [m.decode() for c, m in messages if c == b"logInfo"] == [
+        "robot: directional derivatives and the Co-Simulation integrator's Jacobian from the model's exact partials"]
     md = fmpy.read_model_description(coulomb_fmus[fmi])
     assert [c.name for c in md.logCategories] == ["logEvents", "logInfo", "logStatusWarning", "logStatusError"]
 
