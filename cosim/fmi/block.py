@@ -107,9 +107,9 @@ class FMU(Block):
                                                                   self.start_values, self.fmi)):
             port.start = values
         self._archive = self._unzipdir = None
-        loaded, self._loaded = getattr(self, "_loaded", None), None    # (a new setup: a new load)
-        if loaded is not None:
-            loaded.freeLibrary()
+        kept = _take_loaded(self)                                 # a new setup: a new load
+        if kept is not None:
+            kept.freeLibrary()
         self._instance = None
         self._initializing = False
         self._compiled, self._fast, self._cs = None, False, None
@@ -556,7 +556,7 @@ class _Instance:
         classes = {(2, "me"): FMU2Model, (2, "cs"): FMU2Slave,
                    (3, "me"): FMU3Model, (3, "cs"): FMU3Slave}
         name = block.instance or block.name
-        loaded, block._loaded = getattr(block, "_loaded", None), None
+        loaded = _take_loaded(block)
         try:       # the library its last healthy instance left loaded (fmpy's load: ~7 ms)
             self.fmu = loaded or classes[(self.fmi, self.kind)](
                 guid=md.guid, modelIdentifier=block.model_identifier, unzipDirectory=unzipdir,
@@ -687,11 +687,24 @@ class _Instance:
             try:
                 if healthy:        # the library stays loaded for the block's next instance
                     (fmu.fmi2FreeInstance if self.fmi == 2 else fmu.fmi3FreeInstance)(fmu.component)
-                    self.block._loaded = fmu
+                    unload = weakref.finalize(self.block, fmu.freeLibrary)    # with the block
+                    unload.atexit = False
+                    self.block._loaded = (fmu, unload)
                 else:
                     fmu.freeInstance()
             except Exception as exc:
                 log.warning("%s: freeInstance failed (%s)", self.where, exc)
+
+
+def _take_loaded(block):
+    """The fmpy FMU whose library the block's last healthy instance left loaded (None: none),
+    no longer the block's: unloading it is the taker's."""
+    kept, block._loaded = getattr(block, "_loaded", None), None
+    if kept is None:
+        return None
+    fmu, unload = kept
+    unload.detach()
+    return fmu
 
 
 class _Values:

@@ -20,11 +20,13 @@ static int is_unknown(unsigned vr) {
     return (vr >= VR_Y && vr < VR_Y + NY) || (vr >= VR_DX && vr < VR_DX + NX) || (vr >= VR_X && vr < VR_X + NX);
 }
 
+#if !HAS_JACOBIAN
 /* Outputs and derivatives into r (the real array's layout) at r's states and inputs. */
 static void evaluate(Instance *inst, double *r) {
     model_outputs(TIME, r + VR_X, r + VR_U, r + VR_RP, inst->d.ip, r + VR_Y);
     model_derivatives(TIME, r + VR_X, r + VR_U, r + VR_RP, inst->d.ip, r + VR_DX);
 }
+#endif
 
 #if HAS_JACOBIAN
 #define N_JAC ((NY + NX) * (NX + NU))
