@@ -1,8 +1,10 @@
 """Co-Simulation coupling: accuracy against wall time per scheme and communication step.
 
 On the robot swapped for its Co-Simulation FMU (joint step, line move; error = max |qa|
-against the native block at rtol 1e-6) and on the two-mass oscillator (two CS FMUs coupled
-force/displacement, tests/fmi/two_mass.py; error = max |x1| against the exact solution),
+against the native block at rtol 1e-6), on Figure 30's SSP archive (controller, robot and
+kinematics, all Co-Simulation FMUs; against the native diagram) and on the two-mass
+oscillator (two CS FMUs coupled force/displacement, tests/fmi/two_mass.py; error = max |x1|
+against the exact solution),
 with fmpy's own Co-Simulation loop (fmpy.ssp.simulate_ssp: Jacobi, hold) and libcosim
 (libcosimpy, its fixed-step algorithm) running the same two FMUs at the same step.  The
 robot's controller is a native block, which neither can run: they have no robot rows.
@@ -72,6 +74,34 @@ def robot_rows(quick, log, out_dir):
     return rows
 
 
+# -- Figure 30's SSP archive ---------------------------------------------------------------
+NODES = {"outputs": "nodes"}
+ARCHIVE_SCHEMES = [SCHEMES[0], SCHEMES[1],
+                   ("explicit, Gauss-Seidel, linear, outputs at the nodes", SCHEMES[1][1] | NODES),
+                   SCHEMES[3], ("implicit, Newton, outputs at the nodes", NEWTON | NODES)]
+
+
+def archive_rows(quick, log, out_dir):
+    """The joint step's first 0.5 s as an SSP archive of three CS FMUs (tests/ssp/test_groups.py:
+    planner, reference generator and controller as 'ctrl', the robot, the kinematics) at 1 ms;
+    error = max over the joints of max |qa - native qa| on the 1 ms grid."""
+    import cosim
+    from cosim.ssp.exporter import export_ssp
+    diagram = cosim.load(os.path.join(ROOT, "diagrams", "joint_step_ff.toml"))
+    diagram.settings.t_end = 0.5
+    archive = str(export_ssp(diagram, os.path.join(out_dir, "ff.ssp"),
+                             {"ctrl": ["planner", "refgen", "controller"]}))
+    options = {"rtol": 1e-6, "atol": 1e-8, "output_interval": 1e-3}
+    native = diagram.simulate(**options)
+    rows = []
+    for label, coupling in ARCHIVE_SCHEMES[2::2] if quick else ARCHIVE_SCHEMES:
+        r, wall = _timed(lambda: cosim.load(archive).simulate(coupling=coupling, **options))
+        errs = [float(np.max(np.abs(r[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"]))) for j in (1, 2, 3)]
+        log(f"  master: archive, {label}: {' / '.join(f'{e:.2e}' for e in errs)} rad, {wall:.2f} s")
+        rows.append(_row("Figure 30 archive (3 CS FMUs)", label, 1e-3, max(errs), wall, r.info))
+    return rows
+
+
 # -- the two-mass oscillator ----------------------------------------------------------------
 def oscillator_rows(quick, log, out_dir):
     sys.path.insert(0, ROOT)
@@ -82,7 +112,7 @@ def oscillator_rows(quick, log, out_dir):
     schemes = SCHEMES[::3] if quick else SCHEMES
     rows = []
     name = "two-mass oscillator"
-    runs = [(label, c, h, TIGHT) for h in steps for label, c in schemes]
+    runs = [(label, c, h, TIGHT) for h in steps for label, c in schemes + [ARCHIVE_SCHEMES[4]]]
     if not quick:
         runs.append((STEP_CONTROL[0], STEP_CONTROL[1] | {"extrapolation": "quadratic"}, 1e-2,
                      {"rtol": 1e-4, "atol": 1e-7}))
@@ -196,7 +226,8 @@ SSD = """<?xml version="1.0" encoding="UTF-8"?>
 def master_report(quick, log):
     """The section as (title, header, rows, notes) tuples for benchmarks.report.document."""
     title = "Co-Simulation coupling: accuracy against wall time"
-    notes = ["error: robot max |qa - native qa| (rad) at rtol 1e-6 (step control: rtol 1e-4); "
+    notes = ["error: robot max |qa - native qa| (rad) at rtol 1e-6 (step control: rtol 1e-4), "
+             "the archive's the largest over the three joints; "
              "oscillator max |x1 - exact| (m), amplitude 0.1 m; 'diverged' above 1e3",
              "iterations = passes over the macro step (native part integrated, every FMU "
              "stepped); rollbacks = passes repeated from the saved state"]
@@ -206,6 +237,7 @@ def master_report(quick, log):
         rows = []
         try:
             rows += robot_rows(quick, log, out_dir)
+            rows += archive_rows(quick, log, out_dir)
             osc, extra = oscillator_rows(quick, log, out_dir)
             rows += osc
             notes += extra

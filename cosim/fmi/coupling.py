@@ -12,6 +12,8 @@
     step_control = false         # error estimate, accept/reject with rollback, resize
     min_step = 0.0               # s (0: the FMUs' step / 64)
     max_step = 0.0               # s (0: the FMUs' step x 64)
+    outputs = "ends"             # ends | nodes: an FMU with direct feedthrough steps node to
+                                 # node (H/4 each) and drives the others with its outputs there
 """
 import math
 from dataclasses import dataclass, fields
@@ -22,6 +24,7 @@ SCHEMES = ("explicit", "implicit")
 ITERATIONS = ("fixed-point", "newton")
 EXTRAPOLATIONS = {"constant": 0, "linear": 1, "quadratic": 2}     # polynomial degree
 ORDERS = ("gauss-seidel", "jacobi")
+OUTPUTS = ("ends", "nodes")      # where an FMU with direct feedthrough gives its outputs
 
 
 @dataclass(frozen=True)
@@ -37,6 +40,7 @@ class Coupling:
     step_control: bool = False
     min_step: float = 0.0
     max_step: float = 0.0
+    outputs: str = "ends"
 
     @property
     def sweep(self):
@@ -73,7 +77,7 @@ def _in_range(key, v):
 
 
 _CHOICES = {"scheme": SCHEMES, "iteration": ITERATIONS, "extrapolation": tuple(EXTRAPOLATIONS),
-            "order": ORDERS + ("",)}
+            "order": ORDERS + ("",), "outputs": OUTPUTS}
 
 
 def parse(value, where=""):

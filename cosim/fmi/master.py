@@ -12,7 +12,10 @@ and steps the whole diagram macro step by macro step, [t, t + H]:
   the impulse of the native signal), or where the FMU can interpolate inputs, with their
   best linear fit (value and first derivative, fmi2SetRealInputDerivatives);
   Gauss-Seidel: the FMUs step one after the other, each seeing the newest end values;
-  Jacobi: every subsystem sees the previous pass's values;
+  Jacobi: every subsystem sees the previous pass's values; with outputs = "nodes" an FMU
+  with direct feedthrough steps node to node (cosim.fmi.members) and the others see its
+  outputs at the nodes (a broken line; in a repeated pass, the last pass's line with its
+  end moved to the guess);
 - a scheme (cosim.fmi.schemes) runs one pass (explicit) or repeats it until the FMU
   outputs at t + H agree with the guess the pass started from (implicit), rolling back
   the engine's continuous, discrete and recorded state and every FMU's state
@@ -34,6 +37,7 @@ from cosim.plan import DISC
 from cosim.simulate import Run
 
 from . import coupling as cpl
+from .members import NODES, Member
 from .schemes import Explicit, scheme_for
 
 log = logging.getLogger("cosim")
@@ -51,107 +55,6 @@ def wanted(plan, coupling):
     members = members_of(plan)
     return bool(members) and (coupling is not None or any(
         e.block.coupling or e.block.extrapolation for e in members))
-
-
-NODES = np.array([0.0, 0.25, 0.5, 0.75, 1.0])     # where the inputs are sampled, per step
-WEIGHTS = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0          # Boole's rule: the mean
-MOMENTS = WEIGHTS * (NODES - 0.5)                  # the mean of u (s/h - 1/2)
-
-
-def _poly(times, values, t0):
-    """(4, m) coefficients in powers of (t - t0) of the polynomial through the (1 to 3) points
-    (Newton's divided differences)."""
-    c = np.zeros((4, values[0].size))
-    c[0] = values[0]
-    if len(times) > 1:
-        a, b = times[0] - t0, times[1] - t0
-        fab = (values[1] - values[0]) / (b - a)
-        c[0] -= fab * a
-        c[1] = fab
-        if len(times) > 2:
-            fbc = (values[2] - values[1]) / (times[2] - times[1])
-            fabc = (fbc - fab) / (times[2] - times[0])
-            c[0] += fabc * a * b
-            c[1] -= fabc * (a + b)
-            c[2] = fabc
-    return c
-
-
-class Member:
-    """One Co-Simulation FMU under the master: its signals, history and saved state."""
-
-    def __init__(self, entry, coupling, notices):
-        b = self.block = entry.block
-        self.entry, self.name = entry, entry.name
-        caps = b.cs_capabilities()
-        self.restorable, self.interpolate = caps["state"], caps["interpolate"]
-        self.variable_step = caps["variable_step"]
-        self.feedthrough = b.cs_feedthrough()
-        self.degree = cpl.EXTRAPOLATIONS[b.extrapolation or coupling.extrapolation]
-        scheme = b.coupling or coupling.scheme
-        if scheme == "implicit" and not self.restorable:
-            notices.append(f"block '{self.name}': the FMU cannot get and set its state "
-                           f"(canGetAndSetFMUstate): coupled explicitly")
-            scheme = "explicit"
-        self.iterates = scheme == "implicit"
-        s = entry.out_slices
-        self.out = slice(s[0].start, s[-1].stop) if s else slice(0, 0)
-        self.history = []            # (t, y, u) at the last communication points
-        self.saved = None
-        self.dirty = False           # stepped since its state was saved
-        self.done = None             # an explicit member's outputs, once stepped in a macro step
-
-    def inputs(self, S):
-        views = self.entry.in_views
-        return np.concatenate([S[v] for v in views]) if views else np.zeros(0)
-
-    def remember(self, t, y, u):
-        self.history = (self.history + [(t, y.copy(), u.copy())])[-3:]
-
-    def coefficients(self, which, t, end=None, t_end=None):
-        """Polynomial of outputs (which=1) or inputs (2) over the step: through the past
-        points (as many as the degree wants), and through (t_end, end) when given."""
-        if end is None:
-            pts = self.history[-(self.degree + 1):]
-        else:
-            pts = self.history[-max(self.degree, 1):] + [(t_end, None, None)]
-        times = [p[0] for p in pts]
-        values = [p[which] for p in pts]
-        if end is not None:
-            values[-1] = end
-        return _poly(times, values, t)
-
-    def save(self):
-        if self.restorable:
-            self.saved = self.block.get_fmu_state()
-        self.dirty, self.done = False, None
-
-    def release(self):
-        if self.saved is not None:
-            self.block.free_fmu_state(self.saved)
-        self.saved, self.dirty, self.done = None, False, None
-
-    def step(self, t, h, samples):
-        """doStep(t, h) from the saved state; outputs at t + h.  samples: the inputs at the
-        nodes t + NODES h (the first from the history), or None: extrapolated.  The FMU gets
-        their mean over the step (Boole's rule), or, where it interpolates inputs, their
-        best linear fit (the mean and the first moment kept)."""
-        if self.dirty:
-            self.block.set_fmu_state(self.saved)
-        if samples is None:
-            c = self.coefficients(2, t)
-            samples = [c[0] + (s * h) * (c[1] + (s * h) * (c[2] + (s * h) * c[3])) for s in NODES]
-        samples = np.asarray(samples)
-        mean = WEIGHTS @ samples
-        if self.interpolate:
-            slope = 12.0 * (MOMENTS @ samples) / h
-            y = self.block.do_step(t, h, mean - slope * h / 2, slope)
-        else:
-            y = self.block.do_step(t, h, mean)
-        if self.feedthrough:        # outputs at t + h from the inputs at t + h
-            y = self.block.cs_read(samples[-1])
-        self.dirty = True
-        return y.copy()
 
 
 class MasterRun(Run):
@@ -205,6 +108,7 @@ class MasterRun(Run):
         for m in self.members:
             iterating[m.z] = m.iterates
         self.checked = self.coupled & iterating       # the residual's elements
+        self.pieces = []        # (rows of S, t, h, outputs at the nodes): see add_pieces
         self.stats = {"macro_steps": 0, "rejected_steps": 0, "coupling_iterations": 0,
                       "rollbacks": 0, "coupling_residual": 0.0, "unconverged_steps": 0}
 
@@ -212,6 +116,10 @@ class MasterRun(Run):
     def drive(self, t, S):
         dt = t - self.t0
         S[self.idx] = self.C[0] + dt * (self.C[1] + dt * (self.C[2] + dt * self.C[3]))
+        for rows, t0, h, values in self.pieces:     # outputs known at the nodes: the broken line
+            s = min(max((t - t0) / h, 0.0), 1.0) * (NODES.size - 1)
+            k = min(int(s), NODES.size - 2)
+            S[rows] = values[k] + (s - k) * (values[k + 1] - values[k])
 
     def set_drive(self, t, coefficients):
         self.t0, self.C = t, coefficients
@@ -220,6 +128,13 @@ class MasterRun(Run):
         c = np.zeros((4, z.size))
         c[0] = z
         self.set_drive(t, c)
+        self.pieces = []
+
+    def add_pieces(self, m, t, h):
+        """From now in this pass, member m's outputs between the nodes are the broken line
+        through its outputs at the nodes (outputs = "nodes")."""
+        if m.node_outputs is not None:
+            self.pieces.append((self.idx[m.z], t, h, m.node_outputs))
 
     def outputs(self):
         return np.concatenate([m.block.cs_outputs() for m in self.members])
@@ -373,6 +288,13 @@ class MasterRun(Run):
         pred = self.predict(t, h)
         self.set_drive(t, np.hstack([m.coefficients(1, t, None if guess is None else guess[m.z],
                                                     t1) for m in self.members]))
+        self.pieces = []
+        for m in self.members:
+            if m.done is not None:
+                self.add_pieces(m, t, h)
+            elif m.node_outputs is not None and guess is not None:   # the last pass's shape,
+                ends = guess[m.z] - m.node_outputs[-1]               # its end moved to the guess
+                self.pieces.append((self.idx[m.z], t, h, m.node_outputs + NODES[:, None] * ends))
         x = self.advance_sampled(t, x, t1)
         jacobi = self.cp.sweep == "jacobi"
         current = (pred if guess is None else guess).copy()
@@ -386,10 +308,16 @@ class MasterRun(Run):
                 else:
                     samples = self.sampled_inputs(t, current)[k]
                 z[m.z] = m.step(t, h, samples)
+                if not jacobi:
+                    self.add_pieces(m, t, h)
                 if not m.iterates:
                     m.done = z[m.z].copy()
             if not jacobi:
                 current[m.z] = z[m.z]
+        if jacobi:
+            for m in self.members:
+                if m.done is None:
+                    self.add_pieces(m, t, h)
         u_next = self.sampled_inputs(t, z) if jacobi else None   # from these outputs
         return x, z, u_next
 

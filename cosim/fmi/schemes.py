@@ -24,6 +24,8 @@ class Explicit:
 
     def describe(self, master):
         text = (f"{self.name} {master.cp.sweep}, extrapolation {master.cp.extrapolation}")
+        if master.cp.outputs == "nodes":
+            text += ", feedthrough outputs at the nodes"
         return text + (", step control" if master.cp.step_control else "")
 
 

@@ -67,6 +67,18 @@ def test_implicit_error_is_second_order_in_the_step(fmus):
     assert 3.0 < coarse / fine < 5.0
 
 
+def test_feedthrough_outputs_at_the_nodes_cut_the_implicit_error(fmus):
+    """With outputs = "nodes" mass 2 (force from mass 1's x1, v1: direct feedthrough) steps
+    node to node and mass 1 sees the force there, the iterated pass reusing the last pass's
+    shape (measured at 10 ms: 2.6e-3 m against 3.7e-3 m)."""
+    newton = {"scheme": "implicit", "iteration": "newton"}
+    _, ends = run(fmus, 1e-2, newton, t_end=0.5)
+    r, nodes = run(fmus, 1e-2, newton | {"outputs": "nodes"}, t_end=0.5)
+    assert nodes < 0.8 * ends
+    assert r.info["unconverged_steps"] == 0 and r.info["macro_steps"] == 50
+    assert "feedthrough outputs at the nodes" in r.info["coupling"]
+
+
 def test_jacobi_and_gauss_seidel_iterations_reach_the_same_solution(fmus):
     r_gs, _ = run(fmus, 2e-3, "implicit", t_end=0.2)
     r_j, _ = run(fmus, 2e-3, {"scheme": "implicit", "order": "jacobi", "max_iterations": 50},
@@ -158,6 +170,9 @@ def test_coupling_settings_are_checked():
         parse("semi")
     with pytest.raises(DiagramError, match="max_iterations must be a whole number from 1 to 1000"):
         parse({"max_iterations": 0})
+    assert parse({"outputs": "nodes"}).outputs == "nodes" and Coupling().outputs == "ends"
+    with pytest.raises(DiagramError, match="outputs must be one of ends, nodes, got 'node'"):
+        parse({"outputs": "node"})
 
 
 @pytest.mark.parametrize("key, value, words", [

@@ -93,6 +93,22 @@ def test_cosim_run_couples_the_archive_with_the_master(archive, native, tmp_path
         assert np.max(np.abs(result[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"])) < MASTER_TOLERANCE
 
 
+@pytest.mark.parametrize("coupling", [{"scheme": "explicit", "order": "gauss-seidel", "extrapolation": "linear"},
+                                      {"scheme": "implicit", "iteration": "newton"}], ids=["explicit", "implicit"])
+def test_the_controllers_outputs_at_the_nodes_bring_the_archive_within_1e3_rad(archive, native, coupling):
+    """The controller's torque (direct feedthrough, saturated, its reference ramping within the
+    first millisecond) reaches the robot as a line between the step's ends: 3.7e-3, 4.4e-3,
+    8.0e-3 rad.  Stepped node to node (outputs = "nodes") it reaches it as it is there:
+    measured explicit 1.5e-4, 5.3e-4, 5.9e-4 rad; implicit 1.5e-4, 5.2e-4, 1.3e-4 rad."""
+    errors = {}
+    for outputs in ("ends", "nodes") if coupling["scheme"] == "explicit" else ("nodes",):
+        result = cosim.load(archive).simulate(rtol=1e-6, atol=1e-8, output_interval=1e-3,
+                                              coupling=coupling | {"outputs": outputs})
+        errors[outputs] = [np.max(np.abs(result[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"])) for j in J]
+    assert max(errors.get("ends", [1.0])) > 3e-3
+    assert max(errors["nodes"]) < 1e-3
+
+
 def test_the_master_couples_co_simulation_fmus_with_a_model_exchange_one(archive, native):
     result = cosim.load(archive, {"ctrl.interface": "me"}).simulate(
         t_end=0.1, rtol=1e-4, atol=1e-8, output_interval=1e-3,
