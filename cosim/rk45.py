@@ -31,17 +31,30 @@ K_ROWS, Y_NEW, ARG, ERR, WORK_ROWS = 7, 7, 8, 9, 10
 
 
 @njit(cache=True)
-def rhs(t, x, t_left, prog, buf, out):
-    """The program's derivatives at (min(t, t_left), x) into out."""
-    pg.rhs_into(min(t, t_left), x, prog, buf, out)
+def rhs(t, x, t_left, prog, buf, out, drive):
+    """The program's derivatives at (min(t, t_left), x) into out.  drive = (S, idx, poly,
+    t0): first S[idx] = the cubic poly (4, len(idx), in powers of t - t0) at min(t, t_left)
+    (signals that follow a polynomial in time, cosim.fmi.driven; idx empty: none)."""
+    t = min(t, t_left)
+    S, idx, poly, t0 = drive
+    dt = t - t0
+    for i in range(idx.size):
+        S[idx[i]] = poly[0, i] + dt * (poly[1, i] + dt * (poly[2, i] + dt * poly[3, i]))
+    pg.rhs_into(t, x, prog, buf, out)
 
 
 @njit(cache=True)
-def step(t, y, h_abs, t_bound, max_step, rtol, atol, t_left, prog, buf, W):
+def no_drive(S):
+    """The drive of a program without driven signals (see rhs)."""
+    return S, np.zeros(0, dtype=np.int64), np.zeros((4, 0)), 0.0
+
+
+@njit(cache=True)
+def step(t, y, h_abs, t_bound, max_step, rtol, atol, t_left, prog, buf, W, drive):
     """scipy's RK45._step_impl from (t, y) with W[0] = f(t, y): (accepted, t_new, next
     h_abs, right-hand sides evaluated); the new state in W[Y_NEW], its derivative in W[6]
     (and the step's stages in W[:7], for `dense`). Not accepted: the step got too small,
-    or its error is not finite (the caller leaves such a step to scipy)."""
+    or its error is not finite (the caller leaves such a step to scipy). drive: as rhs."""
     n = y.size
     min_step = 10 * abs(np.nextafter(t, np.inf) - t)
     if h_abs > max_step:
@@ -63,13 +76,13 @@ def step(t, y, h_abs, t_bound, max_step, rtol, atol, t_left, prog, buf, W):
                 for j in range(s):
                     acc += W[j, i] * A[s, j]
                 W[ARG, i] = y[i] + acc * h
-            rhs(t + C[s] * h, W[ARG], t_left, prog, buf, W[s])
+            rhs(t + C[s] * h, W[ARG], t_left, prog, buf, W[s], drive)
         for i in range(n):
             acc = 0.0
             for j in range(STAGES):
                 acc += W[j, i] * B[j]
             W[Y_NEW, i] = y[i] + h * acc
-        rhs(t + h, W[Y_NEW], t_left, prog, buf, W[STAGES])
+        rhs(t + h, W[Y_NEW], t_left, prog, buf, W[STAGES], drive)
         calls += STAGES
         for i in range(n):
             acc = 0.0

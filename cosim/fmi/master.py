@@ -24,6 +24,10 @@ and steps the whole diagram macro step by macro step, [t, t + H]:
   is the error estimate: a step above the tolerance is rolled back and retried smaller,
   the next step resized, between min_step and max_step.
 
+The native part between two nodes is integrated in compiled code where it can be
+(cosim.fmi.driven: RK45, no zero crossing, no step hook; result.info["native_intervals"]
+counts the intervals integrated there and those left to scipy).
+
 result.info reports macro_steps, rejected_steps, coupling_iterations, rollbacks and
 coupling_residual (the largest |output - guess| at an accepted step, in the outputs'
 units).
@@ -37,6 +41,7 @@ from cosim.plan import DISC
 from cosim.simulate import Run
 
 from . import coupling as cpl
+from .driven import Driven
 from .members import NODES, Member
 from .schemes import Explicit, scheme_for
 
@@ -109,6 +114,7 @@ class MasterRun(Run):
             iterating[m.z] = m.iterates
         self.checked = self.coupled & iterating       # the residual's elements
         self.pieces = []        # (rows of S, t, h, outputs at the nodes): see add_pieces
+        self.driven = Driven(self) if Driven.usable(self) else None
         self.stats = {"macro_steps": 0, "rejected_steps": 0, "coupling_iterations": 0,
                       "rollbacks": 0, "coupling_residual": 0.0, "unconverged_steps": 0}
 
@@ -261,6 +267,16 @@ class MasterRun(Run):
                 self.major(t, x)
         return x
 
+    def _integrate(self, method, t0, x0, t_stop, z_prev, h_last, bar, stiff_check=False):
+        """cosim.simulate's, in compiled code where the interval allows (cosim.fmi.driven)."""
+        if self.driven is not None:
+            out = (self.driven.integrate(t0, x0, t_stop, h_last) if method == "RK45" and h_last
+                   and t_stop > t0 and bar is None and not stiff_check else None)
+            if out is not None:
+                return out[0], out[1], z_prev, out[2], False
+            self.driven.counts["scipy"] += 1
+        return super()._integrate(method, t0, x0, t_stop, z_prev, h_last, bar, stiff_check)
+
     def whole_segments(self, method):
         return False        # the recorded rows must see the driven FMU outputs
 
@@ -354,6 +370,8 @@ class MasterRun(Run):
                             "residual %.3g)", self.stats["unconverged_steps"],
                             self.stats["macro_steps"], self.stats["coupling_residual"])
             self.info["coupling"] = self.scheme.describe(self)
+            if self.driven is not None:
+                self.info["native_intervals"] = dict(self.driven.counts)
         self.record_grid(end, lambda s: x, inclusive=True)
 
     def macro_step(self, t, x, h):

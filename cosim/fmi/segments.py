@@ -49,6 +49,7 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
     nf, nx = cells.size, x.size
     hit = np.zeros(nf, dtype=np.bool_)
     y, y_old, xg = x.copy(), np.empty(nx), np.empty(nx)
+    drive = rk45.no_drive(S)
     done, code = 0, DONE
     while t < t_end - 1e-12 * max(1.0, t_end):
         t_stop = t_end
@@ -67,11 +68,11 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
         t_left = np.nextafter(t_stop, -np.inf)
         for i in range(nx):
             y[i] = x[i]
-        rk45.rhs(t, y, t_left, prog, buf, W[0])
+        rk45.rhs(t, y, t_left, prog, buf, W[0], drive)
         calls, ts, h_abs, small = 1, t, min(h_last, t_stop - t), 0
         while code == DONE:
             ok, t_new, h_abs, c = rk45.step(ts, y, h_abs, t_stop, max_step, rtol, atol, t_left,
-                                            prog, buf, W)
+                                            prog, buf, W, drive)
             calls += c
             if not ok:
                 code = BAIL
