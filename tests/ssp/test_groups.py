@@ -5,7 +5,8 @@ co-simulation at 1 ms in cosim, fmpy.ssp and libcosim it stays within 0.05 rad o
 the step transient (measured 0.021, 0.006, 0.033 rad on the three joints: the saturated torque
 reaches the plant one step late; 0.0031 rad at 0.1 ms) and ends where it does; `cosim run
 --coupling` puts the Co-Simulation master on it: within 1e-2 rad (explicit Gauss-Seidel with
-linear extrapolation 3.8e-3, 4.4e-3, 8.0e-3 rad; implicit 3.8e-3, 4.5e-3, 8.7e-3 rad)."""
+linear extrapolation 3.8e-3, 4.4e-3, 8.0e-3 rad; implicit 3.8e-3, 4.5e-3, 8.7e-3 rad), and
+within 1e-3 rad with the controller's outputs at the nodes (outputs = "nodes")."""
 import zipfile
 from pathlib import Path
 
