@@ -5,7 +5,8 @@ co-simulation at 1 ms in cosim, fmpy.ssp and libcosim it stays within 0.05 rad o
 the step transient (measured 0.021, 0.006, 0.033 rad on the three joints: the saturated torque
 reaches the plant one step late; 0.0031 rad at 0.1 ms) and ends where it does; `cosim run
 --coupling` puts the Co-Simulation master on it: within 1e-2 rad (explicit Gauss-Seidel with
-linear extrapolation 3.8e-3, 4.4e-3, 8.0e-3 rad; implicit 3.8e-3, 4.5e-3, 8.7e-3 rad)."""
+linear extrapolation 3.8e-3, 4.4e-3, 8.0e-3 rad; implicit 3.8e-3, 4.5e-3, 8.7e-3 rad), and
+within 1e-3 rad with the controller's outputs at the nodes (outputs = "nodes")."""
 import zipfile
 from pathlib import Path
 
@@ -91,6 +92,22 @@ def test_cosim_run_couples_the_archive_with_the_master(archive, native, tmp_path
     np.testing.assert_allclose(result.time, native.time, rtol=0, atol=1e-12)
     for j in J:
         assert np.max(np.abs(result[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"])) < MASTER_TOLERANCE
+
+
+@pytest.mark.parametrize("coupling", [{"scheme": "explicit", "order": "gauss-seidel", "extrapolation": "linear"},
+                                      {"scheme": "implicit", "iteration": "newton"}], ids=["explicit", "implicit"])
+def test_the_controllers_outputs_at_the_nodes_bring_the_archive_within_1e3_rad(archive, native, coupling):
+    """The controller's torque (direct feedthrough, saturated, its reference ramping within the
+    first millisecond) reaches the robot as a line between the step's ends: 3.7e-3, 4.4e-3,
+    8.0e-3 rad.  Stepped node to node (outputs = "nodes") it reaches it as it is there:
+    measured explicit 1.5e-4, 5.3e-4, 5.9e-4 rad; implicit 1.5e-4, 5.2e-4, 1.3e-4 rad."""
+    errors = {}
+    for outputs in ("ends", "nodes") if coupling["scheme"] == "explicit" else ("nodes",):
+        result = cosim.load(archive).simulate(rtol=1e-6, atol=1e-8, output_interval=1e-3,
+                                              coupling=coupling | {"outputs": outputs})
+        errors[outputs] = [np.max(np.abs(result[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"])) for j in J]
+    assert max(errors.get("ends", [1.0])) > 3e-3
+    assert max(errors["nodes"]) < 1e-3
 
 
 def test_the_master_couples_co_simulation_fmus_with_a_model_exchange_one(archive, native):
