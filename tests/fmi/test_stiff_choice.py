@@ -12,6 +12,7 @@ fmpy (CVode at rtol 1e-8, or 1e-6 over 1e8 s: its absolute tolerance is rtol
 times the states' nominal values, 1 here) is the reference, row by row."""
 import contextlib
 import shutil
+import warnings
 
 import fmpy
 import numpy as np
@@ -91,11 +92,22 @@ def test_auto_gives_way_to_lsoda_where_the_problem_becomes_stiff(roberts):
     _agree(result, reference)
 
 
+LSODA_FAILS = "lsoda: Repeated convergence failures"
+
+
+@contextlib.contextmanager
+def _quiet(message):
+    """scipy's UserWarning `message` ignored inside, if it comes."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=message, category=UserWarning)
+        yield
+
+
 @pytest.mark.parametrize("compiled", (True, False), ids=("compiled", "fmpy-path"))
 def test_auto_goes_on_with_radau_where_lsoda_fails_after_an_event(roberts, compiled):
-    """LSODA's failure on the compiled path is scipy's UserWarning, expected here."""
-    failing = pytest.warns(UserWarning, match="lsoda: Repeated convergence failures") if compiled \
-        else contextlib.nullcontext()
+    """LSODA's failure on the compiled path is scipy's UserWarning, expected here; on the fmpy
+    path (its Jacobian from differences) LSODA may pass the event or warn as it fails."""
+    failing = pytest.warns(UserWarning, match=LSODA_FAILS) if compiled else _quiet(LSODA_FAILS)
     with failing:
         result, reference = _run(roberts, 1e8, 1e-6, compiled)   # CVode's mxstep stops at 1e-8
     _agree(result, reference)
