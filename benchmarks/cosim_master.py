@@ -84,7 +84,7 @@ ARCHIVE_SCHEMES = [SCHEMES[0], SCHEMES[1],
 def archive_rows(quick, log, out_dir):
     """The joint step's first 0.5 s as an SSP archive of three CS FMUs (tests/ssp/test_groups.py:
     planner, reference generator and controller as 'ctrl', the robot, the kinematics) at 1 ms;
-    error = max over the joints of max |qa - native qa| on the 1 ms grid."""
+    error = max over the joints of max |qa - native qa| on the 1 ms grid (rows interpolated there)."""
     import cosim
     from cosim.ssp.exporter import export_ssp
     diagram = cosim.load(os.path.join(ROOT, "diagrams", "joint_step_ff.toml"))
@@ -94,9 +94,15 @@ def archive_rows(quick, log, out_dir):
     options = {"rtol": 1e-6, "atol": 1e-8, "output_interval": 1e-3}
     native = diagram.simulate(**options)
     rows = []
-    for label, coupling in ARCHIVE_SCHEMES[2::2] if quick else ARCHIVE_SCHEMES:
-        r, wall = _timed(lambda: cosim.load(archive).simulate(coupling=coupling, **options))
-        errs = [float(np.max(np.abs(r[f"robot.qa[{j}]"] - native[f"robot.qa[{j}]"]))) for j in (1, 2, 3)]
+    runs = [(label, coupling, options) for label, coupling in
+            (ARCHIVE_SCHEMES[2::2] if quick else ARCHIVE_SCHEMES)]
+    if not quick:                     # step control from 1 ms at rtol 1e-4
+        runs.append((ARCHIVE_SCHEMES[2][0] + ", step control (rtol 1e-4)",
+                     ARCHIVE_SCHEMES[2][1] | {"step_control": True}, options | {"rtol": 1e-4}))
+    for label, coupling, tol in runs:
+        r, wall = _timed(lambda: cosim.load(archive).simulate(coupling=coupling, **tol))
+        errs = [float(np.max(np.abs(np.interp(native.time, r.time, r[f"robot.qa[{j}]"])
+                                    - native[f"robot.qa[{j}]"]))) for j in (1, 2, 3)]
         log(f"  master: archive, {label}: {' / '.join(f'{e:.2e}' for e in errs)} rad, {wall:.2f} s")
         rows.append(_row("Figure 30 archive (3 CS FMUs)", label, 1e-3, max(errs), wall, r.info))
     return rows
