@@ -7,10 +7,10 @@ stiff later (the Robertson problem: slow at t = 0, stiff from 1e-3 s on). Its ex
 method looks at the modes again after 10, 100, 1000, ... steps of the run (an explicit
 method on a problem turned stiff goes unstable within a few hundred):
 once stiff (cosim.errors.BecameStiff), the interval is integrated again from its start with
-LSODA. A step size carried over an event (first_step: the last step before it) can be
-too large for the solver's restart there, and LSODA itself can fail where Radau does not
-(Robertson at its event at 2e7 s): a failed interval is tried again from its start,
-without the carried step size, then, under auto, with the next stiffer method (NEXT),
+auto's stiff solver (Run.stiff_method: CVODE or LSODA). A step size carried over an event
+(first_step: the last step before it) can be too large for the solver's restart there,
+and LSODA itself can fail where Radau does not (Robertson at its event at 2e7 s): a failed
+interval is tried again from its start, without the carried step size, then, under auto, with the next stiffer method (NEXT),
 which the run keeps. A retried interval records into a copy of the rows before it (the
 failed try's rows stay with its error); when every try fails, the first failure is raised.
 `result.info["solver_retries"]` lists every retry.
@@ -22,7 +22,7 @@ from .errors import BecameStiff, SolverFailed
 log = logging.getLogger("cosim")
 
 EXPLICIT = ("RK45", "RK23", "DOP853")
-NEXT = {"LSODA": "Radau", "BDF": "Radau"}
+NEXT = {"LSODA": "Radau", "BDF": "Radau", "CVODE": "Radau"}
 
 
 def integrate_retrying(run, method, t0, x0, t_stop, z_prev, h_last, bar):
@@ -36,11 +36,12 @@ def integrate_retrying(run, method, t0, x0, t_stop, z_prev, h_last, bar):
             if not exc.calm:
                 raise first from None
             if isinstance(exc, BecameStiff):
-                method, how = "LSODA", f"auto: LSODA instead of {method} (stiff)"
+                stiff = run.stiff_method()
+                method, how = stiff, f"auto: {stiff} instead of {method} (stiff)"
                 run.note_method(method)
             elif method in EXPLICIT:
                 raise first from None
-            elif h_last is not None:
+            elif h_last is not None and method != "CVODE":    # CVODE estimates its own
                 h_last, how = None, "without the last step size"
             elif run.auto and method in NEXT:
                 method, how = NEXT[method], f"auto: {NEXT[method]} instead of {method}"

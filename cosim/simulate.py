@@ -359,9 +359,6 @@ class Run:
             elif (segment := self.whole_segments(method) and
                   self._integrate_segment(t, x, t_stop)):
                 (t, x), event = segment, False
-            elif method == "CVODE":       # stepped by compiled code
-                from .cvode_loop import integrate
-                t, x, z_prev, h_last, event = integrate(self, method, t, x, t_stop, z_prev, bar)
             else:       # stepped here; also a whole segment that went not finite: where and why
                 (t, x, z_prev, h_last, event), method = integrate_retrying(
                     self, method, t, x, t_stop, z_prev, h_last, bar)
@@ -498,6 +495,9 @@ class Run:
         """Integrate from t0 towards t_stop; stop early at an event. Returns (t, x, z, h, event).
         stiff_check: under auto, an explicit method raises BecameStiff when the diagram has
         become stiff (cosim.retry takes over)."""
+        if method == "CVODE":               # stepped by compiled code
+            from .cvode_loop import integrate
+            return integrate(self, method, t0, x0, t_stop, z_prev, bar)
         plan = self.plan
         kwargs = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
         if h_last and t_stop > t0:
@@ -601,7 +601,8 @@ class Run:
         (`_stiff`: a long run of a non-stiff diagram is not stiff) is refused before
         integrating unless force_solver is set.
 
-        auto is LSODA on a stiff diagram, else RK45."""
+        auto is LSODA on a stiff diagram (CVODE where its zero crossings and step hooks are
+        all compiled: cosim.cvode_loop steps it without Python), else RK45."""
         method = self.method
         if method == "auto" or (method not in IMPLICIT and self.plan.n_states
                                 and not self.force_solver):
@@ -611,14 +612,24 @@ class Run:
             if method == "auto":
                 method = "RK45"
                 if self._stiff(sizes):
-                    method = "LSODA"
-                    log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using LSODA "
-                             "(set solver to override)", lam, self.duration)
+                    method = self.stiff_method()
+                    log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using %s "
+                             "(set solver to override)", lam, self.duration, method)
             elif self._stiff(sizes):
                 owner = _fastest_owner(self.plan, x0, self.t_start)
                 raise SimulationError(explicit_refusal(method, lam, self.duration, owner))
         self.note_method(method)
         return method
+
+    def stiff_method(self):
+        """auto's solver for a stiff diagram: CVODE where the plan has zero crossings or
+        step hooks and CVODE takes them in compiled code (cosim.cvode_loop.reason finds
+        nothing against it; scipy's LSODA would return to Python every step), else LSODA
+        (in ODEPACK's own loop without them)."""
+        if not (self.plan.n_zero_crossings or self.step_hooks) or self.plan.fused is None:
+            return "LSODA"
+        from .cvode_loop import reason
+        return "LSODA" if reason(self) else "CVODE"
 
     def note_method(self, method):
         """Say in the result's info which solver runs, and how it gets the Jacobian."""

@@ -6,8 +6,9 @@ nothing). At t = 1e-5 its fastest mode is 0.04 1/s; from 1e-3 s on it is about 1
     y1' = -0.04 y1 + 1e4 y2 y3,  y2' = 0.04 y1 - 1e4 y2 y3 - 3e7 y2^2,  y3 = 1 - y1 - y2
 
 Over 1e2 s auto's first choice, RK45, crawls at its stability limit (100 s here before the
-fix; it now finds the problem stiff after 10 steps and LSODA takes over); over the default
-experiment (1e-5 to 1e8 s) LSODA fails after the event at 2e7 s (Radau goes on from there).
+fix; it now finds the problem stiff after 10 steps and CVODE takes over, or LSODA where
+CVODE cannot take the events in compiled code); over the default experiment (1e-5 to 1e8 s)
+LSODA fails after the event at 2e7 s (Radau goes on from there), CVODE goes past it.
 fmpy (CVode at rtol 1e-8, or 1e-6 over 1e8 s: its absolute tolerance is rtol
 times the states' nominal values, 1 here) is the reference, row by row."""
 import contextlib
@@ -19,6 +20,8 @@ import pytest
 
 from cosim.diagram import Diagram
 from cosim.fmi.block import FMU
+from cosim_blocks.continuous import Integrator
+from cosim_blocks.sources import Step
 from tests.fmi.cfmu import Var, build
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
@@ -58,9 +61,15 @@ def roberts(tmp_path_factory):
                  cs=False)
 
 
-def _run(path, t_end, reference_rtol, compiled=True):
+def _run(path, t_end, reference_rtol, compiled=True, native_limit=False):
+    """The run under auto and fmpy's; native_limit: with an integrator held below 1 beside
+    the FMU (zero crossings without compiled code: CVODE cannot take the plan)."""
     d = Diagram("roberts")
     d.add(FMU("r", path=path, interface="me", compiled=compiled))
+    if native_limit:
+        d.add(Integrator("i", x0=0.0, upper=1.0))
+        d.add(Step("s", step_time=0.0, initial=0.0, final=0.0))
+        d.connect("s.y", "i.u")
     d.log("r.y1", "r.y2", "r.y3")
     interval = t_end / 500
     result = d.simulate(t_start=T_START, t_end=t_end, rtol=RTOL, atol=1e-10,
@@ -81,23 +90,36 @@ def _agree(result, reference):
         assert np.max(np.abs(result[f"r.{name}"][:n] - reference[name][:n])) < 1e-3 * scale, name
 
 
-def test_auto_gives_way_to_lsoda_where_the_problem_becomes_stiff(roberts):
-    result, reference = _run(roberts, 1e2, 1e-8)
+@pytest.mark.parametrize("native_limit, stiff", ((False, "CVODE"), (True, "LSODA")),
+                         ids=("fmu-alone", "native-limit-beside"))
+def test_auto_gives_way_to_a_stiff_solver_where_the_problem_becomes_stiff(roberts, native_limit,
+                                                                         stiff):
+    """CVODE where it takes every zero crossing in compiled code, else LSODA."""
+    result, reference = _run(roberts, 1e2, 1e-8, native_limit=native_limit)
     assert result.info["fastest_mode"] < 1.0          # at the start: not stiff
-    assert result.info["solver"] == "LSODA"
+    assert result.info["solver"] == stiff
     retry, = result.info["solver_retries"]
-    assert retry["how"] == "auto: LSODA instead of RK45 (stiff)" and retry["t"] == T_START
+    assert retry["how"] == f"auto: {stiff} instead of RK45 (stiff)" and retry["t"] == T_START
     assert retry["why"].endswith("after 10 steps")
     _agree(result, reference)
 
 
+def test_auto_with_cvode_goes_past_the_event_where_lsoda_fails(roberts):
+    result, reference = _run(roberts, 1e8, 1e-6)       # CVode's mxstep stops at 1e-8
+    _agree(result, reference)
+    assert result.info["solver"] == "CVODE"
+    assert [r["how"] for r in result.info["solver_retries"]] in (
+        [], ["auto: CVODE instead of RK45 (stiff)"])
+
+
 @pytest.mark.parametrize("compiled", (True, False), ids=("compiled", "fmpy-path"))
 def test_auto_goes_on_with_radau_where_lsoda_fails_after_an_event(roberts, compiled):
-    """LSODA's failure on the compiled path is scipy's UserWarning, expected here."""
+    """LSODA (a native integrator's limit beside the FMU keeps CVODE out); its failure on
+    the compiled path is scipy's UserWarning, expected here."""
     failing = pytest.warns(UserWarning, match="lsoda: Repeated convergence failures") if compiled \
         else contextlib.nullcontext()
     with failing:
-        result, reference = _run(roberts, 1e8, 1e-6, compiled)   # CVode's mxstep stops at 1e-8
+        result, reference = _run(roberts, 1e8, 1e-6, compiled, native_limit=True)
     _agree(result, reference)
     if not compiled:            # the fmpy path's Jacobian (differences) takes LSODA past the event
         assert result.info["solver"] in ("LSODA", "Radau")
