@@ -133,6 +133,20 @@ def test_dahlquist_matches_fmpy_row_by_row(dahlquist, fmi):
     np.testing.assert_allclose(r["m.x"], np.exp(-2.0 * r.time), atol=1e-7)
 
 
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_auto_takes_cvode_for_a_stiff_fmu_with_a_step_hook(dahlquist, fmi):
+    """k = 1e4 over 10 s is stiff from the start; completedIntegratorStep is a step hook, which
+    CVODE calls from compiled code (scipy's LSODA would return to Python each step); on the
+    fmpy path (no compiled hook) auto keeps LSODA."""
+    for compiled, solver in ((True, "CVODE"), (False, "LSODA")):
+        d = Diagram("stiff dahlquist")
+        d.add(FMU("m", path=dahlquist[fmi], interface="me", start={"k": 1e4}, compiled=compiled))
+        r = d.simulate(t_end=10.0, rtol=1e-6, atol=1e-10, output_interval=1e-3)
+        assert r.info["solver"] == solver and "solver_retries" not in r.info
+        assert r.info["fastest_mode"] == pytest.approx(1e4)
+        np.testing.assert_allclose(r["m.x"], np.exp(-1e4 * r.time), atol=1e-8)
+
+
 def test_roberts_over_its_default_experiment_matches_fmpy(roberts):
     """1e-5 to 1e8 s, the event at about 2e7 s included (where LSODA fails)."""
     d = Diagram("roberts")
