@@ -12,7 +12,9 @@ The Reference FMUs (modelica/Reference-FMUs: VanDerPol, BouncingBall, Dahlquist,
 Roberts, FMI 3, stiff) run as one-block Model Exchange diagrams beside fmpy.simulate_fmu
 (CVode) at the same rtol and output grid, from REFERENCE_FMUS (COSIM_REFERENCE_FMUS)
 (holding b2/fmus/*.fmu and b3/fmus/*.fmu as the Reference FMUs' build makes them; copied
-before use); error = max |ours - fmpy| over the FMU's outputs on fmpy's grid.
+before use); error = max |ours - fmpy| over the FMU's outputs on fmpy's grid. Rows: solver
+auto, solver = "CVODE" (the same solver as fmpy's: the comparison of issue 25), the fmpy
+path.
 
 `python -m benchmarks.fmu_paths [--quick]` prints the section alone.
 """
@@ -280,7 +282,13 @@ def fmu_report(quick, log):
                 "grid; error vs fmpy = max |ours - fmpy| / max |fmpy| over the outputs on the "
                 "grid before t_end; vs compiled = max relative difference of the row's "
                 "results from the first (compiled, auto) row's; solver: the one the run took "
-                "(auto's choice), CVODE: solver = \"CVODE\" (cosim/cvode_loop.py)"]
+                "(auto's choice), CVODE: solver = \"CVODE\" (cosim/cvode_loop.py)",
+                "the target row (issue 25) is compiled, CVODE: the solver fmpy runs (BDF at "
+                "the same rtol); auto takes CVODE only on a stiff plan (Roberts, once RK45 "
+                "finds it stiff) and keeps RK45 on the others, which at the same rtol is "
+                "more accurate than either CVode (against CVode at 1e-4 times the rtol: "
+                "VanDerPol 2.0e-05 against 4.7e-05, BouncingBall 1.2e-08 against 1.9e-04, "
+                "Dahlquist 1.2e-07 against 4.4e-06)"]
     if not reference:
         me_notes = [f"skipped: no Reference FMUs in {REFERENCE_FMUS}"]
     return ([(title, HEADER, rows, notes), (me_title, REFERENCE_HEADER, reference, me_notes)]
