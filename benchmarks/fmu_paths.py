@@ -284,8 +284,8 @@ def fmu_report(quick, log):
                 "results from the first (compiled, auto) row's; solver: the one the run took "
                 "(auto's choice), CVODE: solver = \"CVODE\" (cosim/cvode_loop.py)",
                 "the target row (issue 25) is compiled, CVODE: the solver fmpy runs (BDF at "
-                "the same rtol); auto takes CVODE only on a stiff plan (Roberts, once RK45 "
-                "finds it stiff) and keeps RK45 on the others, which at the same rtol is "
+                "the same rtol); auto takes CVODE only on a stiff plan (Roberts, stiff at its "
+                "start) and keeps RK45 on the others, which at the same rtol is "
                 "more accurate than either CVode (against CVode at 1e-4 times the rtol: "
                 "VanDerPol 2.0e-05 against 4.7e-05, BouncingBall 1.2e-08 against 1.9e-04, "
                 "Dahlquist 1.2e-07 against 4.4e-06)"]
