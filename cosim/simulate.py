@@ -601,8 +601,8 @@ class Run:
         (`_stiff`: a long run of a non-stiff diagram is not stiff) is refused before
         integrating unless force_solver is set.
 
-        auto is LSODA on a stiff diagram (CVODE where its zero crossings and step hooks are
-        all compiled: cosim.cvode_loop steps it without Python), else RK45."""
+        auto is RK45, or on a stiff diagram `stiff_method`'s: LSODA, or CVODE where the plan
+        has zero crossings or step hooks, all compiled (cosim.cvode_loop, no Python per step)."""
         method = self.method
         if method == "auto" or (method not in IMPLICIT and self.plan.n_states
                                 and not self.force_solver):
