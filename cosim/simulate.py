@@ -4,6 +4,7 @@ Integration stops at every sample hit of a discrete block, at time events and
 at zero crossings (located on the solver's dense output), handles them, and
 goes on. Signals are recorded at every solver step, or on an output grid.
 """
+import functools
 import logging
 import math
 import numbers
@@ -29,7 +30,8 @@ log = logging.getLogger("cosim")
 
 _CLASSES = {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.DOP853,
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
-IMPLICIT = ("Radau", "BDF", "LSODA", "CVODE")
+IMPLICIT = ("Radau", "BDF", "LSODA", "CVODE", "Rodas3")
+RODAS_FALLBACK = "Radau"   # Rodas3 where the compiled segment loop cannot take an interval
 STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff ...
 STIFF_RATIO = 500      # ... when its fastest mode is also this many times its slowest
 STALL_FLOOR = 1e-10    # a step or an event advancing less than this times max(1, t_end) ...
@@ -344,7 +346,8 @@ class Run:
             return hit_loop.run(t, hit_count)
         segments, python_at = _compiled_loop(self, "segment_loop", method), None
         while t < t_end - 1e-12 * max(1.0, t_end):
-            if segments is not None and h_last is not None and t != python_at:
+            if segments is not None and (h_last is not None or segments.stiff) \
+                    and t != python_at:
                 t, x, h_last, python = segments.run(t, x, h_last, hit_count)   # intervals and
                 python_at = t if python else None                             # hits, compiled
                 continue
@@ -362,6 +365,11 @@ class Run:
             elif method == "CVODE":       # stepped by compiled code
                 from .cvode_loop import integrate
                 t, x, z_prev, h_last, event = integrate(self, method, t, x, t_stop, z_prev, bar)
+            elif method == "Rodas3":    # an interval the compiled loop handed back: Radau's
+                self.info["intervals_by_" + RODAS_FALLBACK] = \
+                    self.info.get("intervals_by_" + RODAS_FALLBACK, 0) + 1
+                (t, x, z_prev, h_last, event), _ = integrate_retrying(
+                    self, RODAS_FALLBACK, t, x, t_stop, z_prev, h_last, bar)
             else:       # stepped here; also a whole segment that went not finite: where and why
                 (t, x, z_prev, h_last, event), method = integrate_retrying(
                     self, method, t, x, t_stop, z_prev, h_last, bar)
@@ -596,13 +604,32 @@ class Run:
         return (_fastest_mode(sizes) * duration > STIFF_LIMIT
                 and _stiffness_ratio(sizes, duration) > STIFF_RATIO)
 
+    def _stiff_segments(self, sizes):
+        """Stiff between communication points over the whole run: stiff as `_stiff` says, or
+        a fastest mode fast over the run (lam t_end > STIFF_LIMIT) that holds RK45's steps
+        below the shortest communication step (lam period > its stability limit)."""
+        lam = _fastest_mode(sizes)
+        period = min(e.period for e in self.plan.discrete)
+        return self._stiff(sizes) or (lam * self.duration > STIFF_LIMIT
+                                      and lam * period > stability_limit("RK45"))
+
     def _choose_method(self, x0):
         """The solver: auto's choice, or the one set; an explicit one on a stiff diagram
         (`_stiff`: a long run of a non-stiff diagram is not stiff) is refused before
         integrating unless force_solver is set.
 
-        auto is LSODA on a stiff diagram, else RK45."""
+        auto is LSODA on a stiff diagram, else RK45; Rodas3 (compiled, between the
+        communication points of Co-Simulation FMUs) where the compiled segment loop can run
+        and the native part is stiff over the whole run (`_stiff_segments`). Rodas3 where
+        that loop cannot run is Radau (the result's info says why)."""
         method = self.method
+        segments = self.plan.n_states and _compiled_loop(self, "takes_segments") is not None
+        if method == "Rodas3" and not segments:
+            method = RODAS_FALLBACK
+            self.info["fallback"] = (f"Rodas3 runs between the communication points of "
+                                     f"compiled Co-Simulation FMUs only: {RODAS_FALLBACK}")
+            log.info("solver Rodas3: the plan has no compiled segment loop, using %s",
+                     RODAS_FALLBACK)
         if method == "auto" or (method not in IMPLICIT and self.plan.n_states
                                 and not self.force_solver):
             sizes = (_mode_sizes(self.plan, x0, self.t_start) if self.plan.n_states
@@ -610,7 +637,11 @@ class Run:
             lam = self.info["fastest_mode"] = _fastest_mode(sizes)
             if method == "auto":
                 method = "RK45"
-                if self._stiff(sizes):
+                if segments and self._stiff_segments(sizes):
+                    method = "Rodas3"
+                    log.info("native part stiff between the communication points (fastest "
+                             "mode %.3g 1/s): using Rodas3", lam)
+                elif self._stiff(sizes):
                     method = "LSODA"
                     log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using LSODA "
                              "(set solver to override)", lam, self.duration)
@@ -728,6 +759,7 @@ def _stiffness_ratio(sizes, t_end):
     return float(sizes[-1]) / slowest
 
 
+@functools.lru_cache(maxsize=None)
 def stability_limit(method):
     """Stability interval of an explicit method on the negative real axis: a step h is
     stable for a mode lambda only while h |lambda| stays below it (3.31 for RK45, 2.51 for

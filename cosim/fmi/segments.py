@@ -1,10 +1,12 @@
 """Co-Simulation FMUs with a native continuous part, all in compiled code: between the
 FMUs' communication points the fused program's states are integrated by scipy's RK45
-step for step (cosim.rk45), and each point's hits (held outputs, the program's outputs,
+step for step (cosim.rk45), or, where the run's solver is Rodas3, by the compiled Rosenbrock
+method of cosim.rodas (L-stable: a stiff native part costs about one step per interval, where
+RK45 is held to its stability limit), and each point's hits (held outputs, the program's outputs,
 inputs, doStep, outputs: cosim.fmi.costep) run there too, so a run costs no Python per
 communication step.
 
-It is cosim.simulate's loop for such a plan (RK45, no zero crossing, no step hook, no
+It is cosim.simulate's loop for such a plan (RK45 or Rodas3, no zero crossing, no step hook, no
 other discrete block, no FMU in the program): the same intervals, first steps, output
 grid (dense output) or rows at every step, and the same rows at the hits. It hands an
 interval back to Python untouched (BAIL: Python integrates it, with its errors) where
@@ -15,7 +17,7 @@ or a step that did not end well.
 import numpy as np
 from numba import carray, njit
 
-from cosim import rk45
+from cosim import rk45, rodas
 from cosim import program as pg
 from cosim.plan import CONST, CONT, DISC
 from cosim.pointers import int_pointer
@@ -24,7 +26,7 @@ from . import costep, hits
 
 DONE, ROOM, NOT_FINITE, FAILED, BAIL, PAUSE = range(6)
 T, T_START, T_END, H_LAST, T_PAUSE, RTOL, ATOL, MAX_STEP, FLOOR = range(9)    # fstate
-GRID_POS, N_ROWS, WHICH, CODE, HAS_GRID, NFEV = range(6)                      # istate
+GRID_POS, N_ROWS, WHICH, CODE, HAS_GRID, NFEV, NJEV, STIFF = range(8)         # istate
 BUDGET = 1 << 14                                      # intervals per call
 RESERVE = 3           # rows kept free in an interval for those after it (grid before t, t)
 STALL_COUNT = 10_000                                  # cosim.simulate's
@@ -39,16 +41,19 @@ def _output_row(t, x, prog, buf, S, log_index, times, rows, n):
 
 @njit(cache=True)
 def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr, out_lo,
-                 y_ptr, Y, U, log_index, grid, fstate, istate, times, rows, W, budget):
+                 y_ptr, Y, U, log_index, grid, fstate, istate, times, rows, W, R, piv,
+                 scratch, budget):
     """Intervals and hits from fstate[T] (states x, changed in place) on; returns one of
-    the codes above (FAILED: istate[WHICH]'s step at fstate[T], istate[CODE] its code)."""
+    the codes above (FAILED: istate[WHICH]'s step at fstate[T], istate[CODE] its code).
+    istate[STIFF]: Rodas3 steps (work R, piv, scratch: cosim.rodas), else RK45's (W)."""
     t, t_start, t_end, h_last = fstate[T], fstate[T_START], fstate[T_END], fstate[H_LAST]
     rtol, atol, max_step, floor = fstate[RTOL], fstate[ATOL], fstate[MAX_STEP], fstate[FLOOR]
     pos, n, cap, ng = istate[GRID_POS], istate[N_ROWS], times.size, grid.size
-    has_grid = istate[HAS_GRID] != 0
+    has_grid, stiff = istate[HAS_GRID] != 0, istate[STIFF] != 0
     nf, nx = cells.size, x.size
     hit = np.zeros(nf, dtype=np.bool_)
     y, y_old, xg = x.copy(), np.empty(nx), np.empty(nx)
+    F = R[2 * nx:]                                    # Rodas3's rows past J and LU
     drive = rk45.no_drive(S)
     done, code = 0, DONE
     while t < t_end - 1e-12 * max(1.0, t_end):
@@ -68,20 +73,32 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
         t_left = np.nextafter(t_stop, -np.inf)
         for i in range(nx):
             y[i] = x[i]
-        rk45.rhs(t, y, t_left, prog, buf, W[0], drive)
-        calls, ts, h_abs, small = 1, t, min(h_last, t_stop - t), 0
+        if stiff:
+            rodas.rhs(t, y, t_left, prog, buf, F[rodas.F0])
+        else:
+            rk45.rhs(t, y, t_left, prog, buf, W[0], drive)
+        calls, jacs, ts, h_abs, small = 1, 0, t, min(h_last, t_stop - t), 0
         while code == DONE:
-            ok, t_new, h_abs, c = rk45.step(ts, y, h_abs, t_stop, max_step, rtol, atol, t_left,
-                                            prog, buf, W, drive)
+            if stiff:             # no dense output: a step ends at each grid point instead
+                bound = t_stop
+                if has_grid and pos < ng and ts + 1e-12 * max(1.0, abs(ts)) < grid[pos] < bound:
+                    bound = grid[pos]
+                ok, t_new, h_abs, c = rodas.step(ts, y, min(h_abs, max_step), bound, rtol,
+                                                 atol, t_left, prog, buf, scratch, R, piv)
+                jacs += 1
+            else:
+                ok, t_new, h_abs, c = rk45.step(ts, y, h_abs, t_stop, max_step, rtol, atol,
+                                                t_left, prog, buf, W, drive)
             calls += c
             if not ok:
                 code = BAIL
                 break
             t_old = ts
             ts = t_new
+            new = F[rodas.Y_NEW] if stiff else W[rk45.Y_NEW]
             for i in range(nx):
                 y_old[i] = y[i]
-                y[i] = W[rk45.Y_NEW, i]
+                y[i] = new[i]
                 if not np.isfinite(y[i]):
                     code = BAIL
             h = t_new - t_old
@@ -91,8 +108,11 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
             last = t_new - t_stop >= 0 or t_new >= t_stop - 1e-12 * max(1.0, abs(t_stop))
             if code != DONE:
                 break
+            if stiff and not last:                    # f at the new point: the next step's
+                rodas.rhs(t_new, y, t_left, prog, buf, F[rodas.F0])
+                calls += 1
             if has_grid:
-                use_dense = pos < ng and grid[pos] <= t_new
+                use_dense = not stiff and pos < ng and grid[pos] <= t_new
                 while pos < ng and (grid[pos] < t_new - 1e-12 or
                                     (not last and grid[pos] <= t_new + 1e-12)):
                     if n >= cap - RESERVE:
@@ -117,17 +137,19 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
                     code = NOT_FINITE
             if last or code != DONE:
                 break
-            for i in range(nx):
-                W[0, i] = W[rk45.STAGES, i]
+            if not stiff:
+                for i in range(nx):
+                    W[0, i] = W[rk45.STAGES, i]
         if code == BAIL or code == ROOM:      # the interval again: nothing of it kept
             n, pos = n0, pos0
             break
         if code != DONE:
             break
         istate[NFEV] += calls
+        istate[NJEV] += jacs
         for i in range(nx):
             x[i] = y[i]
-        t, h_last = t_stop, h
+        t, h_last = t_stop, (h_abs if stiff else h)       # Rodas3: its proposal carries on
         fstate[T], fstate[H_LAST] = t, h_last
         while has_grid and pos < ng and grid[pos] < t - 1e-12:        # the grid before the hits
             n += 1
@@ -176,39 +198,47 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
 class SegmentLoop(hits.HitLoop):
     """The compiled intervals and hits of one run (cosim.simulate.Run)."""
 
-    def __init__(self, run, fmus, others):
+    def __init__(self, run, fmus, others, stiff):
         super().__init__(run, fmus)
         self.others = others                  # blocks with time events of their own
-        self.W = np.zeros((rk45.WORK_ROWS, run.plan.n_states))
+        n = run.plan.n_states
+        self.stiff = stiff                    # Rodas3 between the points, else RK45
+        self.W = np.zeros((rk45.WORK_ROWS, n) if not stiff else (1, n))
+        self.R, self.piv = rodas.work(n if stiff else 0)
+        self.scratch = run.plan.fused._scratch()
         self.cap = 4096
 
     def run(self, t, x, h_last, hit_count):
-        """From (t, x), h_last the last step (s): (t, x, h_last, bailed) where it stopped:
-        bailed, Python integrates the next interval (the states x are updated in place)."""
+        """From (t, x), h_last the last step (s; None: none yet, Rodas3 only): (t, x, h_last,
+        bailed) where it stopped: bailed, Python integrates the next interval (the states x
+        are updated in place)."""
         run, blocks, fused = self.run_, [e.block for e in self.fmus], self.run_.plan.fused
         count = np.array([hit_count[e] for e in self.fmus], dtype=np.int64)
         Y = np.concatenate([np.asarray(b._y, dtype=float) for b in blocks] + [np.zeros(0)])
         grid = run.grid if run.grid is not None else np.zeros(0)
         pause = min([e.block.next_time_event(t) for e in self.others], default=np.inf)
-        fstate = np.array([t, run.t_start, run.t_end, h_last, pause, run.rtol, run.atol,
-                           run.max_step, 1e-10 * max(1.0, abs(run.t_start), run.t_end)])
-        istate = np.array([run.grid_pos, 0, 0, 0, run.grid is not None, 0], dtype=np.int64)
+        fstate = np.array([t, run.t_start, run.t_end, np.inf if h_last is None else h_last,
+                           pause, run.rtol, run.atol, run.max_step,
+                           1e-10 * max(1.0, abs(run.t_start), run.t_end)])
+        istate = np.array([run.grid_pos, 0, 0, 0, run.grid is not None, 0, 0, self.stiff],
+                          dtype=np.int64)
         index = np.ascontiguousarray(run.log_index, dtype=np.int64)
         run.info["hits"] = "compiled"
+        run.info["between_points"] = "compiled " + ("Rodas3" if self.stiff else "RK45")
         while True:
             t_before = fstate[T]
             times, rows = run.rows.space(self.cap)
-            istate[N_ROWS], istate[NFEV] = 0, 0
+            istate[N_ROWS], istate[NFEV], istate[NJEV] = 0, 0, 0
             try:
                 code = run_segments(fused.prog, fused.B, run.plan.S, x, self.cells, self.period,
                                     self.offset, count, self.in_index, self.in_ptr, self.out_lo,
                                     self.y_ptr, Y, self.U, index, grid, fstate, istate, times,
-                                    rows, self.W, BUDGET)
+                                    rows, self.W, self.R, self.piv, self.scratch, BUDGET)
             finally:            # also on Ctrl-C, raised as the call returns: the rows it filled
                 run.rows.commit(int(istate[N_ROWS]))
             n = int(istate[N_ROWS])
             run.grid_pos = int(istate[GRID_POS])
-            run._tally(int(istate[NFEV]), 0)
+            run._tally(int(istate[NFEV]), int(istate[NJEV]))
             self._held(Y)
             for e, k in zip(self.fmus, count):
                 hit_count[e] = int(k)
@@ -225,24 +255,32 @@ class SegmentLoop(hits.HitLoop):
 
 
 def segment_loop(run, method):
-    """The compiled intervals and hits of the run, or None where its plan is not RK45 over a
-    fused program of native blocks (no zero crossing, step hook or drive) with compiled
-    Co-Simulation FMUs and constants as its other blocks."""
+    """The compiled intervals and hits of the run, or None where its plan is not RK45 or
+    Rodas3 over a fused program of native blocks (no zero crossing, step hook or drive) with
+    compiled Co-Simulation FMUs and constants as its other blocks."""
     plan = run.plan
-    if method != "RK45" or plan.fused is None or plan.fused.checks or not plan.n_states \
+    if method not in ("RK45", "Rodas3") or not takes_segments(run):
+        return None
+    others = [e for e in run.time_events if e.kind != DISC]
+    return SegmentLoop(run, plan.discrete, others, method == "Rodas3")
+
+
+def takes_segments(run):
+    """Whether the run's plan can run in this loop (see segment_loop)."""
+    plan = run.plan
+    if plan.fused is None or plan.fused.checks or not plan.n_states \
             or plan.n_zero_crossings or run.step_hooks or plan.drive is not None \
             or not plan.discrete or np.ndim(run.atol) or np.ndim(run.rtol) \
             or not run.rtol >= 100 * np.finfo(float).eps:
-        return None
+        return False
     for e in plan.entries:
         b = e.block
         if e.kind == DISC and (getattr(b, "_cs", None) is None or b._initializing
                                or e.ds.stop > e.ds.start):
-            return None
+            return False
         if e.kind not in (CONT, DISC, CONST):
-            return None
-    others = [e for e in run.time_events if e.kind != DISC]
-    return SegmentLoop(run, plan.discrete, others)
+            return False
+    return True
 
 
 def compile_loops(plan):
@@ -258,6 +296,8 @@ def compile_loops(plan):
     rows = np.zeros((1, 1))
     hits.run_hits(none, no, no, none, none, ints, none, ints, no, no, plan.S, ints, no,
                   fstate[:3].copy(), np.zeros(5, dtype=np.int64), floats, rows, 1)
+    R, piv = rodas.work(plan.n_states)
     run_segments(plan.fused.prog, plan.fused.B, plan.S, plan.x0.copy(), none, no, no, none,
-                 none, ints, none, ints, no, no, ints, no, fstate, np.zeros(6, dtype=np.int64),
-                 floats, rows, np.zeros((rk45.WORK_ROWS, plan.n_states)), 1)
+                 none, ints, none, ints, no, no, ints, no, fstate, np.zeros(8, dtype=np.int64),
+                 floats, rows, np.zeros((rk45.WORK_ROWS, plan.n_states)), R, piv,
+                 plan.fused._scratch(), 1)
