@@ -254,9 +254,10 @@ def export_notes():
             "FMU's internal Rodas3 take them (no differences); an FMU block keeps its binary "
             "loaded between runs",
             "robot CS FMU at 1 ms: the native part (reference generator, controller) is integrated "
-            "by RK45 between the 5000 communication points; the reference generator's mode "
-            "-K2/D2 = -1e4 1/s holds RK45 to about 3 steps per 1 ms (19 RHS calls per point), "
-            "which costs most of the row; the robot FMU's 5000 doSteps are the rest"]
+            "between the 5000 communication points by compiled Rodas3 (auto: the reference "
+            "generator's mode -K2/D2 = -1e4 1/s would hold RK45 to about 3 steps per 1 ms, "
+            "95 043 RHS calls): about one step per interval, 20 066 RHS calls and 5015 Jacobians "
+            "(about 11 us per point); the robot FMU's 5000 doSteps (about 28 ms) are the rest"]
 
 
 def fmu_report(quick, log):
