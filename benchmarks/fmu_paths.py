@@ -67,6 +67,8 @@ def fmu_rows(quick, log, out_dir, repeats=3):
         err = np.max(np.abs(np.column_stack([np.interp(grid, times, qa[:, j]) for j in range(3)])
                             - ref_qa))
         calls = r.info.get("rhs_evaluations", "-") if hasattr(r, "info") else "-"
+        if hasattr(r, "info") and "between_points" in r.info:     # the native part's method
+            label = f"{label} ({r.info['between_points']} between the points)"
         rows.append([case, label, f"{wall:.4g}", f"{wall / wall_native:.3g}", f"{err:.2e}", calls])
 
     for label, overrides in (("robot ME FMU, compiled", {}),

@@ -8,7 +8,8 @@ communication step.
 
 It is cosim.simulate's loop for such a plan (RK45 or Rodas3, no zero crossing, no step hook, no
 other discrete block, no FMU in the program): the same intervals, first steps, output
-grid (dense output) or rows at every step, and the same rows at the hits. It hands an
+grid (RK45's dense output; Rodas3's steps end at the grid points) or rows at every step,
+and the same rows at the hits. It hands an
 interval back to Python untouched (BAIL: Python integrates it, with its errors) where
 scipy would fail, a state is not finite or steps stall; it returns at a time event of
 another block (PAUSE), every BUDGET intervals, and as cosim.fmi.hits at a row not finite
