@@ -26,27 +26,17 @@ compiled code through the FMU's function pointers (cosim.fmi.kernel); its events
 fmpy calls below, on the same instance.
 """
 import ctypes
-import logging
-import weakref
-from collections import deque
 
-import fmpy
 import numpy as np
-from fmpy.fmi2 import FMU2Model, FMU2Slave
-from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from cosim.block import Block, Continuous, Discrete, Param, port_slices
 from cosim.errors import Terminate
 
 from . import costep, description, kernel as fmikernel, variables as fmivars
 from .errors import FMUError
+from .instance import DOUBLES, STATUS, Instance, Values, flat_inputs, take_loaded
 from .structure import initial_feedthrough
 from .unpack import check_binary, unpack
-
-log = logging.getLogger("cosim")
-
-_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
-_DOUBLES = ctypes.POINTER(ctypes.c_double)
 
 
 class FMU(Block):
@@ -98,16 +88,16 @@ class FMU(Block):
                             feedthrough=feed if self.kind == "me" else (), doc=spec.description)
         self.start_values = fmivars.start_values(self.md, self.start, self.where)
         in_vars = [v for s in self.input_specs for v in s.variables]
-        self._inputs = _Values(in_vars, self.fmi)
+        self._inputs = Values(in_vars, self.fmi)
         if self.kind == "me":     # set in continuous-time mode / only in event mode
-            self._cont_in = _Values(in_vars, self.fmi, lambda v: not fmivars.is_discrete(v))
-            self._disc_in = _Values(in_vars, self.fmi, fmivars.is_discrete)
+            self._cont_in = Values(in_vars, self.fmi, lambda v: not fmivars.is_discrete(v))
+            self._disc_in = Values(in_vars, self.fmi, fmivars.is_discrete)
         self._output_values()
         for port, values in zip(self.inputs, fmivars.input_starts(self.input_specs,
                                                                   self.start_values, self.fmi)):
             port.start = values
         self._archive = self._unzipdir = None
-        kept = _take_loaded(self)                                 # a new setup: a new load
+        kept = take_loaded(self)                                 # a new setup: a new load
         if kept is not None:
             kept.freeLibrary()
         self._instance = None
@@ -143,7 +133,7 @@ class FMU(Block):
             self.wants_step_completed = False
 
     def _output_values(self):
-        self._outputs = _Values([v for s in self.output_specs for v in s.variables], self.fmi)
+        self._outputs = Values([v for s in self.output_specs for v in s.variables], self.fmi)
         self._out_slices = port_slices([s.size for s in self.output_specs])
         self._output_slices = self._out_slices
 
@@ -243,7 +233,7 @@ class FMU(Block):
         """A call of the compiled kernels failed: the FMUError of today's path."""
         inst = self._running()
         inst.failed = "fatal" if status == 4 or inst.failed == "fatal" else "error"
-        raise FMUError(f"{self.where}: {call} failed with status {_STATUS[status]}"
+        raise FMUError(f"{self.where}: {call} failed with status {STATUS[status]}"
                        f"{inst._last_message()}")
 
     def _drop_unzipped(self):
@@ -255,7 +245,7 @@ class FMU(Block):
     def _start_instance(self, t0, leave=True):
         """Instantiate, set the start values, enter the initialization (leave it too)."""
         try:
-            inst = _Instance(self, self._unzipped())
+            inst = Instance(self, self._unzipped())
         except BaseException:
             if self._instance is None:
                 self._drop_unzipped()
@@ -325,7 +315,7 @@ class FMU(Block):
         """The diagram computed the inputs at t0: set them and leave initialization mode
         (the engine calls this before its first major step; x0 may change)."""
         if self._initializing:
-            self._leave_initialization(self._running(), _flat(u))
+            self._leave_initialization(self._running(), flat_inputs(u))
             if self.kind == "cs":
                 self._y = self._outputs.get(self._instance)
 
@@ -341,7 +331,7 @@ class FMU(Block):
         """Give the FMU time, states and continuous inputs (skipped when they did not
         change); a changed discrete input is left pending for the event at t."""
         inst = self._running()
-        flat = _flat(u)
+        flat = flat_inputs(u)
         if self._initializing:
             self._leave_initialization(inst, flat)
         x = np.ascontiguousarray(x, dtype=float)
@@ -352,7 +342,7 @@ class FMU(Block):
         inst.call("setTime", inst.fmu.setTime, t)
         if self.nx:
             inst.call("setContinuousStates", inst.fmu.setContinuousStates,
-                      x.ctypes.data_as(_DOUBLES), self.nx)
+                      x.ctypes.data_as(DOUBLES), self.nx)
         self._cont_in.set(inst, flat)
         self._update_pending(flat)
         self._last = (t, x.copy(), flat.copy())
@@ -368,7 +358,7 @@ class FMU(Block):
     def output(self, t, x, d, u):
         if self._initializing:          # inputs set, outputs of initialization mode
             inst = self._running()
-            self._inputs.set(inst, _flat(u))
+            self._inputs.set(inst, flat_inputs(u))
             y = self._outputs.get(inst)
             if self.kind == "cs":
                 self._y = y
@@ -382,20 +372,20 @@ class FMU(Block):
         inst = self._set(t, x, u)
         dx = np.empty(self.nx)
         get = inst.fmu.getDerivatives if self.fmi == 2 else inst.fmu.getContinuousStateDerivatives
-        inst.call("getDerivatives", get, dx.ctypes.data_as(_DOUBLES), self.nx)
+        inst.call("getDerivatives", get, dx.ctypes.data_as(DOUBLES), self.nx)
         return dx
 
     def zero_crossings(self, t, x, d, u):
         z = np.empty(self.n_zero_crossings)
         if self._fast and not self._initializing:        # the compiled kernels' run
-            flat = _flat(u)
+            flat = flat_inputs(u)
             self._compiled.event_indicators(t, x, flat, z[:self.nz])
             self._update_pending(flat)
         else:
             inst = self._set(t, x, u)
             if self.nz:
                 inst.call("getEventIndicators", inst.fmu.getEventIndicators,
-                          z.ctypes.data_as(_DOUBLES), self.nz)
+                          z.ctypes.data_as(DOUBLES), self.nz)
         if not self.eventless:
             z[self.nz] = 1.0 if self._pending else self._time_indicator(t)
         return z
@@ -416,7 +406,7 @@ class FMU(Block):
     def on_event(self, t, x, d, u):
         inst = self._set(t, x, u)
         inst.call("enterEventMode", inst.fmu.enterEventMode)
-        flat = _flat(u)
+        flat = flat_inputs(u)
         self._disc_in.set(inst, flat)
         self._disc_set, self._pending = self._disc_in.pick(flat), False
         self.next_event = inst.event_iteration(t)
@@ -446,7 +436,7 @@ class FMU(Block):
     # -- Co-Simulation ----------------------------------------------------------------------
     def update(self, t, x, d, u):
         inst = self._running()
-        flat = _flat(u)
+        flat = flat_inputs(u)
         if self._initializing:
             self._leave_initialization(inst, flat)
         if self._cs is not None:
@@ -558,273 +548,3 @@ class FMU(Block):
         if self._instance is None:
             raise FMUError(f"{self.where}: the FMU is not initialized (call initialize first)")
         return self._instance
-
-
-class _Instance:
-    """One instantiated FMU: FMI 2/3 differences, log capture, failed calls as FMUError."""
-
-    def __init__(self, block, unzipdir):
-        self.block = block
-        self.where = block.where
-        self.fmi, self.kind = block.fmi, block.kind
-        self.messages = deque(maxlen=8)
-        self.forward_all = block.logging
-        self.failed = None           # None, "error" or "fatal": the worst failed call
-        self.initialized = False
-        self.states_changed = False
-        md = block.md
-        classes = {(2, "me"): FMU2Model, (2, "cs"): FMU2Slave,
-                   (3, "me"): FMU3Model, (3, "cs"): FMU3Slave}
-        name = block.instance or block.name
-        loaded = _take_loaded(block)
-        try:       # the library its last healthy instance left loaded (fmpy's load: ~7 ms)
-            self.fmu = loaded or classes[(self.fmi, self.kind)](
-                guid=md.guid, modelIdentifier=block.model_identifier, unzipDirectory=unzipdir,
-                instanceName=name)
-        except Exception as exc:
-            raise FMUError(f"{self.where}: cannot load its binary ({exc})") from None
-        try:
-            if self.fmi == 2:
-                self.callbacks = _fmi2_callbacks(self)
-                self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
-            else:
-                self.fmu.instantiate(loggingOn=True, logMessage=self._log3)
-        except Exception:
-            self.fmu.freeLibrary()
-            raise FMUError(f"{self.where}: instantiate failed{self._last_message()}") from None
-
-    # -- logging ----------------------------------------------------------------------------
-    def _log3(self, env, status, category, message):
-        self._record(status, category, message)
-
-    def _record(self, status, category, message):
-        try:
-            text = "; ".join(line.strip() for line in (message or b"").decode("utf-8", "replace").splitlines() if line.strip())
-            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-            self.messages.append(text)
-            if status >= 1:
-                log.warning("%s: FMU %s: %s", self.where, label, text)
-            elif self.forward_all:
-                log.info("%s: FMU: %s", self.where, text)
-        except Exception:       # a logger callback must never raise into the FMU
-            pass
-
-    def _last_message(self):
-        return f": {self.messages[-1]}" if self.messages else " (the FMU logged no message)"
-
-    # -- calls ------------------------------------------------------------------------------
-    def call(self, what, fn, *args):
-        """fn(*args); a failing FMI call becomes an FMUError quoting the FMU's last message."""
-        try:
-            return fn(*args)
-        except Exception as exc:
-            status = getattr(exc, "status", None)
-            self.failed = "fatal" if status == 4 or self.failed == "fatal" else "error"
-            label = f" with status {_STATUS[status]}" if isinstance(status, int) \
-                and 0 <= status < len(_STATUS) else ""
-            detail = self._last_message() if self.messages or status is not None else f" ({exc})"
-            raise FMUError(f"{self.where}: {what} failed{label}{detail}") from None
-
-    def initialize(self, t0, start_values, tolerance=None):
-        fmu = self.fmu
-        if self.fmi == 2:
-            self.call("setupExperiment", fmu.setupExperiment, tolerance, t0)
-        structural = [(v, x) for v, x in start_values if v.causality == "structuralParameter"]
-        if structural:                       # FMI 3: set in configuration mode
-            self.call("enterConfigurationMode", fmu.enterConfigurationMode)
-            self._set_values(structural)
-            self.call("exitConfigurationMode", fmu.exitConfigurationMode)
-        self._set_values([(v, x) for v, x in start_values if v.causality != "structuralParameter"])
-        if self.fmi == 2:
-            self.call("enterInitializationMode", fmu.enterInitializationMode)
-        else:
-            self.call("enterInitializationMode", fmu.enterInitializationMode, tolerance, t0)
-
-    def _set_values(self, pairs):
-        for variable, value in pairs:
-            setter = getattr(self.fmu, "set" + _accessor(variable.type, self.fmi))
-            self.call(f"setting the start value of '{variable.name}'", setter,
-                      [variable.valueReference], value if isinstance(value, list) else [value])
-
-    def do_step(self, t, h):
-        """doStep(t, h); None, or the time at which the FMU asks to end the simulation."""
-        what = f"doStep(t = {t:.6g} s, h = {h:.6g} s)"
-        if self.fmi == 3:
-            _, terminate, early, last = self.call(what, self.fmu.doStep, t, h)
-            return (last if early else t + h) if terminate else None
-        from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
-        try:
-            self.fmu.doStep(t, h)
-            return None
-        except Exception as exc:
-            if getattr(exc, "status", None) != 2:                 # fmi2Discard
-                self.call(what, _raise, exc)
-        if self.call("getBooleanStatus", self.fmu.getBooleanStatus, fmi2Terminated):
-            return self.call("getRealStatus", self.fmu.getRealStatus, fmi2LastSuccessfulTime)
-        self.failed = "error"
-        raise FMUError(f"{self.where}: {what} was discarded and the FMU did not ask to "
-                       f"terminate (cosim does not repeat a step){self._last_message()}")
-
-    def event_iteration(self, t=None):
-        """Update the discrete states until they settle; returns the next time event or None."""
-        update = self.fmu.newDiscreteStates if self.fmi == 2 else self.fmu.updateDiscreteStates
-        self.states_changed = False
-        for _ in range(1000):
-            needed, terminate, _, changed, defined, next_time = self.call(
-                "newDiscreteStates" if self.fmi == 2 else "updateDiscreteStates", update)
-            self.states_changed |= bool(changed)
-            if terminate and t is None:
-                raise FMUError(f"{self.where}: the FMU asked to end the simulation in its "
-                               f"initialization")
-            if terminate:
-                raise Terminate(f"{self.where}: the FMU ended the simulation at t = {t:.6g} s "
-                                f"(event iteration)", self.block, t, t)
-            if not needed:
-                return float(next_time) if defined else None
-        raise FMUError(f"{self.where}: the FMU's event iteration did not settle in 1000 rounds")
-
-    def get_states(self, nx):
-        x = np.empty(nx)
-        if nx:
-            self.call("getContinuousStates", self.fmu.getContinuousStates,
-                      x.ctypes.data_as(_DOUBLES), nx)
-        return x
-
-    def close(self, after_error=False):
-        """Terminate (if initialized and healthy), free the instance, unload the library.
-
-        After a fatal status the FMI standard allows no further call, not even freeInstance
-        (PythonFMU's crashes the interpreter then): the instance is left as it is."""
-        fmu = self.fmu
-        if self.failed == "fatal":
-            return
-        healthy = False
-        try:
-            if self.initialized and not (self.failed or after_error):
-                self.call("terminate", fmu.terminate)
-            healthy = not (self.failed or after_error)
-        finally:
-            try:
-                if healthy:        # the library stays loaded for the block's next instance
-                    (fmu.fmi2FreeInstance if self.fmi == 2 else fmu.fmi3FreeInstance)(fmu.component)
-                    unload = weakref.finalize(self.block, fmu.freeLibrary)    # with the block
-                    unload.atexit = False
-                    self.block._loaded = (fmu, unload)
-                else:
-                    fmu.freeInstance()
-            except Exception as exc:
-                log.warning("%s: freeInstance failed (%s)", self.where, exc)
-
-
-def _take_loaded(block):
-    """The fmpy FMU whose library the block's last healthy instance left loaded (None: none),
-    no longer the block's: unloading it is the taker's."""
-    kept, block._loaded = getattr(block, "_loaded", None), None
-    if kept is None:
-        return None
-    fmu, unload = kept
-    unload.detach()
-    return fmu
-
-
-class _Values:
-    """Get and set FMU variables (scalars and FMI 3 arrays, flat in order) as one float64
-    vector; `chosen(variable)` limits them to a subset, keeping the positions."""
-
-    def __init__(self, variables, fmi, chosen=None):
-        groups, pos = {}, 0
-        for v in variables:
-            n = fmivars.size_of(v)
-            if chosen is None or chosen(v):
-                index, vrs = groups.setdefault(_accessor(v.type, fmi), ([], []))
-                index.extend(range(pos, pos + n))
-                vrs.append(v.valueReference)
-            pos += n
-        self.fmi = fmi
-        self.index = np.array(sorted(i for index, _ in groups.values() for i in index), dtype=np.intp)
-        self.size = len(self.index)
-        self.groups = [(name, np.array(index, dtype=np.intp), vrs)
-                       for name, (index, vrs) in groups.items()]
-
-    def pick(self, values):
-        """The subset's values out of the full vector."""
-        return values[self.index].copy()
-
-    def get(self, inst):
-        out = np.empty(self.size)
-        for name, index, vrs in self.groups:
-            extra = (len(index),) if self.fmi == 3 else ()
-            out[index] = inst.call(f"get{name}", getattr(inst.fmu, "get" + name), vrs, *extra)
-        return out
-
-    def set(self, inst, values):
-        for name, index, vrs in self.groups:
-            chosen = values[index]
-            if name == "Boolean":
-                chosen = [bool(v) for v in chosen]
-            elif name not in ("Real", "Float64", "Float32"):
-                chosen = [int(round(v)) for v in chosen]
-            inst.call(f"set{name}", getattr(inst.fmu, "set" + name), vrs, list(chosen))
-
-    def set_derivatives(self, inst, derivatives):
-        """First time derivatives of the Real variables (FMI 2 setRealInputDerivatives)."""
-        for name, index, vrs in self.groups:
-            if name == "Real":
-                inst.call("setRealInputDerivatives", inst.fmu.setRealInputDerivatives, vrs,
-                          [1] * len(vrs), [float(v) for v in derivatives[index]])
-
-
-def _flat(u):
-    return np.concatenate(u) if len(u) > 1 else (np.asarray(u[0], dtype=float) if u
-                                                 else np.zeros(0))
-
-
-def _raise(exc):
-    raise exc
-
-
-def _accessor(fmi_type, fmi):
-    """The fmpy get/set suffix for a variable type: 'Real', 'Integer', 'Float64', 'Int32', ..."""
-    if fmi == 2:
-        return "Integer" if fmi_type == "Enumeration" else fmi_type
-    return "Int64" if fmi_type == "Enumeration" else fmi_type
-
-
-_FMI2_TARGETS = weakref.WeakValueDictionary()     # componentEnvironment -> _Instance
-_FMI2_LOGGER = []                                 # the one logger callback, never freed
-
-
-def _fmi2_dispatch(env, instance_name, status, category, message):
-    target = _FMI2_TARGETS.get(env or 0)
-    if target is not None:
-        target._record(status, category, message)
-
-
-def _fmi2_callbacks(target):
-    """FMI 2 callbacks whose logger reaches `target` (through point_fmi2_proxy's logger)."""
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions)
-    key = id(target)
-    _FMI2_TARGETS[key] = target
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = point_fmi2_proxy()
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-    callbacks.componentEnvironment = key
-    return callbacks
-
-
-def point_fmi2_proxy():
-    """Point fmpy's proxy that formats FMI 2's variadic log messages at cosim's one permanent
-    logger, which dispatches on componentEnvironment; returns the proxy, the logger to give
-    an FMU. The proxy keeps ONE target in a static variable for every instance, and
-    fmpy.simulate_fmu points it at a callback of its own that is freed when it returns: a
-    later message of any instance would call freed memory (a crash)."""
-    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-    from fmpy.logging import addLoggerProxy
-    if not _FMI2_LOGGER:
-        _FMI2_LOGGER.append(fmi2CallbackLoggerTYPE(_fmi2_dispatch))
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = _FMI2_LOGGER[0]
-    addLoggerProxy(ctypes.byref(callbacks))     # the target kept, the field set to the proxy
-    return callbacks.logger
