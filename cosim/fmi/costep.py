@@ -55,7 +55,7 @@ def step(cell, t, h, u, y):
 
 
 class _StatusError(Exception):
-    """A call's status as fmpy's exception carries it (for cosim.fmi.instance.Instance.call's message)."""
+    """A call's status as fmpy's exception carries it (for fmi.instance.Instance.call)."""
 
     def __init__(self, status):
         super().__init__(f"status {status}")
