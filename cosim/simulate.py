@@ -4,15 +4,13 @@ Integration stops at every sample hit of a discrete block, at time events and
 at zero crossings (located on the solver's dense output), handles them, and
 goes on. Signals are recorded at every solver step, or on an output grid.
 """
-import functools
 import logging
 import math
 import numbers
 import sys
 
 import numpy as np
-from scipy import integrate, optimize, sparse
-from scipy.sparse import csgraph
+from scipy import integrate, sparse
 
 from .block import Block
 from .diagram import MAX_ROWS, Subsystem, setting_error
@@ -20,6 +18,8 @@ from .errors import BecameStiff, CosimError, Interrupted, SimulationError, Solve
 from .culprit import calm as _calm, culprit as _culprit
 from .events import after_event, crossed, locate
 from .initial import start_outputs
+from .modes import (explicit_refusal, fastest_mode, fastest_owner, mode_sizes, stability_limit,
+                    stiffness_ratio)
 from .overflow import bounded, first, what
 from .plan import Plan
 from .recording import GRID_ROWS_AT_ONCE, Recording, output_grid
@@ -550,7 +550,7 @@ class Run:
                 self.steps += 1
                 if check and self.steps == self.stiff_check:   # auto's explicit choice: stiff now?
                     self.stiff_check *= 10
-                    if self._stiff(_mode_sizes(plan, x_new, t_new), self.t_end - t_new):
+                    if self._stiff(mode_sizes(plan, x_new, t_new), self.t_end - t_new):
                         raise BecameStiff(f"stiff at t = {t_new:.6g} s after {self.steps} steps",
                                           self.result())
                 # a step ending within rounding of t_stop ends the interval (no sliver step, and
@@ -601,14 +601,14 @@ class Run:
         run (lam t_end > STIFF_LIMIT; duration: the run's, or the rest of it) and against
         the slowest mode the run must follow (STIFF_RATIO)."""
         duration = duration or self.duration
-        return (_fastest_mode(sizes) * duration > STIFF_LIMIT
-                and _stiffness_ratio(sizes, duration) > STIFF_RATIO)
+        return (fastest_mode(sizes) * duration > STIFF_LIMIT
+                and stiffness_ratio(sizes, duration) > STIFF_RATIO)
 
     def _stiff_segments(self, sizes):
         """Stiff between communication points over the whole run: stiff as `_stiff` says, or
         a fastest mode fast over the run (lam t_end > STIFF_LIMIT) that holds RK45's steps
         below the shortest communication step (lam period > its stability limit)."""
-        lam = _fastest_mode(sizes)
+        lam = fastest_mode(sizes)
         period = min(e.period for e in self.plan.discrete)
         return self._stiff(sizes) or (lam * self.duration > STIFF_LIMIT
                                       and lam * period > stability_limit("RK45"))
@@ -634,9 +634,9 @@ class Run:
                      RODAS_FALLBACK)
         if method == "auto" or (method not in IMPLICIT and self.plan.n_states
                                 and not self.force_solver):
-            sizes = (_mode_sizes(self.plan, x0, self.t_start) if self.plan.n_states
+            sizes = (mode_sizes(self.plan, x0, self.t_start) if self.plan.n_states
                      else np.zeros(0))
-            lam = self.info["fastest_mode"] = _fastest_mode(sizes)
+            lam = self.info["fastest_mode"] = fastest_mode(sizes)
             if method == "auto":
                 method = "RK45"
                 if segments and self._stiff_segments(sizes):
@@ -648,7 +648,7 @@ class Run:
                     log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using %s "
                              "(set solver to override)", lam, self.duration, method)
             elif self._stiff(sizes):
-                owner = _fastest_owner(self.plan, x0, self.t_start)
+                owner = fastest_owner(self.plan, x0, self.t_start)
                 raise SimulationError(explicit_refusal(method, lam, self.duration, owner))
         self.note_method(method)
         return method
@@ -687,117 +687,6 @@ class _NoStates:
 
     def dense_output(self):
         return lambda s: self.y
-
-
-def _mode_sizes(plan, x0, t0=0.0):
-    """|eigenvalues| (1/s) of the Jacobian at t0, sorted (empty when unknown): those of
-    its strongly connected blocks, which are those of the whole matrix, so that independent
-    parts cost no more than each alone. A fused plan remembers them for the values they were
-    computed at (a run of the same plan from the same start needs no new ones)."""
-    key = (t0, x0.tobytes(), plan.fused.values_key()) if plan.fused is not None else None
-    if key is not None and plan.modes is not None and plan.modes[0] == key:
-        return plan.modes[1]
-    start = _start_jacobian(plan, x0, t0)
-    if start is None:
-        sizes = np.zeros(0)
-    else:
-        J, parts = start
-        sizes = np.sort(np.concatenate([np.abs(np.linalg.eigvals(J[np.ix_(p, p)]))
-                                        for p in parts]))
-    if key is not None:
-        plan.modes = key, sizes
-    return sizes
-
-
-def _fastest_mode(sizes):
-    """The largest of the sorted |eigenvalues| sizes (1/s); 0.0 when there are none."""
-    return float(sizes[-1]) if sizes.size else 0.0
-
-
-def _start_jacobian(plan, x0, t0=0.0):
-    """d(rhs)/dx at t0 (the fused plan's exact one, else finite differences) and its
-    strongly connected parts (index arrays), or None when it is too large or not finite."""
-    n = plan.n_states
-    if n > (4000 if plan.fused is not None else 400):
-        return None
-    if plan.fused is not None:
-        J = plan.jacobian(t0, x0)
-    else:
-        f0 = plan.rhs(t0, x0).copy()
-        J = np.empty((n, n))
-        for j in range(n):
-            step = 1e-7 * max(1.0, abs(x0[j]))
-            xp = x0.copy()
-            xp[j] += step
-            J[:, j] = (plan.rhs(t0, xp) - f0) / step
-        plan.rhs(t0, x0)
-    if not np.all(np.isfinite(J)):
-        return None
-    if n <= 64:
-        return J, [np.arange(n)]
-    count, label = csgraph.connected_components(sparse.csr_matrix(J), directed=True,
-                                                connection="strong")
-    parts = [np.flatnonzero(label == k) for k in range(count)]
-    if max(len(part) for part in parts) > 1000:      # eigenvalues cost O(n^3)
-        return None
-    return J, parts
-
-
-def _fastest_owner(plan, x0, t0=0.0):
-    """The block owning the fastest mode at t = 0: the one of the state with the largest
-    participation factor in it (|right x left eigenvector|)."""
-    J, parts = _start_jacobian(plan, x0, t0)
-    fastest, where = 0.0, 0
-    for part in parts:
-        values, vectors = np.linalg.eig(J[np.ix_(part, part)])
-        i = int(np.argmax(np.abs(values)))
-        if abs(values[i]) > fastest:
-            try:
-                share = np.abs(vectors[:, i] * np.linalg.inv(vectors)[i, :])
-            except np.linalg.LinAlgError:     # defective: the right eigenvector alone
-                share = np.abs(vectors[:, i])
-            fastest, where = float(abs(values[i])), int(part[np.argmax(share)])
-    return plan.state_owner[where]
-
-
-def _stiffness_ratio(sizes, t_end):
-    """The fastest mode (sizes: the sorted |eigenvalues|, 1/s) over the slowest that the run
-    must follow: the slowest of the other moving modes (above 1e-9 of the fastest), at least
-    1/t_end (a mode alone against the run's duration); 1.0 when unknown."""
-    if not sizes.size or sizes[-1] <= 0.0:
-        return 1.0
-    others = sizes[:-1][sizes[:-1] > 1e-9 * sizes[-1]]
-    slowest = max(float(others.min()) if others.size else 0.0, 1.0 / t_end)
-    return float(sizes[-1]) / slowest
-
-
-@functools.lru_cache(maxsize=None)
-def stability_limit(method):
-    """Stability interval of an explicit method on the negative real axis: a step h is
-    stable for a mode lambda only while h |lambda| stays below it (3.31 for RK45, 2.51 for
-    RK23, 6.39 for DOP853), from scipy's Butcher tableau."""
-    cls = _CLASSES[method]
-    s = cls.n_stages
-    A = np.zeros((s, s))
-    A[:, :cls.A.shape[1]] = cls.A[:s]
-
-    def growth(r):            # |R(-r)| - 1, R(z) = 1 + z b (I - z A)^-1 1
-        return abs(1.0 - r * cls.B @ np.linalg.solve(np.eye(s) + r * A, np.ones(s))) - 1.0
-    r = 0.01
-    while growth(r + 0.01) <= 0.0:
-        r += 0.01
-    return optimize.brentq(growth, r, r + 0.01)
-
-
-def explicit_refusal(method, lam, t_end, block):
-    """Why an explicit method is refused on a diagram with fastest mode lam (1/s, mostly in
-    `block`) over t_end (s): the steps its stability limit alone forces, what to use instead."""
-    steps = lam * t_end / stability_limit(method)
-    return (f"solver {method} on a stiff diagram (fastest mode {lam:.3g} 1/s in block "
-            f"'{block}' over {t_end:g} s: "
-            f"at least {steps:.2g} steps at the stability limit of {method}, "
-            f"{steps * _CLASSES[method].n_stages:.2g} right-hand sides): use LSODA, BDF or Radau, "
-            f"or solver = \"auto\" (force_solver = true runs it anyway)")
 
 
 def _up_to(method, rhs, jac, t_old, x_old, t_ev, kwargs, dense):

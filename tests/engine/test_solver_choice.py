@@ -10,7 +10,7 @@ import pytest
 from scipy import integrate
 
 import cosim
-from cosim import simulate as engine
+from cosim import modes, simulate as engine
 from cosim.errors import SimulationError
 from cosim.plan import Plan
 from cosim_blocks.continuous import StateSpace
@@ -32,13 +32,13 @@ def test_the_stability_limits_are_those_of_the_methods_polynomials():
     RK45's (Dormand-Prince) 1 + z + ... + z^5/120 + z^6/600: |R(-r)| = 1 at the limit."""
     for method, coefficients in (("RK23", [1, 1, 1 / 2, 1 / 6]),
                                  ("RK45", [1, 1, 1 / 2, 1 / 6, 1 / 24, 1 / 120, 1 / 600])):
-        r = engine.stability_limit(method)
+        r = modes.stability_limit(method)
         assert abs(np.polyval(coefficients[::-1], -r)) == pytest.approx(1.0, abs=1e-9)
         inside = np.linspace(0.01, r - 1e-6, 200)
         assert np.all(np.abs(np.polyval(coefficients[::-1], -inside)) <= 1.0 + 1e-12)
-    assert engine.stability_limit("RK23") == pytest.approx(2.5127, abs=1e-4)
-    assert engine.stability_limit("RK45") == pytest.approx(3.3066, abs=1e-3)
-    assert 6.0 < engine.stability_limit("DOP853") < 6.5
+    assert modes.stability_limit("RK23") == pytest.approx(2.5127, abs=1e-4)
+    assert modes.stability_limit("RK45") == pytest.approx(3.3066, abs=1e-3)
+    assert 6.0 < modes.stability_limit("DOP853") < 6.5
 
 
 @pytest.mark.parametrize("solver", EXPLICIT)
@@ -87,16 +87,16 @@ def test_a_refused_run_would_take_over_20_times_the_work_of_lsoda(line):
     than 20 times the right-hand sides and Jacobians LSODA needs for all of it."""
     plan = Plan(line)
     x0 = plan.initial_state()
-    lam = engine._fastest_mode(engine._mode_sizes(plan, x0))
+    lam = modes.fastest_mode(modes.mode_sizes(plan, x0))
     assert lam == pytest.approx(1e4, rel=1e-6)
     solver = integrate.RK45(plan.rhs, 0.0, x0, 0.1, rtol=1e-3, atol=1e-6)
     steps = 0
     while solver.status == "running":
         solver.step()
         steps += 1
-    bound = lam * 0.1 / engine.stability_limit("RK45")
+    bound = lam * 0.1 / modes.stability_limit("RK45")
     assert steps >= 0.9 * bound
-    whole = lam * line.settings.t_end / engine.stability_limit("RK45") * 6    # 6 stages a step
+    whole = lam * line.settings.t_end / modes.stability_limit("RK45") * 6    # 6 stages a step
     lsoda = line.simulate(solver="LSODA").info
     assert whole > 20 * (lsoda["rhs_evaluations"] + lsoda["jacobian_evaluations"])
     assert lam * line.settings.t_end > engine.STIFF_LIMIT       # the rule auto uses too
@@ -146,12 +146,12 @@ def test_a_long_run_of_a_non_stiff_diagram_is_not_stiff():
     msd_pid's modes span 172 times (an 8 h live session may run it with RK45); a lone
     1e13 1/s mode against a 1 s run is stiff."""
     plan = cosim.load(MSD).compile()
-    sizes = engine._mode_sizes(plan, plan.initial_state())
-    assert engine._stiffness_ratio(sizes, 28800.0) < engine.STIFF_RATIO
+    sizes = modes.mode_sizes(plan, plan.initial_state())
+    assert modes.stiffness_ratio(sizes, 28800.0) < engine.STIFF_RATIO
     d = cosim.Diagram("lone")
     d.add(Step("u"))
     d.add(StateSpace("fast", A=[[-1e13]], B=[[1e13]], C=[[1.0]], D=[[0.0]]))
     d.connect("u.y", "fast.u")
     lone = d.compile(fast=False)
-    sizes = engine._mode_sizes(lone, lone.initial_state())
-    assert engine._stiffness_ratio(sizes, 1.0) == pytest.approx(1e13)
+    sizes = modes.mode_sizes(lone, lone.initial_state())
+    assert modes.stiffness_ratio(sizes, 1.0) == pytest.approx(1e13)
