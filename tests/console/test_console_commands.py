@@ -3,9 +3,12 @@ console process: wrongly typed or out-of-bound values are refused by name before
 running plan; the connection and the run go on."""
 import json
 import time
+from pathlib import Path
 
 import pytest
 from websockets.sync.client import connect
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -50,3 +53,26 @@ def test_a_bad_command_is_refused_and_the_run_goes_on(console, cmd, words):
     after = console.status()
     assert after["running"] and after["error"] is None and after["samples"] > before["samples"]
     assert after["gains"]["P"] == [1.0, 1.0, 1.0]
+
+
+def test_the_fixed_gains_of_a_scheduled_controller_are_refused(start_console, tmp_path):
+    """With a gain schedule the controller's P, I, D are not used: setting them is refused by
+    name (it would change nothing); feed_forward still is set."""
+    text = (ROOT / "diagrams" / "console.toml").read_text()
+    point = "[[1.0, 1.0, 1.0], [0.0, 0.0, 0.0], [0.1, 0.1, 0.0]]"
+    table = f"[[{point}, {point}], [{point}, {point}]]"
+    text = text.replace('[blocks.controller]\n', '[blocks.controller]\nschedule_q2 = [0.0, 1.0]\n'
+                        f'schedule_q3 = [-1.0, 1.0]\ngain_table = {table}\n', 1)
+    path = tmp_path / "console_scheduled.toml"
+    path.write_text(text)
+    console = start_console(path)
+    with connect(f"ws://127.0.0.1:{console.port}/ws", open_timeout=10) as ws:
+        assert json.loads(ws.recv(timeout=10))["role"] == "operator"
+        reply = _reply(ws, {"cmd": "gains", "P": [2.0, 2.0, 2.0]}, 1)
+        assert reply["ok"] is False and "come from its gain schedule" in reply["message"], reply
+        assert _reply(ws, {"cmd": "gains", "feed_forward": False}, 2)["ok"] is True
+    deadline = time.monotonic() + 10                # applied at the next sample
+    while (status := console.status())["gains"]["feed_forward"] and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert status["gains"]["scheduled"] is True and status["gains"]["feed_forward"] is False
+    assert status["gains"]["P"] == [1.0, 1.0, 1.0] and status["running"]

@@ -166,6 +166,11 @@ class RobotConsole:
         unknown = sorted(set(cmd) - {"cmd", *GAINS, "feed_forward"})
         if unknown:
             raise Refused(f"gains: unknown key '{unknown[0]}' (P, I, D, feed_forward)")
+        fixed = [key for key in GAINS if key in cmd]
+        if fixed and self.gains().get("scheduled"):
+            raise Refused(f"gains: the controller's P, I, D come from its gain schedule "
+                          f"(gain_table over schedule_q2, schedule_q3, set in the diagram), "
+                          f"so {fixed[0]} would change nothing; feed_forward can be set")
         values = {}
         for key in GAINS:
             if key in cmd:
@@ -191,7 +196,8 @@ class RobotConsole:
         if c is None:
             return {}
         return {**{k: np.asarray(getattr(c, k), dtype=float).tolist() for k in GAINS},
-                "feed_forward": bool(c.feed_forward)}
+                "feed_forward": bool(c.feed_forward),
+                "scheduled": np.size(getattr(c, "schedule_q2", [])) > 0}
 
     def picture(self):
         """The SVG of the console's diagram (CosimError if it could not be drawn)."""
