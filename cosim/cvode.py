@@ -79,6 +79,17 @@ def jacobian(t, y, fy, matrix, user, tmp1, tmp2, tmp3):
 
 
 @njit(cache=True)
+def gather(B, index_at, u_at, n):
+    """An FMU's n inputs (the array at address u_at) from the signal buffer B at the indices
+    at address index_at; returns them."""
+    index = carray(int_pointer(index_at), n)
+    u = carray(float_pointer(u_at), n)
+    for i in range(n):
+        u[i] = B[index[i]]
+    return u
+
+
+@njit(cache=True)
 def crossings(t, x, ctx, z):
     """The zero crossings at (t, x) into z: the held values, then each row's indicators."""
     prog, B, t_left = pg._arrays(ctx)
@@ -91,10 +102,7 @@ def crossings(t, x, ctx, z):
     table = carray(int_pointer(ctx[ROWS_AT]), (ctx[N_ROWS], ROW_WIDTH))
     for k in range(table.shape[0]):
         r = table[k]
-        index = carray(int_pointer(r[U_INDEX]), r[N_U])
-        u = carray(float_pointer(r[U_AT]), r[N_U])
-        for i in range(index.size):
-            u[i] = B[index[i]]
+        u = gather(B, r[U_INDEX], r[U_AT], r[N_U])
         me_event_indicators(t, x[r[X0]:r[X1]], u, carray(float_pointer(r[P_AT]), 1),
                             z[r[Z0]:r[Z1]])
     return _finite(z)

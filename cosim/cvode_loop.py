@@ -20,7 +20,7 @@ from .errors import SimulationError, SolverFailed, Terminate
 from .culprit import calm, culprit as blame
 from .events import after_event
 from .fmi import kernel as fmikernel
-from .overflow import OVERFLOW, bounded, first, what
+from .overflow import OVERFLOW, bounded, first, what, within
 from .pointers import float_pointer, int_pointer
 
 DONE, ROOT, ROOM, PAUSE, FAILED, NOT_FINITE, BAD_ROW, STEP_EVENT, TERMINATE, HOOK_FAILED, \
@@ -39,21 +39,13 @@ ROWS_AT_ONCE = 4096
 
 
 @njit(cache=True)
-def _bounded(a):
-    for i in range(a.size):
-        if not abs(a[i]) <= OVERFLOW:
-            return False
-    return True
-
-
-@njit(cache=True)
 def _row(prog, B, t, x, log_index, times, rows, n):
     """Row n: the logged signals at (t, x); whether they are within bounds."""
     pg.outputs(t, x, prog, B)
     times[n] = t
     for j in range(log_index.size):
         rows[n, j] = B[log_index[j]]
-    return _bounded(rows[n])
+    return within(rows[n])
 
 
 @njit(cache=True)
@@ -61,10 +53,7 @@ def _hooks(t, x, B, hooks, istate):
     """Each hook's completedIntegratorStep at (t, x): DONE, or the code to return."""
     for k in range(hooks.shape[0]):
         h = hooks[k]
-        index = carray(int_pointer(h[H_U_INDEX]), h[H_N_U])
-        u = carray(float_pointer(h[H_U_AT]), h[H_N_U])
-        for i in range(index.size):
-            u[i] = B[index[i]]
+        u = cvode.gather(B, h[H_U_INDEX], h[H_U_AT], h[H_N_U])
         cell = carray(int_pointer(np.int64(carray(float_pointer(h[H_P_AT]), 1)[0])),
                       fmikernel.CELL_SIZE)
         istate[WHICH] = k
@@ -117,7 +106,7 @@ def advance(calls, x, dky, ctx, grid, log_index, hooks, fstate, istate, times, r
             if istate[SMALL] > STALL_COUNT:
                 code = STALLED
                 break
-            if not _bounded(x):
+            if not within(x):
                 code = NOT_FINITE
                 break
             kind = INSIDE

@@ -10,10 +10,20 @@ recorded row, with `bounded`; `where` names the first element that is not.
 import math
 
 import numpy as np
+from numba import njit
 from scipy.linalg.blas import ddot
 
 OVERFLOW = 1e300        # largest magnitude a state, derivative or signal may take
 DOT_MAX = 4096          # elements up to which one BLAS dot product is the fast path
+
+
+@njit(cache=True)
+def within(a):
+    """`bounded` in compiled code, element by element (for the compiled loops)."""
+    for i in range(a.size):
+        if not abs(a[i]) <= OVERFLOW:
+            return False
+    return True
 
 
 def bounded(a):

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from cosim import rk45
-from cosim.overflow import OVERFLOW
+from cosim.overflow import within
 from cosim.simulate import STALL_FLOOR
 
 DONE, BAIL = 0, 1
@@ -40,8 +40,8 @@ def interval(t, x, t_stop, h_abs, rtol, atol, max_step, floor, prog, buf, drive,
         for i in range(nx):
             y_old[i] = y[i]
             y[i] = W[rk45.Y_NEW, i]
-            if not abs(y[i]) <= OVERFLOW:            # not bounded: scipy's path says so
-                return BAIL, h, calls, steps, 0
+        if not within(y):                            # not bounded: scipy's path says so
+            return BAIL, h, calls, steps, 0
         h = t_new - t
         t = t_new
         steps += 1
