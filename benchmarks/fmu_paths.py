@@ -5,8 +5,10 @@ robot swapped for its own exported FMU (diagrams/joint_step_ff_fmu.toml), Model 
 called from the fused program (compiled), the same through fmpy from Python (parameter
 compiled = false), Co-Simulation at 1 ms; the whole closed loop exported as one FMU
 (`export-fmu --all`) run as a one-block diagram and by fmpy.simulate_fmu (ME with CVode at
-the diagram's rtol, CS at 1 ms). Every time is the median of `repeats` runs after a warm-up,
-all in this process; error = max |qa - native qa| (rad) on the common output grid.
+the diagram's rtol, CS at 1 ms). Every row is timed in turns with its baseline in this
+process (benchmarks.timing.in_turns: a warm-up call of each, then `repeats` rounds with the
+garbage collector off; a time is the median of its rounds), so that a ratio compares runs
+that met the same machine; error = max |qa - native qa| (rad) on the common output grid.
 
 The Reference FMUs (modelica/Reference-FMUs: VanDerPol, BouncingBall, Dahlquist, FMI 2, and
 Roberts, FMI 3, stiff) run as one-block Model Exchange diagrams beside fmpy.simulate_fmu
@@ -22,29 +24,32 @@ import os
 import statistics
 import sys
 import tempfile
-import time
 
 import numpy as np
 
+from .timing import in_turns
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-HEADER = ["case", "path", "median wall (s)", "x native", "error (rad)", "RHS calls"]
+HEADER = ["case", "path", "median wall (s)", "x native", "error (rad)", "RHS calls", "x fmpy"]
 
 
-def _median(run, repeats):
-    run()                                   # warm-up: loads or compiles
-    walls, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = run()
-        walls.append(time.perf_counter() - t0)
-    return statistics.median(walls), out
+def _error(grid, ref_qa, qa, times):
+    """max |qa - ref_qa| (rad) on the reference's grid."""
+    return float(np.max(np.abs(np.column_stack([np.interp(grid, times, qa[:, j])
+                                                for j in range(3)]) - ref_qa)))
 
 
 def _qa(result, names=("robot.qa[1]", "robot.qa[2]", "robot.qa[3]")):
     return np.column_stack([result[n] for n in names])
 
 
-def fmu_rows(quick, log, out_dir, repeats=3):
+def _calls(r):
+    return r.info.get("rhs_evaluations", "-") if hasattr(r, "info") else "-"
+
+
+def fmu_rows(quick, log, out_dir, repeats=5):
+    """The rows of HEADER: each FMU path timed in turns with the native joint step (x native),
+    the whole loop's rows in turns with fmpy.simulate_fmu on the same FMU (x fmpy)."""
     import cosim
     from cosim.fmi.block import FMU
     from cosim.fmi.export import block_c_model, export_blocks, export_fmu
@@ -57,21 +62,29 @@ def fmu_rows(quick, log, out_dir, repeats=3):
     export_blocks(native, None, whole, fmi="2", interface="both")
     settings = native.settings
     t_end = t_end or settings.t_end
-    wall_native, ref = _median(lambda: native.simulate(t_end=t_end), repeats)
+    ref = native.simulate(t_end=t_end)
     ref_qa, grid = _qa(ref), ref.time
-    rows = [["joint step", "native robot block", f"{wall_native:.4g}", "1", "-",
-             ref.info.get("rhs_evaluations", "-")]]
+    native_walls, rows = [], []
 
-    def add(case, label, run, qa_of):
+    def native_run():
+        return native.simulate(t_end=t_end)
+
+    def add(case, label, run, qa_of, baseline=None):
+        """The row of `run`, timed in turns with the native run; baseline: (label, run,
+        qa_of) of the fmpy run timed in the same turns, and its row after this one."""
         log(f"fmu paths: {case}, {label}")
-        wall, r = _median(run, repeats)
-        qa, times = qa_of(r)
-        err = np.max(np.abs(np.column_stack([np.interp(grid, times, qa[:, j]) for j in range(3)])
-                            - ref_qa))
-        calls = r.info.get("rhs_evaluations", "-") if hasattr(r, "info") else "-"
+        runs = [native_run, run] + ([baseline[1]] if baseline else [])
+        walls, outs = in_turns(runs, repeats)
+        native_walls.append(walls[0])
+        r = outs[1]
         if hasattr(r, "info") and "between_points" in r.info:     # the native part's method
             label = f"{label} ({r.info['between_points']} between the points)"
-        rows.append([case, label, f"{wall:.4g}", f"{wall / wall_native:.3g}", f"{err:.2e}", calls])
+        rows.append([case, label, f"{walls[1]:.4g}", f"{walls[1] / walls[0]:.3g}",
+                     f"{_error(grid, ref_qa, *qa_of(r)):.2e}", _calls(r),
+                     f"{walls[1] / walls[2]:.3g}" if baseline else "-"])
+        if baseline:
+            rows.append([case, baseline[0], f"{walls[2]:.4g}", f"{walls[2] / walls[0]:.3g}",
+                         f"{_error(grid, ref_qa, *baseline[2](outs[2])):.2e}", "-", "1"])
 
     for label, overrides in (("robot ME FMU, compiled", {}),
                              ("robot ME FMU, fmpy path", {"robot.compiled": False}),
@@ -82,6 +95,14 @@ def fmu_rows(quick, log, out_dir, repeats=3):
         add("joint step", label, lambda d=d: d.simulate(t_end=t_end), lambda r: (_qa(r), r.time))
 
     names = ["robot.qa[1]", "robot.qa[2]", "robot.qa[3]"]
+    try:
+        import fmpy
+    except ImportError:
+        fmpy = None
+    fmpy_runs = {"me": ("fmpy.simulate_fmu, ME, CVode", "ModelExchange",
+                        {"solver": "CVode", "relative_tolerance": settings.rtol}),
+                 "cs": ("fmpy.simulate_fmu, CS at 1 ms", "CoSimulation",
+                        {"output_interval": 1e-3})}       # fmpy's CS step: the interval
     for label, interface in (("whole loop as one ME FMU block, compiled", "me"),
                              ("whole loop as one CS FMU block at 1 ms", "cs")):
         d = cosim.Diagram("whole loop")
@@ -90,22 +111,19 @@ def fmu_rows(quick, log, out_dir, repeats=3):
         d.settings.output_interval = settings.output_interval
         ports = {p.name for p in d.blocks["loop"].outputs}
         port = next(p for p in ports if p.startswith("robot") and p.endswith("qa"))
+        baseline = None
+        if fmpy is not None:
+            b_label, kind, extra = fmpy_runs[interface]
+            baseline = (b_label, lambda kind=kind, extra=extra: fmpy.simulate_fmu(
+                whole, fmi_type=kind, stop_time=t_end, output=names,
+                **{"output_interval": settings.output_interval, **extra}),
+                lambda r: (np.column_stack([r[n] for n in names]), r["time"]))
         add("whole loop", label, lambda d=d: d.simulate(),
             lambda r, port=port: (np.column_stack([r[f"loop.{port}[{j}]"] for j in (1, 2, 3)]),
-                                  r.time))
-    try:
-        import fmpy
-    except ImportError:
-        return rows
-    for label, kind, extra in (("fmpy.simulate_fmu, ME, CVode", "ModelExchange",
-                                {"solver": "CVode", "relative_tolerance": settings.rtol}),
-                               ("fmpy.simulate_fmu, CS at 1 ms", "CoSimulation",
-                                {"output_interval": 1e-3})):   # fmpy's CS step: the interval
-        add("whole loop", label, lambda kind=kind, extra=extra: fmpy.simulate_fmu(
-            whole, fmi_type=kind, stop_time=t_end, output=names,
-            **{"output_interval": settings.output_interval, **extra}),
-            lambda r: (np.column_stack([r[n] for n in names]), r["time"]))
-    return rows
+                                  r.time), baseline)
+    wall_native = statistics.median(native_walls)
+    return [["joint step", "native robot block", f"{wall_native:.4g}", "1", "-",
+             ref.info.get("rhs_evaluations", "-"), "-"]] + rows
 
 
 CS_HEADER = ["case", "path", "median wall (s)", "x fmpy", "us per step", "max |diff|"]
@@ -125,29 +143,30 @@ def _one_block(path, step, compiled=True):
 
 
 def _cs_case(rows, log, case, path, step, t_end, repeats, fmpy_path=True):
-    """Rows of one Co-Simulation FMU as a one-block diagram (output at every step): the
-    compiled hit loop, the fmpy path, fmpy.simulate_fmu; diff: max |value - fmpy's|."""
+    """Rows of one Co-Simulation FMU as a one-block diagram (output at every step), timed in
+    turns: fmpy.simulate_fmu, the compiled hit loop, the fmpy path; diff: max |value - fmpy's|."""
     import fmpy
     steps = round(t_end / step)
-    log(f"fmu paths: {case}, fmpy")
-    wall_fmpy, ref = _median(lambda: fmpy.simulate_fmu(
-        path, fmi_type="CoSimulation", step_size=step, stop_time=t_end, output_interval=step,
-        validate=False), repeats)
     paths = (("compiled hit loop", True), ("fmpy path (compiled = false)", False))
-    for label, compiled in paths[:2 if fmpy_path else 1]:
-        log(f"fmu paths: {case}, {label}")
-        d = _one_block(path, step, compiled)
-        wall, r = _median(lambda d=d: d.simulate(t_end=t_end), repeats)
+    paths = paths[:2 if fmpy_path else 1]
+    runs = [lambda: fmpy.simulate_fmu(path, fmi_type="CoSimulation", step_size=step,
+                                      stop_time=t_end, output_interval=step, validate=False)]
+    runs += [lambda d=_one_block(path, step, compiled): d.simulate(t_end=t_end)
+             for _, compiled in paths]
+    log(f"fmu paths: {case}, fmpy and {len(paths)} paths in turns")
+    walls, outs = in_turns(runs, repeats)
+    ref = outs[0]
+    for (label, _), wall, r in zip(paths, walls[1:], outs[1:]):
         names = [n for n in ref.dtype.names if f"f.{n}" in r.columns]
         diff = max(float(np.max(np.abs(np.interp(ref["time"], r.time, r[f"f.{n}"]) - ref[n])))
                    for n in names)
-        rows.append([case, label, f"{wall:.4g}", f"{wall / wall_fmpy:.3g}",
+        rows.append([case, label, f"{wall:.4g}", f"{wall / walls[0]:.3g}",
                      f"{wall / steps * 1e6:.3g}", f"{diff:.1e}"])
-    rows.append([case, "fmpy.simulate_fmu", f"{wall_fmpy:.4g}", "1",
-                 f"{wall_fmpy / steps * 1e6:.3g}", "-"])
+    rows.append([case, "fmpy.simulate_fmu", f"{walls[0]:.4g}", "1",
+                 f"{walls[0] / steps * 1e6:.3g}", "-"])
 
 
-def cs_rows(quick, log, repeats=3):
+def cs_rows(quick, log, repeats=5):
     """The Reference FMUs VanDerPol, BouncingBall, Dahlquist (FMI 2 and 3) as one-block
     Co-Simulation diagrams, and one stepped 1e6 times (1e5 in quick mode; at the FMU's fixed
     solver step: with a communication step near its time tolerance, 1e-5 s, fmpy's summed
@@ -176,8 +195,8 @@ def cs_report(quick, log):
              "hits.py); fmpy path: parameter compiled = false; every run records every step",
              f"Reference FMUs from {REFERENCE_FMUS}/b2 and b3 (modelica/Reference-FMUs built "
              f"from source; COSIM_REFERENCE_FMUS sets the folder); x fmpy = wall / "
-             f"fmpy.simulate_fmu's; max |diff| against fmpy's values at its times"]
-    rows = cs_rows(quick, log, repeats=1 if quick else 3)
+             f"fmpy.simulate_fmu's, timed in turns with it; max |diff| against fmpy's values at its times"]
+    rows = cs_rows(quick, log, repeats=1 if quick else 5)
     if not rows:
         notes.append(f"skipped: no Reference FMUs in {REFERENCE_FMUS}")
     return [(title, CS_HEADER, rows, notes)]
@@ -203,7 +222,7 @@ def _copy_once(source, path):
     return path
 
 
-def reference_rows(log, out_dir, repeats=3):
+def reference_rows(log, out_dir, repeats=5):
     """The Reference FMUs' Model Exchange rows (REFERENCE_HEADER) of those in REFERENCE_FMUS."""
     import fmpy
     import cosim
@@ -219,24 +238,26 @@ def reference_rows(log, out_dir, repeats=3):
         t0, t1 = float(e.startTime or 0.0), float(e.stopTime)
         interval = (t1 - t0) / 500 if name == "Roberts" else float(e.stepSize)
         outputs = [v.name for v in md.modelVariables if v.causality == "output"]
-        log(f"fmu paths: {name}, fmpy")
-        wall_fmpy, ref = _median(lambda: fmpy.simulate_fmu(
+        cases = (("one ME FMU block, compiled, auto", True, "auto"),
+                 ("one ME FMU block, compiled, CVODE", True, "CVODE"),
+                 ("one ME FMU block, fmpy path, auto", False, "auto"))
+        runs = [lambda: fmpy.simulate_fmu(
             path, fmi_type="ModelExchange", solver="CVode", relative_tolerance=rtol,
             start_time=t0, stop_time=t1, output_interval=interval, output=outputs,
-            record_events=False), repeats)
-        rows.append([name, "fmpy.simulate_fmu, CVode", f"{wall_fmpy * 1e3:.4g}", "1", "-", "-",
-                     "CVode", "-"])
-        compiled_rows = None
-        for label, compiled, solver in (("one ME FMU block, compiled, auto", True, "auto"),
-                                        ("one ME FMU block, compiled, CVODE", True, "CVODE"),
-                                        ("one ME FMU block, fmpy path, auto", False, "auto")):
+            record_events=False)]
+        for _, compiled, solver in cases:
             d = cosim.Diagram(name)
             d.add(FMU("m", path=path, interface="me", compiled=compiled))
             d.log(*(f"m.{o}" for o in outputs))
-            log(f"fmu paths: {name}, {label}")
-            wall, r = _median(lambda d=d, solver=solver: d.simulate(
-                t_start=t0, t_end=t1, rtol=rtol, output_interval=interval, solver=solver),
-                repeats)
+            runs.append(lambda d=d, solver=solver: d.simulate(
+                t_start=t0, t_end=t1, rtol=rtol, output_interval=interval, solver=solver))
+        log(f"fmu paths: {name}, fmpy and {len(cases)} paths in turns")
+        walls, outs = in_turns(runs, repeats)
+        ref, wall_fmpy = outs[0], walls[0]
+        rows.append([name, "fmpy.simulate_fmu, CVode", f"{wall_fmpy * 1e3:.4g}", "1", "-", "-",
+                     "CVode", "-"])
+        compiled_rows = None
+        for (label, _, _), wall, r in zip(cases, walls[1:], outs[1:]):
             n = min(len(ref), len(r.time)) - 1            # the grid before t_end
             err = max(float(np.max(np.abs(r[f"m.{o}"][:n] - ref[o][:n])) /
                             max(np.max(np.abs(ref[o][:n])), 1e-300)) for o in outputs)
@@ -267,8 +288,11 @@ def export_notes():
 def fmu_report(quick, log):
     """The section as (title, header, rows, notes) tuples for benchmarks.report.document."""
     title = "FMUs in the loop: compiled path, fmpy path, fmpy"
-    notes = ["x native = median wall / the native joint step's; error = max |qa - native qa| "
-             "(rad) on the native run's output grid",
+    notes = ["x native = median wall / the native joint step's, timed in turns with it (5 "
+             "rounds after a warm-up, garbage collector off); x fmpy = the same against "
+             "fmpy.simulate_fmu on the same FMU, timed in the same turns; the native row: the "
+             "median of its times over all rows; error = max |qa - native qa| (rad) on the "
+             "native run's output grid",
              "compiled: the FMU's C functions called from the fused program (cosim/fmi/kernel.py); "
              "fmpy path: the same FMU through fmpy from Python (FMU parameter compiled = false)"]
     notes += export_notes()
@@ -276,10 +300,10 @@ def fmu_report(quick, log):
         notes.append("quick mode: 0.5 s simulated")
     with tempfile.TemporaryDirectory(prefix="cosim_fmu_paths_") as out_dir:
         try:
-            rows = fmu_rows(quick, log, out_dir, repeats=1 if quick else 3)
+            rows = fmu_rows(quick, log, out_dir, repeats=1 if quick else 5)
         except FileNotFoundError as exc:          # no gcc: nothing to build the FMUs with
             return [(title, [], [], [f"skipped: {exc}"])] + cs_report(quick, log)
-        reference = reference_rows(log, out_dir, repeats=1 if quick else 3)
+        reference = reference_rows(log, out_dir, repeats=1 if quick else 5)
     me_title = "Reference FMUs as one-block Model Exchange diagrams, beside fmpy"
     me_notes = ["x fmpy = median wall / fmpy.simulate_fmu's (CVode) at the same rtol and output "
                 "grid; error vs fmpy = max |ours - fmpy| / max |fmpy| over the outputs on the "

@@ -1,4 +1,5 @@
 """Wall-clock timing of repeated runs and the rows of the results table."""
+import gc
 import statistics
 import time
 from dataclasses import dataclass, field
@@ -50,3 +51,29 @@ def measure(run, repeats, compiles=False):
         output = run()
         times.append(time.perf_counter() - t0)
     return first, statistics.median(times), times, output
+
+
+def _timed(run):
+    """(wall s, output) of one call with the garbage collector off, as timeit does."""
+    gc.collect()
+    gc.disable()
+    try:
+        t0 = time.perf_counter()
+        out = run()
+        return time.perf_counter() - t0, out
+    finally:
+        gc.enable()
+
+
+def in_turns(runs, repeats):
+    """Time the calls `runs` in turns: one warm-up call of each (loads, compiles), then
+    `repeats` rounds calling each once, in order, with the collector off. A drift of the
+    machine (another job, the clock) reaches all alike, so ratios of the medians compare
+    their costs. Returns (medians in s, the outputs of the last round)."""
+    outs = [run() for run in runs]
+    walls = [[] for _ in runs]
+    for _ in range(repeats):
+        for k, run in enumerate(runs):
+            wall, outs[k] = _timed(run)
+            walls[k].append(wall)
+    return [statistics.median(w) for w in walls], outs
