@@ -288,11 +288,12 @@ def export_notes():
 def fmu_report(quick, log):
     """The section as (title, header, rows, notes) tuples for benchmarks.report.document."""
     title = "FMUs in the loop: compiled path, fmpy path, fmpy"
-    notes = ["x native = median wall / the native joint step's, timed in turns with it (5 "
-             "rounds after a warm-up, garbage collector off); x fmpy = the same against "
-             "fmpy.simulate_fmu on the same FMU, timed in the same turns; the native row: the "
-             "median of its times over all rows; error = max |qa - native qa| (rad) on the "
-             "native run's output grid",
+    repeats = 1 if quick else 5
+    notes = [f"x native = median wall / the native joint step's, timed in turns with it "
+             f"({repeats} rounds after a warm-up, garbage collector off); x fmpy = the same "
+             f"against fmpy.simulate_fmu on the same FMU, timed in the same turns; the native row: the "
+             f"median of its times over all rows; error = max |qa - native qa| (rad) on the "
+             f"native run's output grid",
              "compiled: the FMU's C functions called from the fused program (cosim/fmi/kernel.py); "
              "fmpy path: the same FMU through fmpy from Python (FMU parameter compiled = false)"]
     notes += export_notes()
@@ -300,10 +301,10 @@ def fmu_report(quick, log):
         notes.append("quick mode: 0.5 s simulated")
     with tempfile.TemporaryDirectory(prefix="cosim_fmu_paths_") as out_dir:
         try:
-            rows = fmu_rows(quick, log, out_dir, repeats=1 if quick else 5)
+            rows = fmu_rows(quick, log, out_dir, repeats)
         except FileNotFoundError as exc:          # no gcc: nothing to build the FMUs with
             return [(title, [], [], [f"skipped: {exc}"])] + cs_report(quick, log)
-        reference = reference_rows(log, out_dir, repeats=1 if quick else 5)
+        reference = reference_rows(log, out_dir, repeats)
     me_title = "Reference FMUs as one-block Model Exchange diagrams, beside fmpy"
     me_notes = ["x fmpy = median wall / fmpy.simulate_fmu's (CVode) at the same rtol and output "
                 "grid; error vs fmpy = max |ours - fmpy| / max |fmpy| over the outputs on the "
