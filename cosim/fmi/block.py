@@ -530,8 +530,9 @@ class FMU(Block):
         """Inputs u (and du, the first derivatives of the Real ones, per s), doStep(t, h) with
         a state set back allowed; returns the outputs at t + h."""
         inst = self._running()
-        if self._cs is not None and du is None:
-            self._cs.run_step(inst, t, h, np.ascontiguousarray(u, dtype=float), master=True)
+        if self._cs is not None and (du is None or self.fmi == 2):
+            self._cs.run_step(inst, t, h, np.ascontiguousarray(u, dtype=float), master=True,
+                              du=None if du is None else np.ascontiguousarray(du, dtype=float))
             self._y = self._cs.y.copy()
             return self._y
         self._inputs.set(inst, u)

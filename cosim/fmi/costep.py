@@ -16,16 +16,20 @@ import ctypes
 import numpy as np
 from numba import carray, njit
 
-from cosim.pointers import int_pointer
+from cosim.pointers import float_pointer, int_pointer
 
 from . import kernel as mk
 from .errors import FMUError
 
 # the cell: kernel.py's slots, then doStep's function, its FMI 3 out-arguments (three
-# fmi3Boolean bytes, lastSuccessfulTime) and noSetFMUStatePriorToCurrentPoint
-DO_STEP, FLAGS, LAST_TIME, NO_SET_PRIOR, CELL_SIZE = range(mk.CELL_SIZE, mk.CELL_SIZE + 5)
+# fmi3Boolean bytes, lastSuccessfulTime), noSetFMUStatePriorToCurrentPoint, the state's set
+# (fmi2SetFMUstate / fmi3SetFMUState), and FMI 2's setRealInputDerivatives with the row of
+# the Real input group (-1: none), the orders (int32 ones) and a float64 buffer
+(DO_STEP, FLAGS, LAST_TIME, NO_SET_PRIOR, SET_STATE, SET_DERIVATIVES, DERIVATIVE_GROUP, ORDERS,
+ DERIVATIVES, CELL_SIZE) = range(mk.CELL_SIZE, mk.CELL_SIZE + 10)
 OK, FAILED, TERMINATE = 0, 1, 2                      # step's codes
-STEP_CALL = 300                                      # FAILED slot: doStep (100 + k, 200 + k: groups)
+# FAILED slot: doStep, setRealInputDerivatives, setFMUstate (100 + k, 200 + k: groups)
+STEP_CALL, DERIVATIVES_CALL, STATE_CALL = 300, 400, 500
 
 
 @njit(cache=True)
@@ -36,6 +40,61 @@ def step(cell, t, h, u, y):
     cell[mk.FAILED] = 0
     if not mk._set_inputs(cell, u, False):
         return FAILED
+    return _step_outputs(cell, t, h, y)
+
+
+@njit(cache=True)
+def ramp_step(cell, t, h, u, du, y):
+    """step with the Real inputs' first derivatives du (1/s, positions as in u) set after
+    the inputs (FMI 2 setRealInputDerivatives)."""
+    cell[mk.STATUS] = 0
+    cell[mk.FAILED] = 0
+    if not mk._set_inputs(cell, u, False):
+        return FAILED
+    k = cell[DERIVATIVE_GROUP]
+    if k >= 0:
+        g = carray(int_pointer(cell[mk.INPUTS]), (cell[mk.N_INPUT_GROUPS], mk.GROUP_WIDTH))[k]
+        index, buf = carray(int_pointer(g[mk.GROUP_INDEX]), g[mk.GROUP_N]), cell[DERIVATIVES]
+        for i in range(index.size):
+            float_pointer(buf)[i] = du[index[i]]
+        s = mk.ccall(cell[SET_DERIVATIVES], (cell[mk.COMPONENT], g[mk.GROUP_VR],
+                                             g[mk.GROUP_N_VR], cell[ORDERS], buf))
+        if mk._failed(cell, s, DERIVATIVES_CALL):
+            return FAILED
+    return _step_outputs(cell, t, h, y)
+
+
+@njit(cache=True)
+def read(cell, u, y):
+    """Inputs u at the current communication point, then the outputs into y: OK or FAILED."""
+    cell[mk.STATUS] = 0
+    cell[mk.FAILED] = 0
+    if not mk._set_inputs(cell, u, False):
+        return FAILED
+    return _outputs(cell, y)
+
+
+@njit(cache=True)
+def set_state(cell, state):
+    """The FMU state at address `state` back (get/set FMU state): OK or FAILED."""
+    cell[mk.STATUS] = 0
+    cell[mk.FAILED] = 0
+    s = mk.ccall(cell[SET_STATE], (cell[mk.COMPONENT], state))
+    return FAILED if mk._failed(cell, s, STATE_CALL) else OK
+
+
+@njit(cache=True)
+def _outputs(cell, y):
+    groups = carray(int_pointer(cell[mk.OUTPUTS]), (cell[mk.N_OUTPUT_GROUPS], mk.GROUP_WIDTH))
+    for k in range(groups.shape[0]):
+        if mk._failed(cell, mk._transfer(cell, groups[k], y, False), 200 + k):
+            return FAILED
+    return OK
+
+
+@njit(cache=True)
+def _step_outputs(cell, t, h, y):
+    """doStep(t, h) (the inputs set), then the outputs into y."""
     if cell[mk.FMI] == 2:
         s = mk.ccall(cell[DO_STEP], (cell[mk.COMPONENT], t, h, cell[NO_SET_PRIOR]))
     else:
@@ -47,11 +106,7 @@ def step(cell, t, h, u, y):
         return FAILED
     if cell[mk.FMI] == 3 and mk.uint8_pointer(cell[FLAGS])[1] != 0:
         return TERMINATE
-    groups = carray(int_pointer(cell[mk.OUTPUTS]), (cell[mk.N_OUTPUT_GROUPS], mk.GROUP_WIDTH))
-    for k in range(groups.shape[0]):
-        if mk._failed(cell, mk._transfer(cell, groups[k], y, False), 200 + k):
-            return FAILED
-    return OK
+    return _outputs(cell, y)
 
 
 class _StatusError(Exception):
@@ -83,6 +138,11 @@ class CompiledCS:
         c[mk.OUTPUTS], c[mk.N_OUTPUT_GROUPS] = (self._address(self.outputs.table),
                                                 len(self.outputs.names))
         c[FLAGS], c[LAST_TIME] = self._address(self.flags), self._address(self.last_time)
+        real = [k for k, row in enumerate(self.inputs.table) if row[mk.GROUP_CODE] == mk.F64]
+        c[DERIVATIVE_GROUP] = real[0] if real and block.fmi == 2 else -1
+        n = int(self.inputs.table[real[0], mk.GROUP_N]) if real else 0
+        c[ORDERS] = self._address(np.ones(n, dtype=np.int32))
+        c[DERIVATIVES] = self._address(np.zeros(n))
         self.y = np.zeros(int(sum(self.outputs.table[:, mk.GROUP_N])))
 
     _address = mk.CompiledME._address
@@ -96,20 +156,24 @@ class CompiledCS:
             return ctypes.cast(fn, ctypes.c_void_p).value if fn is not None else 0
         c = self.cell
         c[DO_STEP] = address("DoStep")
+        c[SET_STATE] = address("SetFMUstate" if self.block.fmi == 2 else "SetFMUState")
+        c[SET_DERIVATIVES] = address("SetRealInputDerivatives") if self.block.fmi == 2 else 0
         for groups, verb in ((self.inputs, "Set"), (self.outputs, "Get")):
             for row, accessor in zip(groups.table, groups.names):
                 row[mk.GROUP_FN] = address(verb + accessor)
         c[mk.COMPONENT] = fmu.component or 0
         c[mk.STATUS] = c[mk.FAILED] = 0
 
-    def run_step(self, inst, t, h, u, master=False):
-        """One communication step (u: the flat float64 inputs, C-contiguous): the outputs at
-        t + h into y, or what the fmpy path raises; returns None, or the end time the FMU
-        asked for (FMI 2 discard + terminated, FMI 3 terminateSimulation; y read then).
-        master: the master may set the state back (noSetFMUStatePriorToCurrentPoint false),
-        and a request to end is an FMUError, as on FMU.do_step's fmpy path."""
+    def run_step(self, inst, t, h, u, master=False, du=None):
+        """One communication step (u: the flat float64 inputs, C-contiguous; du: their first
+        derivatives, FMI 2 only): the outputs at t + h into y, or what the fmpy path raises;
+        returns None, or the end time the FMU asked for (FMI 2 discard + terminated, FMI 3
+        terminateSimulation; y read then). master: the master may set the state back
+        (noSetFMUStatePriorToCurrentPoint false), and a request to end is an FMUError, as on
+        FMU.do_step's fmpy path."""
         self.cell[NO_SET_PRIOR] = 0 if master else 1
-        code = step(self.cell, float(t), float(h), u, self.y)
+        code = (step(self.cell, float(t), float(h), u, self.y) if du is None else
+                ramp_step(self.cell, float(t), float(h), u, du, self.y))
         return None if code == OK else self.finish(inst, t, h, code, master)
 
     def finish(self, inst, t, h, code, master=False):
@@ -119,8 +183,9 @@ class CompiledCS:
         call, status = int(c[mk.FAILED]), int(c[mk.STATUS])
         what = f"doStep(t = {t:.6g} s, h = {h:.6g} s)"
         if code == FAILED and call != STEP_CALL:
-            name = ("get" + self.outputs.names[call - 200] if call >= 200
-                    else "set" + self.inputs.names[call - 100])
+            name = {DERIVATIVES_CALL: "setRealInputDerivatives", STATE_CALL: "setFMUstate"}.get(
+                call) or ("get" + self.outputs.names[call - 200] if call >= 200
+                          else "set" + self.inputs.names[call - 100])
             inst.call(name, _raise, _StatusError(status))
         if code == TERMINATE:
             if master:

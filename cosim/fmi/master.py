@@ -26,7 +26,9 @@ and steps the whole diagram macro step by macro step, [t, t + H]:
 
 The native part between two nodes is integrated in compiled code where it can be
 (cosim.fmi.driven: RK45, no zero crossing, no step hook; result.info["native_intervals"]
-counts the intervals integrated there and those left to scipy).
+counts the intervals integrated there and those left to scipy), and where every FMU is on
+the compiled path too, a whole pass is one compiled call (cosim.fmi.passes;
+result.info["passes"] counts the compiled passes and the Python ones).
 
 result.info reports macro_steps, rejected_steps, coupling_iterations, rollbacks and
 coupling_residual (the largest |output - guess| at an accepted step, in the outputs'
@@ -43,6 +45,7 @@ from cosim.simulate import Run
 from . import coupling as cpl
 from .driven import Driven
 from .members import NODES, Member
+from .passes import CompiledPass
 from .schemes import Explicit, scheme_for
 
 log = logging.getLogger("cosim")
@@ -115,6 +118,7 @@ class MasterRun(Run):
         self.checked = self.coupled & iterating       # the residual's elements
         self.pieces = []        # (rows of S, t, h, outputs at the nodes): see add_pieces
         self.driven = Driven(self) if Driven.usable(self) else None
+        self.compiled = CompiledPass(self) if CompiledPass.usable(self) else None
         self.stats = {"macro_steps": 0, "rejected_steps": 0, "coupling_iterations": 0,
                       "rollbacks": 0, "coupling_residual": 0.0, "unconverged_steps": 0}
 
@@ -311,6 +315,11 @@ class MasterRun(Run):
             elif m.node_outputs is not None and guess is not None:   # the last pass's shape,
                 ends = guess[m.z] - m.node_outputs[-1]               # its end moved to the guess
                 self.pieces.append((self.idx[m.z], t, h, m.node_outputs + NODES[:, None] * ends))
+        if self.compiled is not None:
+            out = self.compiled.run_pass(t, h, x, pred if guess is None else guess)
+            if out is not None:
+                return out[0], out[1], None
+            x = self.restore(snap)
         x = self.advance_sampled(t, x, t1)
         jacobi = self.cp.sweep == "jacobi"
         current = (pred if guess is None else guess).copy()
@@ -372,6 +381,9 @@ class MasterRun(Run):
             self.info["coupling"] = self.scheme.describe(self)
             if self.driven is not None:
                 self.info["native_intervals"] = dict(self.driven.counts)
+            compiled = self.compiled.passes["compiled"] if self.compiled is not None else 0
+            self.info["passes"] = {"compiled": compiled,
+                                   "python": self.stats["coupling_iterations"] - compiled}
         self.record_grid(end, lambda s: x, inclusive=True)
 
     def macro_step(self, t, x, h):

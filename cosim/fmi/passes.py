@@ -1,0 +1,217 @@
+"""The Co-Simulation master's pass (cosim.fmi.master.coupled_pass) in one compiled call, for
+the common case: every member a compiled Co-Simulation FMU (cosim.fmi.costep), the native
+part driven by RK45 (cosim.fmi.driven: no zero crossing, no step hook), Gauss-Seidel order,
+outputs at the step's ends, and no native sample hit or time event inside the step.
+
+One call integrates the native part node to node (the FMU outputs driven towards the
+guess), takes the outputs at each node, and for each FMU in turn sets its state back (get/
+set FMU state through the function pointer), samples its inputs at the nodes (the FMU
+outputs going towards the newest values), and steps it (Boole's mean, or value and slope
+through setRealInputDerivatives; a feedthrough FMU's outputs read from its inputs at the
+end): the same arithmetic as the Python pass, with no Python in between. The rows of the
+output grid that fall inside the step are handed back as (t, state) and recorded in Python.
+Where a native interval bails (cosim.fmi.driven) or an FMU call fails, the pass returns
+None and the master runs the Python pass from the same saved state, with its errors.
+"""
+import numpy as np
+from numba import carray, njit
+
+from cosim import program as pg
+from cosim.pointers import int_pointer
+
+from . import costep
+from .driven import DONE, ROWS, interval
+from .members import MOMENTS, NODES, WEIGHTS
+
+OK, BAIL, FAILED = 0, 1, 2
+CALLS, STEPS, ROWS_OUT = range(3)                           # the counts array
+
+
+@njit(cache=True)
+def _drive(S, idx, C, t0, t):
+    dt = t - t0
+    for i in range(idx.size):
+        S[idx[i]] = C[0, i] + dt * (C[1, i] + dt * (C[2, i] + dt * C[3, i]))
+
+
+@njit(cache=True)
+def _towards(C, hist_t, hist_y, n_pts, z_ptr, ends, t, t1):
+    """C = each member's output polynomial through its last n_pts points and (t1, ends)
+    (cosim.fmi.members._poly, in powers of s - t)."""
+    C[:] = 0.0
+    for k in range(n_pts.size):
+        for i in range(z_ptr[k], z_ptr[k + 1]):
+            a = hist_t[k, 0] - t
+            v0 = hist_y[0, i]
+            if n_pts[k] == 1:
+                b, v1 = t1 - t, ends[i]
+            else:
+                b, v1 = hist_t[k, 1] - t, hist_y[1, i]
+            fab = (v1 - v0) / (b - a)
+            c0, c1, c2 = v0 - fab * a, fab, 0.0
+            if n_pts[k] == 2:
+                fbc = (ends[i] - v1) / (t1 - hist_t[k, 1])
+                fabc = (fbc - fab) / (t1 - hist_t[k, 0])
+                c0 += fabc * a * b
+                c1 -= fabc * (a + b)
+                c2 = fabc
+            C[0, i], C[1, i], C[2, i] = c0, c1, c2
+
+
+@njit(cache=True)
+def run_pass(t, h, x, h_last, C, idx, guess, hist_t, hist_y, n_pts, z_ptr, u0, tol, prog, buf,
+             S, grid, pos, has_grid, W, times, states, node_x, node_S, cells, fmu_states, dirty,
+             interp, feed, in_index, in_ptr, z, counts, last_h):
+    """One pass from (t, x) over [t, t + h] (x changed in place): OK with the outputs at
+    t + h in z, or BAIL / FAILED (nothing to keep). C: the outputs' drive while the native
+    part is integrated (4, nz; in powers of s - t); tol: rtol, atol, max_step, stall floor.
+    counts: right-hand sides, RK45 steps, rows in times/states; last_h[0]: the last step."""
+    t1 = t + h
+    nx, n, nz = x.size, 0, z.size
+    calls, steps = 0, 0
+    t_from = t
+    for j in range(1, NODES.size):
+        ts = t1 if j == NODES.size - 1 else t + NODES[j] * h
+        code, h_step, c, st, rows = interval(
+            t_from, x, ts, h_last, tol[0], tol[1], tol[2], tol[3], prog, buf, (S, idx, C, t),
+            grid, pos, has_grid, W, times[n:n + ROWS], states[n:n + ROWS])
+        if code != DONE:
+            return BAIL
+        calls += c
+        steps += st
+        h_last = h_step
+        n += rows
+        if has_grid:
+            pos += rows
+        t_left = np.nextafter(ts, -np.inf)
+        _drive(S, idx, C, t, t_left)
+        pg.outputs(t_left, x, prog, buf)
+        node_x[j - 1] = x
+        node_S[j - 1] = S
+        t_from = ts
+    current = guess.copy()
+    Cs = np.zeros_like(C)
+    for k in range(cells.size):
+        cell = carray(int_pointer(cells[k]), costep.CELL_SIZE)
+        if dirty[k] and costep.set_state(cell, fmu_states[k]) != costep.OK:
+            return FAILED
+        _towards(Cs, hist_t, hist_y, n_pts, z_ptr, current, t, t1)
+        lo, hi = in_ptr[k], in_ptr[k + 1]
+        samples = np.empty((NODES.size, hi - lo))
+        samples[0] = u0[lo:hi]
+        for j in range(1, NODES.size):
+            S[:] = node_S[j - 1]
+            t_left = np.nextafter(t1 if j == NODES.size - 1 else t + NODES[j] * h, -np.inf)
+            _drive(S, idx, Cs, t, t_left)
+            pg.outputs(t_left, node_x[j - 1], prog, buf)
+            for i in range(lo, hi):
+                samples[j, i - lo] = S[in_index[i]]
+        S[:] = node_S[NODES.size - 2]
+        mean = WEIGHTS @ samples
+        y = z[z_ptr[k]:z_ptr[k + 1]]
+        if interp[k]:
+            slope = 12.0 * (MOMENTS @ samples) / h
+            code = costep.ramp_step(cell, t, h, mean - slope * h / 2, slope, y)
+        else:
+            code = costep.step(cell, t, h, mean, y)
+        if code == costep.OK and feed[k]:
+            code = costep.read(cell, samples[NODES.size - 1].copy(), y)
+        if code != costep.OK:
+            return FAILED
+        current[z_ptr[k]:z_ptr[k + 1]] = y
+    counts[CALLS], counts[STEPS], counts[ROWS_OUT] = calls, steps, n
+    last_h[0] = h_last
+    return OK
+
+
+class CompiledPass:
+    """The compiled pass of one MasterRun (see `usable`), its work arrays; counts: the
+    passes it ran and those left to Python (result.info["passes"])."""
+
+    def __init__(self, run):
+        self.run, plan = run, run.plan
+        members = run.members
+        self.cells = np.array([m.block._cs.cell.ctypes.data for m in members], dtype=np.int64)
+        ins = [np.concatenate([np.arange(v.start, v.stop) if isinstance(v, slice)
+                               else np.asarray(v) for v in m.entry.in_views])
+               if m.entry.in_views else np.zeros(0) for m in members]
+        self.in_ptr = np.cumsum([0] + [i.size for i in ins]).astype(np.int64)
+        self.in_index = np.concatenate(ins + [np.zeros(0)]).astype(np.int64)
+        self.z_ptr = np.array([m.z.start for m in members] + [run.idx.size], dtype=np.int64)
+        self.interp = np.array([m.interpolate for m in members], dtype=np.bool_)
+        self.feed = np.array([m.feedthrough for m in members], dtype=np.bool_)
+        d = run.driven
+        self.tol = np.array([run.rtol, run.atol, run.max_step, d.floor], dtype=float)
+        n_rows = (NODES.size - 1) * ROWS
+        self.times, self.states = np.empty(n_rows), np.empty((n_rows, plan.n_states))
+        self.node_x = np.empty((NODES.size - 1, plan.n_states))
+        self.node_S = np.empty((NODES.size - 1, plan.S.size))
+        self.counts, self.last_h = np.zeros(3, dtype=np.int64), np.zeros(1)
+        self.passes = {"compiled": 0, "python": 0}         # result.info["passes"]
+
+    @staticmethod
+    def usable(run):
+        """True when the run's passes can take the compiled pass (see the module doc)."""
+        return (run.driven is not None and run.cp.sweep == "gauss-seidel"
+                and run.cp.outputs == "ends" and np.ndim(run.rtol) == 0
+                and np.ndim(run.atol) == 0 and all(
+                    m.block._cs is not None and (m.block.fmi == 2 or not m.interpolate)
+                    for m in run.members))
+
+    def clear(self, t, t1):
+        """No native sample hit, time event or explicit member's step inside (t, t1)."""
+        run = self.run
+        return (run.method == "RK45" and bool(run.h_last) and not run.pieces
+                and all(m.done is None for m in run.members)
+                and all(run.next_hit(e) >= t1 for e in run.native)
+                and all(e.block.next_time_event(t) >= t1 for e in run.time_events))
+
+    def run_pass(self, t, h, x, guess):
+        """(x at t + h, outputs z) of the pass from (t, x) with the run's drive set, or None:
+        the Python pass runs (from the same saved state)."""
+        run, plan = self.run, self.run.plan
+        if not self.clear(t, t + h):
+            self.passes["python"] += 1
+            return None
+        members = run.members
+        n_pts = np.array([min(max(m.degree, 1), len(m.history)) for m in members], dtype=np.int64)
+        hist_t, hist_y = np.zeros((len(members), 2)), np.zeros((2, run.idx.size))
+        for k, m in enumerate(members):
+            for j, (tj, yj, _) in enumerate(m.history[-int(n_pts[k]):]):
+                hist_t[k, j], hist_y[j, m.z] = tj, yj
+        u0 = np.concatenate([m.history[-1][2] for m in members] + [np.zeros(0)])
+        states = np.array([m.saved.value if m.dirty else 0 for m in members], dtype=np.int64)
+        dirty = np.array([m.dirty for m in members], dtype=np.bool_)
+        x = np.array(x, dtype=float)
+        z = np.empty(run.idx.size)
+        grid = run.driven.grid
+        code = run_pass(float(t), float(h), x, float(run.h_last),
+                        np.ascontiguousarray(run.C, dtype=float), run.driven.idx,
+                        np.ascontiguousarray(guess, dtype=float), hist_t, hist_y, n_pts,
+                        self.z_ptr, u0, self.tol, plan.fused.prog, plan.fused.B, plan.S, grid,
+                        run.grid_pos, run.grid is not None, run.driven.W, self.times,
+                        self.states, self.node_x, self.node_S, self.cells, states, dirty,
+                        self.interp, self.feed, self.in_index, self.in_ptr, z, self.counts,
+                        self.last_h)
+        for m in members:
+            m.dirty = True
+        if code != OK:
+            self.passes["python"] += 1
+            return None
+        self.passes["compiled"] += 1
+        calls, steps, n = (int(c) for c in self.counts)
+        run.driven.counts["compiled"] += NODES.size - 1
+        run.steps += steps
+        run._tally(calls, 0)
+        for k in range(n):                      # the grid rows inside the step
+            plan.continuous_outputs(self.times[k], self.states[k])
+            run.record(self.times[k])
+            if run.grid is not None:
+                run.grid_pos += 1
+        plan.S[:] = self.node_S[-1]
+        run.h_last = float(self.last_h[0])
+        for m in members:
+            m.block._y = z[m.z].copy()
+            if not m.iterates:
+                m.done = z[m.z].copy()
+        return x, z
