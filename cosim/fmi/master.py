@@ -157,6 +157,23 @@ class MasterRun(Run):
             z[m.z] = c[0] + h * (c[1] + h * c[2])
         return z
 
+    def start(self, t, h):
+        """The Newton iteration's first guess: each member's outputs at t + h on the polynomial
+        through its last three communication points (fewer at the start), whatever the
+        extrapolation that shapes the outputs inside the step."""
+        z = np.empty(self.idx.size)
+        t1 = t + h
+        for m in self.members:
+            times = [p[0] for p in m.history[-3:]]
+            z[m.z] = 0.0
+            for p in m.history[-3:]:        # Lagrange's form: a weight per point
+                w = 1.0
+                for tj in times:
+                    if tj != p[0]:
+                        w *= (t1 - tj) / (p[0] - tj)
+                z[m.z] += w * p[1]
+        return z
+
     def scaled(self, a, b, tol):
         """max |a - b| / (atol + tol |.|) over the residual's elements (0 when there are none)."""
         if not self.checked.any():
@@ -305,21 +322,21 @@ class MasterRun(Run):
         self.stats["coupling_iterations"] += 1
         x = self.restore(snap)
         t1 = t + h
-        pred = self.predict(t, h)
+        pred = self.predict(t, h) if guess is None else None
+        self.pieces = []
+        if self.compiled is not None:
+            out = self.compiled.run_pass(t, h, x, guess, pred)
+            if out is not None:
+                return out[0], out[1], None
+            x = self.restore(snap)
         self.set_drive(t, np.hstack([m.coefficients(1, t, None if guess is None else guess[m.z],
                                                     t1) for m in self.members]))
-        self.pieces = []
         for m in self.members:
             if m.done is not None:
                 self.add_pieces(m, t, h)
             elif m.node_outputs is not None and guess is not None:   # the last pass's shape,
                 ends = guess[m.z] - m.node_outputs[-1]               # its end moved to the guess
                 self.pieces.append((self.idx[m.z], t, h, m.node_outputs + NODES[:, None] * ends))
-        if self.compiled is not None:
-            out = self.compiled.run_pass(t, h, x, pred if guess is None else guess)
-            if out is not None:
-                return out[0], out[1], None
-            x = self.restore(snap)
         x = self.advance_sampled(t, x, t1)
         jacobi = self.cp.sweep == "jacobi"
         current = (pred if guess is None else guess).copy()
@@ -381,7 +398,7 @@ class MasterRun(Run):
             self.info["coupling"] = self.scheme.describe(self)
             if self.driven is not None:
                 self.info["native_intervals"] = dict(self.driven.counts)
-            compiled = self.compiled.passes["compiled"] if self.compiled is not None else 0
+            compiled = self.compiled.ran if self.compiled is not None else 0
             self.info["passes"] = {"compiled": compiled,
                                    "python": self.stats["coupling_iterations"] - compiled}
         self.record_grid(end, lambda s: x, inclusive=True)

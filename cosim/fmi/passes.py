@@ -37,7 +37,7 @@ def _drive(S, idx, C, t0, t):
 @njit(cache=True)
 def _towards(C, hist_t, hist_y, n_pts, z_ptr, ends, t, t1):
     """C = each member's output polynomial through its last n_pts points and (t1, ends)
-    (cosim.fmi.members._poly, in powers of s - t)."""
+    (cosim.fmi.members.poly, in powers of s - t)."""
     C[:] = 0.0
     for k in range(n_pts.size):
         for i in range(z_ptr[k], z_ptr[k + 1]):
@@ -59,15 +59,18 @@ def _towards(C, hist_t, hist_y, n_pts, z_ptr, ends, t, t1):
 
 
 @njit(cache=True)
-def run_pass(t, h, x, h_last, C, idx, guess, hist_t, hist_y, n_pts, z_ptr, u0, tol, prog, buf,
+def run_pass(t, h, x, h_last, C, own_drive, idx, guess, hist_t, hist_y, n_pts, u0, z_ptr, tol, prog, buf,
              S, grid, pos, has_grid, W, times, states, node_x, node_S, cells, fmu_states, dirty,
              interp, feed, in_index, in_ptr, z, counts, last_h):
     """One pass from (t, x) over [t, t + h] (x changed in place): OK with the outputs at
     t + h in z, or BAIL / FAILED (nothing to keep). C: the outputs' drive while the native
-    part is integrated (4, nz; in powers of s - t); tol: rtol, atol, max_step, stall floor.
+    part is integrated (4, nz; in powers of s - t), with own_drive the polynomials towards
+    the guess written there; tol: rtol, atol, max_step, stall floor.
     counts: right-hand sides, RK45 steps, rows in times/states; last_h[0]: the last step."""
     t1 = t + h
-    nx, n, nz = x.size, 0, z.size
+    if own_drive:
+        _towards(C, hist_t, hist_y, n_pts, z_ptr, guess, t, t1)
+    n = 0
     calls, steps = 0, 0
     t_from = t
     for j in range(1, NODES.size):
@@ -125,8 +128,8 @@ def run_pass(t, h, x, h_last, C, idx, guess, hist_t, hist_y, n_pts, z_ptr, u0, t
 
 
 class CompiledPass:
-    """The compiled pass of one MasterRun (see `usable`), its work arrays; counts: the
-    passes it ran and those left to Python (result.info["passes"])."""
+    """The compiled pass of one MasterRun (see `usable`), its work arrays; ran: the passes
+    it ran (result.info["passes"])."""
 
     def __init__(self, run):
         self.run, plan = run, run.plan
@@ -147,7 +150,20 @@ class CompiledPass:
         self.node_x = np.empty((NODES.size - 1, plan.n_states))
         self.node_S = np.empty((NODES.size - 1, plan.S.size))
         self.counts, self.last_h = np.zeros(3, dtype=np.int64), np.zeros(1)
-        self.passes = {"compiled": 0, "python": 0}         # result.info["passes"]
+        self.ran = 0
+        self._at, self._history = None, None
+
+    def history(self):
+        """(hist_t, hist_y, n_pts, u0): each member's points its output polynomial goes
+        through (cosim.fmi.members.Member.coefficients), and its inputs at the step's start."""
+        members, run = self.run.members, self.run
+        n_pts = np.array([min(max(m.degree, 1), len(m.history)) for m in members], dtype=np.int64)
+        hist_t, hist_y = np.zeros((len(members), 2)), np.zeros((2, run.idx.size))
+        for k, m in enumerate(members):
+            for j, (tj, yj, _) in enumerate(m.history[-int(n_pts[k]):]):
+                hist_t[k, j], hist_y[j, m.z] = tj, yj
+        u0 = np.concatenate([m.history[-1][2] for m in members] + [np.zeros(0)])
+        return hist_t, hist_y, n_pts, u0
 
     @staticmethod
     def usable(run):
@@ -166,43 +182,42 @@ class CompiledPass:
                 and all(run.next_hit(e) >= t1 for e in run.native)
                 and all(e.block.next_time_event(t) >= t1 for e in run.time_events))
 
-    def run_pass(self, t, h, x, guess):
-        """(x at t + h, outputs z) of the pass from (t, x) with the run's drive set, or None:
-        the Python pass runs (from the same saved state)."""
+    def run_pass(self, t, h, x, guess, pred):
+        """(x at t + h, outputs z) of the pass from (t, x), the FMU outputs going towards
+        the guess (None: extrapolated, to pred at t + h), or None: the Python pass runs
+        (from the same saved state). Sets the run's drive to the pass's."""
         run, plan = self.run, self.run.plan
         if not self.clear(t, t + h):
-            self.passes["python"] += 1
             return None
         members = run.members
-        n_pts = np.array([min(max(m.degree, 1), len(m.history)) for m in members], dtype=np.int64)
-        hist_t, hist_y = np.zeros((len(members), 2)), np.zeros((2, run.idx.size))
-        for k, m in enumerate(members):
-            for j, (tj, yj, _) in enumerate(m.history[-int(n_pts[k]):]):
-                hist_t[k, j], hist_y[j, m.z] = tj, yj
-        u0 = np.concatenate([m.history[-1][2] for m in members] + [np.zeros(0)])
+        if self._at != t:                       # the history: once per macro step
+            self._at, self._history = t, self.history()
         states = np.array([m.saved.value if m.dirty else 0 for m in members], dtype=np.int64)
         dirty = np.array([m.dirty for m in members], dtype=np.bool_)
         x = np.array(x, dtype=float)
         z = np.empty(run.idx.size)
-        grid = run.driven.grid
-        code = run_pass(float(t), float(h), x, float(run.h_last),
-                        np.ascontiguousarray(run.C, dtype=float), run.driven.idx,
-                        np.ascontiguousarray(guess, dtype=float), hist_t, hist_y, n_pts,
-                        self.z_ptr, u0, self.tol, plan.fused.prog, plan.fused.B, plan.S, grid,
-                        run.grid_pos, run.grid is not None, run.driven.W, self.times,
-                        self.states, self.node_x, self.node_S, self.cells, states, dirty,
-                        self.interp, self.feed, self.in_index, self.in_ptr, z, self.counts,
-                        self.last_h)
+        if guess is None:
+            C = np.hstack([m.coefficients(1, t) for m in members])
+        else:
+            C = np.empty((4, run.idx.size))
+        code = run_pass(float(t), float(h), x, float(run.h_last), C, guess is not None,
+                        run.driven.idx, np.ascontiguousarray(pred if guess is None else guess,
+                                                             dtype=float), *self._history,
+                        self.z_ptr, self.tol, plan.fused.prog, plan.fused.B, plan.S,
+                        run.driven.grid, run.grid_pos, run.grid is not None, run.driven.W,
+                        self.times, self.states, self.node_x, self.node_S, self.cells, states,
+                        dirty, self.interp, self.feed, self.in_index, self.in_ptr, z,
+                        self.counts, self.last_h)
         for m in members:
             m.dirty = True
         if code != OK:
-            self.passes["python"] += 1
             return None
-        self.passes["compiled"] += 1
+        self.ran += 1
         calls, steps, n = (int(c) for c in self.counts)
         run.driven.counts["compiled"] += NODES.size - 1
         run.steps += steps
         run._tally(calls, 0)
+        run.set_drive(t, C)
         for k in range(n):                      # the grid rows inside the step
             plan.continuous_outputs(self.times[k], self.states[k])
             run.record(self.times[k])

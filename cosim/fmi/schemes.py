@@ -5,8 +5,10 @@ its algorithms): given a macro step [t, t + h] they run the master's passes and 
 Explicit: one pass, the FMU outputs extrapolated.  FixedPoint: passes repeated from the
 rolled-back state, each starting from the last outputs (relaxed), until the outputs
 agree with the guess.  Newton: the same fixed point solved by Newton's method on the
-coupled outputs, with a finite-difference Jacobian of the pass (one pass per coupled
-output; kept while the step size stays and the iteration converges quickly).
+coupled outputs, from the outputs extrapolated quadratically (cosim.fmi.master.start: most
+steps then converge in their first pass), with a finite-difference Jacobian of the pass
+(one pass per coupled output; kept while the step size stays and the iteration converges
+quickly).
 """
 import numpy as np
 
@@ -54,10 +56,10 @@ class Newton(Explicit):
 
     def __init__(self, coupling):
         super().__init__(coupling)
-        self.J, self.h_J = None, None
+        self.J, self.h_J, self.A = None, None, None
 
     def solve(self, master, t, h, snap):
-        guess = master.predict(t, h)
+        guess = master.start(t, h)
         ck = master.checked
         for it in range(self.cp.max_iterations):
             if it:
@@ -68,7 +70,8 @@ class Newton(Explicit):
                 return x, z, residual, True
             if self.J is None or abs(h - self.h_J) > 0.25 * h or it >= 2:
                 self.J, self.h_J = self.jacobian(master, t, h, snap, guess, z), h
-            step = np.linalg.solve(self.J - np.eye(self.J.shape[0]), (guess - z)[ck])
+                self.A = self.J - np.eye(self.J.shape[0])
+            step = np.linalg.solve(self.A, (guess - z)[ck])
             new = z.copy()
             new[ck] = guess[ck] + step
             guess = new
