@@ -116,6 +116,7 @@ class MasterRun(Run):
         for m in self.members:
             iterating[m.z] = m.iterates
         self.checked = self.coupled & iterating       # the residual's elements
+        self.any_checked = bool(self.checked.any())
         self.pieces = []        # (rows of S, t, h, outputs at the nodes): see add_pieces
         self.driven = Driven(self) if Driven.usable(self) else None
         self.compiled = CompiledPass(self) if CompiledPass.usable(self) else None
@@ -159,27 +160,30 @@ class MasterRun(Run):
 
     def start(self, t, h):
         """The Newton iteration's first guess: each member's outputs at t + h on the polynomial
-        through its last three communication points (fewer at the start), whatever the
-        extrapolation that shapes the outputs inside the step."""
-        z = np.empty(self.idx.size)
-        t1 = t + h
-        for m in self.members:
-            times = [p[0] for p in m.history[-3:]]
-            z[m.z] = 0.0
-            for p in m.history[-3:]:        # Lagrange's form: a weight per point
-                w = 1.0
-                for tj in times:
-                    if tj != p[0]:
-                        w *= (t1 - tj) / (p[0] - tj)
-                z[m.z] += w * p[1]
-        return z
+        through its last three communication points (fewer at the start; the members share
+        their times), whatever the extrapolation that shapes the outputs inside the step."""
+        points = [m.history[-3:] for m in self.members]
+        times = [p[0] for p in points[0]]
+        t1, weights = t + h, []
+        for tj in times:                        # Lagrange's form: a weight per point
+            w = 1.0
+            for ti in times:
+                if ti != tj:
+                    w *= (t1 - ti) / (tj - ti)
+            weights.append(w)
+        if len(points) == 1:
+            return sum(w * p[1] for w, p in zip(weights, points[0]))
+        return np.concatenate([sum(w * p[1] for w, p in zip(weights, pts)) for pts in points])
 
-    def scaled(self, a, b, tol):
-        """max |a - b| / (atol + tol |.|) over the residual's elements (0 when there are none)."""
-        if not self.checked.any():
-            return 0.0
+    def residual(self, a, b):
+        """(max |a - b|, max |a - b| / (atol + tol |.|)) over the residual's elements (0, 0
+        when there are none)."""
+        if not self.any_checked:
+            return 0.0, 0.0
         a, b = a[self.checked], b[self.checked]
-        return float(np.max(np.abs(a - b) / (self.atol + tol * np.maximum(np.abs(a), np.abs(b)))))
+        d = np.abs(a - b)
+        return float(d.max()), float((d / (self.atol + self.tol * np.maximum(np.abs(a),
+                                                                             np.abs(b)))).max())
 
     # -- engine state ----------------------------------------------------------------------
     def snapshot(self, t, x):

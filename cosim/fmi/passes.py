@@ -150,6 +150,8 @@ class CompiledPass:
         self.node_x = np.empty((NODES.size - 1, plan.n_states))
         self.node_S = np.empty((NODES.size - 1, plan.S.size))
         self.counts, self.last_h = np.zeros(3, dtype=np.int64), np.zeros(1)
+        self.fmu_states = np.zeros(len(members), dtype=np.int64)     # where dirty: saved
+        self.dirty = np.zeros(len(members), dtype=np.bool_)
         self.ran = 0
         self._at, self._history = None, None
 
@@ -157,13 +159,15 @@ class CompiledPass:
         """(hist_t, hist_y, n_pts, u0): each member's points its output polynomial goes
         through (cosim.fmi.members.Member.coefficients), and its inputs at the step's start."""
         members, run = self.run.members, self.run
-        n_pts = np.array([min(max(m.degree, 1), len(m.history)) for m in members], dtype=np.int64)
+        n_pts = np.empty(len(members), dtype=np.int64)
         hist_t, hist_y = np.zeros((len(members), 2)), np.zeros((2, run.idx.size))
         for k, m in enumerate(members):
-            for j, (tj, yj, _) in enumerate(m.history[-int(n_pts[k]):]):
+            n_pts[k] = n = min(max(m.degree, 1), len(m.history))
+            for j, (tj, yj, _) in enumerate(m.history[-n:]):
                 hist_t[k, j], hist_y[j, m.z] = tj, yj
-        u0 = np.concatenate([m.history[-1][2] for m in members] + [np.zeros(0)])
-        return hist_t, hist_y, n_pts, u0
+        u0 = (members[0].history[-1][2] if len(members) == 1 else
+              np.concatenate([m.history[-1][2] for m in members]))
+        return hist_t, hist_y, n_pts, np.ascontiguousarray(u0, dtype=float)
 
     @staticmethod
     def usable(run):
@@ -177,10 +181,16 @@ class CompiledPass:
     def clear(self, t, t1):
         """No native sample hit, time event or explicit member's step inside (t, t1)."""
         run = self.run
-        return (run.method == "RK45" and bool(run.h_last) and not run.pieces
-                and all(m.done is None for m in run.members)
-                and all(run.next_hit(e) >= t1 for e in run.native)
-                and all(e.block.next_time_event(t) >= t1 for e in run.time_events))
+        for m in run.members:
+            if m.done is not None:
+                return False
+        for e in run.native:
+            if run.next_hit(e) < t1:
+                return False
+        for e in run.time_events:
+            if e.block.next_time_event(t) < t1:
+                return False
+        return run.method == "RK45" and bool(run.h_last) and not run.pieces
 
     def run_pass(self, t, h, x, guess, pred):
         """(x at t + h, outputs z) of the pass from (t, x), the FMU outputs going towards
@@ -192,8 +202,10 @@ class CompiledPass:
         members = run.members
         if self._at != t:                       # the history: once per macro step
             self._at, self._history = t, self.history()
-        states = np.array([m.saved.value if m.dirty else 0 for m in members], dtype=np.int64)
-        dirty = np.array([m.dirty for m in members], dtype=np.bool_)
+        states, dirty = self.fmu_states, self.dirty
+        for k, m in enumerate(members):
+            dirty[k] = m.dirty
+            states[k] = m.saved.value if m.dirty else 0
         x = np.array(x, dtype=float)
         z = np.empty(run.idx.size)
         if guess is None:
@@ -213,7 +225,7 @@ class CompiledPass:
         if code != OK:
             return None
         self.ran += 1
-        calls, steps, n = (int(c) for c in self.counts)
+        calls, steps, n = self.counts.tolist()
         run.driven.counts["compiled"] += NODES.size - 1
         run.steps += steps
         run._tally(calls, 0)

@@ -40,8 +40,8 @@ class FixedPoint(Explicit):
             if it:
                 master.stats["rollbacks"] += 1
             x, z, u_next = master.coupled_pass(t, h, snap, guess, u)
-            residual = _largest(z, guess, master.checked)
-            if master.scaled(z, guess, master.tol) <= 1.0:
+            residual, scaled = master.residual(z, guess)
+            if scaled <= 1.0:
                 return x, z, residual, True
             guess = guess + self.cp.relaxation * (z - guess)
             u = u_next
@@ -65,8 +65,8 @@ class Newton(Explicit):
             if it:
                 master.stats["rollbacks"] += 1
             x, z, _ = master.coupled_pass(t, h, snap, guess)
-            residual = _largest(z, guess, ck)
-            if master.scaled(z, guess, master.tol) <= 1.0:
+            residual, scaled = master.residual(z, guess)
+            if scaled <= 1.0:
                 return x, z, residual, True
             if self.J is None or abs(h - self.h_J) > 0.25 * h or it >= 2:
                 self.J, self.h_J = self.jacobian(master, t, h, snap, guess, z), h
