@@ -31,12 +31,13 @@ SCHEMES = [("hold (no coupling set)", None),
 STEP_CONTROL = ("implicit, Newton, step control (rtol 1e-4)",
                 NEWTON | {"step_control": True, "extrapolation": "linear"})
 HEADER = ["experiment", "scheme", "step (ms)", "error", "wall (s)", "macro steps", "rejected",
-          "iterations", "rollbacks"]
+          "iterations", "rollbacks", "compiled passes"]
 
 
 def _row(experiment, scheme, step, err, wall, info):
     cells = [info.get(k, "-") for k in ("macro_steps", "rejected_steps", "coupling_iterations",
                                         "rollbacks")]
+    cells.append(info["passes"]["compiled"] if "passes" in info else "-")
     return [experiment, scheme, f"{step * 1e3:g}", "diverged" if not math.isfinite(err) or err > 1e3
             else f"{err:.2e}", f"{wall:.3g}"] + [str(c) for c in cells]
 
@@ -236,7 +237,12 @@ def master_report(quick, log):
              "the archive's the largest over the three joints; "
              "oscillator max |x1 - exact| (m), amplitude 0.1 m; 'diverged' above 1e3",
              "iterations = passes over the macro step (native part integrated, every FMU "
-             "stepped); rollbacks = passes repeated from the saved state"]
+             "stepped); rollbacks = passes repeated from the saved state; compiled passes = "
+             "those run as one compiled call (cosim.fmi.passes: every FMU compiled, RK45 "
+             "between the nodes, Gauss-Seidel, outputs at the ends, no native event inside "
+             "the step), the others Python's",
+             "implicit Newton starts each step from the outputs extrapolated quadratically: "
+             "most steps converge in their first pass"]
     if quick:
         notes.append("quick mode: short runs, the first and last scheme only")
     with tempfile.TemporaryDirectory(prefix="cosim_master_") as out_dir:

@@ -6,11 +6,14 @@ Explicit: one pass, the FMU outputs extrapolated.  FixedPoint: passes repeated f
 rolled-back state, each starting from the last outputs (relaxed), until the outputs
 agree with the guess.  Newton: the same fixed point solved by Newton's method on the
 coupled outputs, from the outputs extrapolated quadratically (cosim.fmi.master.start: most
-steps then converge in their first pass), with a finite-difference Jacobian of the pass
-(one pass per coupled output; kept while the step size stays and the iteration converges
-quickly).
+steps then converge in their first pass, accepted within FIRST of the tolerance), with a
+finite-difference Jacobian of the pass (one pass per coupled output; kept while the step
+size stays and the iteration converges quickly).
 """
 import numpy as np
+
+FIRST = 0.1     # Newton: the first pass (from an extrapolation, not an iterate) is accepted
+                # within this fraction of the tolerance
 
 
 class Explicit:
@@ -66,7 +69,7 @@ class Newton(Explicit):
                 master.stats["rollbacks"] += 1
             x, z, _ = master.coupled_pass(t, h, snap, guess)
             residual, scaled = master.residual(z, guess)
-            if scaled <= 1.0:
+            if scaled <= (FIRST if it == 0 else 1.0):
                 return x, z, residual, True
             if self.J is None or abs(h - self.h_J) > 0.25 * h or it >= 2:
                 self.J, self.h_J = self.jacobian(master, t, h, snap, guess, z), h
