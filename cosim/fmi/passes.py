@@ -59,9 +59,9 @@ def _towards(C, hist_t, hist_y, n_pts, z_ptr, ends, t, t1):
 
 
 @njit(cache=True)
-def run_pass(t, h, x, h_last, C, own_drive, idx, guess, hist_t, hist_y, n_pts, u0, z_ptr, tol, prog, buf,
-             S, grid, pos, has_grid, W, times, states, node_x, node_S, cells, fmu_states, dirty,
-             interp, feed, in_index, in_ptr, z, counts, last_h):
+def run_pass(t, h, x, h_last, C, own_drive, idx, guess, hist_t, hist_y, n_pts, u0, z_ptr, tol,
+             prog, buf, S, grid, pos, has_grid, W, times, states, node_x, node_S, cells,
+             fmu_states, dirty, interp, feed, in_index, in_ptr, z, counts, last_h):
     """One pass from (t, x) over [t, t + h] (x changed in place): OK with the outputs at
     t + h in z, or BAIL / FAILED (nothing to keep). C: the outputs' drive while the native
     part is integrated (4, nz; in powers of s - t), with own_drive the polynomials towards
