@@ -18,7 +18,7 @@ WEIGHTS = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0          # Boole's rule:
 MOMENTS = WEIGHTS * (NODES - 0.5)                  # the mean of u (s/h - 1/2)
 
 
-def poly(times, values, t0):
+def _poly(times, values, t0):
     """(4, m) coefficients in powers of (t - t0) of the polynomial through the (1 to 3) points
     (Newton's divided differences)."""
     c = np.zeros((4, values[0].size))
@@ -81,7 +81,7 @@ class Member:
         values = [p[which] for p in pts]
         if end is not None:
             values[-1] = end
-        return poly(times, values, t)
+        return _poly(times, values, t)
 
     def save(self):
         if self.restorable:

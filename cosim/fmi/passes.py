@@ -37,7 +37,7 @@ def _drive(S, idx, C, t0, t):
 @njit(cache=True)
 def _towards(C, hist_t, hist_y, n_pts, z_ptr, ends, t, t1):
     """C = each member's output polynomial through its last n_pts points and (t1, ends)
-    (cosim.fmi.members.poly, in powers of s - t)."""
+    (cosim.fmi.members._poly, in powers of s - t)."""
     C[:] = 0.0
     for k in range(n_pts.size):
         for i in range(z_ptr[k], z_ptr[k + 1]):

@@ -13,7 +13,7 @@ size stays and the iteration converges quickly).
 import numpy as np
 
 FIRST = 0.1     # Newton: the first pass (from an extrapolation, not an iterate) is accepted
-                # within this fraction of the tolerance
+                # within this fraction of the tolerance (where a second pass is allowed)
 
 
 class Explicit:
@@ -69,7 +69,7 @@ class Newton(Explicit):
                 master.stats["rollbacks"] += 1
             x, z, _ = master.coupled_pass(t, h, snap, guess)
             residual, scaled = master.residual(z, guess)
-            if scaled <= (FIRST if it == 0 else 1.0):
+            if scaled <= (FIRST if it == 0 and self.cp.max_iterations > 1 else 1.0):
                 return x, z, residual, True
             if self.J is None or abs(h - self.h_J) > 0.25 * h or it >= 2:
                 self.J, self.h_J = self.jacobian(master, t, h, snap, guess, z), h
