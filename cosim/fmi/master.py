@@ -26,7 +26,9 @@ and steps the whole diagram macro step by macro step, [t, t + H]:
 
 The native part between two nodes is integrated in compiled code where it can be
 (cosim.fmi.driven: RK45, no zero crossing, no step hook; result.info["native_intervals"]
-counts the intervals integrated there and those left to scipy).
+counts the intervals integrated there and those left to scipy), and where every FMU is on
+the compiled path too, a whole pass is one compiled call (cosim.fmi.passes;
+result.info["passes"] counts the compiled passes and the Python ones).
 
 result.info reports macro_steps, rejected_steps, coupling_iterations, rollbacks and
 coupling_residual (the largest |output - guess| at an accepted step, in the outputs'
@@ -43,6 +45,7 @@ from cosim.simulate import Run
 from . import coupling as cpl
 from .driven import Driven
 from .members import NODES, Member
+from .passes import CompiledPass
 from .schemes import Explicit, scheme_for
 
 log = logging.getLogger("cosim")
@@ -113,8 +116,10 @@ class MasterRun(Run):
         for m in self.members:
             iterating[m.z] = m.iterates
         self.checked = self.coupled & iterating       # the residual's elements
+        self.any_checked = bool(self.checked.any())
         self.pieces = []        # (rows of S, t, h, outputs at the nodes): see add_pieces
         self.driven = Driven(self) if Driven.usable(self) else None
+        self.compiled = CompiledPass(self) if CompiledPass.usable(self) else None
         self.stats = {"macro_steps": 0, "rejected_steps": 0, "coupling_iterations": 0,
                       "rollbacks": 0, "coupling_residual": 0.0, "unconverged_steps": 0}
 
@@ -153,12 +158,32 @@ class MasterRun(Run):
             z[m.z] = c[0] + h * (c[1] + h * c[2])
         return z
 
-    def scaled(self, a, b, tol):
-        """max |a - b| / (atol + tol |.|) over the residual's elements (0 when there are none)."""
-        if not self.checked.any():
-            return 0.0
+    def start(self, t, h):
+        """The Newton iteration's first guess: each member's outputs at t + h on the polynomial
+        through its last three communication points (fewer at the start; the members share
+        their times), whatever the extrapolation that shapes the outputs inside the step."""
+        points = [m.history[-3:] for m in self.members]
+        times = [p[0] for p in points[0]]
+        t1, weights = t + h, []
+        for tj in times:                        # Lagrange's form: a weight per point
+            w = 1.0
+            for ti in times:
+                if ti != tj:
+                    w *= (t1 - ti) / (tj - ti)
+            weights.append(w)
+        if len(points) == 1:
+            return sum(w * p[1] for w, p in zip(weights, points[0]))
+        return np.concatenate([sum(w * p[1] for w, p in zip(weights, pts)) for pts in points])
+
+    def residual(self, a, b):
+        """(max |a - b|, max |a - b| / (atol + tol |.|)) over the residual's elements (0, 0
+        when there are none)."""
+        if not self.any_checked:
+            return 0.0, 0.0
         a, b = a[self.checked], b[self.checked]
-        return float(np.max(np.abs(a - b) / (self.atol + tol * np.maximum(np.abs(a), np.abs(b)))))
+        d = np.abs(a - b)
+        return float(d.max()), float((d / (self.atol + self.tol * np.maximum(np.abs(a),
+                                                                             np.abs(b)))).max())
 
     # -- engine state ----------------------------------------------------------------------
     def snapshot(self, t, x):
@@ -301,10 +326,15 @@ class MasterRun(Run):
         self.stats["coupling_iterations"] += 1
         x = self.restore(snap)
         t1 = t + h
-        pred = self.predict(t, h)
+        pred = self.predict(t, h) if guess is None else None
+        self.pieces = []
+        if self.compiled is not None:
+            out = self.compiled.run_pass(t, h, x, guess, pred)
+            if out is not None:
+                return out[0], out[1], None
+            x = self.restore(snap)
         self.set_drive(t, np.hstack([m.coefficients(1, t, None if guess is None else guess[m.z],
                                                     t1) for m in self.members]))
-        self.pieces = []
         for m in self.members:
             if m.done is not None:
                 self.add_pieces(m, t, h)
@@ -372,6 +402,9 @@ class MasterRun(Run):
             self.info["coupling"] = self.scheme.describe(self)
             if self.driven is not None:
                 self.info["native_intervals"] = dict(self.driven.counts)
+            compiled = self.compiled.ran if self.compiled is not None else 0
+            self.info["passes"] = {"compiled": compiled,
+                                   "python": self.stats["coupling_iterations"] - compiled}
         self.record_grid(end, lambda s: x, inclusive=True)
 
     def macro_step(self, t, x, h):

@@ -5,10 +5,15 @@ its algorithms): given a macro step [t, t + h] they run the master's passes and 
 Explicit: one pass, the FMU outputs extrapolated.  FixedPoint: passes repeated from the
 rolled-back state, each starting from the last outputs (relaxed), until the outputs
 agree with the guess.  Newton: the same fixed point solved by Newton's method on the
-coupled outputs, with a finite-difference Jacobian of the pass (one pass per coupled
-output; kept while the step size stays and the iteration converges quickly).
+coupled outputs, from the outputs extrapolated quadratically (cosim.fmi.master.start: most
+steps then converge in their first pass, accepted within FIRST of the tolerance), with a
+finite-difference Jacobian of the pass (one pass per coupled output; kept while the step
+size stays and the iteration converges quickly).
 """
 import numpy as np
+
+FIRST = 0.1     # Newton: the first pass (from an extrapolation, not an iterate) is accepted
+                # within this fraction of the tolerance (where a second pass is allowed)
 
 
 class Explicit:
@@ -38,8 +43,8 @@ class FixedPoint(Explicit):
             if it:
                 master.stats["rollbacks"] += 1
             x, z, u_next = master.coupled_pass(t, h, snap, guess, u)
-            residual = _largest(z, guess, master.checked)
-            if master.scaled(z, guess, master.tol) <= 1.0:
+            residual, scaled = master.residual(z, guess)
+            if scaled <= 1.0:
                 return x, z, residual, True
             guess = guess + self.cp.relaxation * (z - guess)
             u = u_next
@@ -54,21 +59,22 @@ class Newton(Explicit):
 
     def __init__(self, coupling):
         super().__init__(coupling)
-        self.J, self.h_J = None, None
+        self.J, self.h_J, self.A = None, None, None
 
     def solve(self, master, t, h, snap):
-        guess = master.predict(t, h)
+        guess = master.start(t, h)
         ck = master.checked
         for it in range(self.cp.max_iterations):
             if it:
                 master.stats["rollbacks"] += 1
             x, z, _ = master.coupled_pass(t, h, snap, guess)
-            residual = _largest(z, guess, ck)
-            if master.scaled(z, guess, master.tol) <= 1.0:
+            residual, scaled = master.residual(z, guess)
+            if scaled <= (FIRST if it == 0 and self.cp.max_iterations > 1 else 1.0):
                 return x, z, residual, True
             if self.J is None or abs(h - self.h_J) > 0.25 * h or it >= 2:
                 self.J, self.h_J = self.jacobian(master, t, h, snap, guess, z), h
-            step = np.linalg.solve(self.J - np.eye(self.J.shape[0]), (guess - z)[ck])
+                self.A = self.J - np.eye(self.J.shape[0])
+            step = np.linalg.solve(self.A, (guess - z)[ck])
             new = z.copy()
             new[ck] = guess[ck] + step
             guess = new
