@@ -48,6 +48,18 @@ static int m_size(unsigned vr) { return 1; }
 static int m_discrete_input(unsigned vr) { return 0; }
 """       # the hooks of a model of scalars without states or events: it adds m_start, m_init, m_eval
 
+def gain(k):
+    """(model C, variables) of y = k u, a model of scalars without states or events (vrs: k 0,
+    u 1, y 2), k's start value given."""
+    source = NO_STATES_NO_EVENTS + (
+        f"static void m_start(M *m) {{ m->r[0] = {float(k)!r}; }}\n"
+        "static void m_init(M *m) {}\n"
+        "static void m_eval(M *m) { m->r[2] = m->r[0] * m->r[1]; }\n")
+    return source, [Var("k", "Float64", 0, "parameter", "fixed", float(k)),
+                    Var("u", "Float64", 1, "input", "continuous", 0.0),
+                    Var("y", "Float64", 2, "output", "continuous")]
+
+
 COMMON = r"""
 #include <stdio.h>
 #include <stdlib.h>

@@ -19,18 +19,11 @@ from cosim.errors import CosimError
 from cosim.fmi.block import FMU
 from cosim.fmi.errors import FMUError
 from cosim_blocks.sources import Constant
-from tests.fmi.cfmu import NO_STATES_NO_EVENTS, Var, build
+from tests.fmi.cfmu import build, gain
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
-GAIN_C = NO_STATES_NO_EVENTS + r"""
-static void m_start(M *m) { m->r[0] = 2.0; }
-static void m_init(M *m) {}
-static void m_eval(M *m) { m->r[2] = m->r[0] * m->r[1]; }
-"""
-GAIN_VARS = [Var("k", "Float64", 0, "parameter", "fixed", 2.0),
-             Var("u", "Float64", 1, "input", "continuous", 0.0),
-             Var("y", "Float64", 2, "output", "continuous")]
+GAIN_C, GAIN_VARS = gain(2.0)
 SO = "binaries/linux64/Gain.so"
 SECRET = "top-secret-4711"
 

@@ -15,18 +15,11 @@ from cosim.fmi import passes
 from cosim.fmi.block import FMU
 from cosim.fmi.export import block_c_model, export_fmu
 from cosim_blocks.continuous import Integrator
-from tests.fmi.cfmu import NO_STATES_NO_EVENTS, Var, build
+from tests.fmi.cfmu import build, gain
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 DIAGRAMS = os.path.join(os.path.dirname(__file__), "..", "..", "diagrams")
-GAIN_C = NO_STATES_NO_EVENTS + r"""
-static void m_start(M *m) { m->r[0] = 1.0; }
-static void m_init(M *m) {}
-static void m_eval(M *m) { m->r[2] = m->r[0] * m->r[1]; }
-"""
-GAIN_VARS = [Var("k", "Float64", 0, "parameter", "fixed", 1.0),
-             Var("u", "Float64", 1, "input", "continuous", 0.0),
-             Var("y", "Float64", 2, "output", "continuous")]
+GAIN_C, GAIN_VARS = gain(1.0)
 
 
 @pytest.fixture(scope="module")
