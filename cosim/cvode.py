@@ -172,14 +172,8 @@ class Solver:
     def __init__(self, fused, n, rtol, atol, max_step, crossing_rows, n_z, outputs_first):
         lib = self.lib = library()
         self.n, self.n_z, self.message = n, n_z, ""
-        base, dx, M, J = _arrays(fused, n)
-        self._keep = [dx, M, J, fused.prog, fused.B]
-        self.z = np.zeros(max(n_z, 1))
-        self.rows = np.ascontiguousarray(crossing_rows, dtype=np.int64).reshape(-1, ROW_WIDTH)
-        ctx = self.ctx = np.zeros(CONTEXT_SIZE, dtype=np.int64)
-        ctx[:base.size] = base
-        ctx[ROWS_AT], ctx[N_ROWS] = self.rows.ctypes.data, self.rows.shape[0]
-        ctx[HOLD_AT], ctx[N_Z], ctx[OUTPUTS_FIRST] = self.z.ctypes.data, n_z, int(outputs_first)
+        ctx, self.z, self._keep = crossing_context(fused, n, crossing_rows, n_z, outputs_first)
+        self.ctx = ctx
         self.sunctx = ctypes.c_void_p()
         self._check(lib.SUNContext_Create(0, ctypes.byref(self.sunctx)), "SUNContext_Create")
         self._handler = ERROR_HANDLER(self._error)
@@ -238,6 +232,19 @@ class Solver:
     def _check(self, flag, call):
         if flag:
             raise RuntimeError(f"CVODE: {call} failed ({self.explain(flag)})")
+
+
+def crossing_context(fused, n, crossing_rows, n_z, outputs_first):
+    """(ctx, z, arrays to keep alive): the callbacks' context over the fused plan (n states)
+    and its crossing rows, z the held indicators (n_z of them) it points to."""
+    base, dx, M, J = _arrays(fused, n)
+    z = np.zeros(max(n_z, 1))
+    rows = np.ascontiguousarray(crossing_rows, dtype=np.int64).reshape(-1, ROW_WIDTH)
+    ctx = np.zeros(CONTEXT_SIZE, dtype=np.int64)
+    ctx[:base.size] = base
+    ctx[ROWS_AT], ctx[N_ROWS] = rows.ctypes.data, rows.shape[0]
+    ctx[HOLD_AT], ctx[N_Z], ctx[OUTPUTS_FIRST] = z.ctypes.data, n_z, int(outputs_first)
+    return ctx, z, [dx, M, J, rows, fused.prog, fused.B]
 
 
 def _arrays(fused, n):

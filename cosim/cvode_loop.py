@@ -199,17 +199,19 @@ def integrate(run, method, t0, x0, t_stop, z_prev, bar):
     return run.cvode.integrate(t0, x0, t_stop, z_prev, bar)
 
 
-class Loop:
-    """CVODE over a run's plan: the solver, the driver's tables and its state."""
+class Tables:
+    """A run's compiled zero crossings and step hooks: the crossing rows (cosim.cvode's
+    ROW_WIDTH), the hook table (HOOK_WIDTH), whether either needs the outputs first, and
+    the arrays their addresses point into (kept alive here)."""
 
     def __init__(self, run):
         self.run, plan = run, run.plan
         self.keep = []
-        crossing = []
+        self.crossing = []
         for e in plan.crossing:
             params, nz, _ = e.block.compiled_events()
-            crossing.append([e.xs.start, e.xs.stop, e.zs.start, e.zs.start + nz,
-                             *self._inputs(e), int(params.ctypes.data)])
+            self.crossing.append([e.xs.start, e.xs.stop, e.zs.start, e.zs.start + nz,
+                                  *self._inputs(e), int(params.ctypes.data)])
             self.keep.append(params)
         hooks = []
         for e in run.step_hooks:
@@ -220,20 +222,9 @@ class Loop:
             self.keep.append(params)
         self.hooks = np.array(hooks, dtype=np.int64).reshape(-1, HOOK_WIDTH)
         self.hooks_need_outputs = any(h[H_N_U] for h in hooks)
-        outputs_first = any(row[cvode.N_U] for row in crossing)
-        self.solver = s = cvode.Solver(plan.fused, plan.n_states, run.rtol, run.atol,
-                                       run.max_step, crossing, plan.n_zero_crossings,
-                                       outputs_first)
-        self.tret = np.zeros(1)
-        f = s.lib.functions
-        self.calls = np.array([f["CVode"], f["CVodeGetDky"], f["CVodeGetRootInfo"], s.mem, s.y,
-                               s.ky, self.tret.ctypes.data], dtype=np.int64)
-        self.grid = run.grid if run.grid is not None else np.zeros(0)
+        self.outputs_first = any(row[cvode.N_U] for row in self.crossing)
         self.log_index = np.ascontiguousarray(run.log_index + plan.fused.d.size, dtype=np.int64)
-        self.fstate, self.istate = np.zeros(4), np.zeros(9, dtype=np.int64)
-        self.fstate[FLOOR] = STALL_FLOOR * max(1.0, abs(run.t_start), run.t_end)
-        self.istate[HAS_GRID] = run.grid is not None
-        self.root_info = np.zeros(max(plan.n_zero_crossings, 1), dtype=np.int32)
+        self.grid = run.grid if run.grid is not None else np.zeros(0)
 
     def _address(self, array):
         self.keep.append(array)
@@ -246,6 +237,36 @@ class Loop:
                                for v in views]) if views else np.zeros(0))
         idx = np.asarray(idx, dtype=np.int64) + self.run.plan.fused.d.size
         return [self._address(idx), idx.size, self._address(np.zeros(max(idx.size, 1)))]
+
+
+def terminated(run, code, which, status, t):
+    """The Terminate of a step hook's return code (TERMINATE, HOOK_FAILED: its FMUError)."""
+    e = run.step_hooks[which]
+    if code == HOOK_FAILED:
+        e.block._compiled_failed("completedIntegratorStep", status)
+    return Terminate(f"{e.block.where}: the FMU ended the simulation at "
+                     f"t = {t:.6g} s (completedIntegratorStep)", e.block, t, t)
+
+
+class Loop:
+    """CVODE over a run's plan: the solver, the driver's tables and its state."""
+
+    def __init__(self, run):
+        self.run, plan = run, run.plan
+        tables = self.tables = Tables(run)
+        self.hooks, self.hooks_need_outputs = tables.hooks, tables.hooks_need_outputs
+        self.solver = s = cvode.Solver(plan.fused, plan.n_states, run.rtol, run.atol,
+                                       run.max_step, tables.crossing, plan.n_zero_crossings,
+                                       tables.outputs_first)
+        self.tret = np.zeros(1)
+        f = s.lib.functions
+        self.calls = np.array([f["CVode"], f["CVodeGetDky"], f["CVodeGetRootInfo"], s.mem, s.y,
+                               s.ky, self.tret.ctypes.data], dtype=np.int64)
+        self.grid, self.log_index = tables.grid, tables.log_index
+        self.fstate, self.istate = np.zeros(4), np.zeros(9, dtype=np.int64)
+        self.fstate[FLOOR] = STALL_FLOOR * max(1.0, abs(run.t_start), run.t_end)
+        self.istate[HAS_GRID] = run.grid is not None
+        self.root_info = np.zeros(max(plan.n_zero_crossings, 1), dtype=np.int32)
 
     def integrate(self, t0, x0, t_stop, z_prev, bar):
         run, plan, s = self.run, self.run.plan, self.solver
@@ -322,11 +343,7 @@ class Loop:
             raise SimulationError(f"state of block '{plan.state_owner[i]}' {what(x[i])} at "
                                   f"t = {t:.6g} s{blame(plan, t, x)}", run.result())
         if code in (TERMINATE, HOOK_FAILED):
-            e = run.step_hooks[int(self.istate[WHICH])]
-            if code == HOOK_FAILED:
-                e.block._compiled_failed("completedIntegratorStep", int(self.istate[STATUS]))
-            raise Terminate(f"{e.block.where}: the FMU ended the simulation at "
-                            f"t = {t:.6g} s (completedIntegratorStep)", e.block, t, t)
+            raise terminated(run, code, int(self.istate[WHICH]), int(self.istate[STATUS]), t)
         if code == ROOT:
             s.lib.CVodeGetRootInfo(s.mem, self.root_info.ctypes.data)
             fired = self.root_info[:plan.n_zero_crossings] != 0

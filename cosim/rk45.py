@@ -1,7 +1,8 @@
 """scipy's RK45 (Dormand-Prince 5(4), scipy.integrate.RK45) in compiled code over a fused
 program's right-hand side: the same tableau, error norm, step-size control and dense
-output, step for step, so that an interval integrated here gives scipy's steps and values
-(to rounding) with no Python per step. The right-hand side holds time at t_left from there
+output, its sums by the same BLAS products as scipy's (np.dot), so that an interval
+integrated here gives scipy's steps bit for bit (the error estimate, a sum that cancels to
+1e-13 of its terms, otherwise moves the next step by 1e-7) with no Python per step. The right-hand side holds time at t_left from there
 on (the left limit of cosim.simulate)."""
 import numpy as np
 from numba import njit
@@ -70,25 +71,15 @@ def step(t, y, h_abs, t_bound, max_step, rtol, atol, t_left, prog, buf, W, drive
             t_new = t_bound
         h = t_new - t
         h_abs = abs(h)
-        for s in range(1, STAGES):
-            for i in range(n):
-                acc = 0.0
-                for j in range(s):
-                    acc += W[j, i] * A[s, j]
-                W[ARG, i] = y[i] + acc * h
+        for s in range(1, STAGES):          # scipy's sums (np.dot: BLAS), bit for bit
+            W[ARG] = y + np.dot(W[:s].T, A[s, :s]) * h
             rhs(t + C[s] * h, W[ARG], t_left, prog, buf, W[s], drive)
-        for i in range(n):
-            acc = 0.0
-            for j in range(STAGES):
-                acc += W[j, i] * B[j]
-            W[Y_NEW, i] = y[i] + h * acc
+        W[Y_NEW] = y + h * np.dot(W[:STAGES].T, B)
         rhs(t + h, W[Y_NEW], t_left, prog, buf, W[STAGES], drive)
         calls += STAGES
+        W[ERR] = np.dot(W[:K_ROWS].T, E) * h
         for i in range(n):
-            acc = 0.0
-            for j in range(K_ROWS):
-                acc += W[j, i] * E[j]
-            W[ERR, i] = acc * h / (atol + max(abs(y[i]), abs(W[Y_NEW, i])) * rtol)
+            W[ERR, i] = W[ERR, i] / (atol + max(abs(y[i]), abs(W[Y_NEW, i])) * rtol)
         error_norm = np.sqrt(np.dot(W[ERR], W[ERR])) / n ** 0.5
         if not np.isfinite(error_norm):               # scipy's steps on NaN: left to scipy
             return False, t, h_abs, calls
@@ -111,11 +102,4 @@ def dense(t, t_old, t_new, y_old, W, out):
     p[0] = x
     for k in range(1, 4):
         p[k] = p[k - 1] * x
-    for i in range(y_old.size):
-        acc = 0.0
-        for k in range(4):
-            q = 0.0
-            for j in range(K_ROWS):
-                q += W[j, i] * P[j, k]
-            acc += q * p[k]
-        out[i] = h * acc + y_old[i]
+    out[:] = h * np.dot(np.dot(W[:K_ROWS].T, P), p) + y_old     # scipy's products

@@ -14,6 +14,7 @@ from scipy import integrate, sparse
 
 from .block import Block
 from .diagram import MAX_ROWS, Subsystem, setting_error
+from . import rk45_loop
 from .errors import BecameStiff, CosimError, Interrupted, SimulationError, SolverFailed, Terminate
 from .culprit import calm as _calm, culprit as _culprit
 from .events import after_event, crossed, locate
@@ -188,6 +189,7 @@ class Run:
                               min(len(self.grid), GRID_ROWS_AT_ONCE))
         self.info = {}
         self.cvode = None                 # solver CVODE: its loop (cosim.cvode_loop)
+        self.rk45 = None                  # RK45's compiled loop, or why it cannot run
         self.step_hooks = [e for e in plan.entries if e.block.wants_step_completed]
         self.time_events = [e for e in plan.entries
                             if type(e.block).next_time_event is not Block.next_time_event]
@@ -522,32 +524,33 @@ class Run:
             solver.newton_tol = max(solver.newton_tol, NEWTON_TOL)
         floor, small = STALL_FLOOR * max(1.0, abs(self.t_start), self.t_end), 0
         check = stiff_check and self.auto and method not in IMPLICIT
+        compiled = rk45_loop.interval(self, method, solver, t_stop, bar)
         try:
             while True:
-                t_old, x_old = solver.t, solver.y
-                message = solver.step()
-                if solver.status == "failed":
-                    culprit = _culprit(plan, solver.t, solver.y)
-                    raise SolverFailed(f"solver {method} failed at t = {solver.t:.6g} s: "
-                                       f"{message}{culprit}", self.result(), _calm(culprit))
-                t_new, x_new = solver.t, solver.y
-                if not bounded(x_new):
-                    i = first(x_new)
-                    raise SimulationError(f"state of block '{plan.state_owner[i]}' {what(x_new[i])}"
-                                          f" at t = {t_new:.6g} s{_culprit(plan, t_new, x_old)}",
-                                          self.result())
-                h = t_new - t_old
-                if h < floor:
-                    small += 1
-                    if small > STALL_COUNT:
-                        culprit = _culprit(plan, t_new, x_new)
-                        raise SolverFailed(f"no progress at t = {t_new:.6g} s: {small} steps "
-                                           f"in a row below {floor:.3g} s (stiff: try solver "
-                                           f"= \"Radau\"){culprit}", self.result(),
-                                           _calm(culprit))
+                if compiled is not None:        # whole steps in compiled code
+                    kind, value, z_prev = compiled.steps(solver, z_prev, check)
+                    if kind == rk45_loop.RETURN:
+                        return value
+                    if kind == rk45_loop.SCIPY:
+                        compiled = None
+                        continue
+                    (t_old, x_old), t_new, x_new = value, solver.t, solver.y
+                    h = t_new - t_old           # a step whose rest is done here
                 else:
-                    small = 0
-                self.steps += 1
+                    t_old, x_old = solver.t, solver.y
+                    message = solver.step()
+                    if solver.status == "failed":
+                        culprit = _culprit(plan, solver.t, solver.y)
+                        raise SolverFailed(f"solver {method} failed at t = {solver.t:.6g} s: "
+                                           f"{message}{culprit}", self.result(), _calm(culprit))
+                    t_new, x_new = solver.t, solver.y
+                    if not bounded(x_new):
+                        raise self._blown_up(t_new, x_new, x_old)
+                    h = t_new - t_old
+                    small = small + 1 if h < floor else 0
+                    if small > STALL_COUNT:
+                        raise self._stalled(t_new, x_new, small, floor)
+                    self.steps += 1
                 if check and self.steps == self.stiff_check:   # auto's explicit choice: stiff now?
                     self.stiff_check *= 10
                     if self._stiff(mode_sizes(plan, x_new, t_new), self.t_end - t_new):
@@ -585,16 +588,34 @@ class Run:
                 if self.step_hooks and any(
                         e.block.step_completed(t_new, x_new[e.xs], plan.d[e.ds], e.inputs(plan.S))
                         for e in self.step_hooks):
-                    x_ev = plan.events(t_new, x_new.copy(), np.ones(plan.n_zero_crossings, bool))
-                    plan.major_step(t_new, x_ev, [])
-                    self.record_point(t_new)
-                    return t_new, x_ev, z_prev, h, True
+                    return self._step_event(t_new, x_new.copy(), z_prev, h)
                 if bar is not None:
                     bar.update(t_new - self.t_start - bar.n)
                 if last:
                     return t_stop, x_new.copy(), z_prev, h, False
         finally:
             self._tally(solver.nfev, solver.njev)
+
+    def _step_event(self, t, x, z, h):
+        """A step hook's event at the end of a step (t, x): Run._integrate's return."""
+        plan = self.plan
+        x_ev = plan.events(t, x, np.ones(plan.n_zero_crossings, bool))
+        plan.major_step(t, x_ev, [])
+        self.record_point(t)
+        return t, x_ev, z, h, True
+
+    def _blown_up(self, t, x, x_before):
+        """The SimulationError of a state x at t not within bounds (the step from x_before)."""
+        i = first(x)
+        return SimulationError(f"state of block '{self.plan.state_owner[i]}' {what(x[i])} at "
+                               f"t = {t:.6g} s{_culprit(self.plan, t, x_before)}", self.result())
+
+    def _stalled(self, t, x, small, floor):
+        """The SolverFailed of `small` steps in a row below floor (s) up to (t, x)."""
+        culprit = _culprit(self.plan, t, x)
+        return SolverFailed(f"no progress at t = {t:.6g} s: {small} steps in a row below "
+                            f"{floor:.3g} s (stiff: try solver = \"Radau\"){culprit}",
+                            self.result(), _calm(culprit))
 
     def _stiff(self, sizes, duration=None):
         """Stiff: the fastest mode (sizes: the |eigenvalues|, 1/s, sorted) is fast over the
