@@ -72,14 +72,18 @@ def step(t, y, h_abs, t_bound, max_step, rtol, atol, t_left, prog, buf, W, drive
         h = t_new - t
         h_abs = abs(h)
         for s in range(1, STAGES):          # scipy's sums (np.dot: BLAS), bit for bit
-            W[ARG] = y + np.dot(W[:s].T, A[s, :s]) * h
+            np.dot(W[:s].T, A[s, :s], W[ARG])
+            for i in range(n):
+                W[ARG, i] = y[i] + W[ARG, i] * h
             rhs(t + C[s] * h, W[ARG], t_left, prog, buf, W[s], drive)
-        W[Y_NEW] = y + h * np.dot(W[:STAGES].T, B)
+        np.dot(W[:STAGES].T, B, W[Y_NEW])
+        for i in range(n):
+            W[Y_NEW, i] = y[i] + h * W[Y_NEW, i]
         rhs(t + h, W[Y_NEW], t_left, prog, buf, W[STAGES], drive)
         calls += STAGES
-        W[ERR] = np.dot(W[:K_ROWS].T, E) * h
+        np.dot(W[:K_ROWS].T, E, W[ERR])
         for i in range(n):
-            W[ERR, i] = W[ERR, i] / (atol + max(abs(y[i]), abs(W[Y_NEW, i])) * rtol)
+            W[ERR, i] = W[ERR, i] * h / (atol + max(abs(y[i]), abs(W[Y_NEW, i])) * rtol)
         error_norm = np.sqrt(np.dot(W[ERR], W[ERR])) / n ** 0.5
         if not np.isfinite(error_norm):               # scipy's steps on NaN: left to scipy
             return False, t, h_abs, calls
