@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from cosim.diagram import Diagram
+from cosim.errors import SimulationError
 from cosim.fmi.block import FMU
 from cosim_blocks.discrete import ZeroOrderHold
 from tests.fmi.cfmu import Var, build
+from tests.fmi.test_cvode import DAHLQUIST_C, DAHLQUIST_VARS
 from tests.fmi.test_import_me_events import ball_fmu, ball_fmus, ball_reference  # noqa: F401
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
@@ -121,3 +123,37 @@ def test_a_plan_without_compiled_kernels_falls_back(ball_fmu):
     python = d2.simulate(t_end=2.0, rtol=1e-9, atol=1e-12, output_interval=0.01)
     assert python.info["rk45_steps"].startswith(FROM_PYTHON + "the plan is not fused")
     _same(slow, python, BALL_NAMES)
+
+
+def _vdp_ending(out, fmi):
+    """Van der Pol whose completedIntegratorStep ends the run once past 5 s."""
+    source = "#define M_COMPLETED\n" + VDP_C + \
+        "static int m_completed(M *m) { return m->time > 5.0; }\n"
+    return build(out, f"VanDerPolEnds{fmi}", fmi, source, VDP_VARS, cs=False)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_a_step_hook_ending_the_run_ends_it_as_on_scipys_path(tmp_path, fmi):
+    d = Diagram("vdp")
+    d.add(FMU("m", path=_vdp_ending(tmp_path, fmi), interface="me"))
+    fast, slow = _run(d, t_end=20.0), _run(d, progress=True, t_end=20.0)
+    assert fast.info["rk45_steps"] == COMPILED
+    assert fast.info["terminated"] == slow.info["terminated"]
+    assert 5.0 < fast.info["terminated"]["t"] < 5.5
+    _same(fast, slow, ("m.x0", "m.x1"))
+
+
+def test_a_state_blowing_up_is_named_as_on_scipys_path(tmp_path):
+    """x' = 50 x over 20 s passes the overflow bound (1e300) at about 13.8 s."""
+    d = Diagram("growth")
+    d.add(FMU("m", path=build(tmp_path, "Growth", 2, DAHLQUIST_C, DAHLQUIST_VARS, cs=False),
+              interface="me", start={"k": -50.0}))
+    messages = []
+    for progress in (False, True):
+        with pytest.raises(SimulationError) as failed:
+            _run(d, progress=progress, t_end=20.0)
+        messages.append(str(failed.value))
+        rows = failed.value.partial
+        assert rows.time.size > 100 and np.all(np.abs(rows["m.x"]) < 1e300)
+        assert rows.info["rk45_steps"].startswith(FROM_PYTHON if progress else COMPILED)
+    assert messages[0] == messages[1] and "state of block 'm'" in messages[0]
