@@ -18,13 +18,17 @@ def crossed(z_old, z_new):
     return ((z_old < 0) & (z_new >= 0)) | ((z_old > 0) & (z_new <= 0))
 
 
-def locate(plan, dense, t_old, t_new, z_old, which):
+def locate(plan, dense, t_old, t_new, z_old, which, indicators=None):
     """Earliest crossing time in (t_old, t_new] of the crossings `which` (indices; dense:
-    the states over the step) and which crossings fire there."""
+    the states over the step) and which crossings fire there. indicators: a function of
+    s giving the zero crossings at (s, dense(s)) (compiled; default the plan's)."""
+    if indicators is None:
+        def indicators(s):
+            return plan.zero_crossings(s, dense(s))
     times = {}
     for i in which:
         def g(s, i=i):
-            return plan.zero_crossings(s, dense(s))[i]
+            return indicators(s)[i]
         try:
             times[i] = optimize.brentq(g, t_old, t_new, xtol=1e-12 + 1e-12 * abs(t_new))
         except ValueError:

@@ -138,6 +138,14 @@ def advance(ctx, x, x_old, W, z, z_new, grid, log_index, hooks, hooks_need_outpu
     return code
 
 
+@njit(cache=True)
+def _indicators(s, t_old, t_new, x_old, W, ctx, x, z):
+    """The zero crossings at s on the last step's dense output (x: its states there)."""
+    rk45.dense(s, t_old, t_new, x_old, W, x)
+    cvode.crossings(s, x, ctx, z)
+    return z
+
+
 def interval(run, method, solver, t_stop, bar):
     """The run's compiled RK45 loop started on this interval from scipy's solver, or None
     where it cannot run (the result's info says which path ran, and why)."""
@@ -228,6 +236,11 @@ class Loop:
         if code == BAIL:
             return SCIPY, None, z
         return TAKEN, (float(self.fstate[T_OLD]), self.x_old.copy()), z
+
+    def indicators(self, s):
+        """The zero crossings at s on the dense output of the step handed back (TAKEN)."""
+        return _indicators(s, float(self.fstate[T_OLD]), float(self.fstate[T]), self.x_old,
+                           self.W, self.ctx, self.W[rk45.ARG], np.empty(self.n_z))
 
     def _advance(self, solver):
         """The driver until it returns other than for room or a pause; the rows it filled

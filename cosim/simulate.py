@@ -567,7 +567,7 @@ class Run:
                     if which.size:
                         dense = solver.dense_output()
                         t_ev, fired = locate(plan, dense, t_old, min(t_new, t_left), z_prev,
-                                              which)
+                                             which, compiled and compiled.indicators)
                         # the step straddled the crossing: integrate again up to it alone
                         dense = _up_to(method, rhs, jac, t_old, x_old, t_ev, kwargs, dense)
                         self.record_grid(t_ev, dense, inclusive=False)
