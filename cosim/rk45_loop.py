@@ -17,6 +17,9 @@ import math
 
 import numpy as np
 from numba import njit
+from scipy import integrate
+from scipy.integrate import OdeSolution
+from scipy.integrate._ivp.rk import RkDenseOutput
 
 from . import cvode, rk45
 from . import program as pg
@@ -32,6 +35,7 @@ STEPS, CHECK_AT, CALLS, HAS_Z = range(9, 13)      # istate, past cosim.cvode_loo
 RETURN, TAKEN, SCIPY = range(3)                   # what Loop.steps hands back
 BUDGET = 1 << 14                                  # steps per call of the driver
 ROWS_AT_ONCE = 4096
+UP_TO = 64                                        # steps from a step's start to its crossing
 
 
 @njit(cache=True)
@@ -146,6 +150,29 @@ def _indicators(s, t_old, t_new, x_old, W, ctx, x, z):
     return z
 
 
+@njit(cache=True)
+def _steps_to(ctx, t, y, h_abs, t_bound, max_step, rtol, atol, W, times, ys, ks):
+    """scipy's RK45 steps from (t, y) (W[0]: the derivatives there, h_abs the step proposed)
+    to t_bound: how many (times, ys, ks: each step's start, states and stages), or -1 where
+    cosim.rk45 leaves a step to scipy or they are more than ks holds."""
+    prog, B, t_left = pg._arrays(ctx)
+    drive = rk45.no_drive(B)
+    times[0] = t
+    for m in range(ks.shape[0]):
+        ok, t, h_abs, _ = rk45.step(t, y, h_abs, t_bound, max_step, rtol, atol, t_left, prog,
+                                    B, W, drive)
+        if not ok:
+            return -1
+        ys[m] = y
+        ks[m] = W[:rk45.STAGES + 1]
+        y = W[rk45.Y_NEW].copy()
+        times[m + 1] = t
+        if t - t_bound >= 0:
+            return m + 1
+        W[0] = W[rk45.STAGES]
+    return -1
+
+
 def interval(run, method, solver, t_stop, bar):
     """The run's compiled RK45 loop started on this interval from scipy's solver, or None
     where it cannot run (the result's info says which path ran, and why)."""
@@ -241,6 +268,21 @@ class Loop:
         """The zero crossings at s on the dense output of the step handed back (TAKEN)."""
         return _indicators(s, float(self.fstate[T_OLD]), float(self.fstate[T]), self.x_old,
                            self.W, self.ctx, self.W[rk45.ARG], np.empty(self.n_z))
+
+    def up_to(self, rhs, t_old, x_old, t_ev, options):
+        """scipy's solve_ivp(rhs, (t_old, t_ev), x_old, RK45, options)'s dense output, its
+        steps here, or None where they cannot all be."""
+        solver = integrate.RK45(rhs, t_old, x_old, t_ev, **options)     # its first step
+        W, n = np.zeros_like(self.W), x_old.size
+        W[0] = solver.f
+        times, ys, ks = np.zeros(UP_TO + 1), np.zeros((UP_TO, n)), np.zeros((UP_TO, 7, n))
+        m = _steps_to(self.ctx, solver.t, solver.y.copy(), solver.h_abs, t_ev, solver.max_step,
+                      solver.rtol, solver.atol, W, times, ys, ks)
+        if m < 0:
+            return None
+        return OdeSolution(list(times[:m + 1]), [
+            RkDenseOutput(times[k], times[k + 1], ys[k], ks[k].T.dot(integrate.RK45.P))
+            for k in range(m)])
 
     def _advance(self, solver):
         """The driver until it returns other than for room or a pause; the rows it filled

@@ -569,7 +569,8 @@ class Run:
                         t_ev, fired = locate(plan, dense, t_old, min(t_new, t_left), z_prev,
                                              which, compiled and compiled.indicators)
                         # the step straddled the crossing: integrate again up to it alone
-                        dense = _up_to(method, rhs, jac, t_old, x_old, t_ev, kwargs, dense)
+                        dense = _up_to(method, rhs, jac, t_old, x_old, t_ev, kwargs, dense,
+                                       compiled)
                         self.record_grid(t_ev, dense, inclusive=False)
                         x_ev = plan.events(t_ev, dense(t_ev), fired)
                         plan.major_step(t_ev, x_ev, [])
@@ -710,15 +711,18 @@ class _NoStates:
         return lambda s: self.y
 
 
-def _up_to(method, rhs, jac, t_old, x_old, t_ev, kwargs, dense):
+def _up_to(method, rhs, jac, t_old, x_old, t_ev, kwargs, dense, compiled=None):
     """Dense output over [t_old, t_ev] of an integration from (t_old, x_old) that ends at the
     crossing t_ev: the stages of the step that straddled it saw the dynamics past it. The
     straddling step's own dense output when t_ev is within rounding of t_old (or there are
-    no states)."""
+    no states). compiled: RK45's compiled loop, which takes the steps where it can."""
     if t_ev - t_old <= 1e-12 * max(1.0, abs(t_ev)) or not np.size(x_old):
         return dense
     options = {k: v for k, v in kwargs.items() if k in ("rtol", "atol", "max_step", "lband",
                                                         "uband")}
+    sol = compiled.up_to(rhs, t_old, x_old, t_ev, options) if compiled else None
+    if sol is not None:
+        return sol
     if method in IMPLICIT and jac is not None:
         options["jac"] = jac
     sol = integrate.solve_ivp(rhs, (t_old, t_ev), x_old, method=method, dense_output=True,
