@@ -9,7 +9,7 @@ step's dense output (or the row of the step) and calls the step hooks through th
 addresses (cosim.cvode_loop's). It returns to Python at the interval's end, a step event,
 a failure, full rows, every BUDGET steps (an interrupt is seen there), and with the step
 written back into the scipy solver at a zero crossing (Python locates and handles it as
-on scipy's path) or at auto's stiffness look (STIFF_CHECK steps): Python does the rest
+on scipy's path) or at auto's stiffness look (10, 100, ... steps): Python does the rest
 of that step as for scipy's steps. A step cosim.rk45 leaves to scipy (too small, an error
 not finite) hands the rest of the interval to scipy's solver.
 """
@@ -204,8 +204,6 @@ class Loop:
         self.x, self.x_old, self.W = np.zeros(n), np.zeros(n), np.zeros((rk45.WORK_ROWS, n))
         self.fstate, self.istate = np.zeros(8), np.zeros(13, dtype=np.int64)
         self.fstate[FLOOR] = STALL_FLOOR * max(1.0, abs(run.t_start), run.t_end)
-        self.fstate[MAX_STEP], self.fstate[RTOL], self.fstate[ATOL] = \
-            run.max_step, run.rtol, run.atol
         self.istate[HAS_GRID], self.istate[HAS_Z] = run.grid is not None, nz > 0
 
     def start(self, solver, t_stop):
@@ -214,6 +212,8 @@ class Loop:
         self.fstate[T_STOP] = t_stop
         self.istate[SMALL] = 0
         self.t_bound = solver.t_bound
+        fstate = self.fstate               # as scipy took them (an rtol below 100 eps raised)
+        fstate[MAX_STEP], fstate[RTOL], fstate[ATOL] = solver.max_step, solver.rtol, solver.atol
 
     def load(self, solver, z_prev):
         """The state to step from: scipy's solver's (t, y, f, h_abs), the run's steps and

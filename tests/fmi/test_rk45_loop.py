@@ -157,3 +157,15 @@ def test_a_state_blowing_up_is_named_as_on_scipys_path(tmp_path):
         assert rows.time.size > 100 and np.all(np.abs(rows["m.x"]) < 1e300)
         assert rows.info["rk45_steps"].startswith(FROM_PYTHON if progress else COMPILED)
     assert messages[0] == messages[1] and "state of block 'm'" in messages[0]
+
+
+def test_an_rtol_below_scipys_floor_is_raised_as_scipy_raises_it(van_der_pol):
+    """rtol 1e-15: scipy takes 100 eps (with a warning); the compiled steps take the same."""
+    d = Diagram("vdp")
+    d.add(FMU("m", path=van_der_pol[2], interface="me"))
+    with pytest.warns(UserWarning, match="rtol"):
+        fast = _run(d, t_end=1.0, rtol=1e-15, atol=1e-12)
+    with pytest.warns(UserWarning, match="rtol"):
+        slow = _run(d, progress=True, t_end=1.0, rtol=1e-15, atol=1e-12)
+    assert fast.info["rk45_steps"] == COMPILED
+    _same(fast, slow, ("m.x0", "m.x1"))
