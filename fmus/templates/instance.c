@@ -41,8 +41,6 @@ Instance *instance_new(const char *name, int co_simulation, LogFunction log, int
     Instance *inst = calloc(1, sizeof(Instance));
     if (!inst) return NULL;
     inst->name = malloc(strlen(name ? name : "") + 1);
-    inst->work = calloc(POSITIVE(solver_work_size(NX)), sizeof(double));
-    inst->ipiv = calloc(POSITIVE(NX), sizeof(int));
     inst->x_start = calloc(POSITIVE(NX), sizeof(double));
     inst->x_mid = calloc(POSITIVE(NX), sizeof(double));
     inst->z_start = calloc(POSITIVE(NZ), sizeof(double));
@@ -53,7 +51,7 @@ Instance *instance_new(const char *name, int co_simulation, LogFunction log, int
     inst->jac = calloc(POSITIVE((NY + NX) * (NX + NU)), sizeof(double));
     inst->jac_key = calloc(N_REAL_VR, sizeof(double));
     inst->jac_ip_key = calloc(POSITIVE(NIP + NMODES), sizeof(int));
-    if (!inst->name || !inst->work || !inst->ipiv || !inst->x_start || !inst->x_mid || !inst->z_start ||
+    if (!inst->name || !inst->x_start || !inst->x_mid || !inst->z_start ||
         !inst->z_mid || !inst->u_step || !inst->r_plus || !inst->r_minus || !inst->jac || !inst->jac_key ||
         !inst->jac_ip_key) {
         instance_free(inst);
@@ -76,8 +74,6 @@ void instance_log_derivatives(Instance *inst) {
 void instance_free(Instance *inst) {
     if (!inst) return;
     free(inst->name);
-    free(inst->work);
-    free(inst->ipiv);
     free(inst->x_start);
     free(inst->x_mid);
     free(inst->z_start);
@@ -145,6 +141,7 @@ static int event_update(Instance *inst, int initial) {
 #endif
     if (changed) {
         inst->d.computed = 0;
+        solver_forget(inst->d.work, NX);
         instance_log(inst, STATUS_OK, "logEvents", "%s: event at t=%.17g s: %s", inst->name, TIME,
                      (changed & 2) ? "modes and states changed" : "modes changed");
     }
@@ -156,6 +153,7 @@ int instance_event_update(Instance *inst) { return event_update(inst, 0); }
 static void compute_initial_state(Instance *inst) {
     if (!inst->d.state_computed) {
         model_initial_state(RP, inst->d.ip, X);
+        solver_forget(inst->d.work, NX);
         for (int k = 0; k < NMODES; k++) inst->d.ip[NIP + k] = 0;
         inst->d.state_computed = 1;
         inst->d.computed = 0;
@@ -200,6 +198,7 @@ int instance_set_real(Instance *inst, unsigned vr, double value) {
         }
         RP[vr - VR_RP] = value;
         inst->d.computed = 0;
+        solver_forget(inst->d.work, NX);
         if (initializing) inst->d.state_computed = 0;  /* a tunable one changes no state */
         return STATUS_OK;
     }
@@ -235,6 +234,7 @@ int instance_set_integer(Instance *inst, unsigned vr, int value) {
     }
     inst->d.ip[vr - VR_IP] = value;
     inst->d.computed = inst->d.state_computed = 0;
+    solver_forget(inst->d.work, NX);
     return STATUS_OK;
 }
 
@@ -269,6 +269,7 @@ void instance_set_time(Instance *inst, double t) {
 
 void instance_set_states(Instance *inst, const double *x) {
     memcpy(X, x, sizeof(double) * NX);
+    solver_forget(inst->d.work, NX);
     inst->d.state_computed = 1;
     inst->d.computed = 0;
 }
@@ -308,7 +309,7 @@ static int locate_event(Instance *inst, double t0, char *message, size_t size) {
         double mid = 0.5 * (lo + hi), t = t0, h = mid - t0;
         memcpy(inst->x_mid, inst->x_start, sizeof(double) * NX);
         if (solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &t, mid, inst->x_mid, &h, inst->d.tolerance,
-                             inst->d.tolerance, inst->work, inst->ipiv, message, size) != 0)
+                             inst->d.tolerance, inst->d.work, inst->d.ipiv, message, size) != 0)
             return -1;
         model_event_indicators(mid, inst->x_mid, inputs_at(inst, mid), RP, inst->d.ip, inst->z_mid);
         if (crossed(inst->z_start, inst->z_mid)) {
@@ -360,13 +361,13 @@ static int step_to(Instance *inst, double t_end) {
         int status = 0;
         if (NZ == 0 || !HAS_EVENTS) {
             status = solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size,
-                                      inst->d.tolerance, inst->d.tolerance, inst->work, inst->ipiv, message,
+                                      inst->d.tolerance, inst->d.tolerance, inst->d.work, inst->d.ipiv, message,
                                       sizeof message);
         } else {
             memcpy(inst->x_start, X, sizeof(double) * NX);
             model_event_indicators(t0, X, inputs_at(inst, t0), RP, inst->d.ip, inst->z_start);
             status = solver_step(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size,
-                                 inst->d.tolerance, inst->d.tolerance, inst->work, inst->ipiv, message, sizeof message);
+                                 inst->d.tolerance, inst->d.tolerance, inst->d.work, inst->d.ipiv, message, sizeof message);
             if (status == 0) {
                 model_event_indicators(TIME, X, inputs_at(inst, TIME), RP, inst->d.ip, inst->z_mid);
                 if (crossed(inst->z_start, inst->z_mid)) {

@@ -9,6 +9,7 @@
 #include <stddef.h>
 #include "model_config.h"
 #include "model.h"
+#include "solver.h"
 
 #define POSITIVE(n) ((n) > 0 ? (n) : 1)
 #define HAS_EVENTS (NMODES > 0 || TIME_EVENTS)  /* model_event is called at events */
@@ -32,6 +33,10 @@ typedef struct {
     double du[POSITIVE(NU)];  /* CS: first derivatives of the inputs (per s), set by the importer */
     double t_input;      /* CS: the time the inputs U hold for (the last communication point) */
     int ramp;            /* CS: some du is not zero: inside doStep u(t) = U + du (t - t_input) */
+    /* CS: the integrator's work space and pivots, with the Jacobian it keeps across doSteps
+       (part of the FMU state, so that a step from a restored state repeats exactly) */
+    double work[SOLVER_WORK_SIZE(POSITIVE(NX))];
+    int ipiv[POSITIVE(NX)];
 } ModelData;
 
 struct Instance;
@@ -46,8 +51,6 @@ typedef struct Instance {
     const void *callbacks;     /* FMI 2: the fmi2CallbackFunctions */
     void *environment;         /* FMI 3: instance environment and log callback */
     void (*log_message)(void);
-    double *work;        /* integrator work space */
-    int *ipiv;
     double *x_start, *x_mid, *z_start, *z_mid;  /* event location in doStep */
     double *u_step;      /* the inputs at a time inside doStep (NU) */
     double *r_plus, *r_minus;  /* directional derivatives: the real array moved along the seed */

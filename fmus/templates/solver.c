@@ -1,5 +1,5 @@
-/* Rodas3 (Sandu et al. 1997, as in KPP) with the model's Jacobian or a finite-difference one.
-   See solver.h. */
+/* ROS34PW2 (Rang & Angermann 2005), a Rosenbrock-W method, with the model's Jacobian or a
+   finite-difference one, kept across steps. See solver.h. */
 #include "solver.h"
 
 #include <float.h>
@@ -8,29 +8,43 @@
 #include <string.h>
 
 #define STAGES 4
-#define GAMMA 0.5
+#define GAMMA 0.435866521508459
 #define ORDER_ERROR 3.0
 #define FAC_MIN 0.2
 #define FAC_MAX 6.0
 #define FAC_SAFE 0.9
 #define FAC_REJECT 0.1
 #define MAX_STEPS 500000
+#define MAX_AGE 20          /* steps a Jacobian is kept at most */
+#define SAME_STEP 1e-9      /* relative: a step this close to the factored one reuses its LU */
 
-/* lower-triangular coefficients, row i (stage i+1) has i entries */
-static const double A[STAGES][STAGES] = {{0}, {0.0}, {2.0, 0.0}, {2.0, 0.0, 1.0}};
-static const double C[STAGES][STAGES] = {{0}, {4.0}, {1.0, -1.0}, {1.0, -1.0, -8.0 / 3.0}};
-static const int NEW_F[STAGES] = {1, 0, 1, 1};
-static const double M[STAGES] = {2.0, 0.0, 1.0, 1.0};
-static const double E[STAGES] = {0.0, 0.0, 0.0, 1.0};
-static const double ALPHA[STAGES] = {0.0, 0.0, 1.0, 1.0};
-static const double GAMMAS[STAGES] = {0.5, 1.5, 0.0, 0.0};
+/* The tableau in the transformed form (Hairer & Wanner IV.7) of alpha, Gamma, b, b^ of Rang &
+   Angermann: stage s solves (1/(GAMMA h) - W) K_s = f(t + ALPHA_s h, x + sum A_sj K_j)
+   + sum C_sj / h K_j; x_new = x + sum M_s K_s (stiffly accurate: the last stage's point plus
+   K_4); error = sum E_s K_s (embedded order 2). Order 3 for any matrix W, so W's time column is
+   zero (no df/dt) and W is a Jacobian kept from an earlier step. */
+static const double A[STAGES][STAGES] = {
+    {0}, {2.0}, {1.4192173174557652, -0.25923221167296978},
+    {4.1847604823191613, -0.28519201735549599, 2.2942803602790423}};
+static const double C[STAGES][STAGES] = {
+    {0}, {-4.5885607205580836}, {-4.1847604823191613, 0.28519201735549599},
+    {-6.3681792001283597, -6.7956209444668367, 2.8700986043310550}};
+static const double M[STAGES] = {4.1847604823191613, -0.28519201735549599, 2.2942803602790423, 1.0};
+static const double E[STAGES] = {0.27774994764796860, -1.4032398951759992, 1.7726301276675510, 0.5};
+static const double ALPHA[STAGES] = {0.0, 0.87173304301691800, 0.73157995778885238, 1.0};
+
+/* the work's tail: the step size the LU holds, the age of the Jacobian (steps), whether it is set */
+enum { H_LU, AGE, KEPT, TAIL };
 
 size_t solver_work_size(int n) {
-    /* J, LU matrix, K (4 stages), f0, fcn, dfdt, ynew, yerr, tmp */
-    return (size_t)n * n * 2 + (size_t)n * (STAGES + 6);
+    /* J, LU matrix, K (4 stages), f0, fcn, ynew, yerr, tmp, then the tail */
+    return (size_t)SOLVER_WORK_SIZE(n);
 }
 
-/* LU decomposition with partial pivoting of the n x n row-major a, in place. 0: ok. */
+void solver_forget(double *work, int n) { work[(size_t)n * n * 2 + (size_t)n * (STAGES + 5) + KEPT] = 0.0; }
+
+/* LU decomposition with partial pivoting of the n x n row-major a, in place; the diagonal holds
+   the reciprocals of U's. 0: ok. */
 static int lu_factor(int n, double *a, int *ipiv) {
     for (int k = 0; k < n; k++) {
         int p = k;
@@ -45,34 +59,44 @@ static int lu_factor(int n, double *a, int *ipiv) {
                 double s = a[k * n + j]; a[k * n + j] = a[p * n + j]; a[p * n + j] = s;
             }
         }
+        double inv = 1.0 / a[k * n + k];
         for (int i = k + 1; i < n; i++) {
-            double l = a[i * n + k] / a[k * n + k];
+            double l = a[i * n + k] * inv;
             a[i * n + k] = l;
-            for (int j = k + 1; j < n; j++) a[i * n + j] -= l * a[k * n + j];
+            if (l != 0.0)
+                for (int j = k + 1; j < n; j++) a[i * n + j] -= l * a[k * n + j];
         }
+        a[k * n + k] = inv;
     }
     return 0;
 }
 
-static void lu_solve(int n, const double *lu, const int *ipiv, double *b) {
+/* b = scale (LU)^-1 b (sums kept in registers: b and lu may not alias) */
+static void lu_solve(int n, const double *restrict lu, const int *restrict ipiv, double *restrict b,
+                     double scale) {
     for (int k = 0; k < n; k++) {
         if (ipiv[k] != k) { double s = b[k]; b[k] = b[ipiv[k]]; b[ipiv[k]] = s; }
     }
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < i; j++) b[i] -= lu[i * n + j] * b[j];
-    for (int i = n - 1; i >= 0; i--) {
-        for (int j = i + 1; j < n; j++) b[i] -= lu[i * n + j] * b[j];
-        b[i] /= lu[i * n + i];
+    for (int i = 0; i < n; i++) {
+        double s = b[i];
+        for (int j = 0; j < i; j++) s -= lu[i * n + j] * b[j];
+        b[i] = s;
     }
+    for (int i = n - 1; i >= 0; i--) {
+        double s = b[i];
+        for (int j = i + 1; j < n; j++) s -= lu[i * n + j] * b[j];
+        b[i] = s * lu[i * n + i];
+    }
+    if (scale != 1.0)
+        for (int i = 0; i < n; i++) b[i] *= scale;
 }
 
-/* J = df/dx (from jac, or by one-sided differences) and dfdt by a one-sided difference around
-   (t, x), f0 = f(t, x) given. */
+/* J = df/dx at (t, x) (from jac, or by one-sided differences; f0 = f(t, x) given). */
 static void jacobian(solver_rhs f, solver_jac jac, void *ctx, int n, double t, double *x, const double *f0,
-                     double *J, double *dfdt, double *tmp) {
+                     double *J, double *tmp) {
     const double sqeps = sqrt(DBL_EPSILON);
-    if (jac) jac(ctx, t, x, J);
-    for (int j = 0; j < n && !jac; j++) {
+    if (jac) { jac(ctx, t, x, J); return; }
+    for (int j = 0; j < n; j++) {
         double xj = x[j];
         /* perturb away from zero, so that a switch at x_j = 0 (a friction sign) is not crossed */
         double d = xj < 0.0 ? -sqeps * fmax(1.0, -xj) : sqeps * fmax(1.0, xj);
@@ -82,9 +106,6 @@ static void jacobian(solver_rhs f, solver_jac jac, void *ctx, int n, double t, d
         x[j] = xj;
         for (int i = 0; i < n; i++) J[i * n + j] = (tmp[i] - f0[i]) / d;
     }
-    double dt = sqeps * fmax(1.0, fabs(t));
-    f(ctx, t + dt, x, tmp);
-    for (int i = 0; i < n; i++) dfdt[i] = (tmp[i] - f0[i]) / dt;
 }
 
 static double error_norm(int n, const double *y, const double *ynew, const double *yerr,
@@ -102,37 +123,49 @@ int solver_step(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, doubl
                 double *h, double rtol, double atol, double *work, int *ipiv,
                 char *message, size_t message_size) {
     double *J = work, *lu = J + n * n, *K = lu + n * n;
-    double *f0 = K + STAGES * n, *fcn = f0 + n, *dfdt = fcn + n;
-    double *ynew = dfdt + n, *yerr = ynew + n, *tmp = yerr + n;
+    double *f0 = K + STAGES * n, *fcn = f0 + n;
+    double *ynew = fcn + n, *yerr = ynew + n, *tmp = yerr + n, *tail = tmp + n;
     double span = t_end - *t;
     if (span <= 0.0) return 0;
     if (n == 0) { *t = t_end; return 0; }
     double hh = *h > 0.0 ? *h : fmin(span, 1e-3 * fmax(1.0, fabs(t_end)));
     hh = fmax(hh, 1e-6 * span);
     double h_proposal = hh;
-    int last = 0, rejected_last = 0;
+    int last = 0, rejected_last = 0, fresh = 0;
     if (*t + hh >= t_end || t_end - (*t + hh) < 1e-12 * fabs(t_end)) { hh = t_end - *t; last = 1; }
 
     f(ctx, *t, x, f0);
-    jacobian(f, jac, ctx, n, *t, x, f0, J, dfdt, tmp);
+    if (tail[KEPT] == 0.0 || tail[AGE] >= MAX_AGE) {
+        jacobian(f, jac, ctx, n, *t, x, f0, J, tmp);
+        fresh = 1;
+        tail[KEPT] = 1.0;
+        tail[AGE] = 0.0;
+        tail[H_LU] = 0.0;
+    }
 
     for (;;) {  /* try steps of size hh until one is accepted */
         if (hh < 1e-14 * fmax(1.0, fabs(*t))) {
-            snprintf(message, message_size, "Rodas3: step size %g s too small at t=%g s", hh, *t);
+            snprintf(message, message_size, "ROS34PW2: step size %g s too small at t=%g s", hh, *t);
             return -1;
         }
-        double ghinv = 1.0 / (GAMMA * hh);
-        for (int i = 0; i < n * n; i++) lu[i] = -J[i];
-        for (int i = 0; i < n; i++) lu[i * n + i] += ghinv;
-        if (lu_factor(n, lu, ipiv) != 0) {
-            snprintf(message, message_size, "Rodas3: singular iteration matrix at t=%g s", *t);
-            return -1;
+        if (fabs(hh - tail[H_LU]) > SAME_STEP * hh) {  /* the LU of 1/(GAMMA hh) - J */
+            double ghinv = 1.0 / (GAMMA * hh);
+            for (int i = 0; i < n * n; i++) lu[i] = -J[i];
+            for (int i = 0; i < n; i++) lu[i * n + i] += ghinv;
+            if (lu_factor(n, lu, ipiv) != 0) {
+                tail[KEPT] = 0.0;
+                snprintf(message, message_size, "ROS34PW2: singular iteration matrix at t=%g s", *t);
+                return -1;
+            }
+            tail[H_LU] = hh;
         }
+        /* the LU at a step size within rounding of hh: W = (h_lu / hh) J, solved exactly */
+        double scale = hh / tail[H_LU];
         for (int s = 0; s < STAGES; s++) {
             double *Ks = K + s * n;
             if (s == 0) {
                 memcpy(fcn, f0, sizeof(double) * n);
-            } else if (NEW_F[s]) {
+            } else {
                 memcpy(ynew, x, sizeof(double) * n);
                 for (int j = 0; j < s; j++)
                     for (int i = 0; i < n; i++) ynew[i] += A[s][j] * K[j * n + i];
@@ -141,9 +174,7 @@ int solver_step(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, doubl
             memcpy(Ks, fcn, sizeof(double) * n);
             for (int j = 0; j < s; j++)
                 for (int i = 0; i < n; i++) Ks[i] += C[s][j] / hh * K[j * n + i];
-            if (GAMMAS[s] != 0.0)
-                for (int i = 0; i < n; i++) Ks[i] += hh * GAMMAS[s] * dfdt[i];
-            lu_solve(n, lu, ipiv, Ks);
+            lu_solve(n, lu, ipiv, Ks, scale);
         }
         int finite = 1;
         for (int i = 0; i < n; i++) {
@@ -162,9 +193,17 @@ int solver_step(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, doubl
             memcpy(x, ynew, sizeof(double) * n);
             *t = last ? t_end : *t + hh;
             if (rejected_last) fac = fmin(fac, 1.0);
+            tail[AGE] += 1.0;
             /* a step shortened to hit t_end does not shrink the next proposal */
             *h = last ? fmax(h_proposal, hh * fac) : hh * fac;
             return 0;
+        }
+        if (!fresh) {  /* rejected with a kept Jacobian: a new one at (t, x), the same step again */
+            jacobian(f, jac, ctx, n, *t, x, f0, J, tmp);
+            fresh = 1;
+            tail[AGE] = 0.0;
+            tail[H_LU] = 0.0;
+            continue;
         }
         hh *= rejected_last ? FAC_REJECT : fac;
         rejected_last = 1;
@@ -177,7 +216,7 @@ int solver_integrate(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, 
                      char *message, size_t message_size) {
     for (int steps = 0; *t < t_end; steps++) {
         if (steps >= MAX_STEPS) {
-            snprintf(message, message_size, "Rodas3: more than %d steps between t=%g s and t=%g s",
+            snprintf(message, message_size, "ROS34PW2: more than %d steps between t=%g s and t=%g s",
                      MAX_STEPS, *t, t_end);
             return -1;
         }
