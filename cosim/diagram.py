@@ -80,7 +80,8 @@ class Settings:
     #                                     ("start", with a warning) or is an error ("error")
 
 
-SOLVERS = ("auto", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "CVODE", "Rodas3")
+SOLVERS = ("auto", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "CVODE", "Rodas3",
+           "ROS34PW2")
 MAX_ROWS = 10**7          # rows of an output grid (t_end / output_interval)
 MAX_SUBSYSTEM_DEPTH = 32  # levels of subsystems: files, inline tables, SSP systems and archives
 NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")

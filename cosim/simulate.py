@@ -30,8 +30,9 @@ log = logging.getLogger("cosim")
 
 _CLASSES = {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.DOP853,
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
-IMPLICIT = ("Radau", "BDF", "LSODA", "CVODE", "Rodas3")
-RODAS_FALLBACK = "Radau"   # Rodas3 where the compiled segment loop cannot take an interval
+IMPLICIT = ("Radau", "BDF", "LSODA", "CVODE", "Rodas3", "ROS34PW2")
+ROSENBROCK = ("ROS34PW2", "Rodas3")     # the compiled segment loop's only (cosim.fmi.segments)
+RODAS_FALLBACK = "Radau"   # a ROSENBROCK one where the segment loop cannot take an interval
 STIFF_LIMIT = 2e4      # |lambda|max * duration above which a diagram counts as stiff ...
 STIFF_RATIO = 500      # ... when its fastest mode is also this many times its slowest
 STALL_FLOOR = 1e-10    # a step or an event advancing less than this times max(1, t_end) ...
@@ -346,7 +347,7 @@ class Run:
             return hit_loop.run(t, hit_count)
         segments, python_at = _compiled_loop(self, "segment_loop", method), None
         while t < t_end - 1e-12 * max(1.0, t_end):
-            if segments is not None and (h_last is not None or segments.stiff) \
+            if segments is not None and (h_last is not None or segments.method != "RK45") \
                     and t != python_at:
                 t, x, h_last, python = segments.run(t, x, h_last, hit_count)   # intervals and
                 python_at = t if python else None                             # hits, compiled
@@ -362,7 +363,7 @@ class Run:
             elif (segment := self.whole_segments(method) and
                   self._integrate_segment(t, x, t_stop)):
                 (t, x), event = segment, False
-            elif method == "Rodas3":    # an interval the compiled loop handed back: Radau's
+            elif method in ROSENBROCK:   # an interval the compiled loop handed back: Radau's
                 self.info["intervals_by_" + RODAS_FALLBACK] = \
                     self.info.get("intervals_by_" + RODAS_FALLBACK, 0) + 1
                 (t, x, z_prev, h_last, event), _ = integrate_retrying(
@@ -620,18 +621,18 @@ class Run:
 
         auto is RK45, or on a stiff diagram `stiff_method`'s: LSODA, or CVODE where the plan
         has zero crossings or step hooks, all compiled (cosim.cvode_loop, no Python per step);
-        Rodas3 (compiled, between the communication points of Co-Simulation FMUs) where the
-        compiled segment loop can run and the native part is stiff over the whole run
-        (`_stiff_segments`). Rodas3 where that loop cannot run is Radau (the result's info
-        says why)."""
+        ROS34PW2 (compiled, between the communication points of Co-Simulation FMUs, its
+        Jacobian kept across them) where the compiled segment loop can run and the native
+        part is stiff over the whole run (`_stiff_segments`). ROS34PW2 or Rodas3 where that
+        loop cannot run is Radau (the result's info says why)."""
         method = self.method
         segments = self.plan.n_states and _compiled_loop(self, "takes_segments") is not None
-        if method == "Rodas3" and not segments:
-            method = RODAS_FALLBACK
-            self.info["fallback"] = (f"Rodas3 runs between the communication points of "
+        if method in ROSENBROCK and not segments:
+            self.info["fallback"] = (f"{method} runs between the communication points of "
                                      f"compiled Co-Simulation FMUs only: {RODAS_FALLBACK}")
-            log.info("solver Rodas3: the plan has no compiled segment loop, using %s",
+            log.info("solver %s: the plan has no compiled segment loop, using %s", method,
                      RODAS_FALLBACK)
+            method = RODAS_FALLBACK
         if method == "auto" or (method not in IMPLICIT and self.plan.n_states
                                 and not self.force_solver):
             sizes = (mode_sizes(self.plan, x0, self.t_start) if self.plan.n_states
@@ -640,9 +641,9 @@ class Run:
             if method == "auto":
                 method = "RK45"
                 if segments and self._stiff_segments(sizes):
-                    method = "Rodas3"
+                    method = "ROS34PW2"
                     log.info("native part stiff between the communication points (fastest "
-                             "mode %.3g 1/s): using Rodas3", lam)
+                             "mode %.3g 1/s): using ROS34PW2", lam)
                 elif self._stiff(sizes):
                     method = self.stiff_method()
                     log.info("diagram is stiff (fastest mode %.3g 1/s over %.3g s): using %s "

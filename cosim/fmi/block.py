@@ -467,14 +467,14 @@ class FMU(Block):
 
     @classmethod
     def segment_loop(cls, run, method):
-        """The compiled loop over a run's intervals (RK45 or Rodas3 over the fused program) and the
-        hits of its compiled Co-Simulation FMUs (cosim.fmi.segments), or None."""
+        """The compiled loop over a run's intervals (RK45, ROS34PW2 or Rodas3 over the fused
+        program) and the hits of its compiled Co-Simulation FMUs (cosim.fmi.segments), or None."""
         from . import segments
         return segments.segment_loop(run, method)
 
     @classmethod
     def takes_segments(cls, run):
-        """True where the run's plan can run in that loop (Rodas3's condition), else None."""
+        """True where the run's plan can run in that loop (the Rosenbrock methods' condition), else None."""
         from . import segments
         return True if segments.takes_segments(run) else None
 

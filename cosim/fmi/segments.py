@@ -1,14 +1,15 @@
 """Co-Simulation FMUs with a native continuous part, all in compiled code: between the
 FMUs' communication points the fused program's states are integrated by scipy's RK45
-step for step (cosim.rk45), or, where the run's solver is Rodas3, by the compiled Rosenbrock
-method of cosim.rodas (L-stable: a stiff native part costs about one step per interval, where
-RK45 is held to its stability limit), and each point's hits (held outputs, the program's outputs,
-inputs, doStep, outputs: cosim.fmi.costep) run there too, so a run costs no Python per
-communication step.
+step for step (cosim.rk45), or, where the run's solver is ROS34PW2 or Rodas3, by the compiled
+Rosenbrock methods of cosim.rosw (a W-method: its Jacobian and LU kept across the intervals)
+or cosim.rodas (a new Jacobian every step); both L-stable: a stiff native part costs about one
+step per interval, where RK45 is held to its stability limit. Each point's hits (held
+outputs, the program's outputs, inputs, doStep, outputs: cosim.fmi.costep) run there too, so
+a run costs no Python per communication step.
 
-It is cosim.simulate's loop for such a plan (RK45 or Rodas3, no zero crossing, no step hook, no
-other discrete block, no FMU in the program): the same intervals, first steps, output
-grid (RK45's dense output; Rodas3's steps end at the grid points) or rows at every step,
+It is cosim.simulate's loop for such a plan (one of METHODS, no zero crossing, no step hook,
+no other discrete block, no FMU in the program): the same intervals, first steps, output
+grid (RK45's dense output; a Rosenbrock step ends at the grid points) or rows at every step,
 and the same rows at the hits. It hands an
 interval back to Python untouched (BAIL: Python integrates it, with its errors) where
 scipy would fail, a state is not finite or steps stall; it returns at a time event of
@@ -18,7 +19,7 @@ or a step that did not end well.
 import numpy as np
 from numba import carray, njit
 
-from cosim import rk45, rodas
+from cosim import rk45, rodas, rosw
 from cosim import program as pg
 from cosim.plan import CONST, CONT, DISC
 from cosim.pointers import int_pointer
@@ -28,6 +29,7 @@ from . import costep, hits
 DONE, ROOM, NOT_FINITE, FAILED, BAIL, PAUSE = range(6)
 T, T_START, T_END, H_LAST, T_PAUSE, RTOL, ATOL, MAX_STEP, FLOOR = range(9)    # fstate
 GRID_POS, N_ROWS, WHICH, CODE, HAS_GRID, NFEV, NJEV, STIFF = range(8)         # istate
+METHODS = ("RK45", "Rodas3", "ROS34PW2")              # istate[STIFF]: the index of the run's
 BUDGET = 1 << 14                                      # intervals per call
 RESERVE = 3           # rows kept free in an interval for those after it (grid before t, t)
 STALL_COUNT = 10_000                                  # cosim.simulate's
@@ -46,15 +48,17 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
                  scratch, budget):
     """Intervals and hits from fstate[T] (states x, changed in place) on; returns one of
     the codes above (FAILED: istate[WHICH]'s step at fstate[T], istate[CODE] its code).
-    istate[STIFF]: Rodas3 steps (work R, piv, scratch: cosim.rodas), else RK45's (W)."""
+    istate[STIFF]: 1 Rodas3 steps (work R, piv, scratch: cosim.rodas), 2 ROS34PW2's
+    (cosim.rosw: its Jacobian kept in R across steps and intervals), 0 RK45's (W)."""
     t, t_start, t_end, h_last = fstate[T], fstate[T_START], fstate[T_END], fstate[H_LAST]
     rtol, atol, max_step, floor = fstate[RTOL], fstate[ATOL], fstate[MAX_STEP], fstate[FLOOR]
     pos, n, cap, ng = istate[GRID_POS], istate[N_ROWS], times.size, grid.size
-    has_grid, stiff = istate[HAS_GRID] != 0, istate[STIFF] != 0
+    has_grid, method = istate[HAS_GRID] != 0, istate[STIFF]
+    stiff = method != 0
     nf, nx = cells.size, x.size
     hit = np.zeros(nf, dtype=np.bool_)
     y, y_old, xg = x.copy(), np.empty(nx), np.empty(nx)
-    F = R[2 * nx:]                                    # Rodas3's rows past J and LU
+    F = R[2 * nx:]                                    # the Rosenbrock rows past J and LU
     drive = rk45.no_drive(S)
     done, code = 0, DONE
     while t < t_end - 1e-12 * max(1.0, t_end):
@@ -84,9 +88,15 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
                 bound = t_stop
                 if has_grid and pos < ng and ts + 1e-12 * max(1.0, abs(ts)) < grid[pos] < bound:
                     bound = grid[pos]
-                ok, t_new, h_abs, c = rodas.step(ts, y, min(h_abs, max_step), bound, rtol,
-                                                 atol, t_left, prog, buf, scratch, R, piv)
-                jacs += 1
+                if method == 1:
+                    ok, t_new, h_abs, c = rodas.step(ts, y, min(h_abs, max_step), bound, rtol,
+                                                     atol, t_left, prog, buf, scratch, R, piv)
+                    jacs += 1
+                else:
+                    ok, t_new, h_abs, c, j = rosw.step(ts, y, min(h_abs, max_step), bound,
+                                                       rtol, atol, t_left, prog, buf, scratch,
+                                                       R, piv)
+                    jacs += j
             else:
                 ok, t_new, h_abs, c = rk45.step(ts, y, h_abs, t_stop, max_step, rtol, atol,
                                                 t_left, prog, buf, W, drive)
@@ -150,7 +160,7 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
         istate[NJEV] += jacs
         for i in range(nx):
             x[i] = y[i]
-        t, h_last = t_stop, (h_abs if stiff else h)       # Rodas3: its proposal carries on
+        t, h_last = t_stop, (h_abs if stiff else h)       # Rosenbrock: its proposal carries on
         fstate[T], fstate[H_LAST] = t, h_last
         while has_grid and pos < ng and grid[pos] < t - 1e-12:        # the grid before the hits
             n += 1
@@ -199,20 +209,22 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
 class SegmentLoop(hits.HitLoop):
     """The compiled intervals and hits of one run (cosim.simulate.Run)."""
 
-    def __init__(self, run, fmus, others, stiff):
+    def __init__(self, run, fmus, others, method):
         super().__init__(run, fmus)
         self.others = others                  # blocks with time events of their own
         n = run.plan.n_states
-        self.stiff = stiff                    # Rodas3 between the points, else RK45
-        self.W = np.zeros((rk45.WORK_ROWS, n) if not stiff else (1, n))
-        self.R, self.piv = rodas.work(n if stiff else 0)
+        self.method = method                  # between the points: one of METHODS
+        self.W = np.zeros((rk45.WORK_ROWS, n) if method == "RK45" else (1, n))
+        self.R, self.piv = (rosw.work(n) if method == "ROS34PW2" else
+                            rodas.work(n if method == "Rodas3" else 0))
         self.scratch = run.plan.fused._scratch()
         self.cap = 4096
 
     def run(self, t, x, h_last, hit_count):
-        """From (t, x), h_last the last step (s; None: none yet, Rodas3 only): (t, x, h_last,
-        bailed) where it stopped: bailed, Python integrates the next interval (the states x
-        are updated in place)."""
+        """From (t, x), h_last the last step (s; None: none yet, Rosenbrock only): (t, x,
+        h_last, bailed) where it stopped: bailed, Python integrates the next interval (the
+        states x are updated in place). ROS34PW2 takes a new Jacobian at the first step (the
+        states may have jumped in Python since the last call)."""
         run, blocks, fused = self.run_, [e.block for e in self.fmus], self.run_.plan.fused
         count = np.array([hit_count[e] for e in self.fmus], dtype=np.int64)
         Y = np.concatenate([np.asarray(b._y, dtype=float) for b in blocks] + [np.zeros(0)])
@@ -221,11 +233,13 @@ class SegmentLoop(hits.HitLoop):
         fstate = np.array([t, run.t_start, run.t_end, np.inf if h_last is None else h_last,
                            pause, run.rtol, run.atol, run.max_step,
                            1e-10 * max(1.0, abs(run.t_start), run.t_end)])
-        istate = np.array([run.grid_pos, 0, 0, 0, run.grid is not None, 0, 0, self.stiff],
-                          dtype=np.int64)
+        istate = np.array([run.grid_pos, 0, 0, 0, run.grid is not None, 0, 0,
+                           METHODS.index(self.method)], dtype=np.int64)
+        if self.method == "ROS34PW2":
+            rosw.forget(self.R)
         index = np.ascontiguousarray(run.log_index, dtype=np.int64)
         run.info["hits"] = "compiled"
-        run.info["between_points"] = "compiled " + ("Rodas3" if self.stiff else "RK45")
+        run.info["between_points"] = "compiled " + self.method
         while True:
             t_before = fstate[T]
             times, rows = run.rows.space(self.cap)
@@ -256,14 +270,14 @@ class SegmentLoop(hits.HitLoop):
 
 
 def segment_loop(run, method):
-    """The compiled intervals and hits of the run, or None where its plan is not RK45 or
-    Rodas3 over a fused program of native blocks (no zero crossing, step hook or drive) with
+    """The compiled intervals and hits of the run, or None where its plan is not one of
+    METHODS over a fused program of native blocks (no zero crossing, step hook or drive) with
     compiled Co-Simulation FMUs and constants as its other blocks."""
     plan = run.plan
-    if method not in ("RK45", "Rodas3") or not takes_segments(run):
+    if method not in METHODS or not takes_segments(run):
         return None
     others = [e for e in run.time_events if e.kind != DISC]
-    return SegmentLoop(run, plan.discrete, others, method == "Rodas3")
+    return SegmentLoop(run, plan.discrete, others, method)
 
 
 def takes_segments(run):

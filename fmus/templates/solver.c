@@ -131,6 +131,7 @@ int solver_step(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, doubl
     double hh = *h > 0.0 ? *h : fmin(span, 1e-3 * fmax(1.0, fabs(t_end)));
     hh = fmax(hh, 1e-6 * span);
     double h_proposal = hh;
+    if (hh < span) hh = span / ceil(span / hh - 1e-9);  /* equal steps to t_end: one LU for all */
     int last = 0, rejected_last = 0, fresh = 0;
     if (*t + hh >= t_end || t_end - (*t + hh) < 1e-12 * fabs(t_end)) { hh = t_end - *t; last = 1; }
 

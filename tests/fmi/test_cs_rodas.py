@@ -1,8 +1,9 @@
-"""Rodas3 between the communication points of compiled Co-Simulation FMUs
-(cosim/rodas.py in cosim/fmi/segments.py): against scipy's Radau and LSODA on a small stiff
-loop with a C FMU and on the joint step with the robot's exported CS FMU, auto's choice,
-the output grid inside an interval (dense output), the fallback where the loop cannot run
-and an interval handed back to Radau; the result's info says which path ran."""
+"""ROS34PW2 (cosim/rosw.py, auto's) and Rodas3 (cosim/rodas.py) between the communication
+points of compiled Co-Simulation FMUs (cosim/fmi/segments.py): against scipy's Radau and LSODA
+on a small stiff loop with a C FMU and on the joint step with the robot's exported CS FMU,
+auto's choice, the Jacobians ROS34PW2 keeps, the output grid inside an interval, the fallback
+where the loop cannot run and an interval handed back to Radau; the result's info says which
+path ran."""
 import os
 import shutil
 
@@ -51,11 +52,18 @@ def _gap(a, b, name, period=0.01):
     return np.max(np.abs(a[name][at[0]] - b[name][at[1]]))
 
 
+@pytest.mark.parametrize("solver", ["auto", "Rodas3"])
 @pytest.mark.parametrize("grid", [None, 0.025])
-def test_rodas3_between_the_points_matches_radau(steppers, grid):
-    fast = _stiff_loop(steppers[2], "auto", grid=grid).simulate(t_end=1.0)
-    assert fast.info["solver"] == "Rodas3"                       # auto: stiff between the points
-    assert fast.info["between_points"] == "compiled Rodas3"
+def test_rosenbrock_between_the_points_matches_radau(steppers, grid, solver):
+    fast = _stiff_loop(steppers[2], solver, grid=grid).simulate(t_end=1.0)
+    method = "ROS34PW2" if solver == "auto" else solver          # auto: stiff between the points
+    assert fast.info["solver"] == method
+    assert fast.info["between_points"] == "compiled " + method
+    steps = fast.info["rhs_evaluations"] // 4                     # about 4 per step, both
+    if method == "ROS34PW2":          # kept across steps and the 100 intervals
+        assert fast.info["jacobian_evaluations"] < steps / 4
+    else:
+        assert fast.info["jacobian_evaluations"] >= 100
     ref = _stiff_loop(steppers[2], "Radau", rtol=1e-8, grid=grid).simulate(t_end=1.0)
     assert "between_points" not in ref.info
     for name in ("fast.y", "slow.y", "s.x"):
@@ -70,28 +78,33 @@ def test_rodas3_between_the_points_matches_radau(steppers, grid):
     assert fast.info["rhs_evaluations"] * 5 < rk45.info["rhs_evaluations"]
 
 
-def test_rodas3_where_the_loop_cannot_run_is_radau(steppers):
+@pytest.mark.parametrize("solver", ["ROS34PW2", "Rodas3"])
+def test_rosenbrock_where_the_loop_cannot_run_is_radau(steppers, solver):
     d = Diagram("no FMU")
     d.add(TransferFunction("fast", num=[1.0], den=[1e-4, 1.0]))
     d.add(Step("ref", step_time=0.1, initial=0.0, final=1.0))
     d.connect("ref.y", "fast.u")
-    r = d.simulate(t_end=0.5, solver="Rodas3", output_interval=0.01)
+    r = d.simulate(t_end=0.5, solver=solver, output_interval=0.01)
     radau = d.simulate(t_end=0.5, solver="Radau", output_interval=0.01)
-    assert r.info["solver"] == "Radau" and "Rodas3" in r.info["fallback"]
+    assert r.info["solver"] == "Radau" and solver in r.info["fallback"]
     np.testing.assert_array_equal(r.data, radau.data)
 
 
 @pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
-def test_an_interval_rodas3_cannot_step_is_left_to_radau(steppers):
-    """The FMU's output turns infinite after 0.2 s: Rodas3 hands that interval to Radau, and
-    the FMU refuses the input it gives at 0.21 s."""
+@pytest.mark.parametrize("solver", ["ROS34PW2", "Rodas3"])
+def test_an_interval_the_rosenbrock_method_cannot_step_is_left_to_radau(steppers, solver):
+    """The FMU's output turns infinite after 0.2 s: the method hands that interval to Radau
+    (ROS34PW2 after a new Jacobian did not help), and the FMU refuses the input it gives at
+    0.21 s."""
     with pytest.raises(SimulationError) as info:
-        _stiff_loop(steppers[2], "Rodas3", poison=0.2).simulate(t_end=1.0)
+        _stiff_loop(steppers[2], solver, poison=0.2).simulate(t_end=1.0)
     assert "u above its limit" in str(info.value)
     partial = info.value.partial
-    assert partial.info["between_points"] == "compiled Rodas3"
+    assert partial.info["between_points"] == "compiled " + solver
     assert partial.info["intervals_by_Radau"] == 1
-    assert partial.time[-1] == pytest.approx(0.2)         # that interval's rows are not kept
+    # the compiled loop's rows of that interval are not kept; Radau's steps in it (from the
+    # method's last step size) may be
+    assert 0.2 - 1e-9 < partial.time[-1] < 0.21
 
 
 @pytest.fixture(scope="module")
@@ -109,11 +122,14 @@ def test_the_joint_step_with_the_robot_cs_fmu_matches_lsoda_and_radau(robot_cs):
         return d.simulate(t_end=t_end)
 
     whole = run("auto", t_end=None)                          # the file's 5 s: stiff over it
-    assert whole.info["solver"] == "Rodas3" and whole.info["between_points"] == "compiled Rodas3"
-    assert 0 < whole.info["jacobian_evaluations"] < 2 * 5000
-    rodas, lsoda, radau = run("Rodas3"), run("LSODA"), run("Radau", 1e-7)
+    assert whole.info["solver"] == "ROS34PW2"
+    assert whole.info["between_points"] == "compiled ROS34PW2"
+    assert 0 < whole.info["jacobian_evaluations"] < 5000 / 10    # kept over the 1 ms points
+    rosw, rodas = run("ROS34PW2"), run("Rodas3")
+    lsoda, radau = run("LSODA"), run("Radau", 1e-7)
     for j in (1, 2, 3):
         name = f"robot.qa[{j}]"
-        assert _gap(rodas, radau, name, 0.005) < 1e-4            # rtol 1e-3, qa < 1 rad
-        assert _gap(rodas, lsoda, name, 0.005) < 5e-3            # LSODA's own error
-    assert rodas["robot.qa[1]"][-1] > 0.5
+        for r in (rosw, rodas):
+            assert _gap(r, radau, name, 0.005) < 1e-4            # rtol 1e-3, qa < 1 rad
+            assert _gap(r, lsoda, name, 0.005) < 5e-3            # LSODA's own error
+    assert rosw["robot.qa[1]"][-1] > 0.5

@@ -1,0 +1,139 @@
+"""ROS34PW2 (Rang & Angermann 2005), a Rosenbrock-W method of order 3 with an embedded order 2,
+stiffly accurate and L-stable with the exact Jacobian, in compiled code over a fused program's
+right-hand side and its exact Jacobian (cosim.program): the method of the exported FMUs'
+solver (fmus/templates/solver.c). A W-method keeps its order with any matrix in place of the
+Jacobian, so the Jacobian and the LU factors are kept across steps and communication
+intervals while the step size stays (a step cut at each 1 ms point: the common case), and a
+new Jacobian is taken after a rejected step and every MAX_AGE steps; no df/dt (the matrix's
+time column is zero). One step with kept factors costs four right-hand sides (f at the start
+and three stages), one with new ones a Jacobian and an LU more. Time is held at t_left from
+there on (the left limit of cosim.simulate)."""
+import numpy as np
+from numba import njit
+
+from . import program as pg
+from .rodas import F0, FCN, TMP, Y_NEW, _lu_factor, _lu_solve, rhs
+
+STAGES, GAMMA, ORDER_ERROR = 4, 0.435866521508459, 3.0
+FAC_MIN, FAC_MAX, FAC_SAFE, FAC_REJECT = 0.2, 6.0, 0.9, 0.1
+MAX_AGE = 20                      # steps a Jacobian is kept at most
+SAME_STEP = 1e-9                  # relative: a step this close to the factored one keeps its LU
+# the transformed tableau (Hairer & Wanner IV.7) of Rang & Angermann's alpha, Gamma, b, b^:
+# (1/(GAMMA h) - W) K_s = f(t + ALPHA_s h, y + sum A_sj K_j) + sum C_sj / h K_j
+A = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.4192173174557652, -0.25923221167296978, 0.0],
+              [4.1847604823191613, -0.28519201735549599, 2.2942803602790423]])
+C = np.array([[0.0, 0.0, 0.0], [-4.5885607205580836, 0.0, 0.0],
+              [-4.1847604823191613, 0.28519201735549599, 0.0],
+              [-6.3681792001283597, -6.7956209444668367, 2.8700986043310550]])
+M = np.array([4.1847604823191613, -0.28519201735549599, 2.2942803602790423, 1.0])
+E = np.array([0.27774994764796860, -1.4032398951759992, 1.7726301276675510, 0.5])
+ALPHA = np.array([0.0, 0.87173304301691800, 0.73157995778885238, 1.0])
+# the work's last 3 numbers: the step size the LU holds (s), the Jacobian's age (steps),
+# whether one is kept
+H_LU, AGE, KEPT = range(-3, 0)
+
+
+def work(n):
+    """The work array of `step` for n states (rows: J, LU, cosim.rodas's rows from its
+    stages to TMP, then rows for the 3 numbers) and its pivots; no Jacobian kept."""
+    return np.zeros((2 * n + TMP + 1 + -(-3 // n), n)), np.zeros(n, dtype=np.int64)
+
+
+@njit(cache=True)
+def _numbers(R):
+    return R.reshape(R.size)
+
+
+@njit(cache=True)
+def forget(R):
+    """Drop the kept Jacobian (the next step takes a new one)."""
+    _numbers(R)[KEPT] = 0.0
+
+
+@njit(cache=True)
+def _jacobian(t, y, t_left, prog, buf, scratch, J, keep):
+    pg.jacobian_into(min(t, t_left), y, prog, buf, scratch, J, False)
+    keep[KEPT], keep[AGE], keep[H_LU] = 1.0, 0.0, 0.0
+
+
+@njit(cache=True)
+def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv):
+    """One accepted step from (t, y) of at most h (s) towards t_bound, with
+    R[2n + F0] = f(t, y): (accepted, t_new, next h, right-hand sides, Jacobians evaluated);
+    the new state in R[2n + Y_NEW]. Not accepted: the step got too small, the iteration
+    matrix is singular or the values are not finite (the caller leaves the interval to
+    scipy)."""
+    n = y.size
+    J, LU, W, keep = R[:n], R[n:2 * n], R[2 * n:], _numbers(R)
+    jacs, fresh = 0, False
+    if keep[KEPT] == 0.0 or keep[AGE] >= MAX_AGE:
+        _jacobian(t, y, t_left, prog, buf, scratch, J, keep)
+        jacs, fresh = 1, True
+    calls = 0
+    span = t_bound - t
+    hh, proposal, rejected = min(h, span), h, False
+    while True:
+        last = t + hh >= t_bound or t_bound - (t + hh) < 1e-12 * abs(t_bound)
+        if last:
+            hh = span
+        if hh < 1e-14 * max(1.0, abs(t)):
+            return False, t, hh, calls, jacs
+        if abs(hh - keep[H_LU]) > SAME_STEP * hh:
+            ghinv = 1.0 / (GAMMA * hh)
+            for i in range(n):
+                for j in range(n):
+                    LU[i, j] = -J[i, j]
+                LU[i, i] += ghinv
+            if not _lu_factor(LU, piv):
+                keep[KEPT] = 0.0
+                return False, t, hh, calls, jacs
+            keep[H_LU] = hh
+        scale = hh / keep[H_LU]          # factors at a step within rounding: W = J h_lu / hh
+        for s in range(STAGES):
+            K = W[s]
+            if s == 0:
+                for i in range(n):
+                    W[FCN, i] = W[F0, i]
+            else:
+                for i in range(n):
+                    acc = y[i]
+                    for j in range(s):
+                        acc += A[s, j] * W[j, i]
+                    W[Y_NEW, i] = acc
+                rhs(t + ALPHA[s] * hh, W[Y_NEW], t_left, prog, buf, W[FCN])
+                calls += 1
+            for i in range(n):
+                acc = W[FCN, i]
+                for j in range(s):
+                    acc += C[s, j] / hh * W[j, i]
+                K[i] = acc
+            _lu_solve(LU, piv, K)
+            if scale != 1.0:
+                for i in range(n):
+                    K[i] *= scale
+        err = 0.0
+        for i in range(n):
+            acc, e = y[i], 0.0
+            for s in range(STAGES):
+                acc += M[s] * W[s, i]
+                e += E[s] * W[s, i]
+            W[Y_NEW, i] = acc
+            scale_i = atol + rtol * max(abs(y[i]), abs(acc))
+            err += (e / scale_i) ** 2
+        err = np.sqrt(err / n) if n else 0.0
+        if not np.isfinite(err) and fresh:
+            return False, t, hh, calls, jacs
+        fac = FAC_SAFE / err ** (1.0 / ORDER_ERROR) if err > 0.0 else FAC_MAX
+        fac = min(FAC_MAX, max(FAC_MIN, fac))
+        if err <= 1.0:
+            if rejected:
+                fac = min(fac, 1.0)
+            keep[AGE] += 1.0
+            t_new = t_bound if last else t + hh
+            return True, t_new, max(proposal, hh * fac) if last else hh * fac, calls, jacs
+        if not fresh:                    # rejected with a kept Jacobian: a new one, same step
+            _jacobian(t, y, t_left, prog, buf, scratch, J, keep)
+            jacs, fresh = jacs + 1, True
+            continue
+        hh *= FAC_REJECT if rejected else fac
+        rejected = True
