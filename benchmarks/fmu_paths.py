@@ -255,13 +255,15 @@ def export_notes():
     """What the exported FMUs of these rows provide, and where the CS row's time goes."""
     return ["the exported robot and the whole loop give exact partials (the blocks' C Jacobians "
             "chained, fmus/templates/directional.c): the ME importer's Jacobian columns and the CS "
-            "FMU's internal Rodas3 take them (no differences); an FMU block keeps its binary "
+            "FMU's internal ROS34PW2 take them (no differences); an FMU block keeps its binary "
             "loaded between runs",
             "robot CS FMU at 1 ms: the native part (reference generator, controller) is integrated "
-            "between the 5000 communication points by compiled Rodas3 (auto: the reference "
-            "generator's mode -K2/D2 = -1e4 1/s would hold RK45 to about 3 steps per 1 ms, "
-            "95 043 RHS calls): about one step per interval, 20 066 RHS calls and 5015 Jacobians "
-            "(about 11 us per point); the robot FMU's 5000 doSteps (about 28 ms) are the rest"]
+            "between the 5000 communication points by compiled ROS34PW2, a Rosenbrock-W method "
+            "(auto: the reference generator's mode -K2/D2 = -1e4 1/s would hold RK45 to about 3 "
+            "steps per 1 ms, 95 043 RHS calls): about one step per interval, 20 073 RHS calls and "
+            "251 Jacobians (kept across the intervals; Rodas3: 20 066 and 5015); the robot FMU's "
+            "own ROS34PW2 keeps its Jacobian and LU across doSteps too (5000 doSteps with constant "
+            "torques: 18.7 ms against its Rodas3's 32.9 ms, interleaved, loaded machine)"]
 
 
 def fmu_report(quick, log):
