@@ -1,7 +1,7 @@
 """Rodas3 (Sandu et al. 1997, as in KPP), a one-step L-stable Rosenbrock method of order 3
 with an embedded order 2, in compiled code over a fused program's right-hand side and its
-exact Jacobian (cosim.program): the tableau and step-size control of the exported FMUs'
-solver (fmus/templates/solver.c). One step costs one Jacobian, one LU factorization, three
+exact Jacobian (cosim.program), with the step-size control of cosim.rosw (its LU helpers and
+work rows are shared with it). One step costs one Jacobian, one LU factorization, three
 right-hand sides and one more for df/dt; it restarts for free (no history), so a run that
 stops every communication step loses nothing. Time is held at t_left from there on (the
 left limit of cosim.simulate)."""

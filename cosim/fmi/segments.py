@@ -29,7 +29,7 @@ from . import costep, hits
 DONE, ROOM, NOT_FINITE, FAILED, BAIL, PAUSE = range(6)
 T, T_START, T_END, H_LAST, T_PAUSE, RTOL, ATOL, MAX_STEP, FLOOR = range(9)    # fstate
 GRID_POS, N_ROWS, WHICH, CODE, HAS_GRID, NFEV, NJEV, STIFF = range(8)         # istate
-METHODS = ("RK45", "Rodas3", "ROS34PW2")              # istate[STIFF]: the index of the run's
+METHODS = ("RK45", "Rodas3", "ROS34PW2")              # istate[STIFF]: the run's, by index
 BUDGET = 1 << 14                                      # intervals per call
 RESERVE = 3           # rows kept free in an interval for those after it (grid before t, t)
 STALL_COUNT = 10_000                                  # cosim.simulate's

@@ -259,7 +259,7 @@ void model_event_indicators(double t, const double *x, const double *u, const do
 
 
 def test_the_co_simulation_integrator_takes_long_steps_on_a_stiff_model(tmp_path):
-    """Rodas3 is L-stable: a 1e6 /s decay is integrated in communication steps of 0.1 s."""
+    """ROS34PW2 is L-stable: a 1e6 /s decay is integrated in communication steps of 0.1 s."""
     stiff = CModel("stiff", "stiff decay onto cos t", [("stiff.c", STIFF_C)], outputs=[Signal("x")],
                    real_parameters=[RealParameter("lam", -1e6, "1/s"), RealParameter("x0", 2.0)], states=["x"])
     path = str(export_fmu(stiff, tmp_path / "stiff.fmu", 3, "cs"))
