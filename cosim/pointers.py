@@ -62,3 +62,19 @@ def int_pointer(typingctx, addr):
     def codegen(context, builder, signature, args):
         return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
     return types.CPointer(types.int64)(addr), codegen
+
+
+@intrinsic
+def stack_floats(typingctx, n):
+    """n float64 on the stack of the calling function, as a pointer; n a constant (a literal
+    or a module's int): the data of a scratch array carray(stack_floats(n), n) with no heap
+    allocation (numba's np.empty costs a malloc, a free and reference counts per call). It
+    lives until that function returns."""
+    if not isinstance(n, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        if not isinstance(args[0], ir.Constant):
+            raise TypeError("stack_floats takes a constant size")
+        return cgutils.alloca_once(builder, ir.DoubleType(), size=args[0].constant)
+    return types.CPointer(types.float64)(n), codegen

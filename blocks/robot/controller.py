@@ -14,10 +14,11 @@ qadd_ref), and a gain_table over the joint angles 2 and 3 schedules P, I, D on
 qa_ref (schedule.py).
 """
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
 from cosim.block import Block, Kernel, Param
 from cosim.errors import ParameterError
+from cosim.pointers import stack_floats
 
 from . import dynamics as dy
 from . import feedforward as ff_model
@@ -32,6 +33,7 @@ ANTI_WINDUP = {"none": 0.0, "clamping": 1.0, "backcalc": 2.0}
 FEED_FORWARD_TERMS = {"gravity": 1.0, "model": 2.0}
 _P, _I, _D = NP, NP + 3, NP + 6
 _NF, _FF, _LIM, _AW, _KB, _CW, _S = NP + 9, NP + 10, NP + 11, NP + 12, NP + 13, NP + 14, NP + 15
+_PARTIALS = 2 * sch.GAINS        # d gains / d qa_ref[2, 3]
 
 
 @njit(cache=True)
@@ -67,8 +69,8 @@ def _raw_torque(x, u, p, g, raw):
 
 @njit(cache=True)
 def _controller_output(t, x, d, u, p, y):
-    g = np.empty(sch.GAINS)
-    _gains(u, p, g, np.empty((sch.GAINS, 2)))
+    g = carray(stack_floats(sch.GAINS), sch.GAINS)        # scratch on the stack: no malloc
+    _gains(u, p, g, carray(stack_floats(_PARTIALS), (sch.GAINS, 2)))
     _raw_torque(x, u, p, g, y)
     lim = p[_LIM]
     for j in range(3):
@@ -79,8 +81,8 @@ def _controller_output(t, x, d, u, p, y):
 def _controller_derivative(t, x, d, u, p, dx):
     """The integrals' and filters' derivatives; the unlimited torque only where anti-windup
     needs it (clamping stops only a non-zero push)."""
-    g = np.empty(sch.GAINS)
-    _gains(u, p, g, np.empty((sch.GAINS, 2)))
+    g = carray(stack_floats(sch.GAINS), sch.GAINS)        # scratch on the stack: no malloc
+    _gains(u, p, g, carray(stack_floats(_PARTIALS), (sch.GAINS, 2)))
     pushing = False
     for j in range(3):
         e = u[3 + j] - u[6 + j]
@@ -91,7 +93,7 @@ def _controller_derivative(t, x, d, u, p, dx):
         pushing = pushing or dx[j] != 0.0
     if p[_AW] == 0.0 or (p[_AW] == 1.0 and not pushing):
         return
-    raw = np.empty(3)
+    raw = carray(stack_floats(3), 3)
     _raw_torque(x, u, p, g, raw)
     lim = p[_LIM]
     for j in range(3):

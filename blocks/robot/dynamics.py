@@ -27,7 +27,9 @@ and a slipping motor at exactly zero speed is held by up to a_j (Karnopp), so
 sign(0) never leaves the friction undefined.
 """
 import numpy as np
-from numba import njit
+from numba import carray, njit
+
+from cosim.pointers import stack_floats
 
 from . import dynamics_generated as gen
 from .parameters import PARAM_INDEX
@@ -99,11 +101,8 @@ def stick_torque(x, tau, p, friction_model, out):
 @njit(cache=True)
 def plant_derivatives(x, tau, p, motor_form, friction_model, stick_mode, dx):
     """dx/dt of the plant (4.44, 4.45) into dx (12)."""
-    M = np.empty(9)
-    C = np.empty(3)
-    G = np.empty(3)
-    rhs = np.empty(3)
-    qadd = np.empty(3)
+    M, C, G = carray(stack_floats(9), 9), carray(stack_floats(3), 3), carray(stack_floats(3), 3)
+    rhs, qadd = carray(stack_floats(3), 3), carray(stack_floats(3), 3)
     gen.rigid_terms(x[0:3], x[3:6], p, M, C, G)
     for j in range(3):
         n = p[_N + j]
@@ -255,11 +254,9 @@ def refgen_outputs(w, qa_ref, alpha, p, y):
 @njit(cache=True)
 def refgen_derivatives(w, qa_ref, alpha, p, dw):
     """dw/dt of the reference generator (9 states) into dw."""
-    y = np.empty(9)
+    y = carray(stack_floats(9), 9)
     refgen_outputs(w, qa_ref, alpha, p, y)
-    M = np.empty(9)
-    C = np.empty(3)
-    G = np.empty(3)
+    M, C, G = carray(stack_floats(9), 9), carray(stack_floats(3), 3), carray(stack_floats(3), 3)
     gen.rigid_terms(qa_ref, y[3:6], p, M, C, G)
     for j in range(3):
         torque = C[j] + G[j] + p[_K + j] * qa_ref[j] + p[_D + j] * y[3 + j]
