@@ -161,6 +161,13 @@ def outputs(t, x, prog, B):
 def rhs_into(t, x, prog, B, dx):
     """dx/dt at (t, x) into dx: the outputs the derivatives need, then the derivatives."""
     _run(prog, prog[0, STATE_OUTPUTS], prog[0, STATE_OUTPUTS + 1], t, x, B, dx)
+    derivatives_into(t, x, prog, B, dx)
+
+
+@njit(cache=True)
+def derivatives_into(t, x, prog, B, dx):
+    """dx/dt at (t, x) into dx where B holds the outputs at (t, x) already (`outputs` at the
+    same t, x and inputs): rhs_into less the outputs."""
     _run(prog, prog[0, DERIVATIVES], prog[0, DERIVATIVES + 1], t, x, B, dx)
 
 

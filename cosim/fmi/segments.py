@@ -61,6 +61,7 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
     F = R[2 * nx:]                                    # the Rosenbrock rows past J and LU
     drive = rk45.no_drive(S)
     done, code = 0, DONE
+    at_hit = False                    # buf holds the program's outputs at (t, x) from the hits
     while t < t_end - 1e-12 * max(1.0, t_end):
         t_stop = t_end
         for k in range(nf):
@@ -78,10 +79,14 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
         t_left = np.nextafter(t_stop, -np.inf)
         for i in range(nx):
             y[i] = x[i]
-        if stiff:
-            rodas.rhs(t, y, t_left, prog, buf, F[rodas.F0])
+        f0 = F[rodas.F0] if stiff else W[0]
+        if at_hit:                    # the outputs at (t, x) are in buf: the derivatives alone
+            pg.derivatives_into(t, y, prog, buf, f0)
+        elif stiff:
+            rodas.rhs(t, y, t_left, prog, buf, f0)
         else:
-            rk45.rhs(t, y, t_left, prog, buf, W[0], drive)
+            rk45.rhs(t, y, t_left, prog, buf, f0, drive)
+        at_hit = False
         calls, jacs, ts, h_abs, small = 1, 0, t, min(h_last, t_stop - t), 0
         while code == DONE:
             if stiff:             # no dense output: a step ends at each grid point instead
@@ -190,6 +195,7 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
                 break
         if code == FAILED:
             break
+        at_hit = True                 # costep wrote U and Y, not S: the outputs stay
         for k in range(nf):
             if hit[k]:
                 count[k] += 1

@@ -77,14 +77,22 @@ static void lu_solve(int n, const double *restrict lu, const int *restrict ipiv,
     for (int k = 0; k < n; k++) {
         if (ipiv[k] != k) { double s = b[k]; b[k] = b[ipiv[k]]; b[ipiv[k]] = s; }
     }
+    /* the factors' zeros skipped: a model's matrix is sparse, and a sum is a chain of
+       dependent subtractions (their latency, not their count, is the cost) */
     for (int i = 0; i < n; i++) {
         double s = b[i];
-        for (int j = 0; j < i; j++) s -= lu[i * n + j] * b[j];
+        for (int j = 0; j < i; j++) {
+            double l = lu[i * n + j];
+            if (l != 0.0) s -= l * b[j];
+        }
         b[i] = s;
     }
     for (int i = n - 1; i >= 0; i--) {
         double s = b[i];
-        for (int j = i + 1; j < n; j++) s -= lu[i * n + j] * b[j];
+        for (int j = i + 1; j < n; j++) {
+            double u = lu[i * n + j];
+            if (u != 0.0) s -= u * b[j];
+        }
         b[i] = s * lu[i * n + i];
     }
     if (scale != 1.0)
