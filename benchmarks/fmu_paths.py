@@ -284,7 +284,11 @@ def export_notes():
             "steps per 1 ms, 95 043 RHS calls): about one step per interval, 20 073 RHS calls and "
             "251 Jacobians (kept across the intervals; Rodas3: 20 066 and 5015); the robot FMU's "
             "own ROS34PW2 keeps its Jacobian and LU across doSteps too (5000 doSteps with constant "
-            "torques: 18.7 ms against its Rodas3's 32.9 ms, interleaved, loaded machine)"]
+            "torques: 18.7 ms against its Rodas3's 32.9 ms, interleaved, loaded machine); "
+            "the robot kernels' scratch on the stack (no heap allocation per call), the "
+            "interval's first RHS as derivatives alone, triangular solves skipping the LU's zeros: "
+            "CPU time of the CS row 53.5-56.8 -> 46.6-48.7 ms (alternating processes, loaded "
+            "machine), results unchanged"]
 
 
 def fmu_report(quick, log):
