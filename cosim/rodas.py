@@ -1,7 +1,7 @@
 """Rodas3 (Sandu et al. 1997, as in KPP), a one-step L-stable Rosenbrock method of order 3
 with an embedded order 2, in compiled code over a fused program's right-hand side and its
-exact Jacobian (cosim.program): the tableau and step-size control of the exported FMUs'
-solver (fmus/templates/solver.c). One step costs one Jacobian, one LU factorization, three
+exact Jacobian (cosim.program), with the step-size control of cosim.rosw (its LU helpers and
+work rows are shared with it). One step costs one Jacobian, one LU factorization, three
 right-hand sides and one more for df/dt; it restarts for free (no history), so a run that
 stops every communication step loses nothing. Time is held at t_left from there on (the
 left limit of cosim.simulate)."""
@@ -65,13 +65,20 @@ def _lu_solve(lu, piv, b):
     for k in range(n):
         if piv[k] != k:
             b[k], b[piv[k]] = b[piv[k]], b[k]
-    for i in range(n):
+    for i in range(n):    # the sums in a register, the factors' zeros skipped (a block
+        acc = b[i]        # diagram's matrix is sparse: 47 of 225 in the joint step's)
         for j in range(i):
-            b[i] -= lu[i, j] * b[j]
+            f = lu[i, j]
+            if f != 0.0:
+                acc -= f * b[j]
+        b[i] = acc
     for i in range(n - 1, -1, -1):
+        acc = b[i]
         for j in range(i + 1, n):
-            b[i] -= lu[i, j] * b[j]
-        b[i] /= lu[i, i]
+            f = lu[i, j]
+            if f != 0.0:
+                acc -= f * b[j]
+        b[i] = acc / lu[i, i]
 
 
 @njit(cache=True)
