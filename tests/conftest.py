@@ -4,6 +4,9 @@ import shutil
 
 import pytest
 
+import cosim  # noqa: F401  (first: it points numba's cache at the sources' folder, cosim._cache,
+#                           before a test module imports numba itself)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
