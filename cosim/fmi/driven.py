@@ -13,7 +13,7 @@ from numba import njit
 
 from cosim import rk45
 from cosim.overflow import within
-from cosim.simulate import STALL_FLOOR
+from cosim.stepping import STALL_FLOOR
 
 DONE, BAIL = 0, 1
 STALL_COUNT = 10_000                                  # cosim.simulate's
