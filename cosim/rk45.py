@@ -36,11 +36,17 @@ def rhs(t, x, t_left, prog, buf, out, drive):
     t0): first S[idx] = the cubic poly (4, len(idx), in powers of t - t0) at min(t, t_left)
     (signals that follow a polynomial in time, cosim.fmi.driven; idx empty: none)."""
     t = min(t, t_left)
+    drive_at(t, drive)
+    pg.rhs_into(t, x, prog, buf, out)
+
+
+@njit(cache=True)
+def drive_at(t, drive):
+    """The driven signals at t: S[idx] = the cubic (see rhs)."""
     S, idx, poly, t0 = drive
     dt = t - t0
     for i in range(idx.size):
         S[idx[i]] = poly[0, i] + dt * (poly[1, i] + dt * (poly[2, i] + dt * poly[3, i]))
-    pg.rhs_into(t, x, prog, buf, out)
 
 
 @njit(cache=True)

@@ -9,6 +9,7 @@ import numpy as np
 from numba import njit
 
 from . import program as pg
+from . import rk45
 
 STAGES, GAMMA, ORDER_ERROR = 4, 0.5, 3.0
 FAC_MIN, FAC_MAX, FAC_SAFE, FAC_REJECT = 0.2, 6.0, 0.9, 0.1
@@ -75,16 +76,18 @@ def _lu_solve(lu, piv, b):
 
 
 @njit(cache=True)
-def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv):
+def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive):
     """One accepted Rodas3 step from (t, y) of at most h (s) towards t_bound, with
     R[2n + F0] = f(t, y): (accepted, t_new, next h, right-hand sides evaluated); the new
     state in R[2n + Y_NEW]. Not accepted: the step got too small, the iteration matrix is
-    singular or the values are not finite (the caller leaves the interval to scipy)."""
+    singular or the values are not finite (the caller leaves the interval to scipy).
+    drive: signals that follow a polynomial in time (cosim.rk45.rhs; no_drive: none)."""
     n = y.size
     J, LU, W = R[:n], R[n:2 * n], R[2 * n:]
+    rk45.drive_at(min(t, t_left), drive)
     pg.jacobian_into(min(t, t_left), y, prog, buf, scratch, J, False)
     dt = SQRT_EPS * max(1.0, abs(t))
-    rhs(t + dt, y, t_left, prog, buf, W[TMP])
+    rk45.rhs(t + dt, y, t_left, prog, buf, W[TMP], drive)
     for i in range(n):
         W[DFDT, i] = (W[TMP, i] - W[F0, i]) / dt
     calls = 1
@@ -114,7 +117,7 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv):
                     for j in range(s):
                         acc += A[s, j] * W[j, i]
                     W[Y_NEW, i] = acc
-                rhs(t + ALPHA[s] * hh, W[Y_NEW], t_left, prog, buf, W[FCN])
+                rk45.rhs(t + ALPHA[s] * hh, W[Y_NEW], t_left, prog, buf, W[FCN], drive)
                 calls += 1
             for i in range(n):
                 acc = W[FCN, i] + hh * GAMMAS[s] * W[DFDT, i]

@@ -12,7 +12,8 @@ import numpy as np
 from numba import njit
 
 from . import program as pg
-from .rodas import F0, FCN, TMP, Y_NEW, _lu_factor, _lu_solve, rhs
+from . import rk45
+from .rodas import F0, FCN, TMP, Y_NEW, _lu_factor, _lu_solve
 
 STAGES, GAMMA, ORDER_ERROR = 4, 0.435866521508459, 3.0
 FAC_MIN, FAC_MAX, FAC_SAFE, FAC_REJECT = 0.2, 6.0, 0.9, 0.1
@@ -51,23 +52,25 @@ def forget(R):
 
 
 @njit(cache=True)
-def _jacobian(t, y, t_left, prog, buf, scratch, J, keep):
+def _jacobian(t, y, t_left, prog, buf, scratch, J, keep, drive):
+    rk45.drive_at(min(t, t_left), drive)
     pg.jacobian_into(min(t, t_left), y, prog, buf, scratch, J, False)
     keep[KEPT], keep[AGE], keep[H_LU] = 1.0, 0.0, 0.0
 
 
 @njit(cache=True)
-def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv):
+def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive):
     """One accepted step from (t, y) of at most h (s) towards t_bound, with
     R[2n + F0] = f(t, y): (accepted, t_new, next h, right-hand sides, Jacobians evaluated);
     the new state in R[2n + Y_NEW]. Not accepted: the step got too small, the iteration
     matrix is singular or the values are not finite (the caller leaves the interval to
-    scipy)."""
+    scipy). drive: signals that follow a polynomial in time (cosim.rk45.rhs; no_drive:
+    none)."""
     n = y.size
     J, LU, W, keep = R[:n], R[n:2 * n], R[2 * n:], _numbers(R)
     jacs, fresh = 0, False
     if keep[KEPT] == 0.0 or keep[AGE] >= MAX_AGE:
-        _jacobian(t, y, t_left, prog, buf, scratch, J, keep)
+        _jacobian(t, y, t_left, prog, buf, scratch, J, keep, drive)
         jacs, fresh = 1, True
     calls = 0
     span = t_bound - t
@@ -100,7 +103,7 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv):
                     for j in range(s):
                         acc += A[s, j] * W[j, i]
                     W[Y_NEW, i] = acc
-                rhs(t + ALPHA[s] * hh, W[Y_NEW], t_left, prog, buf, W[FCN])
+                rk45.rhs(t + ALPHA[s] * hh, W[Y_NEW], t_left, prog, buf, W[FCN], drive)
                 calls += 1
             for i in range(n):
                 acc = W[FCN, i]
@@ -132,7 +135,7 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv):
             t_new = t_bound if last else t + hh
             return True, t_new, max(proposal, hh * fac) if last else hh * fac, calls, jacs
         if not fresh:                    # rejected with a kept Jacobian: a new one, same step
-            _jacobian(t, y, t_left, prog, buf, scratch, J, keep)
+            _jacobian(t, y, t_left, prog, buf, scratch, J, keep, drive)
             jacs, fresh = jacs + 1, True
             continue
         hh *= FAC_REJECT if rejected else fac

@@ -626,7 +626,7 @@ class Run:
         part is stiff over the whole run (`_stiff_segments`). ROS34PW2 or Rodas3 where that
         loop cannot run is Radau (the result's info says why)."""
         method = self.method
-        segments = self.plan.n_states and _compiled_loop(self, "takes_segments") is not None
+        segments = self.rosenbrock_between()
         if method in ROSENBROCK and not segments:
             self.info["fallback"] = (f"{method} runs between the communication points of "
                                      f"compiled Co-Simulation FMUs only: {RODAS_FALLBACK}")
@@ -653,6 +653,11 @@ class Run:
                 raise SimulationError(explicit_refusal(method, lam, self.duration, owner))
         self.note_method(method)
         return method
+
+    def rosenbrock_between(self):
+        """True where ROSENBROCK's methods can run between the communication points (the
+        compiled segment loop)."""
+        return bool(self.plan.n_states) and _compiled_loop(self, "takes_segments") is not None
 
     def stiff_method(self):
         """auto's solver for a stiff diagram: CVODE where the plan has zero crossings or

@@ -25,7 +25,10 @@ and steps the whole diagram macro step by macro step, [t, t + H]:
   the next step resized, between min_step and max_step.
 
 The native part between two nodes is integrated in compiled code where it can be
-(cosim.fmi.driven: RK45, no zero crossing, no step hook; result.info["native_intervals"]
+(cosim.fmi.driven: RK45, or ROS34PW2 / Rodas3 where the run's solver is one of them, as auto
+makes it on a native part stiff between the communication points, its Jacobian kept across
+the nodes and passes; no zero crossing, no step hook; result.info["between_nodes"] says
+which method, result.info["native_intervals"]
 counts the intervals integrated there and those left to scipy), and where every FMU is on
 the compiled path too, a whole pass is one compiled call (cosim.fmi.passes;
 result.info["passes"] counts the compiled passes and the Python ones).
@@ -40,10 +43,10 @@ from dataclasses import replace
 import numpy as np
 
 from cosim.plan import DISC
-from cosim.simulate import Run
+from cosim.simulate import RODAS_FALLBACK, ROSENBROCK, Run
 
 from . import coupling as cpl
-from .driven import Driven
+from .driven import METHODS, Driven
 from .members import NODES, Member
 from .passes import CompiledPass
 from .schemes import Explicit, scheme_for
@@ -189,10 +192,13 @@ class MasterRun(Run):
     def snapshot(self, t, x):
         p = self.plan
         return (t, x.copy(), p.d.copy(), p.S.copy(), dict(self.hit_count), len(self.rows),
-                self.grid_pos, None if self.z_prev is None else self.z_prev.copy(), self.h_last)
+                self.grid_pos, None if self.z_prev is None else self.z_prev.copy(), self.h_last,
+                None if self.driven is None else self.driven.save())
 
     def restore(self, snap):
-        t, x, d, S, hits, n, grid_pos, z_prev, h_last = snap
+        t, x, d, S, hits, n, grid_pos, z_prev, h_last, work = snap
+        if self.driven is not None:
+            self.driven.load(work)
         self.plan.d[:] = d
         self.plan.S[:] = S
         self.hit_count = dict(hits)
@@ -293,14 +299,25 @@ class MasterRun(Run):
         return x
 
     def _integrate(self, method, t0, x0, t_stop, z_prev, h_last, bar, stiff_check=False):
-        """cosim.simulate's, in compiled code where the interval allows (cosim.fmi.driven)."""
-        if self.driven is not None:
-            out = (self.driven.integrate(t0, x0, t_stop, h_last) if method == "RK45" and h_last
-                   and t_stop > t0 and bar is None and not stiff_check else None)
+        """cosim.simulate's, in compiled code where the interval allows (cosim.fmi.driven);
+        an interval of a Rosenbrock method left to scipy: Radau's."""
+        d = self.driven
+        if d is not None:
+            out = (d.integrate(t0, x0, t_stop, h_last) if method == d.method
+                   and (h_last or method != "RK45") and t_stop > t0 and bar is None
+                   and not stiff_check else None)
             if out is not None:
                 return out[0], out[1], z_prev, out[2], False
-            self.driven.counts["scipy"] += 1
+            d.counts["scipy"] += 1
+            d.forget()
+        if method in ROSENBROCK:
+            method = RODAS_FALLBACK
         return super()._integrate(method, t0, x0, t_stop, z_prev, h_last, bar, stiff_check)
+
+    def rosenbrock_between(self):
+        """True where the native part between the nodes can take ROSENBROCK's methods
+        (cosim.fmi.driven)."""
+        return self.driven is not None and Driven.takes_rosenbrock(self)
 
     def whole_segments(self, method):
         return False        # the recorded rows must see the driven FMU outputs
@@ -381,6 +398,10 @@ class MasterRun(Run):
             for m in self.members:
                 m.remember(t, m.block.cs_outputs(), m.inputs(plan.S))
             self.method = self._choose_method(x)
+            if self.driven is not None and self.method in ROSENBROCK:
+                self.driven.use(self.method)
+            compiled = self.driven is not None and self.method in METHODS
+            self.info["between_nodes"] = ("compiled " if compiled else "") + self.method
             if plan.n_zero_crossings:
                 self.z_prev = plan.zero_crossings(t, x)
             h = self.h0

@@ -1,7 +1,8 @@
 """The Co-Simulation master's pass (cosim.fmi.master.coupled_pass) in one compiled call, for
 the common case: every member a compiled Co-Simulation FMU (cosim.fmi.costep), the native
-part driven by RK45 (cosim.fmi.driven: no zero crossing, no step hook), Gauss-Seidel order,
-outputs at the step's ends, and no native sample hit or time event inside the step.
+part driven by RK45 or a Rosenbrock method (cosim.fmi.driven: no zero crossing, no step
+hook), Gauss-Seidel order, outputs at the step's ends, and no native sample hit or time
+event inside the step.
 
 One call integrates the native part node to node (the FMU outputs driven towards the
 guess), takes the outputs at each node, and for each FMU in turn sets its state back (get/
@@ -24,7 +25,7 @@ from .driven import DONE, ROWS, interval
 from .members import MOMENTS, NODES, WEIGHTS
 
 OK, BAIL, FAILED = 0, 1, 2
-CALLS, STEPS, ROWS_OUT = range(3)                           # the counts array
+CALLS, STEPS, ROWS_OUT, JACS = range(4)                     # the counts array
 
 
 @njit(cache=True)
@@ -60,27 +61,32 @@ def _towards(C, hist_t, hist_y, n_pts, z_ptr, ends, t, t1):
 
 @njit(cache=True)
 def run_pass(t, h, x, h_last, C, own_drive, idx, guess, hist_t, hist_y, n_pts, u0, z_ptr, tol,
-             prog, buf, S, grid, pos, has_grid, W, times, states, node_x, node_S, cells,
+             prog, buf, S, grid, pos, has_grid, W, method, R, piv, scratch, times, states,
+             node_x, node_S, cells,
              fmu_states, dirty, interp, feed, in_index, in_ptr, z, counts, last_h):
     """One pass from (t, x) over [t, t + h] (x changed in place): OK with the outputs at
     t + h in z, or BAIL / FAILED (nothing to keep). C: the outputs' drive while the native
     part is integrated (4, nz; in powers of s - t), with own_drive the polynomials towards
     the guess written there; tol: rtol, atol, max_step, stall floor.
-    counts: right-hand sides, RK45 steps, rows in times/states; last_h[0]: the last step."""
+    W, method, R, piv, scratch: the native part's method and work (cosim.fmi.driven).
+    counts: right-hand sides, steps, rows in times/states, Jacobians; last_h[0]: the last
+    step (a Rosenbrock method's: its next proposal)."""
     t1 = t + h
     if own_drive:
         _towards(C, hist_t, hist_y, n_pts, z_ptr, guess, t, t1)
     n = 0
-    calls, steps = 0, 0
+    calls, steps, jacs = 0, 0, 0
     t_from = t
     for j in range(1, NODES.size):
         ts = t1 if j == NODES.size - 1 else t + NODES[j] * h
-        code, h_step, c, st, rows = interval(
+        code, h_step, c, jc, st, rows = interval(
             t_from, x, ts, h_last, tol[0], tol[1], tol[2], tol[3], prog, buf, (S, idx, C, t),
-            grid, pos, has_grid, W, times[n:n + ROWS], states[n:n + ROWS])
+            grid, pos, has_grid, W, method, R, piv, scratch, times[n:n + ROWS],
+            states[n:n + ROWS])
         if code != DONE:
             return BAIL
         calls += c
+        jacs += jc
         steps += st
         h_last = h_step
         n += rows
@@ -122,7 +128,7 @@ def run_pass(t, h, x, h_last, C, own_drive, idx, guess, hist_t, hist_y, n_pts, u
         if code != costep.OK:
             return FAILED
         current[z_ptr[k]:z_ptr[k + 1]] = y
-    counts[CALLS], counts[STEPS], counts[ROWS_OUT] = calls, steps, n
+    counts[CALLS], counts[STEPS], counts[ROWS_OUT], counts[JACS] = calls, steps, n, jacs
     last_h[0] = h_last
     return OK
 
@@ -149,7 +155,7 @@ class CompiledPass:
         self.times, self.states = np.empty(n_rows), np.empty((n_rows, plan.n_states))
         self.node_x = np.empty((NODES.size - 1, plan.n_states))
         self.node_S = np.empty((NODES.size - 1, plan.S.size))
-        self.counts, self.last_h = np.zeros(3, dtype=np.int64), np.zeros(1)
+        self.counts, self.last_h = np.zeros(4, dtype=np.int64), np.zeros(1)
         self.fmu_states = np.zeros(len(members), dtype=np.int64)     # where dirty: saved
         self.dirty = np.zeros(len(members), dtype=np.bool_)
         self.ran = 0
@@ -190,7 +196,8 @@ class CompiledPass:
         for e in run.time_events:
             if e.block.next_time_event(t) < t1:
                 return False
-        return run.method == "RK45" and bool(run.h_last) and not run.pieces
+        return (run.method == run.driven.method and (bool(run.h_last) or run.method != "RK45")
+                and not run.pieces)
 
     def run_pass(self, t, h, x, guess, pred):
         """(x at t + h, outputs z) of the pass from (t, x), the FMU outputs going towards
@@ -212,23 +219,25 @@ class CompiledPass:
             C = np.hstack([m.coefficients(1, t) for m in members])
         else:
             C = np.empty((4, run.idx.size))
-        code = run_pass(float(t), float(h), x, float(run.h_last), C, guess is not None,
-                        run.driven.idx, np.ascontiguousarray(pred if guess is None else guess,
-                                                             dtype=float), *self._history,
+        h_last = float(run.h_last or np.inf)
+        ends = np.ascontiguousarray(pred if guess is None else guess, dtype=float)
+        code = run_pass(float(t), float(h), x, h_last, C, guess is not None, run.driven.idx,
+                        ends, *self._history,
                         self.z_ptr, self.tol, plan.fused.prog, plan.fused.B, plan.S,
-                        run.driven.grid, run.grid_pos, run.grid is not None, run.driven.W,
+                        run.driven.grid, run.grid_pos, run.grid is not None, *run.driven.args(),
                         self.times, self.states, self.node_x, self.node_S, self.cells, states,
                         dirty, self.interp, self.feed, self.in_index, self.in_ptr, z,
                         self.counts, self.last_h)
-        for m in members:
-            m.dirty = True
+        if code != BAIL:                        # BAIL: no FMU touched (the native part's)
+            for m in members:
+                m.dirty = True
         if code != OK:
             return None
         self.ran += 1
-        calls, steps, n = self.counts.tolist()
+        calls, steps, n, jacs = self.counts.tolist()
         run.driven.counts["compiled"] += NODES.size - 1
         run.steps += steps
-        run._tally(calls, 0)
+        run._tally(calls, jacs)
         run.set_drive(t, C)
         for k in range(n):                      # the grid rows inside the step
             plan.continuous_outputs(self.times[k], self.states[k])

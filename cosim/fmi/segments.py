@@ -90,12 +90,13 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
                     bound = grid[pos]
                 if method == 1:
                     ok, t_new, h_abs, c = rodas.step(ts, y, min(h_abs, max_step), bound, rtol,
-                                                     atol, t_left, prog, buf, scratch, R, piv)
+                                                     atol, t_left, prog, buf, scratch, R, piv,
+                                                     drive)
                     jacs += 1
                 else:
                     ok, t_new, h_abs, c, j = rosw.step(ts, y, min(h_abs, max_step), bound,
                                                        rtol, atol, t_left, prog, buf, scratch,
-                                                       R, piv)
+                                                       R, piv, drive)
                     jacs += j
             else:
                 ok, t_new, h_abs, c = rk45.step(ts, y, h_abs, t_stop, max_step, rtol, atol,

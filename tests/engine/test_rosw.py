@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from cosim import program as pg
-from cosim import rodas, rosw
+from cosim import rk45, rodas, rosw
 from cosim.diagram import Diagram
 from cosim.plan import Plan
 from cosim_blocks.continuous import TransferFunction
@@ -42,7 +42,8 @@ class Stepper:
     def step(self, t, y, h, t_bound, rtol=1e3, atol=1e3):
         rodas.rhs(t, y, np.inf, self.f.prog, self.f.B, self.R[2 * self.n + rodas.F0])
         ok, t_new, h_next, c, j = rosw.step(t, y, h, t_bound, rtol, atol, np.inf, self.f.prog,
-                                            self.f.B, self.scratch, self.R, self.piv)
+                                            self.f.B, self.scratch, self.R, self.piv,
+                                            rk45.no_drive(self.f.B))
         assert ok
         self.calls, self.jacobians = self.calls + c + 1, self.jacobians + j
         y[:] = self.R[2 * self.n + rodas.Y_NEW]
