@@ -238,9 +238,12 @@ def master_report(quick, log):
              "oscillator max |x1 - exact| (m), amplitude 0.1 m; 'diverged' above 1e3",
              "iterations = passes over the macro step (native part integrated, every FMU "
              "stepped); rollbacks = passes repeated from the saved state; compiled passes = "
-             "those run as one compiled call (cosim.fmi.passes: every FMU compiled, RK45 "
-             "between the nodes, Gauss-Seidel, outputs at the ends, no native event inside "
-             "the step), the others Python's",
+             "those run as one compiled call (cosim.fmi.passes: every FMU compiled, the "
+             "native part compiled between the nodes, Gauss-Seidel, outputs at the ends, no "
+             "native event inside the step), the others Python's",
+             "between the nodes: auto's method, as the hold's (result.info['between_nodes']): "
+             "ROS34PW2 on the robot's full runs (the reference generator's mode -1e4 1/s, its "
+             "Jacobian kept across nodes and passes), LSODA in the quick mode (short runs)",
              "implicit Newton starts each step from the outputs extrapolated quadratically: "
              "most steps converge in their first pass"]
     if quick:
