@@ -83,6 +83,23 @@ def _lu_solve(lu, piv, b):
 
 
 @njit(cache=True)
+def combine(y, W, M, E, rtol, atol):
+    """W[Y_NEW] = y + sum_s M_s W[s], a Rosenbrock step's new state from its stages W[s];
+    returns the RMS over the states of sum_s E_s W[s] (the error estimate) scaled by
+    atol + rtol max(|y|, |y_new|)."""
+    n, err = y.size, 0.0
+    for i in range(n):
+        acc, e = y[i], 0.0
+        for s in range(M.size):
+            acc += M[s] * W[s, i]
+            e += E[s] * W[s, i]
+        W[Y_NEW, i] = acc
+        scale = atol + rtol * max(abs(y[i]), abs(acc))
+        err += (e / scale) ** 2
+    return np.sqrt(err / n) if n else 0.0
+
+
+@njit(cache=True)
 def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive):
     """One accepted Rodas3 step from (t, y) of at most h (s) towards t_bound, with
     R[2n + F0] = f(t, y): (accepted, t_new, next h, right-hand sides evaluated); the new
@@ -132,16 +149,7 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive
                     acc += C[s, j] / hh * W[j, i]
                 K[i] = acc
             _lu_solve(LU, piv, K)
-        err = 0.0
-        for i in range(n):
-            acc, e = y[i], 0.0
-            for s in range(STAGES):
-                acc += M[s] * W[s, i]
-                e += E[s] * W[s, i]
-            W[Y_NEW, i] = acc
-            scale = atol + rtol * max(abs(y[i]), abs(acc))
-            err += (e / scale) ** 2
-        err = np.sqrt(err / n) if n else 0.0
+        err = combine(y, W, M, E, rtol, atol)
         if not np.isfinite(err):
             return False, t, hh, calls
         fac = FAC_SAFE / err ** (1.0 / ORDER_ERROR) if err > 0.0 else FAC_MAX

@@ -13,7 +13,8 @@ from numba import njit
 
 from . import program as pg
 from . import rk45
-from .rodas import F0, FCN, TMP, Y_NEW, _lu_factor, _lu_solve
+from . import rodas
+from .rodas import F0, FCN, TMP, Y_NEW, _lu_factor, _lu_solve, combine
 
 STAGES, GAMMA, ORDER_ERROR = 4, 0.435866521508459, 3.0
 FAC_MIN, FAC_MAX, FAC_SAFE, FAC_REJECT = 0.2, 6.0, 0.9, 0.1
@@ -114,16 +115,7 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive
             if scale != 1.0:
                 for i in range(n):
                     K[i] *= scale
-        err = 0.0
-        for i in range(n):
-            acc, e = y[i], 0.0
-            for s in range(STAGES):
-                acc += M[s] * W[s, i]
-                e += E[s] * W[s, i]
-            W[Y_NEW, i] = acc
-            scale_i = atol + rtol * max(abs(y[i]), abs(acc))
-            err += (e / scale_i) ** 2
-        err = np.sqrt(err / n) if n else 0.0
+        err = combine(y, W, M, E, rtol, atol)
         if not np.isfinite(err) and fresh:
             return False, t, hh, calls, jacs
         fac = FAC_SAFE / err ** (1.0 / ORDER_ERROR) if err > 0.0 else FAC_MAX
@@ -140,3 +132,19 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive
             continue
         hh *= FAC_REJECT if rejected else fac
         rejected = True
+
+
+@njit(cache=True)
+def grid_step(method, t, y, h, t_stop, grid, pos, has_grid, rtol, atol, t_left, prog, buf,
+              scratch, R, piv, drive):
+    """One step of Rodas3 (method 1) or this method from (t, y), of at most h (s), towards
+    t_stop, ending at the grid point grid[pos] where that comes first (a Rosenbrock step has
+    no dense output): (accepted, t_new, next h, right-hand sides, Jacobians), as `step`."""
+    bound = t_stop
+    if has_grid and pos < grid.size and t + 1e-12 * max(1.0, abs(t)) < grid[pos] < bound:
+        bound = grid[pos]
+    if method == 1:
+        ok, t_new, h_next, calls = rodas.step(t, y, h, bound, rtol, atol, t_left, prog, buf,
+                                              scratch, R, piv, drive)
+        return ok, t_new, h_next, calls, 1
+    return step(t, y, h, bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive)

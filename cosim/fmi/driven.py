@@ -43,18 +43,9 @@ def interval(t, x, t_stop, h_abs, rtol, atol, max_step, floor, prog, buf, drive,
     h_abs = min(h_abs, t_stop - t)
     while True:
         if stiff:                 # no dense output: a step ends at each grid point instead
-            bound = t_stop
-            if has_grid and pos < ng and t + 1e-12 * max(1.0, abs(t)) < grid[pos] < bound:
-                bound = grid[pos]
-            if method == 1:
-                ok, t_new, h_abs, c = rodas.step(t, y, min(h_abs, max_step), bound, rtol,
-                                                 atol, t_left, prog, buf, scratch, R, piv,
-                                                 drive)
-                j = 1
-            else:
-                ok, t_new, h_abs, c, j = rosw.step(t, y, min(h_abs, max_step), bound, rtol,
-                                                   atol, t_left, prog, buf, scratch, R, piv,
-                                                   drive)
+            ok, t_new, h_abs, c, j = rosw.grid_step(method, t, y, min(h_abs, max_step), t_stop,
+                                                    grid, pos, has_grid, rtol, atol, t_left,
+                                                    prog, buf, scratch, R, piv, drive)
             jacs += j
         else:
             ok, t_new, h_abs, c = rk45.step(t, y, h_abs, t_stop, max_step, rtol, atol,

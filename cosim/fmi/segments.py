@@ -90,19 +90,11 @@ def run_segments(prog, buf, S, x, cells, period, offset, count, in_index, in_ptr
         calls, jacs, ts, h_abs, small = 1, 0, t, min(h_last, t_stop - t), 0
         while code == DONE:
             if stiff:             # no dense output: a step ends at each grid point instead
-                bound = t_stop
-                if has_grid and pos < ng and ts + 1e-12 * max(1.0, abs(ts)) < grid[pos] < bound:
-                    bound = grid[pos]
-                if method == 1:
-                    ok, t_new, h_abs, c = rodas.step(ts, y, min(h_abs, max_step), bound, rtol,
-                                                     atol, t_left, prog, buf, scratch, R, piv,
-                                                     drive)
-                    jacs += 1
-                else:
-                    ok, t_new, h_abs, c, j = rosw.step(ts, y, min(h_abs, max_step), bound,
-                                                       rtol, atol, t_left, prog, buf, scratch,
-                                                       R, piv, drive)
-                    jacs += j
+                ok, t_new, h_abs, c, j = rosw.grid_step(method, ts, y, min(h_abs, max_step),
+                                                        t_stop, grid, pos, has_grid, rtol, atol,
+                                                        t_left, prog, buf, scratch, R, piv,
+                                                        drive)
+                jacs += j
             else:
                 ok, t_new, h_abs, c = rk45.step(ts, y, h_abs, t_stop, max_step, rtol, atol,
                                                 t_left, prog, buf, W, drive)
