@@ -71,8 +71,9 @@ def test_the_compiled_pass_gives_the_python_pass_on_the_robot(robot_fmu, monkeyp
     assert compiled.info["rollbacks"] > 0 and np.ptp(compiled["robot.qa[1]"]) > 1e-3
 
 
-def gains(path, coupling):
-    """x' = 2 (-x) through two gain FMUs in a row (g1: -1, g2: 2), x(0) = 1: x = exp(-2 t)."""
+def gains(path, coupling, solver="RK45", **options):
+    """x' = 2 (-x) through two gain FMUs in a row (g1: -1, g2: 2; steps of 20 ms), x(0) = 1:
+    x = exp(-2 t); options: simulate's (default t_end 1 s, output_interval 10 ms)."""
     d = Diagram("gains")
     d.add(Integrator("int", x0=1.0))
     d.add(FMU("g1", path=path, step=0.02, start={"k": -1.0}))
@@ -80,8 +81,8 @@ def gains(path, coupling):
     d.connect("int.y", "g1.u")
     d.connect("g1.y", "g2.u")
     d.connect("g2.y", "int.u")
-    return d.simulate(t_end=1.0, coupling=coupling, solver="RK45", rtol=1e-8, atol=1e-10,
-                      output_interval=0.01)
+    return d.simulate(coupling=coupling, solver=solver, rtol=1e-8, atol=1e-10,
+                      **{"t_end": 1.0, "output_interval": 0.01, **options})
 
 
 def test_the_compiled_pass_gives_the_python_pass_on_a_pair_of_feedthrough_fmus(gain_fmu,

@@ -11,12 +11,11 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.diagram import Diagram
 from cosim.fmi import driven
-from cosim.fmi.block import FMU
-from cosim_blocks.continuous import Integrator
 from tests.fmi.test_master_pass import (DIAGRAMS, assert_same, both, gain_fmu,  # noqa: F401
-                                        robot_fmu)
+                                        gains, robot_fmu)
+
+EXPLICIT = {"scheme": "explicit", "order": "gauss-seidel", "extrapolation": "linear"}
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 NEWTON = {"scheme": "implicit", "iteration": "newton"}
@@ -77,26 +76,14 @@ def test_a_native_part_not_stiff_over_the_run_keeps_rk45(robot_fmu):  # noqa: F8
     assert r.info["jacobian_evaluations"] == 0
 
 
-def gains(path, solver, **options):
-    """x' = 2 (-x) through two gain FMUs (g1: -1, g2: 2; steps of 20 ms), x(0) = 1."""
-    d = Diagram("gains")
-    d.add(Integrator("int", x0=1.0))
-    d.add(FMU("g1", path=path, step=0.02, start={"k": -1.0}))
-    d.add(FMU("g2", path=path, step=0.02, start={"k": 2.0}))
-    d.connect("int.y", "g1.u")
-    d.connect("g1.y", "g2.u")
-    d.connect("g2.y", "int.u")
-    coupling = {"scheme": "explicit", "order": "gauss-seidel", "extrapolation": "linear"}
-    return d.simulate(coupling=coupling, solver=solver, rtol=1e-8, atol=1e-10, **options)
-
-
 def test_intervals_the_compiled_code_cannot_take_run_radau(gain_fmu):  # noqa: F811
     """Steps held so short that an interval's rows (one a step, no output grid) do not fit
     the compiled interval's: every interval left to scipy, ROS34PW2's there run by Radau;
     with the output grid the compiled intervals run ROS34PW2."""
     short = 0.005 / (2 * driven.ROWS)             # s: the nodes are 5 ms apart
-    bailed = gains(gain_fmu, "ROS34PW2", t_end=0.04, max_step=short)
-    compiled = gains(gain_fmu, "ROS34PW2", t_end=1.0, output_interval=0.01)
+    bailed = gains(gain_fmu, EXPLICIT, "ROS34PW2", t_end=0.04, max_step=short,
+                   output_interval=None)
+    compiled = gains(gain_fmu, EXPLICIT, "ROS34PW2")
     for r in (bailed, compiled):
         assert r.info["between_nodes"] == "compiled ROS34PW2"
         np.testing.assert_allclose(r["int.y"], np.exp(-2 * r.time), atol=2e-3)
