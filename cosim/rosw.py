@@ -35,6 +35,15 @@ ALPHA = np.array([0.0, 0.87173304301691800, 0.73157995778885238, 1.0])
 H_LU, AGE, KEPT = range(-3, 0)
 
 
+METHODS = ("RK45", "Rodas3", "ROS34PW2")   # by index: the compiled loops' method, grid_step's
+RODAS3 = METHODS.index("Rodas3")
+
+
+def method_work(method, n):
+    """(R, piv): the work of `grid_step` with one of METHODS over n states (RK45: none)."""
+    return work(n) if method == "ROS34PW2" else rodas.work(n if method == "Rodas3" else 0)
+
+
 def work(n):
     """The work array of `step` for n states (rows: J, LU, cosim.rodas's rows from its
     stages to TMP, then rows for the 3 numbers) and its pivots; no Jacobian kept."""
@@ -137,13 +146,13 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive
 @njit(cache=True)
 def grid_step(method, t, y, h, t_stop, grid, pos, has_grid, rtol, atol, t_left, prog, buf,
               scratch, R, piv, drive):
-    """One step of Rodas3 (method 1) or this method from (t, y), of at most h (s), towards
+    """One step of Rodas3 (method RODAS3) or this method from (t, y), of at most h (s), towards
     t_stop, ending at the grid point grid[pos] where that comes first (a Rosenbrock step has
     no dense output): (accepted, t_new, next h, right-hand sides, Jacobians), as `step`."""
     bound = t_stop
     if has_grid and pos < grid.size and t + 1e-12 * max(1.0, abs(t)) < grid[pos] < bound:
         bound = grid[pos]
-    if method == 1:
+    if method == RODAS3:
         ok, t_new, h_next, calls = rodas.step(t, y, h, bound, rtol, atol, t_left, prog, buf,
                                               scratch, R, piv, drive)
         return ok, t_new, h_next, calls, 1

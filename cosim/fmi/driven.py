@@ -17,11 +17,11 @@ import numpy as np
 from numba import njit
 
 from cosim import rk45, rodas, rosw
+from cosim.rosw import METHODS   # the method by index
 from cosim.overflow import within
 from cosim.stepping import STALL_FLOOR
 
 DONE, BAIL = 0, 1
-METHODS = ("RK45", "Rodas3", "ROS34PW2")              # by index, as cosim.fmi.segments'
 STALL_COUNT = 10_000                                  # cosim.simulate's
 ROWS = 256                                            # rows to record, per interval
 
@@ -138,8 +138,7 @@ class Driven:
         """Integrate with `method` (one of METHODS) from now on: new work, no Jacobian."""
         n = self.plan.n_states
         self.method = method
-        self.R, self.piv = (rosw.work(n) if method == "ROS34PW2" else
-                            rodas.work(n if method == "Rodas3" else 0))
+        self.R, self.piv = rosw.method_work(method, n)
 
     def save(self):
         """What a rolled-back pass needs to repeat exactly: the kept Jacobian and LU."""

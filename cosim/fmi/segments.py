@@ -20,6 +20,7 @@ import numpy as np
 from numba import carray, njit
 
 from cosim import rk45, rodas, rosw
+from cosim.rosw import METHODS   # the method by index (istate[STIFF])
 from cosim import program as pg
 from cosim.plan import CONST, CONT, DISC
 from cosim.pointers import int_pointer
@@ -29,7 +30,6 @@ from . import costep, hits
 DONE, ROOM, NOT_FINITE, FAILED, BAIL, PAUSE = range(6)
 T, T_START, T_END, H_LAST, T_PAUSE, RTOL, ATOL, MAX_STEP, FLOOR = range(9)    # fstate
 GRID_POS, N_ROWS, WHICH, CODE, HAS_GRID, NFEV, NJEV, STIFF = range(8)         # istate
-METHODS = ("RK45", "Rodas3", "ROS34PW2")              # istate[STIFF]: the run's, by index
 BUDGET = 1 << 14                                      # intervals per call
 RESERVE = 3           # rows kept free in an interval for those after it (grid before t, t)
 STALL_COUNT = 10_000                                  # cosim.simulate's
@@ -214,8 +214,7 @@ class SegmentLoop(hits.HitLoop):
         n = run.plan.n_states
         self.method = method                  # between the points: one of METHODS
         self.W = np.zeros((rk45.WORK_ROWS, n) if method == "RK45" else (1, n))
-        self.R, self.piv = (rosw.work(n) if method == "ROS34PW2" else
-                            rodas.work(n if method == "Rodas3" else 0))
+        self.R, self.piv = rosw.method_work(method, n)
         self.scratch = run.plan.fused._scratch()
         self.cap = 4096
 
