@@ -18,6 +18,7 @@ import numpy as np
 from numba import carray, njit
 
 from cosim import program as pg
+from cosim import rk45
 from cosim.pointers import int_pointer
 
 from . import costep
@@ -26,13 +27,6 @@ from .members import MOMENTS, NODES, WEIGHTS
 
 OK, BAIL, FAILED = 0, 1, 2
 CALLS, STEPS, ROWS_OUT, JACS = range(4)                     # the counts array
-
-
-@njit(cache=True)
-def _drive(S, idx, C, t0, t):
-    dt = t - t0
-    for i in range(idx.size):
-        S[idx[i]] = C[0, i] + dt * (C[1, i] + dt * (C[2, i] + dt * C[3, i]))
 
 
 @njit(cache=True)
@@ -93,7 +87,7 @@ def run_pass(t, h, x, h_last, C, own_drive, idx, guess, hist_t, hist_y, n_pts, u
         if has_grid:
             pos += rows
         t_left = np.nextafter(ts, -np.inf)
-        _drive(S, idx, C, t, t_left)
+        rk45.drive_at(t_left, (S, idx, C, t))
         pg.outputs(t_left, x, prog, buf)
         node_x[j - 1] = x
         node_S[j - 1] = S
@@ -111,7 +105,7 @@ def run_pass(t, h, x, h_last, C, own_drive, idx, guess, hist_t, hist_y, n_pts, u
         for j in range(1, NODES.size):
             S[:] = node_S[j - 1]
             t_left = np.nextafter(t1 if j == NODES.size - 1 else t + NODES[j] * h, -np.inf)
-            _drive(S, idx, Cs, t, t_left)
+            rk45.drive_at(t_left, (S, idx, Cs, t))
             pg.outputs(t_left, node_x[j - 1], prog, buf)
             for i in range(lo, hi):
                 samples[j, i - lo] = S[in_index[i]]
