@@ -30,7 +30,8 @@ import numpy as np
 from .timing import in_turns
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-HEADER = ["case", "path", "median wall (s)", "x native", "error (rad)", "RHS calls", "x fmpy"]
+HEADER = ["case", "path", "median wall (s)", "native in the same turns (s)", "x native",
+          "error (rad)", "RHS calls", "x fmpy"]
 
 
 def _error(grid, ref_qa, qa, times):
@@ -79,11 +80,12 @@ def fmu_rows(quick, log, out_dir, repeats=5):
         r = outs[1]
         if hasattr(r, "info") and "between_points" in r.info:     # the native part's method
             label = f"{label} ({r.info['between_points']} between the points)"
-        rows.append([case, label, f"{walls[1]:.4g}", f"{walls[1] / walls[0]:.3g}",
+        rows.append([case, label, f"{walls[1]:.4g}", f"{walls[0]:.4g}", f"{walls[1] / walls[0]:.3g}",
                      f"{_error(grid, ref_qa, *qa_of(r)):.2e}", _calls(r),
                      f"{walls[1] / walls[2]:.3g}" if baseline else "-"])
         if baseline:
-            rows.append([case, baseline[0], f"{walls[2]:.4g}", f"{walls[2] / walls[0]:.3g}",
+            rows.append([case, baseline[0], f"{walls[2]:.4g}", f"{walls[0]:.4g}",
+                         f"{walls[2] / walls[0]:.3g}",
                          f"{_error(grid, ref_qa, *baseline[2](outs[2])):.2e}", "-", "1"])
 
     for label, overrides in (("robot ME FMU, compiled", {}),
@@ -122,7 +124,7 @@ def fmu_rows(quick, log, out_dir, repeats=5):
             lambda r, port=port: (np.column_stack([r[f"loop.{port}[{j}]"] for j in (1, 2, 3)]),
                                   r.time), baseline)
     wall_native = statistics.median(native_walls)
-    return [["joint step", "native robot block", f"{wall_native:.4g}", "1", "-",
+    return [["joint step", "native robot block", f"{wall_native:.4g}", "-", "1", "-",
              ref.info.get("rhs_evaluations", "-"), "-"]] + rows
 
 
@@ -295,8 +297,8 @@ def fmu_report(quick, log):
     """The section as (title, header, rows, notes) tuples for benchmarks.report.document."""
     title = "FMUs in the loop: compiled path, fmpy path, fmpy"
     repeats = 1 if quick else 5
-    notes = [f"x native = median wall / the native joint step's, timed in turns with it "
-             f"({repeats} rounds after a warm-up, garbage collector off); x fmpy = the same "
+    notes = [f"x native = median wall / the native joint step's median in the same turns (its "
+             f"own column; {repeats} rounds after a warm-up, garbage collector off); x fmpy = the same "
              f"against fmpy.simulate_fmu on the same FMU, timed in the same turns; the native row: the "
              f"median of its times over all rows; error = max |qa - native qa| (rad) on the "
              f"native run's output grid",
