@@ -61,7 +61,12 @@ def _call(prog, k, t, xp, bp, out, matrix=False):
 def _run(prog, start, stop, t, x, B, dx):
     """Rows start..stop (COPY, OUT, DER) of the program (run-time bounds: one compile for
     every section)."""
-    xp, bp, fp = _address(x), _address(B), _address(dx)
+    _run_at(prog, start, stop, t, _address(x), _address(B), _address(dx))
+
+
+@njit(cache=True)
+def _run_at(prog, start, stop, t, xp, bp, fp):
+    """_run over the addresses of x, B and dx."""
     for k in range(start, stop):
         op = prog[k, 0]
         if op == COPY:
@@ -162,6 +167,15 @@ def rhs_into(t, x, prog, B, dx):
     """dx/dt at (t, x) into dx: the outputs the derivatives need, then the derivatives."""
     _run(prog, prog[0, STATE_OUTPUTS], prog[0, STATE_OUTPUTS + 1], t, x, B, dx)
     derivatives_into(t, x, prog, B, dx)
+
+
+@njit(cache=True)
+def rhs_at(t, xp, prog, B, fp):
+    """rhs_into with x and dx given by address (n float64 each, n the program's states): a
+    solver's rows of one work array, no views."""
+    bp = _address(B)
+    _run_at(prog, prog[0, STATE_OUTPUTS], prog[0, STATE_OUTPUTS + 1], t, xp, bp, bp)
+    _run_at(prog, prog[0, DERIVATIVES], prog[0, DERIVATIVES + 1], t, xp, bp, fp)
 
 
 @njit(cache=True)

@@ -14,7 +14,8 @@ from numba import njit
 from . import program as pg
 from . import rk45
 from . import rodas
-from .rodas import F0, FCN, TMP, Y_NEW, _lu_factor, _lu_solve, combine
+from .pointers import F8
+from .rodas import F0, FCN, TMP, Y_NEW, _lu_factor, combine
 
 STAGES, GAMMA, ORDER_ERROR = 4, 0.435866521508459, 3.0
 FAC_MIN, FAC_MAX, FAC_SAFE, FAC_REJECT = 0.2, 6.0, 0.9, 0.1
@@ -46,8 +47,10 @@ def method_work(method, n):
 
 def work(n):
     """The work array of `step` for n states (rows: J, LU, cosim.rodas's rows from its
-    stages to TMP, then rows for the 3 numbers) and its pivots; no Jacobian kept."""
-    return np.zeros((2 * n + TMP + 1 + -(-3 // n), n)), np.zeros(n, dtype=np.int64)
+    stages to TMP, then rows for the 3 numbers) and its pivots with the factors' pattern
+    (_factor); no Jacobian kept."""
+    return (np.zeros((2 * n + TMP + 1 + -(-3 // n), n)),
+            np.zeros(3 * n + 2 + n * n, dtype=np.int64))
 
 
 @njit(cache=True)
@@ -75,16 +78,18 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive
     the new state in R[2n + Y_NEW]. Not accepted: the step got too small, the iteration
     matrix is singular or the values are not finite (the caller leaves the interval to
     scipy). drive: signals that follow a polynomial in time (cosim.rk45.rhs; no_drive:
-    none)."""
+    none). The stages work on R's rows in place (indices and addresses, no views)."""
     n = y.size
-    J, LU, W, keep = R[:n], R[n:2 * n], R[2 * n:], _numbers(R)
+    keep = _numbers(R)
     jacs, fresh = 0, False
     if keep[KEPT] == 0.0 or keep[AGE] >= MAX_AGE:
-        _jacobian(t, y, t_left, prog, buf, scratch, J, keep, drive)
+        _jacobian(t, y, t_left, prog, buf, scratch, R[:n], keep, drive)
         jacs, fresh = 1, True
     calls = 0
     span = t_bound - t
     hh, proposal, rejected = min(h, span), h, False
+    w = 2 * n                                       # R's row of the first stage
+    arg, fcn = pg._address(R) + F8 * n * (w + Y_NEW), pg._address(R) + F8 * n * (w + FCN)
     while True:
         last = t + hh >= t_bound or t_bound - (t + hh) < 1e-12 * abs(t_bound)
         if last:
@@ -95,36 +100,38 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive
             ghinv = 1.0 / (GAMMA * hh)
             for i in range(n):
                 for j in range(n):
-                    LU[i, j] = -J[i, j]
-                LU[i, i] += ghinv
-            if not _lu_factor(LU, piv):
+                    R[n + i, j] = -R[i, j]
+                R[n + i, i] += ghinv
+            if not _factor(R[n:w], piv):
                 keep[KEPT] = 0.0
                 return False, t, hh, calls, jacs
             keep[H_LU] = hh
         scale = hh / keep[H_LU]          # factors at a step within rounding: W = J h_lu / hh
         for s in range(STAGES):
-            K = W[s]
+            k = w + s
             if s == 0:
                 for i in range(n):
-                    W[FCN, i] = W[F0, i]
+                    R[w + FCN, i] = R[w + F0, i]
             else:
                 for i in range(n):
                     acc = y[i]
                     for j in range(s):
-                        acc += A[s, j] * W[j, i]
-                    W[Y_NEW, i] = acc
-                rk45.rhs(t + ALPHA[s] * hh, W[Y_NEW], t_left, prog, buf, W[FCN], drive)
+                        acc += A[s, j] * R[w + j, i]
+                    R[w + Y_NEW, i] = acc
+                tc = min(t + ALPHA[s] * hh, t_left)          # cosim.rk45.rhs's
+                rk45.drive_at(tc, drive)
+                pg.rhs_at(tc, arg, prog, buf, fcn)
                 calls += 1
             for i in range(n):
-                acc = W[FCN, i]
+                acc = R[w + FCN, i]
                 for j in range(s):
-                    acc += C[s, j] / hh * W[j, i]
-                K[i] = acc
-            _lu_solve(LU, piv, K)
+                    acc += C[s, j] / hh * R[w + j, i]
+                R[k, i] = acc
+            _solve(R, k, piv)
             if scale != 1.0:
                 for i in range(n):
-                    K[i] *= scale
-        err = combine(y, W, M, E, rtol, atol)
+                    R[k, i] *= scale
+        err = combine(y, R[w:], M, E, rtol, atol)
         if not np.isfinite(err) and fresh:
             return False, t, hh, calls, jacs
         fac = FAC_SAFE / err ** (1.0 / ORDER_ERROR) if err > 0.0 else FAC_MAX
@@ -136,11 +143,58 @@ def step(t, y, h, t_bound, rtol, atol, t_left, prog, buf, scratch, R, piv, drive
             t_new = t_bound if last else t + hh
             return True, t_new, max(proposal, hh * fac) if last else hh * fac, calls, jacs
         if not fresh:                    # rejected with a kept Jacobian: a new one, same step
-            _jacobian(t, y, t_left, prog, buf, scratch, J, keep, drive)
+            _jacobian(t, y, t_left, prog, buf, scratch, R[:n], keep, drive)
             jacs, fresh = jacs + 1, True
             continue
         hh *= FAC_REJECT if rejected else fac
         rejected = True
+
+
+@njit(cache=True)
+def _factor(LU, piv):
+    """cosim.rodas._lu_factor of LU, and the rows of the factors' non-zeros into piv past the
+    pivots (for _solve): the start in piv of each row's columns of L (piv[n + i]; n + 1 of
+    them), of U (piv[2n + 1 + i]; n + 1), then the columns."""
+    if not _lu_factor(LU, piv):
+        return False
+    n = LU.shape[0]
+    q = 3 * n + 2
+    for part in range(2):
+        ptr = n + part * (n + 1)
+        for i in range(n):
+            piv[ptr + i] = q
+            lo, hi = (i + 1, n) if part else (0, i)
+            for j in range(lo, hi):
+                if LU[i, j] != 0.0:
+                    piv[q] = j
+                    q += 1
+        piv[ptr + n] = q
+    return True
+
+
+@njit(cache=True)
+def _solve(R, k, piv):
+    """cosim.rodas._lu_solve with the factors in R[n:2n] (n = R's columns) on row k of R, in
+    place, over the factors' non-zeros that _factor listed: the same products in the same
+    order (the zeros it skips are _lu_solve's)."""
+    n = R.shape[1]
+    for i in range(n):
+        p = piv[i]
+        if p != i:
+            R[k, i], R[k, p] = R[k, p], R[k, i]
+    for i in range(n):
+        acc = R[k, i]
+        for q in range(piv[n + i], piv[n + i + 1]):
+            j = piv[q]
+            acc -= R[n + i, j] * R[k, j]
+        R[k, i] = acc
+    up = 2 * n + 1
+    for i in range(n - 1, -1, -1):
+        acc = R[k, i]
+        for q in range(piv[up + i], piv[up + i + 1]):
+            j = piv[q]
+            acc -= R[n + i, j] * R[k, j]
+        R[k, i] = acc / R[n + i, i]
 
 
 @njit(cache=True)

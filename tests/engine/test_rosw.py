@@ -89,3 +89,23 @@ def test_a_step_rejected_with_a_kept_jacobian_is_tried_again_with_a_new_one():
     t, _ = s.step(0.0, y, 0.01, 0.01, rtol=1e-3, atol=1e-6)
     assert t == 0.01 and s.jacobians == 1
     assert s.calls == 1 + 3 + 3                    # f at y, three stages, three again
+
+
+def test_the_sparse_solve_is_the_dense_one_bit_for_bit():
+    """rosw._factor and _solve (over the factors' non-zeros) against cosim.rodas's
+    _lu_factor and _lu_solve on a sparse matrix that needs pivoting."""
+    rng = np.random.default_rng(3)
+    n = 12
+    a = np.where(rng.random((n, n)) < 0.25, rng.normal(size=(n, n)) * 1e3, 0.0)
+    a += np.diag(rng.random(n))                       # small diagonals: rows get swapped
+    R, piv = rosw.work(n)
+    R[n:2 * n] = a
+    dense, dense_piv = a.copy(), np.zeros(n, dtype=np.int64)
+    assert rosw._factor(R[n:2 * n], piv) and rodas._lu_factor(dense, dense_piv)
+    assert np.any(piv[:n] != np.arange(n))
+    np.testing.assert_array_equal(R[n:2 * n], dense)
+    b = rng.normal(size=n)
+    R[2 * n] = b
+    rosw._solve(R, 2 * n, piv)
+    rodas._lu_solve(dense, dense_piv, b)
+    np.testing.assert_array_equal(R[2 * n], b)
