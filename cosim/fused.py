@@ -134,7 +134,7 @@ def build_fused(plan):
     base = _Base(nd, nd + ns, nd + ns + n_p)
     p_off, w_off, p_slices = 0, 0, {}
     structure = _structure(cont)
-    needed = structure[4]
+    needed, feeding = structure[4], structure[5]
     sections = {pg.OUTPUTS: [], pg.STATE_OUTPUTS: [], pg.DERIVATIVES: []}
     calls = {}
     for i, (e, p) in enumerate(zip(cont, params)):
@@ -151,8 +151,10 @@ def build_fused(plan):
             y0, y1 = e.out_slices[0].start + base.S, e.out_slices[-1].stop + base.S
             call = gather + [[pg.OUT, entries[e.name][0], *operands, y0, y1]]
             sections[pg.OUTPUTS] += call
-            if i in needed:
+            if i in feeding:
                 sections[pg.STATE_OUTPUTS] += call
+            elif i in needed:       # a block with states whose outputs no derivative reads
+                sections[pg.STATE_OUTPUTS] += gather
         if e.block.n_states:
             sections[pg.DERIVATIVES] += again + [[pg.DER, entries[e.name][1], *operands,
                                                   e.xs.start, e.xs.stop]]
@@ -190,10 +192,11 @@ def _table(sections, n_states, scratch, band):
 
 
 def _structure(cont):
-    """(owner, inputs, drivers, live, needed) of the continuous blocks (by index in cont):
-    owner maps a signal index to (block, row in its outputs); inputs are a block's input
-    signal indices; drivers the blocks driving them; live: reached from a state; needed:
-    reaching a derivative (the blocks the right-hand side must evaluate)."""
+    """(owner, inputs, drivers, live, needed, feeding) of the continuous blocks (by index in
+    cont): owner maps a signal index to (block, row in its outputs); inputs are a block's
+    input signal indices; drivers the blocks driving them; live: reached from a state;
+    needed: reaching a derivative (the blocks the right-hand side must evaluate); feeding:
+    those of them whose outputs a derivative reads (the state outputs)."""
     owner = {}
     for i, e in enumerate(cont):
         if e.block.outputs:
@@ -207,7 +210,9 @@ def _structure(cont):
         for j in ds:
             consumers[j].append(i)
     stateful = [i for i, e in enumerate(cont) if e.block.n_states]
-    return owner, inputs, drivers, _reach(stateful, consumers), _reach(stateful, drivers)
+    fed = {j for i in stateful for j in drivers[i]}
+    return (owner, inputs, drivers, _reach(stateful, consumers), _reach(stateful, drivers),
+            _reach(fed, drivers))
 
 
 def _reach(start, edges):
@@ -240,7 +245,7 @@ def _jacobian(plan, structure, calls, entries):
     its kernels) are chained in evaluation order: D_b = dy_b/dx over the columns of its
     connected component, from A and the D of the blocks that drive its inputs."""
     cont = plan.cont
-    owner, inputs, drivers, live, needed = structure
+    owner, inputs, drivers, live, needed = structure[:5]
     active = live & needed
     root = list(range(len(cont)))              # union-find: connected components of the wiring
 

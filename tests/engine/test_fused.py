@@ -114,3 +114,25 @@ def test_the_program_refuses_arrays_that_are_not_contiguous():
     with pytest.raises(ValueError, match="C-contiguous"):
         program.rhs_into(0.0, strided, f.prog, f.B, np.empty(plan.n_states))
     np.testing.assert_array_equal(f.rhs(0.0, strided), f.rhs(0.0, np.zeros(plan.n_states)))
+
+
+def test_the_right_hand_side_leaves_out_outputs_no_derivative_reads():
+    """lag's output feeds only a gain: the right-hand side evaluates the step (its input)
+    and lag's derivative, not lag's output; the outputs pass evaluates it."""
+    def make():
+        d = cosim.Diagram("tail")
+        d.add(Step("step", step_time=0.0, final=2.0))
+        d.add(TransferFunction("lag", num=[1.0], den=[0.5, 1.0]))
+        d.add(Gain("view", k=3.0))
+        d.connect("step.y", "lag.u")
+        d.connect("lag.y", "view.u")
+        return d
+    plan, generic = make().compile(fast=True), make().compile(fast=False)
+    lag = next(e for e in plan.entries if e.name == "lag").out_slices[0]
+    x = np.array([0.7])
+    plan.S[lag] = -1.0
+    np.testing.assert_array_equal(plan.rhs(0.1, x), generic.rhs(0.1, x))
+    assert plan.S[lag][0] == -1.0
+    plan.continuous_outputs(0.1, x)
+    generic.continuous_outputs(0.1, x)
+    np.testing.assert_array_equal(plan.S, generic.S)
