@@ -161,23 +161,36 @@ static void compute_initial_state(Instance *inst) {
     }
 }
 
-void instance_update(Instance *inst) {
+/* The parts of `parts` (COMPUTED_*) not yet up to date, after the initial state where it is not
+   known yet: each is computed only when read (a Co-Simulation importer that reads the outputs
+   after doStep does not pay for the derivatives). */
+static void update(Instance *inst, int parts) {
     if (inst->d.mode == MODE_INSTANTIATED || inst->d.mode == MODE_INITIALIZATION) compute_initial_state(inst);
-    if (inst->d.computed) return;
-    model_outputs(TIME, X, U, RP, inst->d.ip, Y);
-    model_derivatives(TIME, X, U, RP, inst->d.ip, DX);
-    if (NZ > 0) model_event_indicators(TIME, X, U, RP, inst->d.ip, Z);
-    inst->d.computed = 1;
+    int missing = parts & ~inst->d.computed;
+    if (missing & COMPUTED_Y) model_outputs(TIME, X, U, RP, inst->d.ip, Y);
+    if (missing & COMPUTED_DX) model_derivatives(TIME, X, U, RP, inst->d.ip, DX);
+    if (NZ > 0 && (missing & COMPUTED_Z)) model_event_indicators(TIME, X, U, RP, inst->d.ip, Z);
+    inst->d.computed |= parts;
 }
 
+void instance_update(Instance *inst) { update(inst, COMPUTED_ALL); }
+
 static int is_parameter(unsigned vr) { return vr >= VR_RP && vr < VR_RP + NRP; }
+
+/* The parts a real variable's value needs (0: none, or only the initial state). */
+static int parts_of(unsigned vr) {
+    if (vr >= VR_Y && vr < VR_Y + NY) return COMPUTED_Y;
+    if (vr >= VR_DX && vr < VR_DX + NX) return COMPUTED_DX;
+    if (vr >= VR_Z && vr < VR_Z + NZ) return COMPUTED_Z;
+    return 0;
+}
 
 int instance_get_real(Instance *inst, unsigned vr, double *value) {
     if (vr >= N_REAL_VR) {
         instance_log(inst, STATUS_ERROR, "logStatusError", "%s: no Float64 variable with value reference %u", inst->name, vr);
         return STATUS_ERROR;
     }
-    if (vr >= VR_Y && !is_parameter(vr)) instance_update(inst);
+    if (vr >= VR_Y && !is_parameter(vr)) update(inst, parts_of(vr));
     *value = inst->d.r[vr];
     return STATUS_OK;
 }
@@ -309,7 +322,7 @@ static int locate_event(Instance *inst, double t0, char *message, size_t size) {
         double mid = 0.5 * (lo + hi), t = t0, h = mid - t0;
         memcpy(inst->x_mid, inst->x_start, sizeof(double) * NX);
         if (solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &t, mid, inst->x_mid, &h, inst->d.tolerance,
-                             inst->d.tolerance, inst->d.work, inst->d.ipiv, message, size) != 0)
+                             inst->d.tolerance, inst->d.work, inst->d.iwork, message, size) != 0)
             return -1;
         model_event_indicators(mid, inst->x_mid, inputs_at(inst, mid), RP, inst->d.ip, inst->z_mid);
         if (crossed(inst->z_start, inst->z_mid)) {
@@ -348,7 +361,6 @@ int instance_do_step(Instance *inst, double t, double h) {
     inst->d.t_input = t_end;
     TIME = t_end;
     inst->d.computed = 0;
-    instance_update(inst);
     return STATUS_OK;
 }
 
@@ -361,13 +373,13 @@ static int step_to(Instance *inst, double t_end) {
         int status = 0;
         if (NZ == 0 || !HAS_EVENTS) {
             status = solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size,
-                                      inst->d.tolerance, inst->d.tolerance, inst->d.work, inst->d.ipiv, message,
+                                      inst->d.tolerance, inst->d.tolerance, inst->d.work, inst->d.iwork, message,
                                       sizeof message);
         } else {
             memcpy(inst->x_start, X, sizeof(double) * NX);
             model_event_indicators(t0, X, inputs_at(inst, t0), RP, inst->d.ip, inst->z_start);
             status = solver_step(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size,
-                                 inst->d.tolerance, inst->d.tolerance, inst->d.work, inst->d.ipiv, message, sizeof message);
+                                 inst->d.tolerance, inst->d.tolerance, inst->d.work, inst->d.iwork, message, sizeof message);
             if (status == 0) {
                 model_event_indicators(TIME, X, inputs_at(inst, TIME), RP, inst->d.ip, inst->z_mid);
                 if (crossed(inst->z_start, inst->z_mid)) {

@@ -15,6 +15,7 @@
 #define HAS_EVENTS (NMODES > 0 || TIME_EVENTS)  /* model_event is called at events */
 
 enum { STATUS_OK = 0, STATUS_WARNING = 1, STATUS_DISCARD = 2, STATUS_ERROR = 3 };
+enum { COMPUTED_Y = 1, COMPUTED_DX = 2, COMPUTED_Z = 4, COMPUTED_ALL = 7 };
 
 typedef enum {
     MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_EVENT, MODE_CONTINUOUS, MODE_STEP, MODE_TERMINATED
@@ -24,7 +25,7 @@ typedef enum {
 typedef struct {
     double r[N_REAL_VR];
     int ip[POSITIVE(NIP + NMODES)];
-    int computed;        /* outputs, derivatives and event indicators are up to date */
+    int computed;        /* COMPUTED_* flags: which of outputs, derivatives, event indicators are up to date */
     int state_computed;  /* states hold model_initial_state of the current parameters */
     Mode mode;
     double step_size;    /* CS: the integrator's next step proposal (s) */
@@ -33,10 +34,10 @@ typedef struct {
     double du[POSITIVE(NU)];  /* CS: first derivatives of the inputs (per s), set by the importer */
     double t_input;      /* CS: the time the inputs U hold for (the last communication point) */
     int ramp;            /* CS: some du is not zero: inside doStep u(t) = U + du (t - t_input) */
-    /* CS: the integrator's work space and pivots, with the Jacobian it keeps across doSteps
+    /* CS: the integrator's work spaces, with the Jacobian it keeps across doSteps
        (part of the FMU state, so that a step from a restored state repeats exactly) */
     double work[SOLVER_WORK_SIZE(POSITIVE(NX))];
-    int ipiv[POSITIVE(NX)];
+    int iwork[SOLVER_IWORK_SIZE(POSITIVE(NX))];
 } ModelData;
 
 struct Instance;
@@ -81,7 +82,7 @@ int instance_enter_initialization(Instance *inst, double start_time, int toleran
 int instance_exit_initialization(Instance *inst);
 void instance_set_time(Instance *inst, double t);
 void instance_set_states(Instance *inst, const double *x);
-void instance_update(Instance *inst);  /* outputs, derivatives, event indicators */
+void instance_update(Instance *inst);  /* outputs, derivatives, event indicators (all of them) */
 int instance_event_update(Instance *inst);  /* at an event: 1 | 2 if modes (or discrete states) | states changed */
 int instance_do_step(Instance *inst, double t, double h);
 int instance_set_input_derivative(Instance *inst, unsigned vr, int order, double value);

@@ -41,10 +41,36 @@ size_t solver_work_size(int n) {
     return (size_t)SOLVER_WORK_SIZE(n);
 }
 
+size_t solver_iwork_size(int n) {
+    /* the pivots, then the factors' pattern (lu_pattern) */
+    return (size_t)SOLVER_IWORK_SIZE(n);
+}
+
 void solver_forget(double *work, int n) { work[(size_t)n * n * 2 + (size_t)n * (STAGES + 5) + KEPT] = 0.0; }
 
+/* The nonzeros of the factors of lu, row by row, into pattern (after ipiv's n ints): L's
+   columns of row i at col[lrow[i]..lrow[i+1]), then U's (right of the diagonal) at
+   col[urow[i]..urow[i+1]); n^2 + n + 2 ints. A model's matrix is sparse, and a sum is a chain
+   of dependent subtractions (their latency, not their count, is the cost): the solves run
+   over these lists, without a branch per entry. */
+static void lu_pattern(int n, const double *lu, int *pattern) {
+    int *lrow = pattern, *urow = lrow + n + 1, *col = urow + n + 1, k = 0;
+    for (int i = 0; i < n; i++) {
+        lrow[i] = k;
+        for (int j = 0; j < i; j++)
+            if (lu[i * n + j] != 0.0) col[k++] = j;
+    }
+    lrow[n] = k;
+    for (int i = 0; i < n; i++) {
+        urow[i] = k;
+        for (int j = i + 1; j < n; j++)
+            if (lu[i * n + j] != 0.0) col[k++] = j;
+    }
+    urow[n] = k;
+}
+
 /* LU decomposition with partial pivoting of the n x n row-major a, in place; the diagonal holds
-   the reciprocals of U's. 0: ok. */
+   the reciprocals of U's; ipiv: the pivots (n) and the factors' pattern (lu_pattern). 0: ok. */
 static int lu_factor(int n, double *a, int *ipiv) {
     for (int k = 0; k < n; k++) {
         int p = k;
@@ -68,32 +94,29 @@ static int lu_factor(int n, double *a, int *ipiv) {
         }
         a[k * n + k] = inv;
     }
+    lu_pattern(n, a, ipiv + n);
     return 0;
 }
 
-/* b = scale (LU)^-1 b (sums kept in registers: b and lu may not alias) */
+/* b = scale (LU)^-1 b over the nonzeros in pattern (sums kept in registers: b and lu may not
+   alias); the same operations in the same order as over the full rows with the zeros skipped */
 static void lu_solve(int n, const double *restrict lu, const int *restrict ipiv, double *restrict b,
                      double scale) {
+    const int *lrow = ipiv + n, *urow = lrow + n + 1, *col = urow + n + 1;
     for (int k = 0; k < n; k++) {
         if (ipiv[k] != k) { double s = b[k]; b[k] = b[ipiv[k]]; b[ipiv[k]] = s; }
     }
-    /* the factors' zeros skipped: a model's matrix is sparse, and a sum is a chain of
-       dependent subtractions (their latency, not their count, is the cost) */
     for (int i = 0; i < n; i++) {
+        const double *row = lu + i * n;
         double s = b[i];
-        for (int j = 0; j < i; j++) {
-            double l = lu[i * n + j];
-            if (l != 0.0) s -= l * b[j];
-        }
+        for (int p = lrow[i]; p < lrow[i + 1]; p++) s -= row[col[p]] * b[col[p]];
         b[i] = s;
     }
     for (int i = n - 1; i >= 0; i--) {
+        const double *row = lu + i * n;
         double s = b[i];
-        for (int j = i + 1; j < n; j++) {
-            double u = lu[i * n + j];
-            if (u != 0.0) s -= u * b[j];
-        }
-        b[i] = s * lu[i * n + i];
+        for (int p = urow[i]; p < urow[i + 1]; p++) s -= row[col[p]] * b[col[p]];
+        b[i] = s * row[i];
     }
     if (scale != 1.0)
         for (int i = 0; i < n; i++) b[i] *= scale;
@@ -128,7 +151,7 @@ static double error_norm(int n, const double *y, const double *ynew, const doubl
 }
 
 int solver_step(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, double t_end, double *x,
-                double *h, double rtol, double atol, double *work, int *ipiv,
+                double *h, double rtol, double atol, double *work, int *iwork,
                 char *message, size_t message_size) {
     double *J = work, *lu = J + n * n, *K = lu + n * n;
     double *f0 = K + STAGES * n, *fcn = f0 + n;
@@ -161,7 +184,7 @@ int solver_step(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, doubl
             double ghinv = 1.0 / (GAMMA * hh);
             for (int i = 0; i < n * n; i++) lu[i] = -J[i];
             for (int i = 0; i < n; i++) lu[i * n + i] += ghinv;
-            if (lu_factor(n, lu, ipiv) != 0) {
+            if (lu_factor(n, lu, iwork) != 0) {
                 tail[KEPT] = 0.0;
                 snprintf(message, message_size, "ROS34PW2: singular iteration matrix at t=%g s", *t);
                 return -1;
@@ -183,7 +206,7 @@ int solver_step(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, doubl
             memcpy(Ks, fcn, sizeof(double) * n);
             for (int j = 0; j < s; j++)
                 for (int i = 0; i < n; i++) Ks[i] += C[s][j] / hh * K[j * n + i];
-            lu_solve(n, lu, ipiv, Ks, scale);
+            lu_solve(n, lu, iwork, Ks, scale);
         }
         int finite = 1;
         for (int i = 0; i < n; i++) {
@@ -221,7 +244,7 @@ int solver_step(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, doubl
 }
 
 int solver_integrate(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, double t_end, double *x,
-                     double *h, double rtol, double atol, double *work, int *ipiv,
+                     double *h, double rtol, double atol, double *work, int *iwork,
                      char *message, size_t message_size) {
     for (int steps = 0; *t < t_end; steps++) {
         if (steps >= MAX_STEPS) {
@@ -229,7 +252,7 @@ int solver_integrate(solver_rhs f, solver_jac jac, void *ctx, int n, double *t, 
                      MAX_STEPS, *t, t_end);
             return -1;
         }
-        if (solver_step(f, jac, ctx, n, t, t_end, x, h, rtol, atol, work, ipiv, message, message_size) != 0)
+        if (solver_step(f, jac, ctx, n, t, t_end, x, h, rtol, atol, work, iwork, message, message_size) != 0)
             return -1;
     }
     return 0;

@@ -17,20 +17,23 @@ typedef void (*solver_jac)(void *context, double t, const double *x, double *J);
    is in it: a copy of the work space copies that too). */
 #define SOLVER_WORK_SIZE(n) (2 * (n) * (n) + 9 * (n) + 3)
 size_t solver_work_size(int n);
+/* Number of ints of integer work space (the LU's pivots and the pattern of its nonzeros). */
+#define SOLVER_IWORK_SIZE(n) ((n) * (n) + 2 * (n) + 2)
+size_t solver_iwork_size(int n);
 
 /* Drop the Jacobian kept in work (the model, its states or modes changed). */
 void solver_forget(double *work, int n);
 
 /* One accepted step from *t towards t_end (never past it); arguments as solver_integrate. */
 int solver_step(solver_rhs f, solver_jac jac, void *context, int n, double *t, double t_end, double *x,
-                double *h, double rtol, double atol, double *work, int *ipiv,
+                double *h, double rtol, double atol, double *work, int *iwork,
                 char *message, size_t message_size);
 
 /* Integrate x from *t to t_end (in place). *h: proposed step size in, next proposal out
    (<= 0: choose one). rtol, atol: local error tolerances. work: solver_work_size(n)
-   doubles (zeroed at first: no Jacobian kept), ipiv: n ints. Returns 0 on success; otherwise writes a reason into message. */
+   doubles (zeroed at first: no Jacobian kept), iwork: solver_iwork_size(n) ints. Returns 0 on success; otherwise writes a reason into message. */
 int solver_integrate(solver_rhs f, solver_jac jac, void *context, int n, double *t, double t_end, double *x,
-                     double *h, double rtol, double atol, double *work, int *ipiv,
+                     double *h, double rtol, double atol, double *work, int *iwork,
                      char *message, size_t message_size);
 
 #endif

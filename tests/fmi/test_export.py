@@ -268,6 +268,55 @@ def test_the_co_simulation_integrator_takes_long_steps_on_a_stiff_model(tmp_path
     np.testing.assert_allclose(result["x"][1:], np.cos(t[1:]), atol=1e-5)
 
 
+COUNTING_C = r"""
+#include "model.h"
+/* x' = u - x; the outputs: x and how often the derivatives were evaluated */
+static int calls;
+void model_initial_state(const double *rp, const int *ip, double *x0) { (void)rp; (void)ip; x0[0] = 1.0; }
+void model_derivatives(double t, const double *x, const double *u, const double *rp, const int *ip, double *dx) {
+    (void)t; (void)rp; (void)ip; calls++; dx[0] = u[0] - x[0];
+}
+void model_outputs(double t, const double *x, const double *u, const double *rp, const int *ip, double *y) {
+    (void)t; (void)u; (void)rp; (void)ip; y[0] = x[0]; y[1] = calls;
+}
+void model_event_indicators(double t, const double *x, const double *u, const double *rp, const int *ip,
+                            double *z) {
+    (void)t; (void)x; (void)u; (void)rp; (void)ip; (void)z;
+}
+"""
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_after_do_step_the_derivatives_are_evaluated_when_read(fmi, tmp_path):
+    """doStep leaves outputs, derivatives and event indicators to be computed when read, each
+    part on its own: reading the outputs does not evaluate the derivatives; reading one does,
+    once, with the inputs as they are then."""
+    model = CModel("counting", "x' = u - x", [("counting.c", COUNTING_C)], inputs=[Signal("u")],
+                   outputs=[Signal("y"), Signal("calls")], states=["x"])
+    path = str(export_fmu(model, tmp_path / "counting.fmu", fmi, "cs"))
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = (FMU2Slave if fmi == 2 else FMU3Slave)(guid=md.guid, unzipDirectory=fmpy.extract(path),
+                                                   modelIdentifier="counting", instanceName="c")
+    get = slave.getReal if fmi == 2 else slave.getFloat64
+    put = slave.setReal if fmi == 2 else slave.setFloat64
+    slave.instantiate()
+    if fmi == 2:
+        slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    put([vr["u"]], [2.0])
+    slave.doStep(0.0, 0.1)
+    calls = get([vr["calls"]])[0]
+    assert get([vr["y"], vr["calls"]])[1] == calls            # the outputs again: nothing evaluated
+    x = get([vr["y"]])[0]
+    put([vr["u"]], [3.0])
+    assert get([vr["der(x)"]]) == [3.0 - x]
+    assert get([vr["calls"]]) == [calls + 1]
+    slave.terminate()
+    slave.freeInstance()
+
+
 def _broken(**changes):
     return dataclasses.replace(oscillator_model("broken"), **changes)
 

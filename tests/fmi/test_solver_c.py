@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from cosim import rosw
 from cosim.fmi.export import TEMPLATES
 
 RHS = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_double, ctypes.POINTER(ctypes.c_double),
@@ -25,6 +26,8 @@ def solver(tmp_path_factory):
     lib = ctypes.CDLL(str(out))
     lib.solver_work_size.restype = ctypes.c_size_t
     lib.solver_work_size.argtypes = [ctypes.c_int]
+    lib.solver_iwork_size.restype = ctypes.c_size_t
+    lib.solver_iwork_size.argtypes = [ctypes.c_int]
     return lib
 
 
@@ -46,7 +49,7 @@ class Problem:
             np.ctypeslib.as_array(J, (n * n,))[:] = np.ravel(jac(t, np.ctypeslib.as_array(x, (n,))))
         self.rhs, self.jac = RHS(rhs), (JAC(jacobian) if jac else None)
         self.work = np.zeros(lib.solver_work_size(n))
-        self.ipiv = np.zeros(n, dtype=np.intc)
+        self.iwork = np.zeros(lib.solver_iwork_size(n), dtype=np.intc)
         self.message = ctypes.create_string_buffer(256)
 
     def _call(self, name, t, t_end, x, h, rtol, atol):
@@ -56,7 +59,7 @@ class Problem:
             x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), ctypes.byref(hh),
             ctypes.c_double(rtol), ctypes.c_double(atol),
             self.work.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-            self.ipiv.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), self.message, 256)
+            self.iwork.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), self.message, 256)
         assert status == 0, self.message.value
         return tt.value, hh.value
 
@@ -148,3 +151,27 @@ def test_a_step_rejected_with_a_kept_jacobian_is_tried_again_with_a_new_one(solv
     ref = solve_ivp(f, (0.9, 1.0), start, method="Radau", rtol=1e-10, atol=1e-12).y[:, -1]
     t, _ = p.integrate(t, 1.0, x, 1e-6, 1e-9)
     np.testing.assert_allclose(x, ref, rtol=1e-5)
+
+
+
+def test_steps_with_a_sparse_pivoted_jacobian_are_the_method_written_out(solver):
+    """The solves run over the nonzeros of the LU factors only; with row exchanges (the motor
+    rows' entries dominate, as in the robot) the steps of a flexible-joint-like linear system
+    are ROS34PW2 written out with numpy (cosim.rosw's tableau, dense solves)."""
+    rng = np.random.default_rng(5)
+    A = np.zeros((9, 9))
+    A[0:3, 3:6] = np.eye(3)                                 # q' = v
+    A[3:6, 0:3], A[3:6, 3:6] = rng.normal(size=(3, 3)) * 50.0, -np.eye(3) + 0.1 * rng.normal(size=(3, 3))
+    A[3:6, 6:9] = np.diag([4e4, 5e4, 6e4])                  # v' also driven by the motors
+    A[6:9, 0:3], A[6:9, 6:9] = np.diag([3e5, 2e5, 1e5]), -np.diag([1e3, 2e3, 3e3])
+    f = lambda t, x: A @ x + np.sin(t)
+    p, x = Problem(solver, 9, f, lambda t, x: A), np.linspace(0.1, 0.9, 9)
+    ref, t = x.copy(), 0.0
+    for h in (1e-4, 1e-4, 2e-4, 5e-5):
+        p.step(t, h, x, rtol=1e6, atol=1e6)
+        W, K = np.eye(9) / (rosw.GAMMA * h) - A, []
+        for s in range(rosw.STAGES):
+            y = ref + sum(rosw.A[s, j] * K[j] for j in range(s))
+            K.append(np.linalg.solve(W, f(t + rosw.ALPHA[s] * h, y) + sum(rosw.C[s, j] / h * K[j] for j in range(s))))
+        ref, t = ref + sum(m * k for m, k in zip(rosw.M, K)), t + h
+        np.testing.assert_allclose(x, ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref)))
