@@ -7,8 +7,10 @@
    slip[j] = 0 while motor j sticks (qmdd_j = 0), +1 / -1 while it slips forward / backward.
    While slipping, the Coulomb term is a_j slip[j] (robot_plant_derivatives' a_j sign(qmd_j), or
    its clamp at zero speed, is replaced), so the equations are smooth between events. Events: a stuck motor starts to slip, in the direction of the torque,
-   when the link-side torque its friction must hold (robot_stick_torque) exceeds a_j; a
-   slipping motor whose speed reaches zero sticks if |that torque| <= a_j, and otherwise
+   when the link-side torque its friction must hold (robot_stick_torque) exceeds a_j (to
+   within AT_LIMIT, relative: a root an importer locates just before the crossing is the
+   crossing; a stuck motor held there would stop it again and again); a
+   slipping motor whose speed reaches zero sticks if |that torque| is below that limit, and otherwise
    slips on in the torque's direction. Event indicators: |torque_j| - a_j while stuck,
    slip_j qmd_j + STICK_SPEED while slipping: the offset keeps the indicator of a motor that
    just started to slip (qmd_j = 0) off zero, so that an importer does not find the root again
@@ -21,6 +23,8 @@
 #include "robot_dynamics.h"
 
 #define STICK_SPEED 1e-6  /* rad/s: a slipping motor this slow (or reversed) at an event has stopped */
+#define AT_LIMIT 1e-12    /* relative: a torque this close below a_j at an event is not held (an importer's
+                             located root lies on either side of the crossing) */
 #define COULOMB 1
 #define MOTOR_SEED 0
 
@@ -98,7 +102,7 @@ int model_event(double t, double *x, const double *u, const double *rp, int *ip)
     robot_stick_torque(x, u, rp, ip[FRICTION_MODEL], torque);
     for (int j = 0; j < 3; j++) {
         int slip = ip[SLIP + j];
-        int held = fabs(torque[j]) <= rp[ROBOT_P_a1 + j];
+        int held = fabs(torque[j]) <= rp[ROBOT_P_a1 + j] * (1.0 - AT_LIMIT);
         if (slip == 0 && !held) {
             ip[SLIP + j] = (int)sign(torque[j]);
             changed |= 1;
