@@ -141,6 +141,68 @@ def c_header():
     return "\n".join(lines)
 
 
+def _angle_name(v):
+    return "_".join(f"{c if c > 1 else ''}{q}" for c, q in zip(v, Q) if c)
+
+
+def _c_trigonometry(replacements, assignments):
+    """(lines, replacements, assignments): every sin and cos of an integer combination of the
+    arm angles (2 q2, q2 + q3, ...) from the sines and cosines of the angles themselves by the
+    sum and double-angle formulas (two sincos per call instead of one per angle), the
+    replacements left unused dropped. Equal to the direct functions to rounding (C only: the
+    numba code keeps them)."""
+    resolved = {}
+    for sym, expr in replacements:
+        resolved[sym] = expr.xreplace(resolved)
+    atoms = set().union(*(e.atoms(sp.sin, sp.cos) for _, e in replacements),
+                        *(e.atoms(sp.sin, sp.cos) for *_, e in assignments))
+    vector = {}
+    for atom in atoms:
+        arg = sp.expand(atom.args[0].xreplace(resolved))
+        v = tuple(int(arg.coeff(q)) for q in Q)
+        if arg != sum(c * q for c, q in zip(v, Q)) or min(v) < 0:
+            raise ValueError(f"codegen: {atom} is not of a nonnegative integer combination of the angles")
+        vector[atom] = v
+    lines, made = [], {}
+
+    def make(v):
+        if v in made:
+            return
+        name = _angle_name(v)
+        if sum(v) == 1:
+            q = Q[v.index(1)]
+            lines.extend([f"const double s_{name} = sin({q});", f"const double c_{name} = cos({q});"])
+        elif all(c % 2 == 0 for c in v):
+            half = _angle_name(tuple(c // 2 for c in v))
+            make(tuple(c // 2 for c in v))
+            lines.extend([f"const double s_{name} = 2*s_{half}*c_{half};",
+                          f"const double c_{name} = (c_{half} - s_{half})*(c_{half} + s_{half});"])
+        else:
+            parts = [u for u in made if u != v and all(a <= b for a, b in zip(u, v))]
+            u = max(parts, key=lambda u: (sum(u), u)) if parts else tuple(int(c > 0) for c in v)
+            rest = tuple(b - a for a, b in zip(u, v))
+            for w in (u, rest):
+                make(w)
+            a, b = _angle_name(u), _angle_name(rest)
+            lines.extend([f"const double s_{name} = s_{a}*c_{b} + c_{a}*s_{b};",
+                          f"const double c_{name} = c_{a}*c_{b} - s_{a}*s_{b};"])
+        made[v] = name
+
+    for v in sorted(set(vector.values()), key=lambda v: (sum(v), v)):
+        make(v)
+    swap = {atom: sp.Symbol(f"{'s' if atom.func is sp.sin else 'c'}_{_angle_name(v)}")
+            for atom, v in vector.items()}
+    replacements = [(sym, expr.xreplace(swap)) for sym, expr in replacements]
+    assignments = [(out, k, expr.xreplace(swap)) for out, k, expr in assignments]
+    used = set().union(*(e.free_symbols for *_, e in assignments))
+    kept = []
+    for sym, expr in reversed(replacements):
+        if sym in used:
+            kept.append((sym, expr))
+            used |= expr.free_symbols
+    return lines, kept[::-1], assignments
+
+
 def c_source():
     printer = _CPrinter()
     lines = [f"/* Robot dynamics (seed section 4.4 and Appendix C). {HEADER_NOTE} */",
@@ -149,8 +211,10 @@ def c_source():
     lines += [f'    "{name}",' for name in PARAM_NAMES]
     lines += ["};"]
     for name, args, out_names, doc, inputs, replacements, assignments in prepared_functions():
+        trigonometry, replacements, assignments = _c_trigonometry(replacements, assignments)
         lines += ["", f"/* {doc} */", _c_prototype(name, args, out_names), "{"]
         lines += [f"    const double {var} = {arr}[{k}];" for var, (arr, k) in inputs]
+        lines += [f"    {line}" for line in trigonometry]
         lines += [f"    const double {sym} = {printer.doprint(expr)};" for sym, expr in replacements]
         lines += [f"    {out}[{k}] = {printer.doprint(expr)};" for out, k, expr in assignments]
         lines += ["}"]

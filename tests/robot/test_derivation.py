@@ -157,6 +157,16 @@ def test_generated_files_are_up_to_date():
     assert codegen.H_FILE.read_text() == codegen.c_header()
 
 
+def test_the_c_code_takes_sin_and_cos_of_the_arm_angles_alone():
+    """The C functions take the sines and cosines of 2 q2, q2 + q3, ... from those of q2 and q3
+    (sum and double-angle formulas: two sincos a call, not six); the numba code calls them
+    on the combined angles. tests/robot/test_robot_c.py compares the two."""
+    c = codegen.c_source()
+    calls = re.findall(r"\b(sin|cos)\(([^()]*)\)", c)
+    assert calls and {arg for _, arg in calls} == {"q2", "q3"}
+    assert "sin(t" in codegen.python_source().replace("math.", "")
+
+
 def _C(qa, qad, p):
     M, C, G = np.empty(9), np.empty(3), np.empty(3)
     gen.rigid_terms(qa, qad, p, M, C, G)
