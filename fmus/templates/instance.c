@@ -358,34 +358,39 @@ int instance_do_step(Instance *inst, double t, double h) {
     if (status != STATUS_OK) return status;
     if (inst->d.ramp)  /* the inputs go on along their ramp: U holds u(t_end) */
         for (int i = 0; i < NU; i++) U[i] += inst->d.du[i] * h;
+    memcpy(inst->d.u_end, U, sizeof(double) * NU);
     inst->d.t_input = t_end;
     TIME = t_end;
     inst->d.computed = 0;
     return STATUS_OK;
 }
 
-/* The internal steps of doStep from TIME to t_end (time events and event indicators). */
+/* The internal steps of doStep from TIME to t_end (time events and event indicators). After an
+   input jump (inputs set to other values than the last doStep ended with) the first step is at
+   most the size that followed the first step after the last jump: the proposal at the end of
+   the last doStep has grown as the transient of that jump died away, and a step of that size
+   over a new jump is rejected (and with a kept Jacobian taken again with a new one). */
 static int step_to(Instance *inst, double t_end) {
     char message[256];
+    int jump = 0;
+    for (int i = 0; i < NU; i++) jump |= U[i] != inst->d.u_end[i];
+    if (jump && inst->d.first_step > 0.0) inst->d.step_size = fmin(inst->d.step_size, inst->d.first_step);
     for (long steps = 0; TIME < t_end; steps++) {
         if (inst->d.next_time - TIME <= EVENT_TIME_TOLERANCE * fmax(1.0, fabs(TIME))) instance_event_update(inst);
         double t0 = TIME, t_stop = fmin(t_end, inst->d.next_time);  /* internal steps end at time events */
-        int status = 0;
-        if (NZ == 0 || !HAS_EVENTS) {
-            status = solver_integrate(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size,
-                                      inst->d.tolerance, inst->d.tolerance, inst->d.work, inst->d.iwork, message,
-                                      sizeof message);
-        } else {
+        if (NZ > 0 && HAS_EVENTS) {
             memcpy(inst->x_start, X, sizeof(double) * NX);
             model_event_indicators(t0, X, inputs_at(inst, t0), RP, inst->d.ip, inst->z_start);
-            status = solver_step(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size,
-                                 inst->d.tolerance, inst->d.tolerance, inst->d.work, inst->d.iwork, message, sizeof message);
-            if (status == 0) {
-                model_event_indicators(TIME, X, inputs_at(inst, TIME), RP, inst->d.ip, inst->z_mid);
-                if (crossed(inst->z_start, inst->z_mid)) {
-                    status = locate_event(inst, t0, message, sizeof message);
-                    if (status == 0) instance_event_update(inst);
-                }
+        }
+        int status = solver_step(rhs, RHS_JACOBIAN, inst, NX, &TIME, t_stop, X, &inst->d.step_size,
+                                 inst->d.tolerance, inst->d.tolerance, inst->d.work, inst->d.iwork, message,
+                                 sizeof message);
+        if (steps == 0 && jump) inst->d.first_step = inst->d.step_size;
+        if (status == 0 && NZ > 0 && HAS_EVENTS) {
+            model_event_indicators(TIME, X, inputs_at(inst, TIME), RP, inst->d.ip, inst->z_mid);
+            if (crossed(inst->z_start, inst->z_mid)) {
+                status = locate_event(inst, t0, message, sizeof message);
+                if (status == 0) instance_event_update(inst);
             }
         }
         if (status == 0 && inst->d.next_time - TIME <= EVENT_TIME_TOLERANCE * fmax(1.0, fabs(TIME)))

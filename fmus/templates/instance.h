@@ -29,6 +29,9 @@ typedef struct {
     int state_computed;  /* states hold model_initial_state of the current parameters */
     Mode mode;
     double step_size;    /* CS: the integrator's next step proposal (s) */
+    double first_step;   /* CS: the proposal after the first step of the last doStep that began
+                            with an input jump (s), 0: none */
+    double u_end[POSITIVE(NU)];  /* CS: the inputs the last doStep ended with */
     double tolerance;    /* CS: relative and absolute tolerance of the integrator */
     double next_time;    /* the next time event (s), INFINITY: none */
     double du[POSITIVE(NU)];  /* CS: first derivatives of the inputs (per s), set by the importer */
