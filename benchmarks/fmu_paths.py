@@ -91,7 +91,10 @@ def fmu_rows(quick, log, out_dir, repeats=5):
     for label, overrides in (("robot ME FMU, compiled", {}),
                              ("robot ME FMU, fmpy path", {"robot.compiled": False}),
                              ("robot CS FMU at 1 ms", {"robot.interface": "cs",
-                                                       "robot.step": 1e-3})):
+                                                       "robot.step": 1e-3}),
+                             (f"robot CS FMU at 1 ms, its tolerance the run's rtol "
+                              f"({settings.rtol:g})", {"robot.interface": "cs", "robot.step": 1e-3,
+                                                      "robot.tolerance": settings.rtol})):
         d = cosim.load(os.path.join(diagrams, "joint_step_ff_fmu.toml"),
                        {"robot.path": robot, **overrides})
         add("joint step", label, lambda d=d: d.simulate(t_end=t_end), lambda r: (_qa(r), r.time))

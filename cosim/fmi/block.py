@@ -65,8 +65,11 @@ class FMU(Block):
                           "schema and rules (problems are warnings)"),
         "compiled": Param(True, kind="bool", doc="call the FMU from compiled code (Model "
                           "Exchange: in a fused plan; false: through fmpy from Python)"),
+        "tolerance": Param(0.0, doc="relative tolerance a Co-Simulation FMU integrates with, "
+                           "given to setupExperiment (0: the run's rtol, or the FMU's default "
+                           "experiment's where that is tighter)", min=0.0),
     }
-    tolerance = None        # the run's rtol, given to a Co-Simulation FMU (see experiment)
+    cs_tolerance = None     # what a Co-Simulation FMU is given (see experiment)
 
     def setup(self):
         self.where = f"block '{self.name}' (FMU '{self.path}')"
@@ -255,7 +258,7 @@ class FMU(Block):
                 self._compiled.bind(inst.fmu)
             if self._cs is not None:
                 self._cs.bind(inst.fmu)
-            inst.initialize(t0, self.start_values, self.tolerance)
+            inst.initialize(t0, self.start_values, self.cs_tolerance)
             if leave:
                 self._leave_initialization(inst)
         except BaseException:
@@ -296,11 +299,13 @@ class FMU(Block):
     def experiment(self, t_start, t_end, rtol):
         """The run's start, stop time (s) and relative tolerance, for setupExperiment (FMI 3:
         enterInitializationMode).  A Co-Simulation FMU gets a tolerance, as fmpy gives its
-        relative_tolerance: the run's rtol, or its DefaultExperiment's tolerance where that
-        is tighter (the run's default rtol does not loosen the FMU's own)."""
+        relative_tolerance: parameter tolerance where set, else the run's rtol, or its
+        DefaultExperiment's tolerance where that is tighter (the run's default rtol does not
+        loosen the FMU's own)."""
         default = self.md.defaultExperiment
         own = float(default.tolerance) if default is not None and default.tolerance else rtol
-        self.tolerance = min(rtol, own) if self.kind == "cs" else None
+        chosen = self.tolerance or min(rtol, own)
+        self.cs_tolerance = chosen if self.kind == "cs" else None
 
     def initialize(self, t0):
         self._last = None

@@ -143,3 +143,12 @@ def test_the_fmu_s_own_tighter_tolerance_is_kept(tmp_path):
                  experiment='<DefaultExperiment stopTime="1" tolerance="1e-9" stepSize="0.1"/>')
     assert _diagram(path, "cs").simulate(t_end=0.2)["c.tol"][0] == 1e-9
     assert _diagram(path, "cs").simulate(t_end=0.2, rtol=1e-11)["c.tol"][0] == 1e-11
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_the_block_s_tolerance_parameter_is_what_the_fmu_gets(clocks, fmi):
+    """Parameter tolerance, where set, is the CS FMU's, looser or tighter than the run's rtol."""
+    for tolerance in (1e-3, 1e-11):
+        d = Diagram("clock")
+        d.add(FMU("c", path=clocks[fmi], interface="cs", step=0.1, tolerance=tolerance))
+        assert d.simulate(t_end=0.2, rtol=1e-7)["c.tol"][0] == tolerance
