@@ -47,6 +47,7 @@ from cosim.simulate import RODAS_FALLBACK, ROSENBROCK, Run
 
 from . import coupling as cpl
 from .driven import METHODS, Driven
+from .macro import MacroLoop
 from .members import NODES, Member
 from .passes import CompiledPass
 from .schemes import Explicit, scheme_for
@@ -123,6 +124,7 @@ class MasterRun(Run):
         self.pieces = []        # (rows of S, t, h, outputs at the nodes): see add_pieces
         self.driven = Driven(self) if Driven.usable(self) else None
         self.compiled = CompiledPass(self) if CompiledPass.usable(self) else None
+        self.macro = MacroLoop(self) if MacroLoop.usable(self) else None
         self.stats = {"macro_steps": 0, "rejected_steps": 0, "coupling_iterations": 0,
                       "rollbacks": 0, "coupling_residual": 0.0, "unconverged_steps": 0}
 
@@ -407,6 +409,10 @@ class MasterRun(Run):
             h = self.h0
             end = self.t_end
             while t < end - 1e-12 * max(1.0, end):
+                if self.macro is not None:      # compiled macro steps, where they can run
+                    t, x, h = self.macro.run(t, x, h)
+                    if t >= end - 1e-12 * max(1.0, end):
+                        break
                 h = min(h, end - t)
                 if end - t - h < 1e-3 * h:
                     h = end - t
@@ -426,6 +432,9 @@ class MasterRun(Run):
             compiled = self.compiled.ran if self.compiled is not None else 0
             self.info["passes"] = {"compiled": compiled,
                                    "python": self.stats["coupling_iterations"] - compiled}
+            compiled = self.macro.ran if self.macro is not None else 0
+            self.info["macro_loop"] = {"compiled": compiled,
+                                       "python": self.stats["macro_steps"] - compiled}
         self.record_grid(end, lambda s: x, inclusive=True)
 
     def macro_step(self, t, x, h):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.fmi import master, schemes
+from cosim.fmi import macro, master, schemes
 from tests.fmi.test_master_pass import DIAGRAMS, robot_fmu  # noqa: F401 (the fixture)
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
@@ -28,6 +28,7 @@ def test_newton_from_the_extrapolated_start_takes_one_pass_a_step(robot_fmu,  # 
     with monkeypatch.context() as m:                 # the held outputs, accepted at the tolerance
         m.setattr(master.MasterRun, "start", master.MasterRun.predict)
         m.setattr(schemes, "FIRST", 1.0)
+        m.setattr(macro.MacroLoop, "usable", staticmethod(lambda run: False))   # Python's steps
         held = line_move(robot_fmu)
     steps = r.info["macro_steps"]
     assert steps == held.info["macro_steps"] == 1000 and r.info["unconverged_steps"] == 0

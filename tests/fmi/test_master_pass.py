@@ -15,6 +15,7 @@ from cosim.fmi import passes
 from cosim.fmi.block import FMU
 from cosim.fmi.export import block_c_model, export_fmu
 from cosim_blocks.continuous import Integrator
+from cosim_blocks.discrete import ZeroOrderHold
 from tests.fmi.cfmu import build, gain
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
@@ -71,11 +72,15 @@ def test_the_compiled_pass_gives_the_python_pass_on_the_robot(robot_fmu, monkeyp
     assert compiled.info["rollbacks"] > 0 and np.ptp(compiled["robot.qa[1]"]) > 1e-3
 
 
-def gains(path, coupling, solver="RK45", **options):
+def gains(path, coupling, solver="RK45", hold=None, **options):
     """x' = 2 (-x) through two gain FMUs in a row (g1: -1, g2: 2; steps of 20 ms), x(0) = 1:
-    x = exp(-2 t); options: simulate's (default t_end 1 s, output_interval 10 ms)."""
+    x = exp(-2 t); hold: the period of a zero-order hold "zoh" sampling x (s; None: none);
+    options: simulate's (default t_end 1 s, output_interval 10 ms)."""
     d = Diagram("gains")
     d.add(Integrator("int", x0=1.0))
+    if hold is not None:
+        d.add(ZeroOrderHold("zoh", period=hold))
+        d.connect("int.y", "zoh.u")
     d.add(FMU("g1", path=path, step=0.02, start={"k": -1.0}))
     d.add(FMU("g2", path=path, step=0.02, start={"k": 2.0}))
     d.connect("int.y", "g1.u")
