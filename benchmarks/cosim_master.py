@@ -30,16 +30,18 @@ SCHEMES = [("hold (no coupling set)", None),
            ("implicit, Newton", NEWTON)]
 STEP_CONTROL = ("implicit, Newton, step control (rtol 1e-4)",
                 NEWTON | {"step_control": True, "extrapolation": "linear"})
-HEADER = ["experiment", "scheme", "step (ms)", "error", "wall (s)", "macro steps", "rejected",
-          "iterations", "rollbacks", "compiled passes"]
+HEADER = ["experiment", "scheme", "step (ms)", "error", "wall (s)", "x hold", "macro steps",
+          "rejected", "iterations", "rollbacks", "compiled passes"]
+REPEATS = 3             # the robot's rounds in turns (benchmarks.timing.in_turns)
 
 
-def _row(experiment, scheme, step, err, wall, info):
+def _row(experiment, scheme, step, err, wall, info, x_hold=None):
     cells = [info.get(k, "-") for k in ("macro_steps", "rejected_steps", "coupling_iterations",
                                         "rollbacks")]
     cells.append(info["passes"]["compiled"] if "passes" in info else "-")
     return [experiment, scheme, f"{step * 1e3:g}", "diverged" if not math.isfinite(err) or err > 1e3
-            else f"{err:.2e}", f"{wall:.3g}"] + [str(c) for c in cells]
+            else f"{err:.2e}", f"{wall:.3g}", "-" if x_hold is None else f"{x_hold:.2f}"] + [
+        str(c) for c in cells]
 
 
 def _timed(fn):
@@ -50,8 +52,12 @@ def _timed(fn):
 
 # -- the robot ------------------------------------------------------------------------------
 def robot_rows(quick, log, out_dir):
+    """Each case's runs timed warm, in turns (REPEATS rounds), x hold: against the hold at the
+    same communication step."""
     import cosim
     from cosim.fmi.export import block_c_model, export_fmu
+
+    from .timing import in_turns
     diagrams = os.path.join(ROOT, "diagrams")
     base = cosim.load(os.path.join(diagrams, "joint_step_ff.toml"))
     fmu = str(export_fmu(block_c_model(base.blocks["robot"], "robot"), os.path.join(out_dir, "robot.fmu")))
@@ -64,14 +70,20 @@ def robot_rows(quick, log, out_dir):
         ref = cosim.load(os.path.join(diagrams, native_file)).simulate(t_end=t_end, **TIGHT)
         runs = [(label, c, h, TIGHT) for h in steps for label, c in schemes]
         runs.append((STEP_CONTROL[0], STEP_CONTROL[1], 1e-3, {"rtol": 1e-4, "atol": 1e-9}))
+        calls = []
         for label, coupling, h, tol in runs:
             d = cosim.load(os.path.join(diagrams, fmu_file),
                            {"robot.path": fmu, "robot.interface": "cs", "robot.step": h})
             options = dict(tol, solver="LSODA") if t_end else dict(tol)
-            r, wall = _timed(lambda: d.simulate(t_end=t_end, coupling=coupling, **options))
+            calls.append(lambda d=d, c=coupling, o=options: d.simulate(t_end=t_end, coupling=c,
+                                                                       **o))
+        walls, outs = in_turns(calls, REPEATS)
+        hold = {h: wall for (_, c, h, _), wall in zip(runs, walls) if c is None}
+        for (label, coupling, h, tol), wall, r in zip(runs, walls, outs):
             err = float(np.max(np.abs(r["robot.qa"] - ref["robot.qa"])))
-            log(f"  master: {name}, {label}, {h * 1e3:g} ms: {err:.2e} rad, {wall:.2f} s")
-            rows.append(_row(name, label, h, err, wall, r.info))
+            log(f"  master: {name}, {label}, {h * 1e3:g} ms: {err:.2e} rad, {wall:.3f} s "
+                f"({wall / hold[h]:.2f} x hold)")
+            rows.append(_row(name, label, h, err, wall, r.info, wall / hold[h]))
     return rows
 
 
@@ -245,7 +257,10 @@ def master_report(quick, log):
              "ROS34PW2 on the robot's full runs (the reference generator's mode -1e4 1/s, its "
              "Jacobian kept across nodes and passes), LSODA in the quick mode (short runs)",
              "implicit Newton starts each step from the outputs extrapolated quadratically: "
-             "most steps converge in their first pass"]
+             "most steps converge in their first pass",
+             f"robot rows: wall = the median of {REPEATS} warm runs timed in turns with the "
+             "case's other runs (benchmarks.timing.in_turns), x hold = against the hold at the "
+             "same step; the archive's and the oscillator's: one cold run"]
     if quick:
         notes.append("quick mode: short runs, the first and last scheme only")
     with tempfile.TemporaryDirectory(prefix="cosim_master_") as out_dir:

@@ -28,10 +28,10 @@ The native part between two nodes is integrated in compiled code where it can be
 (cosim.fmi.driven: RK45, or ROS34PW2 / Rodas3 where the run's solver is one of them, as auto
 makes it on a native part stiff between the communication points, its Jacobian kept across
 the nodes and passes; no zero crossing, no step hook; result.info["between_nodes"] says
-which method, result.info["native_intervals"]
-counts the intervals integrated there and those left to scipy), and where every FMU is on
-the compiled path too, a whole pass is one compiled call (cosim.fmi.passes;
-result.info["passes"] counts the compiled passes and the Python ones).
+which method, result.info["native_intervals"] counts the intervals integrated there and those
+left to scipy), and where every FMU is on the compiled path too, a whole pass is one compiled
+call (cosim.fmi.passes; result.info["passes"]: compiled and Python passes), and at a fixed
+step the macro-step loop too (cosim.fmi.macro; result.info["macro_loop"]: its steps).
 
 result.info reports macro_steps, rejected_steps, coupling_iterations, rollbacks and
 coupling_residual (the largest |output - guess| at an accepted step, in the outputs'

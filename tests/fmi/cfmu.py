@@ -138,9 +138,12 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { return n ? fmi2Error : fmi2OK; }
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { return fmi2Error; }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { return fmi2Error; }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { return fmi2Error; }
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {      /* a copy of the instance */
+    if (!*s) *s = malloc(sizeof(M));
+    memcpy(*s, c, sizeof(M)); return fmi2OK;
+}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { memcpy(c, s, sizeof(M)); return fmi2OK; }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { free(*s); *s = NULL; return fmi2OK; }
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { return fmi2Error; }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { return fmi2Error; }
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { return fmi2Error; }
@@ -250,6 +253,12 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
     return new_instance(name, env, logger, 1);
 }
 void fmi3FreeInstance(fmi3Instance c) { free(c); }
+fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *s) {      /* a copy of the instance */
+    if (!*s) *s = malloc(sizeof(M));
+    memcpy(*s, c, sizeof(M)); return fmi3OK;
+}
+fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState s) { memcpy(c, s, sizeof(M)); return fmi3OK; }
+fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *s) { free(*s); *s = NULL; return fmi3OK; }
 fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean td, fmi3Float64 tol, fmi3Float64 t0,
                                        fmi3Boolean sd, fmi3Float64 stop) {
     M *m = c; m->time = t0; m->tolerance = td ? tol : -1.0; m->mode = INIT; return fmi3OK;
@@ -365,10 +374,11 @@ def _start(v):
 
 
 def model_description(fmi, name, variables, nz=0, me=True, cs=True, experiment="",
-                      directional=False, units=""):
+                      directional=False, units="", state=False):
     """modelDescription.xml of a test model (outputs and derivatives declared in the structure;
     directional: Model Exchange provides directional derivatives; units: the
-    <UnitDefinitions> element, as XML text)."""
+    <UnitDefinitions> element, as XML text; state: Co-Simulation gets and sets its state)."""
+    saves = ' canGetAndSetFMUstate="true"' if state else ""
     outputs = [v for v in variables if v.causality == "output"]
     ders = [v for v in variables if v.derivative is not None]
     kinds = ""
@@ -377,7 +387,8 @@ def model_description(fmi, name, variables, nz=0, me=True, cs=True, experiment="
             provides = ' providesDirectionalDerivative="true"' if directional else ""
             kinds += f'<ModelExchange modelIdentifier="{name}"{provides}/>'
         if cs:
-            kinds += f'<CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize="true"/>'
+            kinds += (f'<CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize'
+                      f'="true"{saves}/>')
         index = {id(v): k + 1 for k, v in enumerate(variables)}
         body = "".join(
             f'<ScalarVariable {_attrs(v, 2)}><{XML_TYPE2[v.type]}{_start(v)}'
@@ -396,7 +407,8 @@ def model_description(fmi, name, variables, nz=0, me=True, cs=True, experiment="
             kinds += (f'<ModelExchange modelIdentifier="{name}" needsCompletedIntegratorStep="true"'
                       f'{provides}/>')
         if cs:
-            kinds += f'<CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize="true"/>'
+            kinds += (f'<CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize'
+                      f'="true"{saves.replace("state", "State")}/>')
         body = '<Float64 name="time" valueReference="63" causality="independent" variability="continuous"/>\n'
         for v in variables:
             dims = "".join(f'<Dimension start="{d}"/>' for d in v.dims) + "".join(
@@ -425,9 +437,10 @@ def _fmi3_stubs(implemented):
 
 
 def build(out, name, fmi, model_c, variables, nz=0, me=True, cs=True, experiment="",
-          directional=False, units="", description=None):
+          directional=False, units="", description=None, state=False):
     """Compile the model with the FMI `fmi` wrapper into out/name.fmu; returns its path.
-    description: the modelDescription.xml text (default: written from the variables)."""
+    description: the modelDescription.xml text (default: written from the variables); state:
+    Co-Simulation declares it gets and sets its state (a copy of the instance)."""
     out = Path(out)
     if fmi == 2:
         source = FMI2.replace("@MODEL@", model_c)
@@ -448,7 +461,8 @@ def build(out, name, fmi, model_c, variables, nz=0, me=True, cs=True, experiment
     path = out / f"{name}.fmu"
     with zipfile.ZipFile(path, "w") as z:
         z.writestr("modelDescription.xml", description or
-                   model_description(fmi, name, variables, nz, me, cs, experiment, directional, units))
+                   model_description(fmi, name, variables, nz, me, cs, experiment, directional, units,
+                                     state))
         z.write(library, f"binaries/{'linux64' if fmi == 2 else 'x86_64-linux'}/{name}.so")
     return str(path)
 

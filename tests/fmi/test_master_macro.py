@@ -1,8 +1,9 @@
 """The master's macro steps in one compiled call (cosim.fmi.macro) against the Python loop, row
 by row and statistic by statistic: on the robot's Co-Simulation FMU in the line move (explicit,
-fixed-point and Newton; the planner's time event at 0.5 s hands a step to Python) and on a pair
-of cfmu.py gains around a native integrator (explicit; a sampled block's hits, and a coupling
-that does not converge, hand steps to Python)."""
+fixed-point and Newton; the planner's time event at 0.5 s hands a step to Python; Newton of one
+pass does not converge in some steps: rolled back, the FMU's state set back, and halved in
+Python) and on a pair of cfmu.py gains around a native integrator (explicit; fixed-point and
+Newton where the FMUs get and set their state; a sampled block's hits hand steps to Python)."""
 import os
 
 import numpy as np
@@ -10,10 +11,19 @@ import pytest
 
 import cosim
 from cosim.fmi import macro
-from tests.fmi.test_master_pass import DIAGRAMS, gain_fmu, gains, robot_fmu  # noqa: F401
+from tests.fmi.cfmu import build
+from tests.fmi.test_master_pass import (DIAGRAMS, GAIN_C, GAIN_VARS, gain_fmu, gains,  # noqa: F401
+                                        robot_fmu)
 
 STATS = ("macro_steps", "coupling_iterations", "rollbacks", "rejected_steps",
          "unconverged_steps", "rhs_evaluations", "passes", "native_intervals")
+
+
+@pytest.fixture(scope="module", params=[2, 3], ids=["fmi2", "fmi3"])
+def saving_gain_fmu(tmp_path_factory, request):
+    """The gain FMU declaring canGetAndSetFMUstate (a copy of the instance)."""
+    return build(tmp_path_factory.mktemp(f"saving{request.param}"), "Gain", request.param,
+                 GAIN_C, GAIN_VARS, me=False, state=True)
 
 
 def both(monkeypatch, simulate):
@@ -43,8 +53,9 @@ def assert_same(compiled, python):
 @pytest.mark.parametrize("coupling", [
     {"scheme": "explicit", "order": "gauss-seidel", "extrapolation": "linear"},
     {"scheme": "implicit", "iteration": "fixed-point", "tolerance": 1e-9},
-    {"scheme": "implicit", "iteration": "newton", "tolerance": 1e-9}],
-    ids=["explicit", "fixed-point", "newton"])
+    {"scheme": "implicit", "iteration": "newton", "tolerance": 1e-9},
+    {"scheme": "implicit", "iteration": "newton", "tolerance": 1e-9, "max_iterations": 1}],
+    ids=["explicit", "fixed-point", "newton", "newton-unconverged"])
 def test_the_compiled_macro_loop_gives_the_python_loop_on_the_robot(robot_fmu, monkeypatch,
                                                                    coupling):
     """The line move to 0.6 s at 1 ms (the move starts at 0.5 s, a time event of the planner's:
@@ -56,10 +67,30 @@ def test_the_compiled_macro_loop_gives_the_python_loop_on_the_robot(robot_fmu, m
     compiled, python = both(monkeypatch, simulate)
     assert_same(compiled, python)
     loop = compiled.info["macro_loop"]
-    assert 0 < loop["python"] <= 3 and loop["compiled"] > 590
+    if coupling.get("max_iterations") == 1:     # each rejected step and its halves: Python's
+        rejected = compiled.info["rejected_steps"]
+        assert rejected > 10 and rejected < loop["python"] < 3 * rejected
+    else:
+        assert 0 < loop["python"] <= 3 and compiled.info["rejected_steps"] == 0
+    assert loop["compiled"] > 0.8 * compiled.info["macro_steps"]
     if coupling["scheme"] == "implicit":
         assert compiled.info["rollbacks"] > 0
     assert np.ptp(compiled["robot.qa[1]"]) > 1e-4
+
+
+@pytest.mark.parametrize("coupling", [
+    {"scheme": "implicit", "iteration": "fixed-point", "tolerance": 1e-10},
+    {"scheme": "implicit", "iteration": "newton", "tolerance": 1e-10}],
+    ids=["fixed-point", "newton"])
+def test_the_compiled_macro_loop_gives_the_python_loop_on_a_pair_of_fmus(saving_gain_fmu,
+                                                                        monkeypatch, coupling):
+    """Both gains iterate (their states set back before each repeated pass): all steps but the
+    first (no RK45 step yet) compiled, the same passes and rollbacks."""
+    compiled, python = both(monkeypatch, lambda: gains(saving_gain_fmu, coupling))
+    assert_same(compiled, python)
+    assert compiled.info["macro_loop"]["python"] == 1
+    assert compiled.info["rollbacks"] > 0 and compiled.info["unconverged_steps"] == 0
+    np.testing.assert_allclose(compiled["int.y"], np.exp(-2 * compiled.time), atol=1e-3)
 
 
 def test_a_sampled_block_hands_its_steps_to_python(gain_fmu, monkeypatch):
