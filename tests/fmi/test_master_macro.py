@@ -67,9 +67,9 @@ def test_the_compiled_macro_loop_gives_the_python_loop_on_the_robot(robot_fmu, m
     compiled, python = both(monkeypatch, simulate)
     assert_same(compiled, python)
     loop = compiled.info["macro_loop"]
-    if coupling.get("max_iterations") == 1:     # each rejected step and its halves: Python's
+    if coupling.get("max_iterations") == 1:     # a step rejected: Python's, and its halves
         rejected = compiled.info["rejected_steps"]
-        assert rejected > 10 and rejected < loop["python"] < 3 * rejected
+        assert rejected > 10 and 10 < loop["python"] <= rejected + 3
     else:
         assert 0 < loop["python"] <= 3 and compiled.info["rejected_steps"] == 0
     assert loop["compiled"] > 0.8 * compiled.info["macro_steps"]
