@@ -72,7 +72,7 @@ def run_pass(t, h, x, h_last, C, own_drive, idx, guess, hist_t, hist_y, n_pts, u
     calls, steps, jacs = 0, 0, 0
     t_from = t
     for j in range(1, NODES.size):
-        ts = t1 if j == NODES.size - 1 else t + NODES[j] * h
+        ts = t1 if j == NODES.size - 1 else t + NODES[j] * (t1 - t)      # as the Python pass
         code, h_step, c, jc, st, rows = interval(
             t_from, x, ts, h_last, tol[0], tol[1], tol[2], tol[3], prog, buf, (S, idx, C, t),
             grid, pos, has_grid, W, method, R, piv, scratch, times[n:n + ROWS],
@@ -104,7 +104,8 @@ def run_pass(t, h, x, h_last, C, own_drive, idx, guess, hist_t, hist_y, n_pts, u
         samples[0] = u0[lo:hi]
         for j in range(1, NODES.size):
             S[:] = node_S[j - 1]
-            t_left = np.nextafter(t1 if j == NODES.size - 1 else t + NODES[j] * h, -np.inf)
+            t_left = np.nextafter(t1 if j == NODES.size - 1 else t + NODES[j] * (t1 - t),
+                                  -np.inf)
             rk45.drive_at(t_left, (S, idx, Cs, t))
             pg.outputs(t_left, node_x[j - 1], prog, buf)
             for i in range(lo, hi):
