@@ -14,6 +14,7 @@ from cosim.fmi import macro
 from tests.fmi.cfmu import build
 from tests.fmi.test_master_pass import (DIAGRAMS, GAIN_C, GAIN_VARS, gain_fmu, gains,  # noqa: F401
                                         robot_fmu)
+from tests.fmi.test_master_pass import both as pass_and_python
 
 STATS = ("macro_steps", "coupling_iterations", "rollbacks", "rejected_steps",
          "unconverged_steps", "rhs_evaluations", "passes", "native_intervals")
@@ -28,11 +29,7 @@ def saving_gain_fmu(tmp_path_factory, request):
 
 def both(monkeypatch, simulate):
     """(the run with the compiled macro loop, the same with Python's)."""
-    compiled = simulate()
-    with monkeypatch.context() as m:
-        m.setattr(macro.MacroLoop, "usable", staticmethod(lambda run: False))
-        python = simulate()
-    return compiled, python
+    return pass_and_python(monkeypatch, simulate, macro.MacroLoop)
 
 
 def assert_same(compiled, python):

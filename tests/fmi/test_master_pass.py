@@ -36,11 +36,13 @@ def gain_fmu(tmp_path_factory, request):
                  GAIN_VARS, me=False)
 
 
-def both(monkeypatch, simulate):
-    """(the run with the compiled pass, the same with the Python pass)."""
+def both(monkeypatch, simulate, compiled_part=None):
+    """(the run with the compiled pass, the same with the Python pass); compiled_part: the
+    class whose `usable` is turned off for the second run (default passes.CompiledPass)."""
     compiled = simulate()
     with monkeypatch.context() as m:
-        m.setattr(passes.CompiledPass, "usable", staticmethod(lambda run: False))
+        m.setattr(compiled_part or passes.CompiledPass, "usable",
+                  staticmethod(lambda run: False))
         python = simulate()
     return compiled, python
 
