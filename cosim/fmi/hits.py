@@ -22,19 +22,21 @@ DONE, ROOM, NOT_FINITE, FAILED = range(4)
 T, T_START, T_END = range(3)                             # fstate
 GRID_POS, N_ROWS, WHICH, CODE, HAS_GRID = range(5)       # istate
 BUDGET = 1 << 16                                         # hits per call
+FINITE = float(np.finfo(np.float64).max)    # |v| <= FINITE: v is finite
 
 
 @njit(cache=True)
-def _row(S, log_index, times, rows, n, t):
-    """Row n = S[log_index] at t; whether it is finite."""
+def _row(S, log_index, times, rows, n, t, bound=FINITE):
+    """Row n = S[log_index] at t; whether every value is within +-bound (default: finite;
+    cosim.fmi.macro gives cosim.overflow's bound)."""
     times[n] = t
-    finite = True
+    ok = True
     for j in range(log_index.size):
         v = S[log_index[j]]
         rows[n, j] = v
-        if not np.isfinite(v):
-            finite = False
-    return finite
+        if not abs(v) <= bound:
+            ok = False
+    return ok
 
 
 @njit(cache=True)

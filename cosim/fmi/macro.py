@@ -29,7 +29,7 @@ from cosim import rk45
 from cosim.overflow import OVERFLOW
 from cosim.pointers import int_pointer
 
-from . import costep
+from . import costep, hits
 from . import kernel as mk
 from .driven import ROWS
 from .errors import FMUError
@@ -44,19 +44,6 @@ T, T_END, H, H0, H_LAST, PAUSE, RTOL, ATOL, TOL, RELAX, RESIDUAL, H_J = range(12
  MACRO, PASSES, ROLLBACKS, NFEV, NJEV, NSTEPS) = range(14)
 BUDGET = 1 << 14                                      # macro steps per call
 STEP_ROWS = (NODES.size - 1) * ROWS + 1               # rows a step may record, at most
-
-
-@njit(cache=True)
-def _row(S, log_index, times, rows, n, t):
-    """Row n = S[log_index] at t; whether it is bounded (cosim.overflow)."""
-    times[n] = t
-    ok = True
-    for j in range(log_index.size):
-        v = S[log_index[j]]
-        rows[n, j] = v
-        if not abs(v) <= OVERFLOW:
-            ok = False
-    return ok
 
 
 @njit(cache=True)
@@ -288,7 +275,7 @@ def run_macro(fstate, istate, x, degree, Ht, Hy, Hu, ck, coupled, J, A, zout, pr
             n += 1
             if has_grid:
                 pos += 1
-            if not _row(S, log_index, out_times, out_rows, n - 1, times[r]):
+            if not hits._row(S, log_index, out_times, out_rows, n - 1, times[r], OVERFLOW):
                 bad = True
                 break
         if not bad:                                             # the communication point
@@ -300,7 +287,7 @@ def run_macro(fstate, istate, x, degree, Ht, Hy, Hu, ck, coupled, J, A, zout, pr
                 if has_grid:
                     pos += 1
                 n += 1
-                bad = not _row(S, log_index, out_times, out_rows, n - 1, t1)
+                bad = not hits._row(S, log_index, out_times, out_rows, n - 1, t1, OVERFLOW)
         if nh == 3:                                             # remember the point
             for j in range(2):
                 Ht[j] = Ht[j + 1]
